@@ -1,0 +1,144 @@
+"""The ``ascentguide`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from .scenario import ScenarioError, default_scenario_text, load_scenario
+
+
+def _scenario_arg(parser):
+    parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the paper's)")
+
+
+def trajectory_series(problem, trajectory):
+    """Named time histories of a trajectory, for plots and JSON."""
+    q = np.asarray(
+        problem.dynamics.outputs.map(len(trajectory.energy))(
+            trajectory.state.T, trajectory.control.T, problem.dispersion
+        )[0]
+    ).ravel()
+    return {
+        "time_s": trajectory.time_s,
+        "altitude_m": trajectory.altitude_m,
+        "velocity_mps": trajectory.velocity_mps,
+        "flight_path_deg": trajectory.flight_path_deg,
+        "alpha_deg": trajectory.alpha_deg,
+        "throttle": trajectory.throttle,
+        "q_pa": q,
+    }
+
+
+def optimize_summary(scenario, case=None):
+    """Solve, cross-check and re-integrate one problem; the ``optimize`` JSON."""
+    from .offline import solve_energy_domain, solve_time_domain
+    from .plant import reintegrate
+
+    problem = scenario.problem(case)
+    sol = solve_energy_domain(problem, scenario.optimizer.intervals)
+    if not sol.success:
+        raise RuntimeError(f"the energy-domain NLP did not converge: {sol.status}")
+    cross = solve_time_domain(problem, scenario.optimizer.intervals, guess=sol.trajectory)
+    _, mismatch = reintegrate(problem, sol.trajectory)
+    traj = sol.trajectory
+    series = trajectory_series(problem, traj)
+    summary = {
+        "case": case or "nominal",
+        "fuel_kg": sol.fuel_kg,
+        "final_time_s": sol.final_time_s,
+        "q_max_pa": float(np.max(series["q_pa"])),
+        "final_altitude_m": float(traj.altitude_m[-1]),
+        "final_velocity_mps": float(traj.velocity_mps[-1]),
+        "final_flight_path_deg": float(traj.flight_path_deg[-1]),
+        "solve_time_s": sol.solve_time_s,
+        "iterations": sol.iterations,
+        "status": sol.status,
+        "nodes": 2 * sol.intervals + 1,
+        "intervals": sol.intervals,
+        "time_domain_fuel_kg": cross.fuel_kg,
+        "time_domain_final_time_s": cross.final_time_s,
+        "time_domain_solve_time_s": cross.solve_time_s,
+        "time_domain_status": cross.status,
+        "fuel_difference_percent": 100 * (cross.fuel_kg / sol.fuel_kg - 1),
+        "reintegration_error": mismatch,
+    }
+    return summary, problem, traj, series
+
+
+def _cmd_optimize(args):
+    scenario = load_scenario(args.scenario)
+    if args.case:
+        scenario.case(args.case)
+    summary, problem, _, series = optimize_summary(scenario, args.case)
+    r = summary["reintegration_error"]
+    print(
+        f"{summary['case']}: fuel {summary['fuel_kg']:.2f} kg in {summary['final_time_s']:.2f} s, "
+        f"q_max {summary['q_max_pa'] / 1e3:.3f} kPa "
+        f"({summary['intervals']} intervals, {summary['iterations']} IPOPT iterations, "
+        f"{summary['solve_time_s']:.2f} s)"
+    )
+    print(
+        f"  final state: {summary['final_altitude_m']:.1f} m, {summary['final_velocity_mps']:.3f} m/s, "
+        f"{summary['final_flight_path_deg']:.4f} deg"
+    )
+    print(
+        f"  time-domain cross-check: {summary['time_domain_fuel_kg']:.2f} kg "
+        f"({summary['fuel_difference_percent']:+.3f} %), {summary['time_domain_solve_time_s']:.2f} s"
+    )
+    print(
+        f"  re-integration error at E_f: {r['altitude_m']:+.2f} m, {r['velocity_mps']:+.4f} m/s, "
+        f"{r['flight_path_deg']:+.4f} deg"
+    )
+    if args.json:
+        from .report import write_json
+
+        write_json(args.json, summary)
+    if args.plot:
+        from .report import plot_trajectory
+
+        plot_trajectory(args.plot, {summary["case"]: series}, problem.q_max_pa)
+    return 0
+
+
+def _cmd_scenario(args):
+    if args.scenario:
+        load_scenario(args.scenario)  # validate
+        with open(args.scenario) as handle:
+            sys.stdout.write(handle.read())
+    else:
+        sys.stdout.write(default_scenario_text())
+    return 0
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="ascentguide", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("optimize", help="solve the off-line fuel-optimal problem")
+    _scenario_arg(p)
+    p.add_argument("--case", metavar="NAME", help="solve this case's hindsight problem")
+    p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
+    p.add_argument("--plot", metavar="FILE", help="draw the optimum against time")
+    p.set_defaults(run=_cmd_optimize)
+
+    p = sub.add_parser("scenario", help="print the scenario (default: the paper's)")
+    _scenario_arg(p)
+    p.set_defaults(run=_cmd_scenario)
+
+    from . import cli_guidance
+
+    cli_guidance.register(sub, _scenario_arg)
+
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except ScenarioError as err:
+        print(f"ascentguide: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

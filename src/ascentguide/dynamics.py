@@ -1,0 +1,193 @@
+"""Equations of motion in three forms, from one symbolic definition.
+
+The force model (atmosphere, aerodynamics, scramjet, gravity) is written once,
+in :func:`forces`. The forms are derived from it:
+
+* :func:`time_domain_rhs` - eq. (1), SI: ``[h m, v m/s, gamma rad, m kg]``;
+* :func:`normalised_rhs` - eqs. (4) to (7), ``[R, V, gamma, mu]`` against tau;
+* :func:`energy_rhs` - eqs. (8) and (9), the normalised state against E.
+
+``mu = m / m_ref`` is the mass in units of the vehicle's initial mass, a
+scaling the paper does not make (it keeps kg); it keeps every state O(1).
+
+Dispersions are the symbolic parameter vector ``p`` (see
+:data:`DISPERSION_NAMES`), so a dispersed vehicle is the same function called
+with other numbers, never a rebuilt model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .atmosphere import density_kgpm3, speed_of_sound_mps
+from .constants import EARTH_RADIUS_M, G0_MPS2, TIME_UNIT_S, VELOCITY_UNIT_MPS
+
+#: Names of the entries of the dispersion vector ``p``; 1.0 each is nominal.
+DISPERSION_NAMES = ("cl_scale", "cd_scale", "density_scale", "thrust_scale")
+NOMINAL_DISPERSION = np.ones(len(DISPERSION_NAMES))
+
+
+@dataclass(frozen=True)
+class Forces:
+    """Everything the equations of motion need at one point, in SI."""
+
+    thrust_n: object
+    isp_s: object
+    lift_n: object
+    drag_n: object
+    density_kgpm3: object
+    dynamic_pressure_pa: object
+    mach: object
+    gravity_mps2: object
+
+
+def forces(vehicle, altitude_m, speed_mps, alpha_rad, throttle, p):
+    """Forces on ``vehicle`` at a flight condition, with dispersion vector ``p``."""
+    rho = p[2] * density_kgpm3(altitude_m)
+    mach = speed_mps / speed_of_sound_mps(altitude_m)
+    q = 0.5 * rho * speed_mps**2
+    cl, cd = vehicle.coefficients(mach, alpha_rad)
+    thrust, isp = vehicle.thrust_isp(mach, alpha_rad, throttle, rho, speed_mps)
+    radius_ratio = EARTH_RADIUS_M / (EARTH_RADIUS_M + altitude_m)
+    return Forces(
+        thrust_n=p[3] * thrust,
+        isp_s=isp,
+        lift_n=q * vehicle.reference_area_m2 * p[0] * cl,
+        drag_n=q * vehicle.reference_area_m2 * p[1] * cd,
+        density_kgpm3=rho,
+        dynamic_pressure_pa=q,
+        mach=mach,
+        gravity_mps2=G0_MPS2 * radius_ratio**2,
+    )
+
+
+def time_domain_rhs(vehicle, x_si, u, p):
+    """Eq. (1): d/dt of ``[altitude m, speed m/s, flight-path rad, mass kg]``."""
+    h, v, gamma, m = x_si[0], x_si[1], x_si[2], x_si[3]
+    alpha, phi = u[0], u[1]
+    F = forces(vehicle, h, v, alpha, phi, p)
+    r = EARTH_RADIUS_M + h
+    return ca.vertcat(
+        v * ca.sin(gamma),
+        (F.thrust_n * ca.cos(alpha) - F.drag_n) / m - F.gravity_mps2 * ca.sin(gamma),
+        (
+            (F.thrust_n * ca.sin(alpha) + F.lift_n) / m
+            - F.gravity_mps2 * ca.cos(gamma)
+            + v**2 / r * ca.cos(gamma)
+        )
+        / v,
+        -F.thrust_n / (F.isp_s * G0_MPS2),
+    )
+
+
+def si_from_normalised(vehicle, x):
+    """``[R, V, gamma, mu]`` to ``[h m, v m/s, gamma rad, m kg]``.
+
+    Takes a CasADi vector, or a NumPy array with the four states along axis 0.
+    """
+    stack = np.stack if isinstance(x, np.ndarray) else (lambda rows: ca.vertcat(*rows))
+    return stack(
+        ((x[0] - 1.0) * EARTH_RADIUS_M, x[1] * VELOCITY_UNIT_MPS, x[2], x[3] * vehicle.initial_mass_kg)
+    )
+
+
+def normalised_from_si(vehicle, x_si):
+    """``[h m, v m/s, gamma rad, m kg]`` to ``[R, V, gamma, mu]`` (vector or array)."""
+    stack = np.stack if isinstance(x_si, np.ndarray) else (lambda rows: ca.vertcat(*rows))
+    return stack(
+        (
+            1.0 + x_si[0] / EARTH_RADIUS_M,
+            x_si[1] / VELOCITY_UNIT_MPS,
+            x_si[2],
+            x_si[3] / vehicle.initial_mass_kg,
+        )
+    )
+
+
+def _si_rates_to_normalised(vehicle, rates_si):
+    scale = ca.vertcat(1 / EARTH_RADIUS_M, 1 / VELOCITY_UNIT_MPS, 1.0, 1 / vehicle.initial_mass_kg)
+    return TIME_UNIT_S * scale * rates_si
+
+
+def normalised_accelerations(vehicle, x, u, p):
+    """Eq. (5): ``(a_T, a_L)``, thrust-and-drag and lift accelerations in g0."""
+    x_si = si_from_normalised(vehicle, x)
+    F = forces(vehicle, x_si[0], x_si[1], u[0], u[1], p)
+    weight = x_si[3] * G0_MPS2
+    a_t = (F.thrust_n * ca.cos(u[0]) - F.drag_n) / weight
+    a_l = (F.thrust_n * ca.sin(u[0]) + F.lift_n) / weight
+    return a_t, a_l
+
+
+def normalised_rhs(vehicle, x, u, p):
+    """Eq. (7): d/dtau of ``[R, V, gamma, mu]``, by the chain rule from eq. (1)."""
+    return _si_rates_to_normalised(vehicle, time_domain_rhs(vehicle, si_from_normalised(vehicle, x), u, p))
+
+
+def energy(x):
+    """Eq. (8): normalised specific energy E = V^2/2 - 1/R."""
+    return x[1] ** 2 / 2 - 1 / x[0]
+
+
+def energy_rate(vehicle, x, u, p):
+    """Eq. (9): dE/dtau = V a_T. Guidance in E is valid only while it is > 0."""
+    a_t, _ = normalised_accelerations(vehicle, x, u, p)
+    return x[1] * a_t
+
+
+def energy_rhs(vehicle, x, u, p):
+    """Eq. (9): d/dE of ``[R, V, gamma, mu]``."""
+    return normalised_rhs(vehicle, x, u, p) / energy_rate(vehicle, x, u, p)
+
+
+def dynamic_pressure_pa(vehicle, x, p):
+    """Dynamic pressure (Pa) at a normalised state."""
+    x_si = si_from_normalised(vehicle, x)
+    return 0.5 * p[2] * density_kgpm3(x_si[0]) * x_si[1] ** 2
+
+
+def state_from_si(vehicle, altitude_m, velocity_mps, flight_path_deg, mass_kg):
+    """Normalised state as a NumPy array from named SI values."""
+    return np.array(
+        [
+            1.0 + altitude_m / EARTH_RADIUS_M,
+            velocity_mps / VELOCITY_UNIT_MPS,
+            np.radians(flight_path_deg),
+            mass_kg / vehicle.initial_mass_kg,
+        ]
+    )
+
+
+def energy_of_si(altitude_m, velocity_mps):
+    """Normalised energy of an altitude (m) and speed (m/s)."""
+    return (velocity_mps / VELOCITY_UNIT_MPS) ** 2 / 2 - 1 / (1.0 + altitude_m / EARTH_RADIUS_M)
+
+
+class Dynamics:
+    """Compiled numeric functions of one vehicle's equations of motion.
+
+    Attributes are CasADi functions of ``(x, u, p)``: ``time_si`` (eq. 1),
+    ``normalised`` (eq. 7), ``energy`` (eq. 9) and ``outputs`` (q Pa, Mach,
+    dE/dtau, thrust N, L/D).
+    """
+
+    def __init__(self, vehicle):
+        self.vehicle = vehicle
+        x, u, p = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("p", len(DISPERSION_NAMES))
+        self.x, self.u, self.p = x, u, p
+        args, names = [x, u, p], ["x", "u", "p"]
+        self.time_si = ca.Function("time_si", args, [time_domain_rhs(vehicle, x, u, p)], names, ["xdot"])
+        self.normalised = ca.Function("normalised", args, [normalised_rhs(vehicle, x, u, p)], names, ["xdot"])
+        self.energy = ca.Function("energy_rhs", args, [energy_rhs(vehicle, x, u, p)], names, ["dxdE"])
+        x_si = si_from_normalised(vehicle, x)
+        F = forces(vehicle, x_si[0], x_si[1], u[0], u[1], p)
+        self.outputs = ca.Function(
+            "outputs",
+            args,
+            [F.dynamic_pressure_pa, F.mach, energy_rate(vehicle, x, u, p), F.thrust_n, F.lift_n / F.drag_n],
+            names,
+            ["q_pa", "mach", "dEdtau", "thrust_n", "lift_over_drag"],
+        )

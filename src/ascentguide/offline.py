@@ -1,0 +1,363 @@
+"""The off-line fuel-optimal reference trajectory, by direct collocation.
+
+Two transcriptions of the same :class:`~ascentguide.problem.AscentProblem`,
+both Hermite-Simpson (separated form) and solved by IPOPT:
+
+* :func:`solve_energy_domain` - the paper's form, E from E0 to E_f, giving
+  the reference trajectory with costate estimates from the NLP multipliers;
+* :func:`solve_time_domain` - eq. (1) in SI with free final time, an
+  independent cross-check of the fuel.
+
+Every optimum can be re-integrated explicitly by
+:func:`ascentguide.plant.reintegrate`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .constants import EARTH_RADIUS_M, TIME_UNIT_S, VELOCITY_UNIT_MPS
+from .dynamics import energy, normalised_from_si, si_from_normalised
+from .problem import MIN_ENERGY_RATE, U_SCALE, X_LOWER, X_OFFSET, X_SCALE, X_UPPER
+from .trajectory import Trajectory
+
+DEFAULT_INTERVALS = 40
+COARSE_INTERVALS = 10  # mesh of the cold-start solve that seeds finer meshes
+_FUEL_SCALE = X_SCALE[3]  # cost unit: ~5.5 t of fuel in mu
+
+
+def _ipopt_options(print_level=0, **extra):
+    opts = {
+        "ipopt.print_level": print_level,
+        "print_time": False,
+        "ipopt.tol": 1e-10,
+        "ipopt.acceptable_tol": 1e-8,
+        "ipopt.max_iter": 500,
+        "ipopt.sb": "yes",
+    }
+    opts.update({f"ipopt.{k}": v for k, v in extra.items()})
+    return opts
+
+
+_WARM_START = {"mu_init": 1e-5, "bound_push": 1e-6, "bound_frac": 1e-6}
+
+
+@dataclass
+class OptimalSolution:
+    """Result of an off-line solve, in the spirit of ``scipy.optimize.OptimizeResult``."""
+
+    trajectory: Trajectory
+    fuel_kg: float
+    final_time_s: float
+    solve_time_s: float
+    iterations: int
+    success: bool
+    status: str
+    intervals: int
+    extra: dict = field(default_factory=dict)
+
+
+class _HermiteSimpson:
+    """Separated Hermite-Simpson collocation of ``dz/ds = F(z, w, theta)`` on s in [0, 1].
+
+    Decision vector: node states and controls, midpoint states and controls,
+    and the free parameters ``theta``. ``G`` is the running cost on s.
+    """
+
+    def __init__(self, F, G, n_intervals, nx, nu, ntheta=0):
+        n = n_intervals
+        self.n, self.nx, self.nu = n, nx, nu
+        z = ca.MX.sym("z", nx, n + 1)
+        w = ca.MX.sym("w", nu, n + 1)
+        zm = ca.MX.sym("zm", nx, n)
+        wm = ca.MX.sym("wm", nu, n)
+        theta = ca.MX.sym("theta", ntheta)
+        h = 1.0 / n
+        th_n = ca.repmat(theta, 1, n + 1)
+        th_m = ca.repmat(theta, 1, n)
+        Fn = F.map(n + 1)(z, w, th_n)
+        Fm = F.map(n)(zm, wm, th_m)
+        Gn = G.map(n + 1)(z, w, th_n)
+        Gm = G.map(n)(zm, wm, th_m)
+        simpson = z[:, 1:] - z[:, :-1] - h / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:])
+        hermite = zm - 0.5 * (z[:, :-1] + z[:, 1:]) - h / 8 * (Fn[:, :-1] - Fn[:, 1:])
+        self.cost = ca.sum2(h / 6 * (Gn[:, :-1] + 4 * Gm + Gn[:, 1:]))
+        self.defects = ca.vertcat(ca.vec(simpson), ca.vec(hermite))
+        self.z, self.w, self.zm, self.wm, self.theta = z, w, zm, wm, theta
+        self.vars = ca.vertcat(ca.vec(z), ca.vec(w), ca.vec(zm), ca.vec(wm), theta)
+        self.n_simpson = simpson.numel()
+
+    def pack(self, z, w, zm, wm, theta=()):
+        return np.concatenate(
+            [np.ravel(z, "F"), np.ravel(w, "F"), np.ravel(zm, "F"), np.ravel(wm, "F"), np.ravel(theta)]
+        )
+
+    def unpack(self, vector):
+        vector = np.asarray(vector).ravel()
+        n, nx, nu = self.n, self.nx, self.nu
+        sizes = [nx * (n + 1), nu * (n + 1), nx * n, nu * n]
+        parts = np.split(vector, np.cumsum(sizes))
+        return (
+            parts[0].reshape(nx, n + 1, order="F"),
+            parts[1].reshape(nu, n + 1, order="F"),
+            parts[2].reshape(nx, n, order="F"),
+            parts[3].reshape(nu, n, order="F"),
+            parts[4],
+        )
+
+    @staticmethod
+    def interleave(nodes, mids):
+        """Columns of nodes and midpoints in grid order."""
+        out = np.empty((nodes.shape[0], nodes.shape[1] + mids.shape[1]))
+        out[:, ::2], out[:, 1::2] = nodes, mids
+        return out
+
+
+def _energy_guess(problem, grid_e):
+    """A simple initial guess: altitude linear in E, a gentle flight-path bump."""
+    s = (grid_e - problem.e0) / (problem.ef - problem.e0)
+    radius = problem.x0[0] + s * (problem.target_radius - problem.x0[0])
+    speed = np.sqrt(2 * (grid_e + 1 / radius))
+    gamma = np.radians(problem.initial_flight_path_deg) * (1 - s) + np.radians(2.0) * np.sin(np.pi * s)
+    mu = problem.x0[3] - 0.05 * s
+    x = np.vstack([radius, speed, gamma, mu])
+    u = np.vstack([np.full_like(s, np.radians(3.0)), np.full_like(s, 0.9)])
+    return x, u
+
+
+def solve_energy_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_level=0):
+    """Solve eq. (11) over [E0, E_f] by Hermite-Simpson collocation and IPOPT.
+
+    Parameters
+    ----------
+    problem : AscentProblem
+    intervals : int
+        Collocation intervals, uniform in E.
+    guess : Trajectory, optional
+        Initial guess. Without one, a simple profile seeds a cold solve on
+        at most ``COARSE_INTERVALS`` intervals, and each mesh seeds one twice
+        as fine up to this one (mesh continuation: cold starts on fine meshes
+        are fragile here).
+
+    Returns
+    -------
+    OptimalSolution
+        With a :class:`Trajectory` of ``2 intervals + 1`` points and costates.
+    """
+    if guess is None and intervals > COARSE_INTERVALS:
+        coarse = solve_energy_domain(problem, max(COARSE_INTERVALS, intervals // 2), print_level=print_level)
+        fine = solve_energy_domain(problem, intervals, guess=coarse.trajectory, print_level=print_level)
+        fine.solve_time_s += coarse.solve_time_s
+        fine.iterations += coarse.iterations
+        return fine
+    p = problem.dispersion
+    e0, ef = problem.e0, problem.ef
+    d_e = ef - e0
+    z, w, th = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("th", 0)
+    x = X_OFFSET + X_SCALE * z
+    u = U_SCALE * w
+    F = ca.Function("F", [z, w, th], [d_e * problem.f(x, u, p) / X_SCALE])
+    G = ca.Function("G", [z, w, th], [d_e * problem.g(x, u, p) / _FUEL_SCALE])
+    P = ca.Function("P", [z, w, th], [ca.vertcat(problem.c(x, p), problem.energy_rate(x, u, p))])
+    hs = _HermiteSimpson(F, G, intervals, 4, 2)
+    n = intervals
+
+    path = ca.horzcat(
+        P.map(n + 1)(hs.z, hs.w, ca.DM.zeros(0, n + 1)), P.map(n)(hs.zm, hs.wm, ca.DM.zeros(0, n))
+    )
+    x_end = X_OFFSET + X_SCALE * hs.z[:, -1]
+    g = ca.vertcat(hs.defects, problem.w(x_end), ca.vec(path))
+    n_def, n_w = hs.defects.numel(), 2
+    lbg = np.concatenate([np.zeros(n_def + n_w), np.tile([-np.inf, MIN_ENERGY_RATE], path.shape[1])])
+    ubg = np.concatenate([np.zeros(n_def + n_w), np.tile([0.0, np.inf], path.shape[1])])
+
+    z0 = (problem.x0 - X_OFFSET) / X_SCALE
+    z_lo, z_hi = (X_LOWER - X_OFFSET) / X_SCALE, (X_UPPER - X_OFFSET) / X_SCALE
+    lbz, ubz = np.tile(z_lo[:, None], (1, n + 1)), np.tile(z_hi[:, None], (1, n + 1))
+    lbz[:, 0] = ubz[:, 0] = z0
+    lbw = np.tile((problem.u_lower / U_SCALE)[:, None], (1, n + 1))
+    ubw = np.tile((problem.u_upper / U_SCALE)[:, None], (1, n + 1))
+    lbx = hs.pack(lbz, lbw, lbz[:, 1:], lbw[:, :n])
+    ubx = hs.pack(ubz, ubw, ubz[:, 1:], ubw[:, :n])
+
+    grid_e = e0 + d_e * np.linspace(0, 1, 2 * n + 1)
+    if guess is None:
+        xg, ug = _energy_guess(problem, grid_e)
+    else:
+        xg, ug = guess.state_at(grid_e).T, guess.control_at(grid_e).T
+    zg, wg = (xg - X_OFFSET[:, None]) / X_SCALE[:, None], ug / U_SCALE[:, None]
+    x_init = hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2])
+
+    # A warm start keeps its active bounds only with a small initial barrier.
+    warm = {} if guess is None else _WARM_START
+    solver = ca.nlpsol(
+        "energy_domain", "ipopt", {"x": hs.vars, "f": hs.cost, "g": g}, _ipopt_options(print_level, **warm)
+    )
+    t_start = time.perf_counter()
+    sol = solver(x0=x_init, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    solve_time = time.perf_counter() - t_start
+    stats = solver.stats()
+
+    zn, wn, zm, wm, _ = hs.unpack(sol["x"])
+    zz, ww = hs.interleave(zn, zm), hs.interleave(wn, wm)
+    state = (X_OFFSET[:, None] + X_SCALE[:, None] * zz).T
+    control = (U_SCALE[:, None] * ww).T
+    lam = np.asarray(sol["lam_g"]).ravel()
+    costate = _costate_from_multipliers(lam[: hs.n_simpson].reshape(4, n, order="F"), d_e)
+    time_s = _time_by_quadrature(problem, grid_e, state, control)
+    traj = Trajectory(
+        energy=grid_e,
+        state=state,
+        control=control,
+        time_s=time_s,
+        mass_ref_kg=problem.vehicle.initial_mass_kg,
+        costate=costate,
+        midpoints=True,
+    )
+    return OptimalSolution(
+        trajectory=traj,
+        fuel_kg=traj.fuel_kg,
+        final_time_s=float(time_s[-1]),
+        solve_time_s=solve_time,
+        iterations=int(stats["iter_count"]),
+        success=bool(stats["success"]),
+        status=str(stats["return_status"]),
+        intervals=n,
+    )
+
+
+def _costate_from_multipliers(nu, d_e):
+    """Costate of the unscaled energy-domain problem on the full grid.
+
+    The multiplier of interval k's Simpson defect estimates the costate of the
+    scaled problem over that interval; we place it at the interval midpoint,
+    average neighbours at interior nodes and extrapolate linearly at the ends.
+    Scaling back: lambda_x = (fuel scale / x scale) lambda_z, with the running
+    cost in fuel units of mu per unit E (the factor d_e cancels between the
+    independent variable and the cost).
+    """
+    del d_e  # both the dynamics and the cost were multiplied by it
+    n = nu.shape[1]
+    nodes = np.empty((4, n + 1))
+    nodes[:, 1:-1] = 0.5 * (nu[:, :-1] + nu[:, 1:])
+    if n > 1:
+        nodes[:, 0] = 1.5 * nu[:, 0] - 0.5 * nu[:, 1]
+        nodes[:, -1] = 1.5 * nu[:, -1] - 0.5 * nu[:, -2]
+    else:
+        nodes[:, 0] = nodes[:, -1] = nu[:, 0]
+    full = _HermiteSimpson.interleave(nodes, nu)
+    return (_FUEL_SCALE * full / X_SCALE[:, None]).T
+
+
+def _time_by_quadrature(problem, grid_e, state, control):
+    """Time (s) along an energy grid with midpoints: Simpson on dtau/dE."""
+    rate = np.asarray(problem.energy_rate.map(len(grid_e))(state.T, control.T, problem.dispersion)).ravel()
+    y = 1.0 / rate
+    h = grid_e[2] - grid_e[0]
+    y0, ym, y1 = y[:-1:2], y[1::2], y[2::2]
+    whole = h / 6 * (y0 + 4 * ym + y1)
+    half = h / 24 * (5 * y0 + 8 * ym - y1)
+    tau = np.zeros_like(grid_e)
+    tau[2::2] = np.cumsum(whole)
+    tau[1::2] = tau[:-1:2] + half
+    return tau * TIME_UNIT_S
+
+
+def solve_time_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_level=0):
+    """Solve the same problem in the time domain (eq. 1, SI) with free final time.
+
+    States ``[h, v, gamma, m]`` scaled like the energy-domain ones; the target
+    altitude, speed and flight-path angle are imposed at the free final time
+    (which is E = E_f with the altitude condition). Uniform mesh in time.
+
+    Parameters
+    ----------
+    guess : Trajectory, optional
+        Initial guess, interpolated in time; usually the energy-domain optimum.
+    """
+    vehicle, p = problem.vehicle, problem.dispersion
+    si_scale = np.array(
+        [
+            X_SCALE[0] * EARTH_RADIUS_M,
+            X_SCALE[1] * VELOCITY_UNIT_MPS,
+            X_SCALE[2],
+            X_SCALE[3] * vehicle.initial_mass_kg,
+        ]
+    )
+    z, w, th = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("tf", 1)
+    x_si = si_scale * z
+    u = U_SCALE * w
+    rhs = problem.dynamics.time_si(x_si, u, p)
+    F = ca.Function("F", [z, w, th], [th * rhs / si_scale])
+    G = ca.Function("G", [z, w, th], [-th * rhs[3] / (si_scale[3])])
+    xn = normalised_from_si(vehicle, x_si)
+    P = ca.Function("P", [z, w, th], [problem.c(xn, p)])
+    n = intervals
+    hs = _HermiteSimpson(F, G, n, 4, 2, ntheta=1)
+    path = ca.horzcat(
+        P.map(n + 1)(hs.z, hs.w, ca.repmat(hs.theta, 1, n + 1)),
+        P.map(n)(hs.zm, hs.wm, ca.repmat(hs.theta, 1, n)),
+    )
+    end = si_scale * hs.z[:, -1]
+    target = np.array(
+        [problem.target_altitude_m, problem.target_velocity_mps, np.radians(problem.target_flight_path_deg)]
+    )
+    g = ca.vertcat(hs.defects, (end[:3] - target) / si_scale[:3], ca.vec(path))
+    n_eq = hs.defects.numel() + 3
+    lbg = np.concatenate([np.zeros(n_eq), np.full(path.numel(), -np.inf)])
+    ubg = np.concatenate([np.zeros(n_eq), np.zeros(path.numel())])
+
+    x0_si = si_from_normalised(vehicle, problem.x0)
+    lbz, ubz = np.full((4, n + 1), -np.inf), np.full((4, n + 1), np.inf)
+    lbz[:, 0] = ubz[:, 0] = x0_si / si_scale
+    lbw = np.tile((problem.u_lower / U_SCALE)[:, None], (1, n + 1))
+    ubw = np.tile((problem.u_upper / U_SCALE)[:, None], (1, n + 1))
+    lbx = hs.pack(lbz, lbw, np.full((4, n), -np.inf), lbw[:, :n], [1.0])
+    ubx = hs.pack(ubz, ubw, np.full((4, n), np.inf), ubw[:, :n], [1e4])
+
+    if guess is None:
+        raise ValueError("the time-domain cross-check needs an initial guess trajectory")
+    tf_guess = guess.time_s[-1]
+    t_grid = np.linspace(0, tf_guess, 2 * n + 1)
+    e_of_t = np.interp(t_grid, guess.time_s, guess.energy)
+    xg = si_from_normalised(vehicle, guess.state_at(e_of_t).T)
+    zg, wg = xg / si_scale[:, None], guess.control_at(e_of_t).T / U_SCALE[:, None]
+    x_init = hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2], [tf_guess])
+
+    solver = ca.nlpsol(
+        "time_domain",
+        "ipopt",
+        {"x": hs.vars, "f": hs.cost, "g": g},
+        _ipopt_options(print_level, **_WARM_START),
+    )
+    t_start = time.perf_counter()
+    sol = solver(x0=x_init, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    solve_time = time.perf_counter() - t_start
+    stats = solver.stats()
+    zn, wn, zm, wm, tf = hs.unpack(sol["x"])
+    x_si_grid = si_scale[:, None] * hs.interleave(zn, zm)
+    t = np.linspace(0, float(tf[0]), 2 * n + 1)
+    state = normalised_from_si(vehicle, x_si_grid).T
+    e = energy(state.T)
+    traj = Trajectory(
+        energy=e,
+        state=state,
+        control=(U_SCALE[:, None] * hs.interleave(wn, wm)).T,
+        time_s=t,
+        mass_ref_kg=vehicle.initial_mass_kg,
+        midpoints=True,
+    )
+    return OptimalSolution(
+        trajectory=traj,
+        fuel_kg=float(x_si_grid[3, 0] - x_si_grid[3, -1]),
+        final_time_s=float(tf[0]),
+        solve_time_s=solve_time,
+        iterations=int(stats["iter_count"]),
+        success=bool(stats["success"]),
+        status=str(stats["return_status"]),
+        intervals=n,
+    )

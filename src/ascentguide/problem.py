@@ -1,0 +1,153 @@
+"""The optimal-control problem of eq. (11), shared by the optimiser and guidance.
+
+In the energy domain, with the normalised state ``x = [R, V, gamma, mu]``
+and control ``u = [alpha rad, throttle]``:
+
+    min  J = integral_{E0}^{Ef} g(x, u) dE,   g = -dmu/dE >= 0   (fuel)
+    s.t. dx/dE = f(x, u; p),  x(E0) = x0,
+         W(x(Ef)) = [R - R_f, gamma - gamma_f] = 0,
+         C(x) = q / q_max - 1 <= 0,
+         alpha_min <= alpha <= alpha_max,  throttle_min <= throttle <= throttle_max.
+
+E_f is fixed by the target altitude and speed, so the terminal conditions
+name altitude and flight-path angle only: at fixed E_f, R_f fixes V_f, and
+asking for both would state one condition twice (a singular linear system).
+
+The problem also owns the scaling that every solver uses: ``z = (x - x_offset)
+/ x_scale`` and ``w = u / u_scale`` keep all unknowns O(1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .constants import EARTH_RADIUS_M
+from .dynamics import (
+    NOMINAL_DISPERSION,
+    Dynamics,
+    dynamic_pressure_pa,
+    energy,
+    energy_of_si,
+    energy_rate,
+    energy_rhs,
+    state_from_si,
+)
+from .vehicle import ghv
+
+# Scaling of the normalised state and control (see module docstring).
+X_OFFSET = np.array([1.0, 0.0, 0.0, 0.0])
+X_SCALE = np.array([10_000.0 / EARTH_RADIUS_M, 0.1, 0.05, 0.05])  # 10 km, 790 m/s, 2.9 deg, 5.5 t
+U_SCALE = np.array([0.1, 1.0])  # 5.7 deg, full throttle
+MIN_ENERGY_RATE = 1e-3  # dE/dtau floor for E to stay a valid independent variable
+# Box on the normalised state that every solver iterate stays inside: it keeps
+# IPOPT away from dE/dtau = 0, where the energy-domain equations are singular.
+X_LOWER = np.array([1.0 + 2_000.0 / EARTH_RADIUS_M, 300.0 / 7904.4, np.radians(-30.0), 0.5])
+X_UPPER = np.array([1.0 + 80_000.0 / EARTH_RADIUS_M, 4000.0 / 7904.4, np.radians(30.0), 1.0])
+
+
+@dataclass
+class AscentProblem:
+    """The fuel-optimal ascent problem, eq. (11), in named SI quantities.
+
+    Parameters
+    ----------
+    initial_altitude_m, initial_velocity_mps, initial_flight_path_deg : float
+        The state at E0 (Table 1: 20 km, 1000 m/s, 0 deg).
+    initial_mass_kg : float or None
+        Defaults to the vehicle's initial mass.
+    target_altitude_m, target_velocity_mps, target_flight_path_deg : float
+        The state at E_f (Table 1: 35 km, 2000 m/s, 0 deg). Altitude and speed
+        fix E_f; altitude and flight-path angle are the conditions W.
+    q_max_pa : float
+        Dynamic-pressure limit (140 kPa).
+    alpha_min_deg, alpha_max_deg, throttle_min, throttle_max : float
+        Control bounds.
+    dispersion : array_like
+        Values of ``p`` (see :data:`ascentguide.dynamics.DISPERSION_NAMES`).
+    """
+
+    vehicle: object = field(default_factory=ghv)
+    initial_altitude_m: float = 20_000.0
+    initial_velocity_mps: float = 1_000.0
+    initial_flight_path_deg: float = 0.0
+    initial_mass_kg: float | None = None
+    target_altitude_m: float = 35_000.0
+    target_velocity_mps: float = 2_000.0
+    target_flight_path_deg: float = 0.0
+    q_max_pa: float = 140_000.0
+    alpha_min_deg: float = 0.0
+    alpha_max_deg: float = 12.0
+    throttle_min: float = 0.0
+    throttle_max: float = 1.0
+    dispersion: np.ndarray = field(default_factory=lambda: NOMINAL_DISPERSION.copy())
+
+    def __post_init__(self):
+        if self.initial_mass_kg is None:
+            self.initial_mass_kg = self.vehicle.initial_mass_kg
+        self.dispersion = np.asarray(self.dispersion, float)
+        self.dynamics = Dynamics(self.vehicle)
+        self._build()
+
+    # -- boundary values ---------------------------------------------------
+    @property
+    def x0(self):
+        """Normalised initial state."""
+        return state_from_si(
+            self.vehicle,
+            self.initial_altitude_m,
+            self.initial_velocity_mps,
+            self.initial_flight_path_deg,
+            self.initial_mass_kg,
+        )
+
+    @property
+    def e0(self):
+        return float(energy(self.x0))
+
+    @property
+    def ef(self):
+        return float(energy_of_si(self.target_altitude_m, self.target_velocity_mps))
+
+    @property
+    def target_radius(self):
+        return 1.0 + self.target_altitude_m / EARTH_RADIUS_M
+
+    @property
+    def u_lower(self):
+        return np.array([np.radians(self.alpha_min_deg), self.throttle_min])
+
+    @property
+    def u_upper(self):
+        return np.array([np.radians(self.alpha_max_deg), self.throttle_max])
+
+    # -- symbolic pieces ---------------------------------------------------
+    def _build(self):
+        v = self.vehicle
+        x, u, p = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("p", len(NOMINAL_DISPERSION))
+        self.x_sym, self.u_sym, self.p_sym = x, u, p
+        f = energy_rhs(v, x, u, p)
+        args, names = [x, u, p], ["x", "u", "p"]
+        #: dx/dE, eq. (9)
+        self.f = ca.Function("f", args, [f], names, ["dxdE"])
+        #: fuel integrand g = -dmu/dE
+        self.g = ca.Function("g", args, [-f[3]], names, ["g"])
+        #: path constraint C = q/q_max - 1 and the energy-rate guard
+        self.c = ca.Function(
+            "c", [x, p], [dynamic_pressure_pa(v, x, p) / self.q_max_pa - 1.0], ["x", "p"], ["c"]
+        )
+        self.energy_rate = ca.Function("dEdtau", args, [energy_rate(v, x, u, p)], names, ["dEdtau"])
+        #: terminal conditions W, scaled to O(1) like the state
+        w = ca.vertcat(
+            (x[0] - self.target_radius) / X_SCALE[0],
+            (x[2] - np.radians(self.target_flight_path_deg)) / X_SCALE[2],
+        )
+        self.w = ca.Function("W", [x], [w], ["x"], ["W"])
+
+    def with_changes(self, **changes):
+        """A copy of the problem with some fields changed."""
+        fields = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        fields.update(changes)
+        return AscentProblem(**fields)

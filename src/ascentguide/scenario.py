@@ -1,0 +1,219 @@
+"""Scenario files: TOML, validated with pydantic.
+
+The schema is documented in ``default_scenario.toml`` (``ascentguide
+scenario`` prints it). A wrong field gives :class:`ScenarioError`, whose
+message names the field and its allowed range in one line.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .problem import AscentProblem
+from .vehicle import KeshmiriAero, PointMassVehicle, TableAero, WangStengelAero
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be used; the message is one line."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class VehicleSpec(_Strict):
+    aerodynamics: Literal["keshmiri2005", "wang-stengel2000", "table"] = "keshmiri2005"
+    aero_table_csv: str | None = None
+    reference_area_m2: float = Field(334.73, gt=0, le=10_000)
+    initial_mass_kg: float = Field(110_000.0, gt=0, le=1e7)
+
+    @model_validator(mode="after")
+    def _table_needs_file(self):
+        if self.aerodynamics == "table" and not self.aero_table_csv:
+            raise ValueError("aerodynamics = 'table' needs aero_table_csv")
+        return self
+
+
+class StateSpec(_Strict):
+    altitude_m: float = Field(ge=0, le=80_000)
+    velocity_mps: float = Field(gt=100, le=4_000)
+    flight_path_deg: float = Field(0.0, ge=-30, le=30)
+
+
+class ConstraintSpec(_Strict):
+    q_max_pa: float = Field(140_000.0, gt=0, le=1e6)
+    alpha_min_deg: float = Field(0.0, ge=-5, le=20)
+    alpha_max_deg: float = Field(12.0, ge=-5, le=20)
+    throttle_min: float = Field(0.0, ge=0, le=1)
+    throttle_max: float = Field(1.0, ge=0, le=1)
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.alpha_min_deg >= self.alpha_max_deg:
+            raise ValueError("alpha_min_deg must be below alpha_max_deg")
+        if self.throttle_min >= self.throttle_max:
+            raise ValueError("throttle_min must be below throttle_max")
+        return self
+
+
+class OptimizerSpec(_Strict):
+    intervals: int = Field(40, ge=4, le=400)
+
+
+class GuidanceSpec(_Strict):
+    cycle_s: float = Field(0.3, gt=0, le=10)
+    nodes: int = Field(10, ge=2, le=200)
+    sharpness: float = Field(200.0, gt=0, le=1e6)
+
+
+class CaseSpec(_Strict):
+    name: str = Field(min_length=1)
+    cl_bias: float = Field(0.0, ge=-0.5, le=0.5)
+    cd_bias: float = Field(0.0, ge=-0.5, le=0.5)
+    density_bias: float = Field(0.0, ge=-0.5, le=0.5)
+    thrust_bias: float = Field(0.0, ge=-0.5, le=0.5)
+    d_altitude_m: float = Field(0.0, ge=-5_000, le=5_000)
+    d_velocity_mps: float = Field(0.0, ge=-200, le=200)
+    d_flight_path_deg: float = Field(0.0, ge=-5, le=5)
+
+    @property
+    def dispersion(self):
+        """The plant's dispersion vector ``p``."""
+        return [1 + self.cl_bias, 1 + self.cd_bias, 1 + self.density_bias, 1 + self.thrust_bias]
+
+
+class Scenario(_Strict):
+    """A whole scenario: vehicle, boundary conditions, constraints, cases."""
+
+    vehicle: VehicleSpec = VehicleSpec()
+    initial: StateSpec
+    target: StateSpec
+    constraints: ConstraintSpec = ConstraintSpec()
+    optimizer: OptimizerSpec = OptimizerSpec()
+    guidance: GuidanceSpec = GuidanceSpec()
+    cases: list[CaseSpec] = []
+    source: str = Field("<default>", exclude=True)
+
+    @model_validator(mode="after")
+    def _unique_names(self):
+        names = [c.name for c in self.cases]
+        if len(set(names)) != len(names):
+            raise ValueError("case names must be unique")
+        return self
+
+    def case(self, name):
+        """The case called ``name``."""
+        for c in self.cases:
+            if c.name == name:
+                return c
+        raise ScenarioError(
+            f"{self.source}: no case named {name!r}; cases are " + ", ".join(c.name for c in self.cases)
+        )
+
+    def build_vehicle(self):
+        v = self.vehicle
+        if v.aerodynamics == "table":
+            path = Path(v.aero_table_csv)
+            if not path.is_absolute() and self.source != "<default>":
+                path = Path(self.source).parent / path
+            try:
+                aero = TableAero.from_csv(path)
+            except (OSError, ValueError, KeyError) as err:
+                raise ScenarioError(f"{self.source}: vehicle.aero_table_csv: {err}") from None
+        else:
+            aero = {"keshmiri2005": KeshmiriAero, "wang-stengel2000": WangStengelAero}[v.aerodynamics]()
+        return PointMassVehicle(
+            aerodynamics=aero, reference_area_m2=v.reference_area_m2, initial_mass_kg=v.initial_mass_kg
+        )
+
+    def problem(self, case=None, vehicle=None):
+        """The optimal-control problem: nominal, or a case's hindsight problem.
+
+        The hindsight problem knows the case's dispersions and initial-state
+        error exactly.
+        """
+        c, i = self.constraints, self.initial
+        case = self.case(case) if isinstance(case, str) else case
+        d = case or CaseSpec(name="nominal")
+        return AscentProblem(
+            vehicle=vehicle or self.build_vehicle(),
+            initial_altitude_m=i.altitude_m + d.d_altitude_m,
+            initial_velocity_mps=i.velocity_mps + d.d_velocity_mps,
+            initial_flight_path_deg=i.flight_path_deg + d.d_flight_path_deg,
+            target_altitude_m=self.target.altitude_m,
+            target_velocity_mps=self.target.velocity_mps,
+            target_flight_path_deg=self.target.flight_path_deg,
+            q_max_pa=c.q_max_pa,
+            alpha_min_deg=c.alpha_min_deg,
+            alpha_max_deg=c.alpha_max_deg,
+            throttle_min=c.throttle_min,
+            throttle_max=c.throttle_max,
+            dispersion=d.dispersion,
+        )
+
+
+def default_scenario_text():
+    """The shipped default scenario, as TOML text."""
+    return resources.files("ascentguide").joinpath("default_scenario.toml").read_text()
+
+
+def _bounds_of(model, loc):
+    """The allowed range of the field at ``loc``, as text, or ''."""
+    field = None
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        fields = getattr(model, "model_fields", {})
+        if part not in fields:
+            return ""
+        field = fields[part]
+        ann = field.annotation
+        args = getattr(ann, "__args__", ())
+        model = next((a for a in (ann, *args) if isinstance(a, type) and issubclass(a, BaseModel)), None)
+    if field is None:
+        return ""
+    lo = hi = None
+    for meta in field.metadata:
+        lo = getattr(meta, "ge", None) if getattr(meta, "ge", None) is not None else lo
+        lo = getattr(meta, "gt", None) if getattr(meta, "gt", None) is not None else lo
+        hi = getattr(meta, "le", None) if getattr(meta, "le", None) is not None else hi
+    if lo is None and hi is None:
+        return ""
+    return f" (allowed range {lo if lo is not None else '-inf'} to {hi if hi is not None else 'inf'})"
+
+
+def parse_scenario(text, source="<text>"):
+    """Validate scenario TOML text."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{source}: not valid TOML: {err}") from None
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as err:
+        first = err.errors()[0]
+        loc = first["loc"]
+        where = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in loc).replace(".[", "[")
+        msg = first["msg"].replace("Value error, ", "")
+        extra = "" if len(err.errors()) == 1 else f" (and {len(err.errors()) - 1} more)"
+        raise ScenarioError(
+            f"{source}: {where or 'scenario'}: {msg}{_bounds_of(Scenario, loc)}{extra}"
+        ) from None
+    scenario.source = source
+    return scenario
+
+
+def load_scenario(path=None):
+    """Load and validate a scenario file; the default scenario if ``path`` is None."""
+    if path is None:
+        return parse_scenario(default_scenario_text(), "<default>")
+    try:
+        text = Path(path).read_text()
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot read: {err.strerror}") from None
+    return parse_scenario(text, str(path))

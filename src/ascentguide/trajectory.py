@@ -1,0 +1,103 @@
+"""The reference trajectory: states, controls and costates on an energy grid."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .constants import EARTH_RADIUS_M, VELOCITY_UNIT_MPS
+
+
+@dataclass
+class Trajectory:
+    """A trajectory on a grid of normalised energy.
+
+    The grid alternates interval ends and midpoints (``2 n + 1`` points for
+    ``n`` intervals) when ``midpoints`` is true, as Hermite-Simpson gives it;
+    states and controls are then interpolated by the quadratic through each
+    interval's three points. Otherwise interpolation is linear.
+
+    Attributes
+    ----------
+    energy : ndarray, shape (n,)
+        Normalised energy E, increasing.
+    state : ndarray, shape (n, 4)
+        ``[R, V, gamma rad, mu]``.
+    control : ndarray, shape (n, 2)
+        ``[alpha rad, throttle]``.
+    time_s : ndarray, shape (n,)
+        Time from the first point.
+    costate : ndarray, shape (n, 4) or None
+        Costate of the energy-domain problem, from the NLP multipliers.
+    mass_ref_kg : float
+        Mass unit of ``mu``.
+    """
+
+    energy: np.ndarray
+    state: np.ndarray
+    control: np.ndarray
+    time_s: np.ndarray
+    mass_ref_kg: float
+    costate: np.ndarray | None = None
+    midpoints: bool = False
+
+    # -- SI views ------------------------------------------------------------
+    @property
+    def altitude_m(self):
+        return (self.state[:, 0] - 1.0) * EARTH_RADIUS_M
+
+    @property
+    def velocity_mps(self):
+        return self.state[:, 1] * VELOCITY_UNIT_MPS
+
+    @property
+    def flight_path_deg(self):
+        return np.degrees(self.state[:, 2])
+
+    @property
+    def mass_kg(self):
+        return self.state[:, 3] * self.mass_ref_kg
+
+    @property
+    def alpha_deg(self):
+        return np.degrees(self.control[:, 0])
+
+    @property
+    def throttle(self):
+        return self.control[:, 1]
+
+    @property
+    def fuel_kg(self):
+        return float(self.mass_kg[0] - self.mass_kg[-1])
+
+    # -- interpolation ---------------------------------------------------------
+    def _interpolate(self, values, energy):
+        energy = np.clip(np.asarray(energy, float), self.energy[0], self.energy[-1])
+        if not self.midpoints:
+            return np.stack([np.interp(energy, self.energy, v) for v in values.T], axis=-1)
+        ends = self.energy[::2]
+        k = np.clip(np.searchsorted(ends, energy, side="right") - 1, 0, len(ends) - 2)
+        e0, em, e1 = self.energy[2 * k], self.energy[2 * k + 1], self.energy[2 * k + 2]
+        # Lagrange basis on the interval's three points
+        l0 = (energy - em) * (energy - e1) / ((e0 - em) * (e0 - e1))
+        lm = (energy - e0) * (energy - e1) / ((em - e0) * (em - e1))
+        l1 = (energy - e0) * (energy - em) / ((e1 - e0) * (e1 - em))
+        v0, vm, v1 = values[2 * k], values[2 * k + 1], values[2 * k + 2]
+        return l0[..., None] * v0 + lm[..., None] * vm + l1[..., None] * v1
+
+    def state_at(self, energy):
+        """State at normalised energies (clipped to the grid)."""
+        return self._interpolate(self.state, energy)
+
+    def control_at(self, energy):
+        """Control at normalised energies (clipped to the grid)."""
+        return self._interpolate(self.control, energy)
+
+    def costate_at(self, energy):
+        """Costate at normalised energies (clipped to the grid)."""
+        return self._interpolate(self.costate, energy)
+
+    def time_at(self, energy):
+        """Time (s) at normalised energies."""
+        return np.interp(energy, self.energy, self.time_s)

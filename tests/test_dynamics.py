@@ -1,0 +1,85 @@
+"""The three forms of the equations of motion agree with each other."""
+
+import casadi as ca
+import numpy as np
+
+from ascentguide.constants import TIME_UNIT_S
+from ascentguide.dynamics import (
+    Dynamics,
+    energy,
+    normalised_from_si,
+    si_from_normalised,
+    state_from_si,
+)
+from ascentguide.vehicle import ghv
+
+
+def _random_states(rng, n):
+    """Valid states over the flight envelope: 17-36 km, 1000-2000 m/s, |gamma| < 10 deg."""
+    return [
+        (
+            rng.uniform(17e3, 36e3),
+            rng.uniform(1000, 2000),
+            rng.uniform(-10, 10),
+            rng.uniform(100e3, 110e3),
+            rng.uniform(0, np.radians(12)),
+            rng.uniform(0.2, 1.0),
+        )
+        for _ in range(n)
+    ]
+
+
+def test_energy_domain_is_time_domain_over_energy_rate():
+    # Eq. (9) against eq. (1): d x_n/dE = (d x_n/dtau) / (dE/dtau), with dE/dtau taken
+    # independently as the chain rule of E = V^2/2 - 1/R along the time-domain rates.
+    vehicle = ghv()
+    dyn = Dynamics(vehicle)
+    p = [0.9, 1.1, 1.0, 1.0]
+    rng = np.random.default_rng(1)
+    for h, v, gamma, m, alpha, phi in _random_states(rng, 50):
+        x_si = np.array([h, v, np.radians(gamma), m])
+        u = [alpha, phi]
+        rates_si = np.asarray(dyn.time_si(x_si, u, p)).ravel()
+        x = state_from_si(vehicle, h, v, gamma, m)
+        # normalised rates by hand from the SI ones (eqs. 4 and 6)
+        scale = np.array(
+            [1 / 6_371_000.0, 1 / np.sqrt(9.80665 * 6_371_000.0), 1.0, 1 / vehicle.initial_mass_kg]
+        )
+        rates_n = TIME_UNIT_S * scale * rates_si
+        de_dtau = x[1] * rates_n[1] + rates_n[0] / x[0] ** 2
+        expected = rates_n / de_dtau
+        got = np.asarray(dyn.energy(x, u, p)).ravel()
+        assert np.allclose(got, expected, rtol=1e-10, atol=1e-10 * np.abs(expected).max())
+        # and eq. (9)'s dE/dtau = V a_T
+        assert abs(float(dyn.outputs(x, u, p)[2]) / de_dtau - 1) < 1e-10
+
+
+def test_normalisation_round_trip():
+    vehicle = ghv()
+    x_si = np.array([23_456.7, 1_543.2, np.radians(3.21), 104_321.0])
+    back = si_from_normalised(vehicle, normalised_from_si(vehicle, x_si))
+    assert np.allclose(back, x_si, rtol=1e-14)
+    sym = normalised_from_si(vehicle, ca.DM(x_si))
+    assert np.allclose(np.asarray(sym).ravel(), normalised_from_si(vehicle, x_si), rtol=1e-15)
+
+
+def test_energy_definition():
+    # Eq. (8) at Table 1's initial state, by hand: V = 1000 / sqrt(g0 r0), R = 1 + 20/6371.
+    x = state_from_si(ghv(), 20_000.0, 1_000.0, 0.0, 110_000.0)
+    v = 1000.0 / np.sqrt(9.80665 * 6_371_000.0)
+    assert abs(float(energy(x)) - (v**2 / 2 - 1 / (1 + 20 / 6371))) < 1e-15
+
+
+def test_dispersion_is_a_parameter_not_a_new_model():
+    # CL -10 % and CD +10 % change lift and drag by exactly those factors.
+    vehicle = ghv()
+    dyn = Dynamics(vehicle)
+    x = state_from_si(vehicle, 25_000.0, 1_500.0, 2.0, 105_000.0)
+    u = [np.radians(4.0), 1.0]
+    nominal = np.asarray(dyn.normalised(x, u, [1, 1, 1, 1])).ravel()
+    no_thrust = [0.0, 0.0]  # throttle 0 and alpha 0: only drag acts along the path
+    d1 = np.asarray(dyn.normalised(x, no_thrust, [1, 1, 1, 1])).ravel()
+    d2 = np.asarray(dyn.normalised(x, no_thrust, [1, 1.1, 1, 1])).ravel()
+    gravity = -np.sin(x[2]) / x[0] ** 2
+    assert abs((d2[1] - gravity) / (d1[1] - gravity) - 1.1) < 1e-12
+    assert not np.allclose(nominal, np.asarray(dyn.normalised(x, u, [0.9, 1.1, 1, 1])).ravel())

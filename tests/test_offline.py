@@ -1,0 +1,51 @@
+"""The off-line optimum: cross-checked, re-integrated, and mesh-converged."""
+
+import numpy as np
+import pytest
+
+from ascentguide.cli import optimize_summary
+from ascentguide.offline import solve_energy_domain
+from ascentguide.problem import AscentProblem
+from ascentguide.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    summary, problem, traj, series = optimize_summary(load_scenario())
+    return summary, problem, traj, series
+
+
+def test_energy_and_time_domain_agree_on_fuel(nominal):
+    s = nominal[0]
+    assert s["status"] == "Solve_Succeeded" and s["time_domain_status"] == "Solve_Succeeded"
+    assert abs(s["time_domain_fuel_kg"] / s["fuel_kg"] - 1) <= 0.002  # issue 2: 0.2 %
+
+
+def test_terminal_conditions_and_q_limit(nominal):
+    s = nominal[0]
+    assert abs(s["final_altitude_m"] - 35_000.0) < 1e-3
+    assert abs(s["final_velocity_mps"] - 2_000.0) < 1e-3  # follows from E_f and R_f
+    assert abs(s["final_flight_path_deg"]) < 1e-6
+    assert s["q_max_pa"] <= 140_140.0
+
+
+def test_reintegration_matches_the_optimum(nominal):
+    # Explicit time-domain integration (DOP853, rtol 1e-10) of the optimal u(E).
+    r = nominal[0]["reintegration_error"]
+    assert r["reached_final_energy"]
+    assert abs(r["altitude_m"]) <= 100.0
+    assert abs(r["velocity_mps"]) <= 1.0
+    assert abs(r["flight_path_deg"]) <= 0.1
+
+
+def test_controls_within_bounds(nominal):
+    _, problem, traj, _ = nominal
+    assert np.all(traj.control >= problem.u_lower - 1e-8)
+    assert np.all(traj.control <= problem.u_upper + 1e-8)
+
+
+def test_fuel_converges_with_the_mesh():
+    # Hermite-Simpson at 20, 40 and 80 intervals: fuel within 0.05 % of the finest.
+    problem = AscentProblem()
+    fuel = {n: solve_energy_domain(problem, n).fuel_kg for n in (20, 40, 80)}
+    assert all(abs(f / fuel[80] - 1) < 5e-4 for f in fuel.values()), fuel

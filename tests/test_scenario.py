@@ -1,0 +1,65 @@
+"""Scenario files: defaults, validation messages, and the CLI's exit status."""
+
+import subprocess
+import sys
+
+import pytest
+
+from ascentguide.scenario import ScenarioError, default_scenario_text, load_scenario, parse_scenario
+
+
+def test_default_scenario_is_the_papers():
+    s = load_scenario()
+    assert (s.initial.altitude_m, s.initial.velocity_mps, s.target.altitude_m) == (20e3, 1e3, 35e3)
+    assert [c.d_altitude_m for c in s.cases] == [0, 500, -500, 1000, -1000]
+    assert all(c.cl_bias == -0.1 and c.cd_bias == 0.1 for c in s.cases)
+    assert s.case("case4").dispersion == [0.9, 1.1, 1.0, 1.0]
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        (
+            "cl_bias = -0.1",
+            "cl_bias = -0.9",
+            "cases[0].cl_bias: Input should be greater than or equal to -0.5 (allowed range -0.5 to 0.5)",
+        ),
+        (
+            "nodes = 10",
+            "nodes = 1",
+            "guidance.nodes: Input should be greater than or equal to 2 (allowed range 2 to 200)",
+        ),
+        ("q_max_pa = 140000.0", "q_max = 1", "constraints.q_max: Extra inputs are not permitted"),
+        (
+            "alpha_max_deg = 12.0",
+            "alpha_max_deg = -1.0",
+            "constraints: alpha_min_deg must be below alpha_max_deg",
+        ),
+    ],
+)
+def test_bad_fields_are_named(old, new, message):
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(default_scenario_text().replace(old, new, 1), "bad.toml")
+    assert str(err.value) == f"bad.toml: {message}"
+
+
+def test_cli_rejects_bad_scenario_without_traceback(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(default_scenario_text().replace("altitude_m = 20000.0", "altitude_m = -5.0"))
+    run = subprocess.run(
+        [sys.executable, "-m", "ascentguide.cli", "optimize", "--scenario", str(bad)],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 2
+    assert "initial.altitude_m" in run.stderr and "allowed range 0 to 80000" in run.stderr
+    assert "Traceback" not in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1
+
+
+def test_scenario_command_prints_the_default():
+    run = subprocess.run(
+        [sys.executable, "-m", "ascentguide.cli", "scenario"], capture_output=True, text=True
+    )
+    assert run.returncode == 0
+    assert parse_scenario(run.stdout).cases[3].d_altitude_m == 1000.0

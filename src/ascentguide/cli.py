@@ -32,15 +32,32 @@ def trajectory_series(problem, trajectory):
     }
 
 
+def solve_offline(scenario, case=None):
+    """The off-line optimum of the nominal problem, or of a case's hindsight problem.
+
+    A hindsight problem is seeded with the nominal optimum: its cold start is
+    fragile (the alpha arcs on the bound), its warm start takes ~20 iterations.
+    """
+    from .offline import solve_energy_domain
+
+    n = scenario.optimizer.intervals
+    sol = solve_energy_domain(scenario.problem(), n)
+    if case is not None and sol.success:
+        nominal_time = sol.solve_time_s
+        sol = solve_energy_domain(scenario.problem(case), n, guess=sol.trajectory)
+        sol.extra["nominal_seed_solve_time_s"] = nominal_time
+    if not sol.success:
+        raise RuntimeError(f"the energy-domain NLP did not converge: {sol.status}")
+    return sol
+
+
 def optimize_summary(scenario, case=None):
     """Solve, cross-check and re-integrate one problem; the ``optimize`` JSON."""
-    from .offline import solve_energy_domain, solve_time_domain
+    from .offline import solve_time_domain
     from .plant import reintegrate
 
     problem = scenario.problem(case)
-    sol = solve_energy_domain(problem, scenario.optimizer.intervals)
-    if not sol.success:
-        raise RuntimeError(f"the energy-domain NLP did not converge: {sol.status}")
+    sol = solve_offline(scenario, case)
     cross = solve_time_domain(problem, scenario.optimizer.intervals, guess=sol.trajectory)
     _, mismatch = reintegrate(problem, sol.trajectory)
     traj = sol.trajectory

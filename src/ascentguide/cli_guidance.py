@@ -1,5 +1,120 @@
-"""Guidance sub-commands; filled in as the guidance issues land."""
+"""Guidance sub-commands: ``converge``."""
+
+from __future__ import annotations
 
 
 def register(sub, scenario_arg):
     """Add the guidance sub-commands to the parser."""
+    p = sub.add_parser("converge", help="frozen-state convergence of the correction guidance")
+    scenario_arg(p)
+    p.add_argument(
+        "--from-case",
+        metavar="NAME",
+        default=None,
+        help="start from this case's hindsight optimum (default: the 4th case)",
+    )
+    p.add_argument("--steps", type=int, default=20, metavar="K", help="correction steps (default 20)")
+    p.add_argument("--scheme", choices=("simpson", "hermite-simpson"), default="simpson")
+    p.add_argument("--json", metavar="FILE", help="write the iteration records as JSON")
+    p.set_defaults(run=_cmd_converge)
+
+
+def converge(scenario, from_case=None, steps=20, scheme="simpson"):
+    """Apply ``steps`` corrections at the frozen nominal initial state.
+
+    The first reference is the hindsight optimum of ``from_case`` (another
+    case's vehicle and initial state): a wrong reference the guidance must
+    correct. Returns the records and the off-line optima to compare with.
+    """
+    from .cli import solve_offline
+    from .dynamics import si_from_normalised
+    from .guidance.correction import CorrectionGuidance, GuidanceOptions
+    from .offline import solve_energy_domain
+
+    from_case = from_case or scenario.cases[min(3, len(scenario.cases) - 1)].name
+    nominal = scenario.problem()
+    offline = solve_offline(scenario)
+    wrong = solve_offline(scenario, from_case)
+    g = scenario.guidance
+    options = GuidanceOptions(
+        nodes=g.nodes, sharpness=g.sharpness, throttle_sharpness=g.throttle_sharpness, scheme=scheme
+    )
+    same_n = solve_energy_domain(nominal, g.nodes, guess=offline.trajectory)
+    guidance = CorrectionGuidance(nominal, wrong.trajectory, options)
+    x0 = si_from_normalised(nominal.vehicle, nominal.x0)
+    records = []
+    for k in range(steps):
+        st = guidance.step(x0).status
+        records.append(
+            {
+                "step": k,
+                "penalty": st.penalty_before,
+                "cost": st.cost,
+                "violation": st.violation,
+                "penalty_after": st.penalty_after,
+                "step_size": st.step_size,
+                "fuel_kg": st.fuel_kg,
+                "hu_norm": st.hu_norm,
+                "defect_norm": st.defect_norm,
+                "w_norm": st.w_norm,
+                "delta_p": st.delta_p,
+                "eta": st.eta,
+                "eq30_ratio": st.eq30_ratio,
+                "q_max_pa": st.q_max_pa,
+                "condition_number": st.condition_number,
+                "message": st.message,
+                "time_ms": {k2: 1e3 * v for k2, v in st.time_s.items()},
+            }
+        )
+    # The theory (eqs. 22 to 38) holds eta fixed; the safeguards raise it a few
+    # times. The sequence to judge is the penalty of every iterate at one eta.
+    eta = max((r["eta"] for r in records), default=0.0)
+    for r in records:
+        r["penalty_common_eta"] = r["cost"] + eta * r["violation"]
+    return {
+        "from_case": from_case,
+        "common_eta": eta,
+        "nodes": g.nodes,
+        "scheme": scheme,
+        "steps": records,
+        "offline_fuel_kg": offline.fuel_kg,
+        "offline_intervals": offline.intervals,
+        "offline_same_n_fuel_kg": same_n.fuel_kg,
+        "start_fuel_kg": wrong.fuel_kg,
+        "final_fuel_kg": records[-1]["fuel_kg"] if records else wrong.fuel_kg,
+    }
+
+
+def _cmd_converge(args):
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.from_case:
+        scenario.case(args.from_case)
+    out = converge(scenario, args.from_case, args.steps, args.scheme)
+    print(
+        f"frozen nominal initial state, reference: hindsight optimum of {out['from_case']} "
+        f"({out['start_fuel_kg']:.2f} kg), N = {out['nodes']}, {out['scheme']}"
+    )
+    print(
+        f"{'step':>4} {'penalty':>15} {'l_k':>9} {'fuel kg':>10} {'|H_u|':>9} {'defect':>9} "
+        f"{'|W|':>9} {'delta p':>10} {'eq30':>7}"
+    )
+    for r in out["steps"]:
+        print(
+            f"{r['step']:4d} {r['penalty']:15.10f} {r['step_size']:9.3g} {r['fuel_kg']:10.2f} "
+            f"{r['hu_norm']:9.2e} {r['defect_norm']:9.2e} {r['w_norm']:9.2e} {r['delta_p']:10.2e} "
+            f"{r['eq30_ratio']:7.2g}"
+        )
+    fuel = out["final_fuel_kg"]
+    print(
+        f"off-line optimum: {out['offline_fuel_kg']:.2f} kg at {out['offline_intervals']} intervals "
+        f"(guidance {100 * (fuel / out['offline_fuel_kg'] - 1):+.3f} %), "
+        f"{out['offline_same_n_fuel_kg']:.2f} kg at N = {out['nodes']} "
+        f"(guidance {100 * (fuel / out['offline_same_n_fuel_kg'] - 1):+.3f} %)"
+    )
+    if args.json:
+        from .report import write_json
+
+        write_json(args.json, out)
+    return 0

@@ -68,7 +68,8 @@ class OptimizerSpec(_Strict):
 class GuidanceSpec(_Strict):
     cycle_s: float = Field(0.3, gt=0, le=10)
     nodes: int = Field(10, ge=2, le=200)
-    sharpness: float = Field(200.0, gt=0, le=1e6)
+    sharpness: float = Field(300.0, gt=0, le=1e6)
+    throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)
 
 
 class CaseSpec(_Strict):

@@ -1,0 +1,1 @@
+"""Guidance laws: the paper's optimal trajectory correction."""

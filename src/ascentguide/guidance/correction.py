@@ -1,0 +1,379 @@
+"""The paper's optimal trajectory correction guidance (Sections 3 to 6.1).
+
+Each call of :meth:`CorrectionGuidance.step` is one guidance cycle:
+
+1. re-base the reference on the remaining interval [Ec_k, E_f], N segments;
+2. linearise the optimality conditions of the smoothed problem about it;
+3. solve the discretised linear TPBVP (eq. 54) once, a banded LU;
+4. backtracking line search on the exact L1 penalty (eqs. 22 to 25);
+5. return the command u(E), the updated reference and a :class:`StepStatus`.
+
+The smoothed problem (Section 5) adds to the fuel integrand:
+
+* softplus penalties ``mu_u f_p(C, a)`` of the control bounds (eq. 45), in
+  scaled controls (alpha / 0.1 rad, throttle);
+* the sigmoid-weighted penalty ``mu_q C s(a C)`` of ``C = q / q_max - 1``
+  (eqs. 49 to 50, on C itself: see :func:`.smoothing.sigmoid_weighted`).
+
+Everything is in the problem's scaled state ``z`` and against
+``s = E / (E_f - E_0)`` of the nominal problem, so all unknowns are O(1).
+
+Re-basing: the new nodes are uniform in E on [Ec_k, E_f]; the old
+reference is sampled there by its own interpolant (quadratic through each
+segment's node-midpoint-node values for states and controls, linear for the
+costate). When the grid is unchanged (frozen navigation state) the sampling
+is the identity.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..dynamics import normalised_from_si
+from ..problem import U_SCALE, X_OFFSET, X_SCALE
+from ..trajectory import Trajectory
+from .smoothing import sigmoid_weighted, softplus
+from .tpbvp import LinearTPBVP
+
+COST_SCALE = X_SCALE[3]  # cost unit: the fuel scale, in mu
+
+
+@dataclass
+class GuidanceOptions:
+    """Options of the correction guidance.
+
+    Attributes
+    ----------
+    nodes : int
+        N, Simpson segments on the remaining interval (paper: 10).
+    scheme : {"simpson", "hermite-simpson"}
+        Midpoint rule of eq. (53): the paper's linear average, or cubic.
+    sharpness : float
+        a of eqs. (43) to (50), in scaled constraint units, for alpha and q.
+    throttle_sharpness : float
+        a of the throttle bounds. The throttle rides its upper bound; the
+        softplus holds it about ln(mu/nu)/a inside, which costs fuel, and as
+        it enters H almost linearly it takes a sharper a than alpha does.
+    control_weight, q_weight : float
+        Penalty weights mu of the control bounds and of the q limit.
+    armijo, backtrack, convergence_margin : float
+        eps1, eps2 and eps3 (< eps1) of eqs. (24) and (30).
+    max_backtracks : int
+        Largest m in l = eps2^m.
+    huu_floor : float
+        Smallest eigenvalue kept in H_uu (see :class:`LinearTPBVP`).
+    condition_number : bool
+        Compute the 1-norm condition number of A each step (costs ~1 ms).
+    """
+
+    nodes: int = 10
+    scheme: str = "simpson"
+    sharpness: float = 300.0
+    throttle_sharpness: float = 3000.0
+    control_weight: float = 10.0
+    q_weight: float = 10.0
+    armijo: float = 0.1
+    backtrack: float = 0.5
+    convergence_margin: float = 0.05
+    max_backtracks: int = 12
+    huu_floor: float = 1.0
+    condition_number: bool = True
+
+
+@dataclass
+class StepStatus:
+    """What one guidance cycle did, in the spirit of acados' statistics."""
+
+    step_size: float
+    cost: float
+    violation: float
+    penalty_before: float
+    penalty_after: float
+    delta_p: float
+    eta: float
+    eq30_ratio: float
+    hu_norm: float
+    defect_norm: float
+    w_norm: float
+    initial_error_norm: float
+    fuel_kg: float
+    q_max_pa: float
+    system_size: int
+    bandwidth: tuple
+    condition_number: float
+    backtracks: int
+    accepted: bool
+    message: str
+    time_s: dict = field(default_factory=dict)
+
+    def as_dict(self):
+        return asdict(self)
+
+
+@dataclass
+class GuidanceResult:
+    """The output of one cycle: command schedule, reference and status."""
+
+    command: Trajectory
+    reference: Trajectory
+    status: StepStatus
+
+    def command_at(self, energy):
+        """The command [alpha rad, throttle] at a normalised energy, within bounds."""
+        return self.command.control_at(np.atleast_1d(energy))[0]
+
+
+class CorrectionGuidance:
+    """Optimal trajectory correction guidance for one problem.
+
+    Parameters
+    ----------
+    problem : AscentProblem
+        The guidance model: nominal vehicle, targets, constraints. Its
+        ``dispersion`` is what the guidance believes, not the truth.
+    reference : Trajectory
+        The first reference, usually the off-line optimum with costates.
+    options : GuidanceOptions, optional
+    """
+
+    def __init__(self, problem, reference, options=None):
+        self.problem = problem
+        self.options = options or GuidanceOptions()
+        self.span = problem.ef - problem.e0  # E per unit s
+        self._build()
+        self._ref = None  # (s grid, Z, W at all points, Lambda), scaled
+        self._last = None  # previous cycle, for eq. (30)
+        self.eta = 0.0
+        self._set_reference_from(reference, reference.energy[0])
+
+    # -- the smoothed problem in scaled variables --------------------------
+    def _build(self):
+        pr, o = self.problem, self.options
+        z, w, p = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("p", 4)
+        x, u = X_OFFSET + X_SCALE * z, U_SCALE * w
+        F = ca.Function("F", [z, w, p], [self.span * pr.f(x, u, p) / X_SCALE])
+        fuel = self.span * pr.g(x, u, p) / COST_SCALE
+        w_lo, w_hi = pr.u_lower / U_SCALE, pr.u_upper / U_SCALE
+        a = o.sharpness
+        sharp = (a, o.throttle_sharpness)
+        bounds = sum(
+            softplus(w[j] - w_hi[j], sharp[j]) + softplus(w_lo[j] - w[j], sharp[j]) for j in range(2)
+        )
+        c_q = pr.c(x, p)
+        smooth = fuel + o.control_weight * bounds + o.q_weight * sigmoid_weighted(c_q, a)
+        G = ca.Function("G", [z, w, p], [smooth])
+        self.fuel_rate = ca.Function("fuel", [z, w, p], [fuel])
+        self.q_ratio = ca.Function("cq", [z, p], [c_q])
+        Wf = ca.Function("W", [z], [pr.w(X_OFFSET + X_SCALE * z)])
+        self.tpbvp = LinearTPBVP(F, G, Wf, o.nodes, o.scheme, o.huu_floor)
+        self.w_lo, self.w_hi = w_lo, w_hi
+
+    # -- reference handling ---------------------------------------------------
+    def _grid(self, energy_c):
+        return np.linspace(energy_c, self.problem.ef, self.options.nodes + 1) / self.span
+
+    def _set_reference_from(self, traj, energy_c):
+        s = self._grid(energy_c)
+        e = s * self.span
+        e_all = np.linspace(e[0], e[-1], 2 * len(e) - 1)
+        Z = ((traj.state_at(e) - X_OFFSET) / X_SCALE).T
+        Wp = (traj.control_at(e_all) / U_SCALE).T
+        lam = traj.costate_at(e) * X_SCALE / COST_SCALE if traj.costate is not None else np.zeros_like(Z.T)
+        self._ref = (s, Z, Wp, lam.T)
+
+    def reference(self):
+        """The current reference as a :class:`Trajectory` (normalised units)."""
+        s, Z, Wp, Lam = self._ref
+        _, Zm = (np.asarray(v) for v in self.tpbvp.defects(Z, Wp, self.problem.dispersion, s))
+        z_all = np.empty((4, 2 * len(s) - 1))
+        z_all[:, ::2], z_all[:, 1::2] = Z, Zm
+        lam_all = np.empty_like(z_all)
+        lam_all[:, ::2], lam_all[:, 1::2] = Lam, 0.5 * (Lam[:, :-1] + Lam[:, 1:])
+        e_all = np.linspace(s[0], s[-1], 2 * len(s) - 1) * self.span
+        state = (X_OFFSET[:, None] + X_SCALE[:, None] * z_all).T
+        control = (U_SCALE[:, None] * Wp).T
+        from ..offline import _time_by_quadrature
+
+        t = _time_by_quadrature(self.problem, e_all, state, control)
+        return Trajectory(
+            energy=e_all,
+            state=state,
+            control=control,
+            time_s=t,
+            mass_ref_kg=self.problem.vehicle.initial_mass_kg,
+            costate=(lam_all * COST_SCALE / X_SCALE[:, None]).T,
+            midpoints=True,
+        )
+
+    # -- one guidance cycle ----------------------------------------------------
+    def step(self, navigation_state_si):
+        """One guidance cycle from the navigation state ``[h m, v m/s, gamma rad, m kg]``.
+
+        Returns
+        -------
+        GuidanceResult
+        """
+        o, tp, p = self.options, self.tpbvp, self.problem.dispersion
+        times = {}
+        t0 = time.perf_counter()
+        x_c = np.asarray(normalised_from_si(self.problem.vehicle, np.asarray(navigation_state_si, float)))
+        z_c = (x_c - X_OFFSET) / X_SCALE
+        energy_c = float(x_c[1] ** 2 / 2 - 1 / x_c[0])
+        s_new = self._grid(energy_c)
+        if not np.array_equal(s_new, self._ref[0]):
+            self._set_reference_from(self.reference(), energy_c)
+        s, Z, Wp, Lam = self._ref
+        times["rebase"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        blocks, _ = tp.linearise(Z, Wp, Lam, p, s)
+        times["linearise"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        A, b = tp.assemble(blocks, Z, z_c, s)
+        times["assemble"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        X = tp.solve(A, b)
+        dz, lam_new, dw = (np.asarray(v) for v in tp.recover(blocks, Z, z_c, s, X))
+        times["solve"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        cost, defect, w_err, init = (float(v) for v in tp.merit(Z, Wp, z_c, p, s))
+        violation = defect + w_err + init
+        d = np.concatenate([dz.ravel(order="F"), dw.ravel(order="F")])
+        dcost = float(tp.cost_derivative(Z, Wp, p, s, d))
+        finite = np.all(np.isfinite(X))
+        # eta > max|lambda| makes the L1 penalty exact. It is raised only when the
+        # margin gets thin, and then well above, so it stays fixed between rare
+        # updates; and raised further if needed for d to descend while infeasible.
+        lam_max = float(np.max(np.abs(lam_new))) if finite else 0.0
+        eta = self.eta if self.eta >= 1.1 * lam_max else 1.5 * lam_max
+        if violation > 1e-14 and dcost > 0:
+            eta = max(eta, 2.0 * dcost / violation)
+        self.eta = eta
+        penalty = cost + eta * violation
+        delta_p = dcost - eta * violation
+        step, backtracks, accepted, trial_penalty = 0.0, 0, False, penalty
+        if finite and delta_p < 0:
+            step = 1.0
+            for m in range(o.max_backtracks + 1):  # l = eps2^m
+                backtracks = m
+                Zt, Wt = Z + step * dz, Wp + step * dw
+                c_t, d_t, w_t, i_t = (float(v) for v in tp.merit(Zt, Wt, z_c, p, s))
+                trial_penalty = c_t + eta * (d_t + w_t + i_t)
+                if np.isfinite(trial_penalty) and trial_penalty <= penalty + o.armijo * step * delta_p:
+                    accepted = True
+                    break
+                step *= o.backtrack
+        if accepted:
+            message = "ok"
+            self._ref = (s, Z + step * dz, Wp + step * dw, Lam + step * (lam_new - Lam))
+        else:
+            step, trial_penalty = 0.0, penalty
+            message = (
+                "non-finite direction"
+                if not finite
+                else ("no descent direction" if delta_p >= 0 else "line search failed")
+            )
+        times["line_search"] = time.perf_counter() - t0
+
+        status = self._status(
+            blocks,
+            A,
+            step,
+            penalty,
+            trial_penalty,
+            delta_p,
+            eta,
+            defect,
+            w_err,
+            init,
+            backtracks,
+            accepted,
+            message,
+            times,
+            z_c,
+            energy_c,
+        )
+        status.cost, status.violation = cost, violation
+        return GuidanceResult(command=self._command(), reference=self.reference(), status=status)
+
+    def _status(
+        self,
+        blocks,
+        A,
+        step,
+        penalty,
+        trial,
+        delta_p,
+        eta,
+        defect,
+        w_err,
+        init,
+        backtracks,
+        accepted,
+        message,
+        times,
+        z_c,
+        energy_c,
+    ):
+        o, tp, p = self.options, self.tpbvp, self.problem.dispersion
+        hu = np.asarray(blocks)[-2:, :]  # H_w is the last block
+        s, Z, Wp, _ = self._ref
+        # Eq. (30): the state's departure from the previous reference over one cycle.
+        ratio = 0.0
+        if self._last is not None and step > 0 and delta_p < 0:
+            z_prev, traj_prev, e_prev = self._last
+            drift = traj_prev.state_at(np.array([energy_c, e_prev]))
+            moved = (drift[0] - drift[1]) / X_SCALE
+            ratio = (
+                eta * float(np.sum(np.abs(z_c - z_prev - moved))) / (-delta_p * step * o.convergence_margin)
+            )
+        ref = self.reference()
+        self._last = (z_c, ref, energy_c)
+        q_all = np.asarray(self.q_ratio.map(Z.shape[1])(Z, p)).ravel()
+        cond = float(np.linalg.cond(np.asarray(ca.densify(A)), 1)) if o.condition_number else float("nan")
+        times["total"] = sum(times.values())
+        return StepStatus(
+            step_size=step,
+            cost=float("nan"),
+            violation=float("nan"),
+            penalty_before=penalty,
+            penalty_after=trial,
+            delta_p=delta_p,
+            eta=eta,
+            eq30_ratio=ratio,
+            hu_norm=float(np.max(np.abs(hu))),
+            defect_norm=defect,
+            w_norm=w_err,
+            initial_error_norm=init,
+            fuel_kg=ref.fuel_kg,
+            q_max_pa=float((1 + q_all.max()) * self.problem.q_max_pa),
+            system_size=tp.n_unknowns,
+            bandwidth=(tp.lower, tp.upper),
+            condition_number=cond,
+            backtracks=backtracks,
+            accepted=accepted,
+            message=message,
+            time_s=dict(times),
+        )
+
+    def _command(self):
+        """The command schedule: the reference controls, clipped to their bounds."""
+        ref = self.reference()
+        control = np.clip(ref.control, self.problem.u_lower, self.problem.u_upper)
+        if not np.all(np.isfinite(control)):  # never emit NaN: fall back to the bounds' middle
+            control = np.where(
+                np.isfinite(control), control, 0.5 * (self.problem.u_lower + self.problem.u_upper)
+            )
+        return Trajectory(
+            energy=ref.energy,
+            state=ref.state,
+            control=control,
+            time_s=ref.time_s,
+            mass_ref_kg=ref.mass_ref_kg,
+            midpoints=True,
+        )

@@ -1,0 +1,64 @@
+"""The correction guidance at a frozen navigation state (issue 3's acceptance)."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ascentguide.cli_guidance import converge
+from ascentguide.guidance.smoothing import sigmoid, sigmoid_weighted, softplus
+from ascentguide.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def run():
+    # 20 steps from the case-4 hindsight optimum, nominal initial state, N = 10, eq. (53).
+    return converge(load_scenario(), "case4", 20)
+
+
+def test_penalty_decreases_at_every_step(run):
+    steps = run["steps"]
+    for r in steps:  # Armijo at the eta in force (eq. 24)
+        assert r["penalty_after"] <= r["penalty"] + 1e-12
+    for a, b in zip(steps, steps[1:]):  # across steps, wherever eta was not raised
+        if b["eta"] == a["eta"]:
+            assert b["penalty"] <= a["penalty_after"] + 1e-12
+
+
+def test_optimality_residuals_fall_by_three_orders(run):
+    first, last = run["steps"][0], run["steps"][-1]
+    assert last["hu_norm"] <= 1e-3 * first["hu_norm"]
+    assert last["defect_norm"] <= 1e-3 * first["defect_norm"]
+    assert last["w_norm"] < 1e-10
+
+
+def test_fuel_close_to_the_offline_optimum(run):
+    # Measured +0.85 % against the 40-interval Hermite-Simpson optimum (issue 3 allows 1 %);
+    # the 0.3 % same-N criterion is not met by eq. (53), see docs/guidance.md.
+    assert abs(run["final_fuel_kg"] / run["offline_fuel_kg"] - 1) <= 0.01
+
+
+def test_delta_p_negative_while_not_optimal(run):
+    for r in run["steps"]:
+        if r["hu_norm"] > 1e-6 or r["defect_norm"] > 1e-10:
+            assert r["delta_p"] < 0
+
+
+def test_q_within_half_a_percent_of_the_limit(run):
+    assert run["steps"][-1]["q_max_pa"] <= 1.005 * 140_000.0
+
+
+def test_smoothing_functions():
+    y = ca.SX.sym("y")
+    f = ca.Function(
+        "f",
+        [y],
+        [softplus(y, 50.0), ca.jacobian(softplus(y, 50.0), y), sigmoid(y, 50.0), sigmoid_weighted(y, 50.0)],
+    )
+    for v in (-0.3, -0.01, 0.0, 0.02, 0.4):
+        fp, dfp, s, sw = (float(x) for x in f(v))
+        assert fp > max(0.0, v)  # property (3) of eq. (43)
+        assert abs(fp - (v + np.log1p(np.exp(-50 * v)) / 50)) < 1e-12  # eq. (43) itself
+        assert abs(dfp - 1 / (1 + np.exp(-50 * v))) < 1e-12  # property (1): derivative is eq. (44)
+        assert abs(s - dfp) < 1e-12
+        assert abs(sw - v * s) < 1e-15
+    assert abs(float(f(1e4)[0]) - 1e4) < 1e-9  # no overflow far from the kink

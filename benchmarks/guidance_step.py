@@ -33,8 +33,10 @@ def step_phases(nominal, reference, x0, repeats):
         wall = time.perf_counter() - t0
         for k, v in {**st.time_s, "wall": wall}.items():
             samples.setdefault(k, []).append(1e3 * v)
-    return {k: {"median_ms": float(np.median(v)), "p99_ms": float(np.percentile(v, 99))}
-            for k, v in samples.items()}
+    return {
+        k: {"median_ms": float(np.median(v)), "p99_ms": float(np.percentile(v, 99))}
+        for k, v in samples.items()
+    }
 
 
 def sharpness_tradeoff(nominal, reference, x0, offline_fuel):
@@ -45,12 +47,21 @@ def sharpness_tradeoff(nominal, reference, x0, offline_fuel):
             for _ in range(30):
                 st = g.step(x0).status
             ref = g.reference()
-            rows.append({"sharpness": a, "throttle_sharpness": a_t, "fuel_kg": st.fuel_kg,
-                         "fuel_gap_percent": 100 * (st.fuel_kg / offline_fuel - 1),
-                         "q_max_pa": st.q_max_pa, "q_excess_percent": 100 * (st.q_max_pa / 140e3 - 1),
-                         "throttle_min_node": float(ref.throttle[::2].min()),
-                         "alpha_min_deg": float(ref.alpha_deg.min()), "hu_norm": st.hu_norm,
-                         "defect_norm": st.defect_norm, "message": st.message})
+            rows.append(
+                {
+                    "sharpness": a,
+                    "throttle_sharpness": a_t,
+                    "fuel_kg": st.fuel_kg,
+                    "fuel_gap_percent": 100 * (st.fuel_kg / offline_fuel - 1),
+                    "q_max_pa": st.q_max_pa,
+                    "q_excess_percent": 100 * (st.q_max_pa / 140e3 - 1),
+                    "throttle_min_node": float(ref.throttle[::2].min()),
+                    "alpha_min_deg": float(ref.alpha_deg.min()),
+                    "hu_norm": st.hu_norm,
+                    "defect_norm": st.defect_norm,
+                    "message": st.message,
+                }
+            )
     return rows
 
 
@@ -71,12 +82,20 @@ def main():
     wrong = solve_offline(scenario, "case4")
     x0 = si_from_normalised(nominal.vehicle, nominal.x0)
     out = {
-        "machine": {"platform": platform.platform(), "processor": platform.processor(),
-                    "cpus": os.cpu_count(), "python": platform.python_version()},
-        "offline": {"energy_domain_solve_s": energy.solve_time_s, "energy_domain_wall_s": energy_wall,
-                    "energy_domain_iterations": energy.iterations,
-                    "time_domain_solve_s": timed.solve_time_s, "time_domain_wall_s": time_wall,
-                    "ratio_time_over_energy": timed.solve_time_s / energy.solve_time_s},
+        "machine": {
+            "platform": platform.platform(),
+            "processor": platform.processor(),
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+        },
+        "offline": {
+            "energy_domain_solve_s": energy.solve_time_s,
+            "energy_domain_wall_s": energy_wall,
+            "energy_domain_iterations": energy.iterations,
+            "time_domain_solve_s": timed.solve_time_s,
+            "time_domain_wall_s": time_wall,
+            "ratio_time_over_energy": timed.solve_time_s / energy.solve_time_s,
+        },
         "step_n10": step_phases(nominal, wrong.trajectory, x0, args.repeats),
         "sharpness_tradeoff": sharpness_tradeoff(nominal, wrong.trajectory, x0, energy.fuel_kg),
     }
@@ -86,11 +105,13 @@ def main():
     print("step at N = 10, median ms: " + ", ".join(f"{k} {v['median_ms']:.3f}" for k, v in s.items()))
     print(f"off-line: energy domain {energy.solve_time_s:.2f} s, time domain {timed.solve_time_s:.2f} s")
     for r in out["sharpness_tradeoff"]:
-        print(f"a={r['sharpness']:6.0f} a_throttle={r['throttle_sharpness']:6.0f}: "
-              f"fuel {r['fuel_kg']:.2f} kg ({r['fuel_gap_percent']:+.3f} %), "
-              f"q_max {r['q_max_pa']:.0f} Pa ({r['q_excess_percent']:+.3f} %), "
-              f"min throttle {r['throttle_min_node']:.4f}, min alpha {r['alpha_min_deg']:.3f} deg, "
-              f"|H_u| {r['hu_norm']:.1e}, {r['message']}")
+        print(
+            f"a={r['sharpness']:6.0f} a_throttle={r['throttle_sharpness']:6.0f}: "
+            f"fuel {r['fuel_kg']:.2f} kg ({r['fuel_gap_percent']:+.3f} %), "
+            f"q_max {r['q_max_pa']:.0f} Pa ({r['q_excess_percent']:+.3f} %), "
+            f"min throttle {r['throttle_min_node']:.4f}, min alpha {r['alpha_min_deg']:.3f} deg, "
+            f"|H_u| {r['hu_norm']:.1e}, {r['message']}"
+        )
 
 
 if __name__ == "__main__":

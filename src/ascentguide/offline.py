@@ -20,10 +20,10 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .constants import EARTH_RADIUS_M, TIME_UNIT_S, VELOCITY_UNIT_MPS
+from .constants import EARTH_RADIUS_M, VELOCITY_UNIT_MPS
 from .dynamics import energy, normalised_from_si, si_from_normalised
 from .problem import MIN_ENERGY_RATE, U_SCALE, X_LOWER, X_OFFSET, X_SCALE, X_UPPER
-from .trajectory import Trajectory
+from .trajectory import Trajectory, interleave, time_along_energy
 
 DEFAULT_INTERVALS = 40
 COARSE_INTERVALS = 10  # mesh of the cold-start solve that seeds finer meshes
@@ -108,13 +108,6 @@ class _HermiteSimpson:
             parts[3].reshape(nu, n, order="F"),
             parts[4],
         )
-
-    @staticmethod
-    def interleave(nodes, mids):
-        """Columns of nodes and midpoints in grid order."""
-        out = np.empty((nodes.shape[0], nodes.shape[1] + mids.shape[1]))
-        out[:, ::2], out[:, 1::2] = nodes, mids
-        return out
 
 
 def _energy_guess(problem, grid_e):
@@ -203,12 +196,12 @@ def solve_energy_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_
     stats = solver.stats()
 
     zn, wn, zm, wm, _ = hs.unpack(sol["x"])
-    zz, ww = hs.interleave(zn, zm), hs.interleave(wn, wm)
+    zz, ww = interleave(zn, zm), interleave(wn, wm)
     state = (X_OFFSET[:, None] + X_SCALE[:, None] * zz).T
     control = (U_SCALE[:, None] * ww).T
     lam = np.asarray(sol["lam_g"]).ravel()
-    costate = _costate_from_multipliers(lam[: hs.n_simpson].reshape(4, n, order="F"), d_e)
-    time_s = _time_by_quadrature(problem, grid_e, state, control)
+    costate = _costate_from_multipliers(lam[: hs.n_simpson].reshape(4, n, order="F"))
+    time_s = time_along_energy(problem, grid_e, state, control)
     traj = Trajectory(
         energy=grid_e,
         state=state,
@@ -230,7 +223,7 @@ def solve_energy_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_
     )
 
 
-def _costate_from_multipliers(nu, d_e):
+def _costate_from_multipliers(nu):
     """Costate of the unscaled energy-domain problem on the full grid.
 
     The multiplier of interval k's Simpson defect estimates the costate of the
@@ -240,7 +233,6 @@ def _costate_from_multipliers(nu, d_e):
     cost in fuel units of mu per unit E (the factor d_e cancels between the
     independent variable and the cost).
     """
-    del d_e  # both the dynamics and the cost were multiplied by it
     n = nu.shape[1]
     nodes = np.empty((4, n + 1))
     nodes[:, 1:-1] = 0.5 * (nu[:, :-1] + nu[:, 1:])
@@ -249,22 +241,8 @@ def _costate_from_multipliers(nu, d_e):
         nodes[:, -1] = 1.5 * nu[:, -1] - 0.5 * nu[:, -2]
     else:
         nodes[:, 0] = nodes[:, -1] = nu[:, 0]
-    full = _HermiteSimpson.interleave(nodes, nu)
+    full = interleave(nodes, nu)
     return (_FUEL_SCALE * full / X_SCALE[:, None]).T
-
-
-def _time_by_quadrature(problem, grid_e, state, control):
-    """Time (s) along an energy grid with midpoints: Simpson on dtau/dE."""
-    rate = np.asarray(problem.energy_rate.map(len(grid_e))(state.T, control.T, problem.dispersion)).ravel()
-    y = 1.0 / rate
-    h = grid_e[2] - grid_e[0]
-    y0, ym, y1 = y[:-1:2], y[1::2], y[2::2]
-    whole = h / 6 * (y0 + 4 * ym + y1)
-    half = h / 24 * (5 * y0 + 8 * ym - y1)
-    tau = np.zeros_like(grid_e)
-    tau[2::2] = np.cumsum(whole)
-    tau[1::2] = tau[:-1:2] + half
-    return tau * TIME_UNIT_S
 
 
 def solve_time_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_level=0):
@@ -339,14 +317,14 @@ def solve_time_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_le
     solve_time = time.perf_counter() - t_start
     stats = solver.stats()
     zn, wn, zm, wm, tf = hs.unpack(sol["x"])
-    x_si_grid = si_scale[:, None] * hs.interleave(zn, zm)
+    x_si_grid = si_scale[:, None] * interleave(zn, zm)
     t = np.linspace(0, float(tf[0]), 2 * n + 1)
     state = normalised_from_si(vehicle, x_si_grid).T
     e = energy(state.T)
     traj = Trajectory(
         energy=e,
         state=state,
-        control=(U_SCALE[:, None] * hs.interleave(wn, wm)).T,
+        control=(U_SCALE[:, None] * interleave(wn, wm)).T,
         time_s=t,
         mass_ref_kg=vehicle.initial_mass_kg,
         midpoints=True,

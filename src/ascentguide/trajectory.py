@@ -6,7 +6,28 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .constants import EARTH_RADIUS_M, VELOCITY_UNIT_MPS
+from .constants import EARTH_RADIUS_M, TIME_UNIT_S, VELOCITY_UNIT_MPS
+
+
+def interleave(nodes, mids):
+    """Columns of interval ends and midpoints in grid order: n + 1 and n -> 2 n + 1."""
+    out = np.empty((nodes.shape[0], nodes.shape[1] + mids.shape[1]))
+    out[:, ::2], out[:, 1::2] = nodes, mids
+    return out
+
+
+def time_along_energy(problem, grid_e, state, control):
+    """Time (s) along an energy grid with midpoints: Simpson's rule on dtau/dE."""
+    rate = np.asarray(problem.energy_rate.map(len(grid_e))(state.T, control.T, problem.dispersion)).ravel()
+    y = 1.0 / rate
+    h = grid_e[2] - grid_e[0]
+    y0, ym, y1 = y[:-1:2], y[1::2], y[2::2]
+    whole = h / 6 * (y0 + 4 * ym + y1)
+    half = h / 24 * (5 * y0 + 8 * ym - y1)  # the quadratic's integral over the first half
+    tau = np.zeros_like(grid_e)
+    tau[2::2] = np.cumsum(whole)
+    tau[1::2] = tau[:-1:2] + half
+    return tau * TIME_UNIT_S
 
 
 @dataclass

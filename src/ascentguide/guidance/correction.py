@@ -35,7 +35,7 @@ import numpy as np
 
 from ..dynamics import normalised_from_si
 from ..problem import U_SCALE, X_OFFSET, X_SCALE
-from ..trajectory import Trajectory
+from ..trajectory import Trajectory, interleave, time_along_energy
 from .smoothing import sigmoid_weighted, softplus
 from .tpbvp import LinearTPBVP
 
@@ -166,11 +166,9 @@ class CorrectionGuidance:
         c_q = pr.c(x, p)
         smooth = fuel + o.control_weight * bounds + o.q_weight * sigmoid_weighted(c_q, a)
         G = ca.Function("G", [z, w, p], [smooth])
-        self.fuel_rate = ca.Function("fuel", [z, w, p], [fuel])
         self.q_ratio = ca.Function("cq", [z, p], [c_q])
         Wf = ca.Function("W", [z], [pr.w(X_OFFSET + X_SCALE * z)])
         self.tpbvp = LinearTPBVP(F, G, Wf, o.nodes, o.scheme, o.huu_floor)
-        self.w_lo, self.w_hi = w_lo, w_hi
 
     # -- reference handling ---------------------------------------------------
     def _grid(self, energy_c):
@@ -189,16 +187,12 @@ class CorrectionGuidance:
         """The current reference as a :class:`Trajectory` (normalised units)."""
         s, Z, Wp, Lam = self._ref
         _, Zm = (np.asarray(v) for v in self.tpbvp.defects(Z, Wp, self.problem.dispersion, s))
-        z_all = np.empty((4, 2 * len(s) - 1))
-        z_all[:, ::2], z_all[:, 1::2] = Z, Zm
-        lam_all = np.empty_like(z_all)
-        lam_all[:, ::2], lam_all[:, 1::2] = Lam, 0.5 * (Lam[:, :-1] + Lam[:, 1:])
+        z_all = interleave(Z, Zm)
+        lam_all = interleave(Lam, 0.5 * (Lam[:, :-1] + Lam[:, 1:]))
         e_all = np.linspace(s[0], s[-1], 2 * len(s) - 1) * self.span
         state = (X_OFFSET[:, None] + X_SCALE[:, None] * z_all).T
         control = (U_SCALE[:, None] * Wp).T
-        from ..offline import _time_by_quadrature
-
-        t = _time_by_quadrature(self.problem, e_all, state, control)
+        t = time_along_energy(self.problem, e_all, state, control)
         return Trajectory(
             energy=e_all,
             state=state,
@@ -280,50 +274,37 @@ class CorrectionGuidance:
             )
         times["line_search"] = time.perf_counter() - t0
 
+        ref = self.reference()
         status = self._status(
             blocks,
             A,
-            step,
-            penalty,
-            trial_penalty,
-            delta_p,
-            eta,
-            defect,
-            w_err,
-            init,
-            backtracks,
-            accepted,
-            message,
             times,
             z_c,
             energy_c,
+            ref,
+            step_size=step,
+            cost=cost,
+            violation=violation,
+            penalty_before=penalty,
+            penalty_after=trial_penalty,
+            delta_p=delta_p,
+            eta=eta,
+            defect_norm=defect,
+            w_norm=w_err,
+            initial_error_norm=init,
+            backtracks=backtracks,
+            accepted=accepted,
+            message=message,
         )
-        status.cost, status.violation = cost, violation
-        return GuidanceResult(command=self._command(), reference=self.reference(), status=status)
+        return GuidanceResult(command=self._command(ref), reference=ref, status=status)
 
-    def _status(
-        self,
-        blocks,
-        A,
-        step,
-        penalty,
-        trial,
-        delta_p,
-        eta,
-        defect,
-        w_err,
-        init,
-        backtracks,
-        accepted,
-        message,
-        times,
-        z_c,
-        energy_c,
-    ):
+    def _status(self, blocks, A, times, z_c, energy_c, ref, **line_search):
+        """The step's record; ``line_search`` holds the fields the line search measured."""
         o, tp, p = self.options, self.tpbvp, self.problem.dispersion
         hu = np.asarray(blocks)[-2:, :]  # H_w is the last block
-        s, Z, Wp, _ = self._ref
+        Z = self._ref[1]
         # Eq. (30): the state's departure from the previous reference over one cycle.
+        step, delta_p, eta = (line_search[k] for k in ("step_size", "delta_p", "eta"))
         ratio = 0.0
         if self._last is not None and step > 0 and delta_p < 0:
             z_prev, traj_prev, e_prev = self._last
@@ -332,43 +313,28 @@ class CorrectionGuidance:
             ratio = (
                 eta * float(np.sum(np.abs(z_c - z_prev - moved))) / (-delta_p * step * o.convergence_margin)
             )
-        ref = self.reference()
         self._last = (z_c, ref, energy_c)
         q_all = np.asarray(self.q_ratio.map(Z.shape[1])(Z, p)).ravel()
         cond = float(np.linalg.cond(np.asarray(ca.densify(A)), 1)) if o.condition_number else float("nan")
         times["total"] = sum(times.values())
         return StepStatus(
-            step_size=step,
-            cost=float("nan"),
-            violation=float("nan"),
-            penalty_before=penalty,
-            penalty_after=trial,
-            delta_p=delta_p,
-            eta=eta,
+            **line_search,
             eq30_ratio=ratio,
             hu_norm=float(np.max(np.abs(hu))),
-            defect_norm=defect,
-            w_norm=w_err,
-            initial_error_norm=init,
             fuel_kg=ref.fuel_kg,
             q_max_pa=float((1 + q_all.max()) * self.problem.q_max_pa),
             system_size=tp.n_unknowns,
             bandwidth=(tp.lower, tp.upper),
             condition_number=cond,
-            backtracks=backtracks,
-            accepted=accepted,
-            message=message,
             time_s=dict(times),
         )
 
-    def _command(self):
+    def _command(self, ref):
         """The command schedule: the reference controls, clipped to their bounds."""
-        ref = self.reference()
-        control = np.clip(ref.control, self.problem.u_lower, self.problem.u_upper)
+        lower, upper = self.problem.u_lower, self.problem.u_upper
+        control = np.clip(ref.control, lower, upper)
         if not np.all(np.isfinite(control)):  # never emit NaN: fall back to the bounds' middle
-            control = np.where(
-                np.isfinite(control), control, 0.5 * (self.problem.u_lower + self.problem.u_upper)
-            )
+            control = np.where(np.isfinite(control), control, 0.5 * (lower + upper))
         return Trajectory(
             energy=ref.energy,
             state=ref.state,

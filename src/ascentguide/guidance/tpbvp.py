@@ -222,10 +222,13 @@ class LinearTPBVP:
 
     # -- numeric helpers ---------------------------------------------------
     def solve(self, A, b):
-        """Solve the banded system by LAPACK's banded LU (gbsv)."""
+        """Solve the banded system by LAPACK's banded LU (gbsv); NaN if it is singular."""
         ab = np.zeros((self.lower + self.upper + 1, self.n_unknowns))
         ab[self.upper + self._rows - self._cols, self._cols] = np.asarray(A.nonzeros())
-        return solve_banded((self.lower, self.upper), ab, np.asarray(b).ravel())
+        try:
+            return solve_banded((self.lower, self.upper), ab, np.asarray(b).ravel(), check_finite=False)
+        except np.linalg.LinAlgError:
+            return np.full(self.n_unknowns, np.nan)
 
     def unknowns_per_node(self, X):
         """Split a solution vector into (dz, lambda) per node and omega."""

@@ -24,6 +24,13 @@ def test_penalty_decreases_at_every_step(run):
             assert b["penalty"] <= a["penalty_after"] + 1e-12
 
 
+def test_penalty_at_one_eta_never_increases(run):
+    # The theory (eqs. 22-38) holds eta fixed: judged at the largest eta used, the
+    # penalty of the iterates must not rise (measured: monotone over all 20 steps).
+    seq = [r["penalty_common_eta"] for r in run["steps"]]
+    assert all(b <= a + 1e-12 for a, b in zip(seq, seq[1:]))
+
+
 def test_optimality_residuals_fall_by_three_orders(run):
     first, last = run["steps"][0], run["steps"][-1]
     assert last["hu_norm"] <= 1e-3 * first["hu_norm"]
@@ -32,7 +39,7 @@ def test_optimality_residuals_fall_by_three_orders(run):
 
 
 def test_fuel_close_to_the_offline_optimum(run):
-    # Measured +0.85 % against the 40-interval Hermite-Simpson optimum (issue 3 allows 1 %);
+    # Measured +0.93 % against the 40-interval Hermite-Simpson optimum (issue 3 allows 1 %);
     # the 0.3 % same-N criterion is not met by eq. (53), see docs/guidance.md.
     assert abs(run["final_fuel_kg"] / run["offline_fuel_kg"] - 1) <= 0.01
 

@@ -97,16 +97,17 @@ def _cmd_converge(args):
         f"({out['start_fuel_kg']:.2f} kg), N = {out['nodes']}, {out['scheme']}"
     )
     print(
-        f"{'step':>4} {'penalty':>15} {'l_k':>9} {'fuel kg':>10} {'|H_u|':>9} {'defect':>9} "
-        f"{'|W|':>9} {'delta p':>10} {'eq30':>7}"
+        f"{'step':>4} {'penalty':>15} {'at eta*':>15} {'l_k':>9} {'fuel kg':>10} {'|H_u|':>9} "
+        f"{'defect':>9} {'|W|':>9} {'delta p':>10} {'eq30':>7}"
     )
     for r in out["steps"]:
         print(
-            f"{r['step']:4d} {r['penalty']:15.10f} {r['step_size']:9.3g} {r['fuel_kg']:10.2f} "
-            f"{r['hu_norm']:9.2e} {r['defect_norm']:9.2e} {r['w_norm']:9.2e} {r['delta_p']:10.2e} "
-            f"{r['eq30_ratio']:7.2g}"
+            f"{r['step']:4d} {r['penalty']:15.10f} {r['penalty_common_eta']:15.10f} {r['step_size']:9.3g} "
+            f"{r['fuel_kg']:10.2f} {r['hu_norm']:9.2e} {r['defect_norm']:9.2e} {r['w_norm']:9.2e} "
+            f"{r['delta_p']:10.2e} {r['eq30_ratio']:7.2g}"
         )
     fuel = out["final_fuel_kg"]
+    print(f"penalty: at the eta in force per step; 'at eta*': every iterate at eta* = {out['common_eta']:.4g}")
     print(
         f"off-line optimum: {out['offline_fuel_kg']:.2f} kg at {out['offline_intervals']} intervals "
         f"(guidance {100 * (fuel / out['offline_fuel_kg'] - 1):+.3f} %), "

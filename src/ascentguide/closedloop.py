@@ -151,7 +151,7 @@ def fly(truth, model, law, initial_command, options=None, navigation=None, x0_si
         What the guidance believes (the nominal problem); used to predict
         over the latency.
     law : object
-        ``law.step(x_si)`` returns an object with ``command_at(E)`` and
+        ``law.step(x_si, time_s)`` returns an object with ``command_at(E)`` and
         ``status`` (a dict, or a dataclass with ``as_dict``).
     initial_command : callable
         ``u(E)`` flown before the first update takes effect (the off-line reference).
@@ -176,7 +176,7 @@ def fly(truth, model, law, initial_command, options=None, navigation=None, x0_si
         e_now = energy_of_si(x[0], x[1])
         if not frozen:
             rate = energy_rate(model, x, active)
-            frozen = rate <= 0 or (truth.ef - e_now) / rate < o.freeze_time_to_go_s
+            frozen = rate > 0 and (truth.ef - e_now) / rate < o.freeze_time_to_go_s
         pending = None
         if not frozen:
             nav = navigation.measure(x)
@@ -186,7 +186,7 @@ def fly(truth, model, law, initial_command, options=None, navigation=None, x0_si
                 solve_from = predict(model, nav, o.cycle_s, active)
             wall["prediction"] += time.perf_counter() - w0
             w0 = time.perf_counter()
-            result = law.step(solve_from)
+            result = law.step(solve_from, t + o.cycle_s * o.latency_cycles)
             dt = time.perf_counter() - w0
             wall["guidance"] += dt
             status = result.status if isinstance(result.status, dict) else result.status.as_dict()

@@ -74,7 +74,7 @@ class GuidanceOptions:
     scheme: str = "simpson"
     sharpness: float = 300.0
     throttle_sharpness: float = 3000.0
-    control_weight: float = 10.0
+    control_weight: float = 1000.0
     q_weight: float = 10.0
     armijo: float = 0.1
     backtrack: float = 0.5
@@ -204,8 +204,10 @@ class CorrectionGuidance:
         )
 
     # -- one guidance cycle ----------------------------------------------------
-    def step(self, navigation_state_si):
+    def step(self, navigation_state_si, time_s=None):
         """One guidance cycle from the navigation state ``[h m, v m/s, gamma rad, m kg]``.
+
+        ``time_s`` is not used: the guidance is indexed by energy.
 
         Returns
         -------

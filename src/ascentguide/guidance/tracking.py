@@ -1,23 +1,29 @@
 """The tracking-guidance baseline: an energy-indexed time-varying LQR.
 
 It tracks the off-line nominal reference and never re-optimises, the
-"tracking guidance method" the paper compares against. The linearised
-energy-domain dynamics ``dz/ds = A(s) z + B(s) w`` (scaled state and control,
-``s = E / (E_f - E_0)``, as in :mod:`.correction`) come from CasADi's
-Jacobians of the one dynamics model. The gain is
-``K(s) = R^-1 B^T P(s)``, with ``P`` from the Riccati equation integrated
-backwards from ``P(s_f) = Q_f``. Each cycle the law samples the navigation
-state and commands ``u_ref(E) - K (z - z_ref)``, saturated at the bounds.
+"trajectory tracking guidance" the paper compares against.
 
-Weights (scaled units: altitude in 10 km, speed in 0.1 of the velocity unit,
-flight-path angle in 0.05 rad, alpha in 0.1 rad, throttle in 1):
+At a given energy E the speed follows from the radius (E = V^2/2 - 1/R), so
+the tracked state is the radius and flight-path errors at the current energy,
+``y = [dz_R, dz_gamma]``, in the scaled units of :mod:`.correction` (radius
+in 10 km / r0, flight-path angle in 0.05 rad, alpha in 0.1 rad), against
+``s = E / (E_f - E_0)``. The throttle follows the reference (it rides its
+upper bound) and the mass is not fed back. The linearised dynamics
+``dy/ds = A(s) y + B(s) dw_alpha`` are CasADi's Jacobian of the one dynamics
+model along the reference, with the speed column folded in along the energy
+constraint; B keeps both of alpha's channels, lift on gamma and drag on
+dR/dE (more drag, more time and so more climb per unit energy). The gain
+``K(s) = R^-1 B^T P(s)`` comes from the Riccati equation integrated
+backwards from ``P(s_f) = Q_f``. Each cycle the law commands
+``u_ref(E) + [-K y, 0]``, saturated at the bounds.
 
-* ``Q = diag(1, 1, 1, 0)``: track radius, speed and flight-path angle;
-  mass is not tracked (fuel is what is left to the law, not a target).
-* ``R = diag(1, 1)``.
-* ``Q_f = diag(1e3, 0, 1e3, 0)``: the terminal conditions W.  At a fixed
-  energy the speed error follows from the radius error, so it takes no
-  terminal weight of its own.
+Weights (:class:`TrackingOptions`): small running weights
+``Q = diag(0.01, 0.01)``, ``R = 1`` and a heavy terminal weight
+``Q_f = diag(1e3, 1e3)``: the law steers for the terminal conditions and lets
+the path deviate where the dispersed vehicle cannot follow it. Heavier
+running weights make it hold the path and then fail at the end, where the
+flight-path error it built up needs more alpha than the thrust margin allows.
+The law knows nothing of the q limit.
 """
 
 from __future__ import annotations
@@ -29,18 +35,25 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ..constants import EARTH_RADIUS_M
 from ..dynamics import normalised_from_si
 from ..problem import U_SCALE, X_OFFSET, X_SCALE
 from ..trajectory import Trajectory
 
 
 @dataclass
-class TrackingWeights:
-    """LQR weights in scaled units (see the module docstring)."""
+class TrackingOptions:
+    """LQR weights in scaled units (see the module docstring) and the gain hold.
 
-    state: tuple = (1.0, 1.0, 1.0, 0.0)
+    ``gain_hold_s``: over the reference's last seconds the finite-horizon gain
+    grows without bound (the terminal weight meets a vanishing horizon); it is
+    held at its value this long before the end, as flight codes do.
+    """
+
+    state: tuple = (0.01, 0.01)
     alpha: float = 1.0
-    terminal: tuple = (1e3, 0.0, 1e3, 0.0)
+    terminal: tuple = (1e3, 1e3)
+    gain_hold_s: float = 5.0
 
 
 @dataclass
@@ -64,72 +77,77 @@ class TrackingGuidance:
         The guidance model (nominal vehicle); gives the dynamics and bounds.
     reference : Trajectory
         The off-line nominal optimum to track.
-    weights : TrackingWeights, optional
+    options : TrackingOptions, optional
+    gain_points : int
+        Points of the energy grid on which the gain is tabulated.
     """
 
-    def __init__(self, problem, reference, weights=None):
+    def __init__(self, problem, reference, options=None, gain_points=400):
         self.problem = problem
         self.reference = reference
-        self.weights = weights or TrackingWeights()
-        span = problem.ef - problem.e0
+        self.options = options or TrackingOptions()
+        self.span = problem.ef - problem.e0
         z, w = ca.SX.sym("z", 4), ca.SX.sym("w", 2)
         x, u = X_OFFSET + X_SCALE * z, U_SCALE * w
-        rhs = span * problem.f(x, u, problem.dispersion) / X_SCALE
-        jac = ca.Function("AB", [z, w], [ca.jacobian(rhs, z), ca.jacobian(rhs, w)])
-        self.s = reference.energy / span
-        Z = (reference.state - X_OFFSET) / X_SCALE
-        Wr = reference.control / U_SCALE
-        n = len(self.s)
-        A, B = (np.asarray(m) for m in jac.map(n)(Z.T, Wr.T))
-        self._A = A.reshape(4, n, 4).transpose(1, 0, 2)  # (n, 4, 4)
-        self._B = B.reshape(4, n, 2).transpose(1, 0, 2)[:, :, :1]  # (n, 4, 1): alpha only
+        rhs = self.span * problem.f(x, u, problem.dispersion) / X_SCALE
+        jac = ca.Function("AB", [z, w], [ca.jacobian(rhs, z), ca.jacobian(rhs, w)[:, 0]])
+        self.s = np.linspace(reference.energy[0], reference.energy[-1], gain_points) / self.span
+        e = self.s * self.span
+        Z = ((reference.state_at(e) - X_OFFSET) / X_SCALE).T
+        Wr = (reference.control_at(e) / U_SCALE).T
+        A, B = (np.asarray(m) for m in jac.map(gain_points)(Z, Wr))
+        A = A.reshape(4, gain_points, 4).transpose(1, 0, 2)
+        rows = [0, 2]  # R and gamma
+        # dz_V = c dz_R at a fixed energy: V dV + dR / R^2 = 0
+        x_ref = reference.state_at(e)
+        c = -X_SCALE[0] / (X_SCALE[1] * x_ref[:, 1] * x_ref[:, 0] ** 2)
+        self._A = np.stack([A[:, rows, 0] + A[:, rows, 1] * c[:, None], A[:, rows, 2]], axis=-1)
+        self._B = B.reshape(4, gain_points)[rows].T[:, :, None]  # (n, 2, 1)
         self.gains = self._riccati()
+        end = reference.time_s[-1] - self.options.gain_hold_s
+        self.hold_s = np.interp(end, reference.time_s, reference.energy) / self.span
 
     def _riccati(self):
-        """K(s) at the reference points, from dP/ds = -(A'P + PA - PBR^-1B'P + Q)."""
-        q = np.diag(self.weights.state)
-        r_inv = np.array([[1.0 / self.weights.alpha]])
+        """K(s) on the gain grid, from dP/ds = -(A'P + PA - PBR^-1B'P + Q)."""
+        q = np.diag(self.options.state)
+        r_inv = 1.0 / self.options.alpha
         s = self.s
 
-        def matrices(si):
+        def rhs(si, p_flat):
             k = int(np.clip(np.searchsorted(s, si) - 1, 0, len(s) - 2))
             f = (si - s[k]) / (s[k + 1] - s[k])
-            return (1 - f) * self._A[k] + f * self._A[k + 1], (1 - f) * self._B[k] + f * self._B[k + 1]
-
-        def rhs(si, p_flat):
-            P = p_flat.reshape(4, 4)
-            A, B = matrices(si)
-            dP = -(A.T @ P + P @ A - P @ B @ r_inv @ B.T @ P + q)
+            A = (1 - f) * self._A[k] + f * self._A[k + 1]
+            B = (1 - f) * self._B[k] + f * self._B[k + 1]
+            P = p_flat.reshape(2, 2)
+            dP = -(A.T @ P + P @ A - r_inv * P @ B @ B.T @ P + q)
             return (0.5 * (dP + dP.T)).ravel()
 
-        sol = solve_ivp(
-            rhs,
-            (s[-1], s[0]),
-            np.diag(self.weights.terminal).ravel(),
-            t_eval=s[::-1],
-            rtol=1e-8,
-            atol=1e-10,
-        )
+        p_final = np.diag(self.options.terminal).ravel()
+        sol = solve_ivp(rhs, (s[-1], s[0]), p_final, t_eval=s[::-1], rtol=1e-8, atol=1e-10)
         if not sol.success:
             raise RuntimeError(f"the tracking Riccati equation failed: {sol.message}")
-        P = sol.y.T[::-1].reshape(-1, 4, 4)
-        return np.einsum("ij,nkj,nkl->nil", r_inv, self._B, P)  # R^-1 B^T P, (n, 1, 4)
+        P = sol.y.T[::-1].reshape(-1, 2, 2)
+        return r_inv * np.einsum("nki,nkl->nil", self._B, P)  # R^-1 B^T P, (n, 1, 2)
 
     def gain_at(self, energy):
-        """K at a normalised energy, linearly interpolated."""
-        si = np.clip(energy / (self.problem.ef - self.problem.e0), self.s[0], self.s[-1])
+        """K at a normalised energy, linearly interpolated, held over the last seconds."""
+        si = np.clip(energy / self.span, self.s[0], self.hold_s)
         flat = self.gains.reshape(len(self.s), -1)
-        return np.array([np.interp(si, self.s, col) for col in flat.T]).reshape(1, 4)
+        return np.array([np.interp(si, self.s, col) for col in flat.T])
 
-    def step(self, navigation_state_si):
-        """One cycle: the feedback correction, held as an offset on u_ref(E) until the next."""
+    def step(self, navigation_state_si, time_s=None):
+        """One cycle: the feedback correction, held as an offset on u_ref(E) until the next.
+
+        ``time_s`` is not used: the law is indexed by energy.
+        """
         t0 = time.perf_counter()
         ref = self.reference
         x_c = np.asarray(normalised_from_si(self.problem.vehicle, np.asarray(navigation_state_si, float)))
         energy_c = float(x_c[1] ** 2 / 2 - 1 / x_c[0])
         z_err = (x_c - ref.state_at(np.array([energy_c]))[0]) / X_SCALE
-        du = np.array([-U_SCALE[0] * (self.gain_at(energy_c) @ z_err)[0], 0.0])
-        control = np.clip(ref.control + du, self.problem.u_lower, self.problem.u_upper)
+        y = z_err[[0, 2]]
+        du = -U_SCALE[0] * float(self.gain_at(energy_c) @ y)
+        control = np.clip(ref.control + [du, 0.0], self.problem.u_lower, self.problem.u_upper)
         command = Trajectory(
             energy=ref.energy,
             state=ref.state,
@@ -139,9 +157,9 @@ class TrackingGuidance:
             midpoints=ref.midpoints,
         )
         status = {
-            "state_error_norm": float(np.max(np.abs(z_err))),
-            "alpha_correction_deg": float(np.degrees(du[0])),
-            "throttle_correction": float(du[1]),
+            "altitude_error_m": float(z_err[0] * X_SCALE[0] * EARTH_RADIUS_M),
+            "flight_path_error_deg": float(np.degrees(z_err[2] * X_SCALE[2])),
+            "alpha_correction_deg": float(np.degrees(du)),
             "time_s": {"total": time.perf_counter() - t0},
         }
         return TrackingResult(command=command, status=status)

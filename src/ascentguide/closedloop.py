@@ -112,9 +112,10 @@ class Flight:
         return np.array([c["wall_ms"] for c in self.cycles])
 
 
-def predict(problem, x_si, duration_s, command, steps=3):
+def predict(problem, x_si, duration_s, command, dispersion=None, steps=3):
     """The guidance model's state after flying ``command(E)`` for ``duration_s`` (RK4)."""
-    rhs, p = problem.dynamics.time_si, problem.dispersion
+    rhs = problem.dynamics.time_si
+    p = problem.dispersion if dispersion is None else dispersion
 
     def f(x):
         return np.asarray(rhs(x, command(energy_of_si(x[0], x[1])), p)).ravel()
@@ -129,10 +130,11 @@ def predict(problem, x_si, duration_s, command, steps=3):
     return x
 
 
-def energy_rate(problem, x_si, command):
+def energy_rate(problem, x_si, command, dispersion=None):
     """dE/dt (normalised energy per second) of the guidance model at ``x_si``."""
     e = energy_of_si(x_si[0], x_si[1])
-    rates = np.asarray(problem.dynamics.time_si(x_si, command(e), problem.dispersion)).ravel()
+    p = problem.dispersion if dispersion is None else dispersion
+    rates = np.asarray(problem.dynamics.time_si(x_si, command(e), p)).ravel()
     r = EARTH_RADIUS_M + x_si[0]
     # E = V^2/2 - 1/R in units of the velocity unit and the Earth radius
     return float(
@@ -140,7 +142,9 @@ def energy_rate(problem, x_si, command):
     )
 
 
-def fly(truth, model, law, initial_command, options=None, navigation=None, x0_si=None, progress=None):
+def fly(
+    truth, model, law, initial_command, options=None, navigation=None, x0_si=None, estimator=None, progress=None
+):
     """Fly one closed-loop ascent.
 
     Parameters
@@ -160,6 +164,9 @@ def fly(truth, model, law, initial_command, options=None, navigation=None, x0_si
         Perfect when omitted.
     x0_si : array_like, optional
         Initial true state; ``truth``'s initial state by default.
+    estimator : AeroEstimator, optional
+        Learns the model's aerodynamic scale factors in flight; the law's
+        ``dispersion`` and the latency prediction then use its estimate.
     progress : callable, optional
         Called with the fraction of the energy span flown after each cycle.
     """
@@ -172,18 +179,24 @@ def fly(truth, model, law, initial_command, options=None, navigation=None, x0_si
     wall = {"plant": 0.0, "guidance": 0.0, "prediction": 0.0}
     e_span = truth.ef - energy_of_si(x[0], x[1])
     reached = False
+    p_model = np.asarray(model.dispersion, float)
+    previous = None  # (navigation state, command flown) at the start of the last cycle
     while t < o.max_time_s:
         e_now = energy_of_si(x[0], x[1])
         if not frozen:
-            rate = energy_rate(model, x, active)
+            rate = energy_rate(model, x, active, p_model)
             frozen = rate > 0 and (truth.ef - e_now) / rate < o.freeze_time_to_go_s
         pending = None
         if not frozen:
             nav = navigation.measure(x)
             w0 = time.perf_counter()
+            if estimator is not None and previous is not None:
+                expected = predict(model, previous[0], o.cycle_s, previous[1], p_model)
+                p_model = estimator.update(previous[0], nav, o.cycle_s, previous[1], expected)
+                law.dispersion = p_model
             solve_from = nav
             if o.latency_cycles == 1:
-                solve_from = predict(model, nav, o.cycle_s, active)
+                solve_from = predict(model, nav, o.cycle_s, active, p_model)
             wall["prediction"] += time.perf_counter() - w0
             w0 = time.perf_counter()
             result = law.step(solve_from, t + o.cycle_s * o.latency_cycles)
@@ -196,12 +209,15 @@ def fly(truth, model, law, initial_command, options=None, navigation=None, x0_si
                     "energy": e_now,
                     "navigation": nav,
                     "wall_ms": 1e3 * dt,
+                    "cl_scale": float(p_model[0]),
+                    "cd_scale": float(p_model[1]),
                     **{k: v for k, v in status.items() if np.isscalar(v)},
                 }
             )
             pending = result.command_at
             if o.latency_cycles == 0:
                 active, pending = pending, None
+        previous = (nav, active) if not frozen else None
         w0 = time.perf_counter()
         arc = plant.propagate(x, t, o.cycle_s, active)
         wall["plant"] += time.perf_counter() - w0

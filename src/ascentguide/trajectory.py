@@ -16,9 +16,10 @@ def interleave(nodes, mids):
     return out
 
 
-def time_along_energy(problem, grid_e, state, control):
+def time_along_energy(problem, grid_e, state, control, dispersion=None):
     """Time (s) along an energy grid with midpoints: Simpson's rule on dtau/dE."""
-    rate = np.asarray(problem.energy_rate.map(len(grid_e))(state.T, control.T, problem.dispersion)).ravel()
+    p = problem.dispersion if dispersion is None else dispersion
+    rate = np.asarray(problem.energy_rate.map(len(grid_e))(state.T, control.T, p)).ravel()
     y = 1.0 / rate
     h = grid_e[2] - grid_e[0]
     y0, ym, y1 = y[:-1:2], y[1::2], y[2::2]

@@ -144,6 +144,8 @@ class CorrectionGuidance:
         self.problem = problem
         self.options = options or GuidanceOptions()
         self.span = problem.ef - problem.e0  # E per unit s
+        #: the dispersion p the guidance model uses; an estimator may update it
+        self.dispersion = np.asarray(problem.dispersion, float)
         self._build()
         self._ref = None  # (s grid, Z, W at all points, Lambda), scaled
         self._last = None  # previous cycle, for eq. (30)
@@ -186,13 +188,13 @@ class CorrectionGuidance:
     def reference(self):
         """The current reference as a :class:`Trajectory` (normalised units)."""
         s, Z, Wp, Lam = self._ref
-        _, Zm = (np.asarray(v) for v in self.tpbvp.defects(Z, Wp, self.problem.dispersion, s))
+        _, Zm = (np.asarray(v) for v in self.tpbvp.defects(Z, Wp, self.dispersion, s))
         z_all = interleave(Z, Zm)
         lam_all = interleave(Lam, 0.5 * (Lam[:, :-1] + Lam[:, 1:]))
         e_all = np.linspace(s[0], s[-1], 2 * len(s) - 1) * self.span
         state = (X_OFFSET[:, None] + X_SCALE[:, None] * z_all).T
         control = (U_SCALE[:, None] * Wp).T
-        t = time_along_energy(self.problem, e_all, state, control)
+        t = time_along_energy(self.problem, e_all, state, control, self.dispersion)
         return Trajectory(
             energy=e_all,
             state=state,
@@ -213,7 +215,7 @@ class CorrectionGuidance:
         -------
         GuidanceResult
         """
-        o, tp, p = self.options, self.tpbvp, self.problem.dispersion
+        o, tp, p = self.options, self.tpbvp, self.dispersion
         times = {}
         t0 = time.perf_counter()
         x_c = np.asarray(normalised_from_si(self.problem.vehicle, np.asarray(navigation_state_si, float)))
@@ -302,7 +304,7 @@ class CorrectionGuidance:
 
     def _status(self, blocks, A, times, z_c, energy_c, ref, **line_search):
         """The step's record; ``line_search`` holds the fields the line search measured."""
-        o, tp, p = self.options, self.tpbvp, self.problem.dispersion
+        o, tp, p = self.options, self.tpbvp, self.dispersion
         hu = np.asarray(blocks)[-2:, :]  # H_w is the last block
         Z = self._ref[1]
         # Eq. (30): the state's departure from the previous reference over one cycle.

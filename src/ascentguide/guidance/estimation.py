@@ -1,0 +1,86 @@
+"""On-line estimation of the aerodynamic scale factors, beyond the paper.
+
+The paper's guidance plans with the nominal model, so under an aerodynamic
+bias every plan is wrong by the same amount, and the last seconds (flown
+without updates, see :mod:`ascentguide.closedloop`) carry that error to the
+target. This estimator learns the lift and drag scale factors ``p[0:2]``
+from navigation alone: over each cycle it compares the measured change of
+speed and flight-path angle with the guidance model's prediction from the
+previous navigation state under the command that was flown, and runs a
+Kalman update of ``p`` (constant parameters, linearised measurement).
+
+The sensitivity of the prediction to ``p`` is ``dt * df/dp`` at the start
+of the cycle, from CasADi's Jacobian of the one dynamics model. Thrust and
+density errors are not separated from the aerodynamic ones: the estimate is
+the pair of scale factors that makes the model's accelerations match.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+MEASURED = [1, 2]  # speed and flight-path angle
+ESTIMATED = [0, 1]  # lift and drag scale factors
+
+
+@dataclass
+class EstimatorOptions:
+    """Prior and noise of the aerodynamic-scale estimator.
+
+    Attributes
+    ----------
+    prior_std : float
+        Standard deviation of the prior on each scale factor (fraction).
+    floor_std : tuple
+        Measurement-noise floor of the per-cycle (speed m/s, flight path rad)
+        residual: the prediction's own error. Navigation noise adds to it.
+    """
+
+    prior_std: float = 0.2
+    floor_std: tuple = (1e-4, 1e-7)
+
+
+class AeroEstimator:
+    """Kalman estimate of the lift and drag scale factors.
+
+    Parameters
+    ----------
+    problem : AscentProblem
+        The guidance model; its dispersion is the prior mean.
+    options : EstimatorOptions, optional
+    navigation_std : array_like, optional
+        White-noise standard deviation of the navigation states (SI).
+    """
+
+    def __init__(self, problem, options=None, navigation_std=None):
+        self.problem = problem
+        self.options = options or EstimatorOptions()
+        self.p = np.asarray(problem.dispersion, float).copy()
+        self.cov = np.eye(2) * self.options.prior_std**2
+        nav = np.zeros(4) if navigation_std is None else np.asarray(navigation_std, float)
+        floor = np.asarray(self.options.floor_std, float)
+        self.noise = np.diag(floor**2 + 2 * nav[MEASURED] ** 2)
+        x, u, p = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("p", 4)
+        rates = problem.dynamics.time_si(x, u, p)
+        self._sensitivity = ca.Function("dfdp", [x, u, p], [ca.jacobian(rates, p)])
+
+    def update(self, x_before, x_after, dt_s, command, predicted):
+        """One cycle's update; returns the new dispersion vector.
+
+        ``predicted`` is the model's state after ``dt_s`` from ``x_before``
+        under ``command`` with the current estimate.
+        """
+        from ..dynamics import energy_of_si
+
+        u = command(energy_of_si(x_before[0], x_before[1]))
+        jac = dt_s * np.asarray(self._sensitivity(x_before, u, self.p))[np.ix_(MEASURED, ESTIMATED)]
+        residual = (np.asarray(x_after) - np.asarray(predicted))[MEASURED]
+        s = jac @ self.cov @ jac.T + self.noise
+        gain = self.cov @ jac.T @ np.linalg.inv(s)
+        self.p[ESTIMATED] += gain @ residual
+        self.cov = (np.eye(2) - gain @ jac) @ self.cov
+        self.p[ESTIMATED] = np.clip(self.p[ESTIMATED], 0.5, 1.5)  # a bias beyond 50 % is not aerodynamics
+        return self.p.copy()

@@ -1,4 +1,4 @@
-"""Guidance sub-commands: ``converge``."""
+"""Guidance sub-commands: ``converge`` and ``reproduce``."""
 
 from __future__ import annotations
 
@@ -17,6 +17,17 @@ def register(sub, scenario_arg):
     p.add_argument("--scheme", choices=("simpson", "hermite-simpson"), default="simpson")
     p.add_argument("--json", metavar="FILE", help="write the iteration records as JSON")
     p.set_defaults(run=_cmd_converge)
+
+    p = sub.add_parser(
+        "reproduce",
+        help="Table 2 and Figures 4-8: every case with every guidance law, and the hindsight optimum",
+    )
+    scenario_arg(p)
+    p.add_argument("--out", metavar="DIR", default="results", help="output directory (default results/)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON instead of the table")
+    p.add_argument("--latency", type=int, choices=(0, 1), help="override the scenario's latency_cycles")
+    p.add_argument("--fresh", action="store_true", help="ignore flights cached in DIR/runs/")
+    p.set_defaults(run=_cmd_reproduce)
 
 
 def converge(scenario, from_case=None, steps=20, scheme="simpson"):
@@ -107,7 +118,9 @@ def _cmd_converge(args):
             f"{r['delta_p']:10.2e} {r['eq30_ratio']:7.2g}"
         )
     fuel = out["final_fuel_kg"]
-    print(f"penalty: at the eta in force per step; 'at eta*': every iterate at eta* = {out['common_eta']:.4g}")
+    print(
+        f"penalty: at the eta in force per step; 'at eta*': every iterate at eta* = {out['common_eta']:.4g}"
+    )
     print(
         f"off-line optimum: {out['offline_fuel_kg']:.2f} kg at {out['offline_intervals']} intervals "
         f"(guidance {100 * (fuel / out['offline_fuel_kg'] - 1):+.3f} %), "
@@ -118,4 +131,30 @@ def _cmd_converge(args):
         from .report import write_json
 
         write_json(args.json, out)
+    return 0
+
+
+def _cmd_reproduce(args):
+    import json
+    import sys
+
+    from .reproduce import format_table, reproduce
+    from .report import _plain
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.latency is not None:
+        scenario.guidance.latency_cycles = args.latency
+    result = reproduce(
+        scenario, args.out, fresh=args.fresh, show_progress=not args.json and sys.stderr.isatty()
+    )
+    if args.json:
+        print(json.dumps(_plain(result), indent=2))
+        return 0
+    print(format_table(result))
+    print(
+        f"\nlatency {scenario.guidance.latency_cycles} cycle(s), cycle {scenario.guidance.cycle_s} s; "
+        f"wrote {args.out}/table2.csv, table2.json, histories.nc, figure4-8 PNGs "
+        f"({result['wall_time_s']:.1f} s)"
+    )
     return 0

@@ -137,13 +137,19 @@ def energy_rate(problem, x_si, command, dispersion=None):
     rates = np.asarray(problem.dynamics.time_si(x_si, command(e), p)).ravel()
     r = EARTH_RADIUS_M + x_si[0]
     # E = V^2/2 - 1/R in units of the velocity unit and the Earth radius
-    return float(
-        (x_si[1] * rates[1] / VELOCITY_UNIT_MPS**2 + EARTH_RADIUS_M * rates[0] / r**2)
-    )
+    return float((x_si[1] * rates[1] / VELOCITY_UNIT_MPS**2 + EARTH_RADIUS_M * rates[0] / r**2))
 
 
 def fly(
-    truth, model, law, initial_command, options=None, navigation=None, x0_si=None, estimator=None, progress=None
+    truth,
+    model,
+    law,
+    initial_command,
+    options=None,
+    navigation=None,
+    x0_si=None,
+    estimator=None,
+    progress=None,
 ):
     """Fly one closed-loop ascent.
 
@@ -191,8 +197,9 @@ def fly(
             nav = navigation.measure(x)
             w0 = time.perf_counter()
             if estimator is not None and previous is not None:
-                expected = predict(model, previous[0], o.cycle_s, previous[1], p_model)
-                p_model = estimator.update(previous[0], nav, o.cycle_s, previous[1], expected)
+                expected = predict(model, previous[0], o.cycle_s, previous[1], estimator.p)
+                p_estimate = estimator.update(previous[0], nav, o.cycle_s, previous[1], expected)
+                p_model = p_model + estimator.options.model_blend * (p_estimate - p_model)
                 law.dispersion = p_model
             solve_from = nav
             if o.latency_cycles == 1:

@@ -67,9 +67,32 @@ class OptimizerSpec(_Strict):
 
 class GuidanceSpec(_Strict):
     cycle_s: float = Field(0.3, gt=0, le=10)
+    latency_cycles: int = Field(1, ge=0, le=1)
+    freeze_time_to_go_s: float = Field(3.0, ge=0, le=60)
     nodes: int = Field(10, ge=2, le=200)
     sharpness: float = Field(300.0, gt=0, le=1e6)
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)
+
+    def options(self):
+        """The correction guidance's options."""
+        from .guidance.correction import GuidanceOptions
+
+        return GuidanceOptions(
+            nodes=self.nodes,
+            sharpness=self.sharpness,
+            throttle_sharpness=self.throttle_sharpness,
+            condition_number=False,
+        )
+
+    def flight_options(self):
+        """How the closed loop is flown."""
+        from .closedloop import FlightOptions
+
+        return FlightOptions(
+            cycle_s=self.cycle_s,
+            latency_cycles=self.latency_cycles,
+            freeze_time_to_go_s=self.freeze_time_to_go_s,
+        )
 
 
 class CaseSpec(_Strict):

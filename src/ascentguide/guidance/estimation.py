@@ -37,10 +37,17 @@ class EstimatorOptions:
     floor_std : tuple
         Measurement-noise floor of the per-cycle (speed m/s, flight path rad)
         residual: the prediction's own error. Navigation noise adds to it.
+    model_blend : float
+        Fraction of the gap between the guidance model and the estimate
+        closed per cycle. The estimate settles within a cycle or two; a
+        model that jumps by 10 % leaves the reference far from optimal for
+        the one correction step a cycle makes (measured: with a jump the
+        case-3 flight diverges, with 0.3 all five cases converge).
     """
 
     prior_std: float = 0.2
     floor_std: tuple = (1e-4, 1e-7)
+    model_blend: float = 0.3
 
 
 class AeroEstimator:

@@ -17,13 +17,27 @@ dR/dE (more drag, more time and so more climb per unit energy). The gain
 backwards from ``P(s_f) = Q_f``. Each cycle the law commands
 ``u_ref(E) + [-K y, 0]``, saturated at the bounds.
 
-Weights (:class:`TrackingOptions`): small running weights
-``Q = diag(0.01, 0.01)``, ``R = 1`` and a heavy terminal weight
-``Q_f = diag(1e3, 1e3)``: the law steers for the terminal conditions and lets
-the path deviate where the dispersed vehicle cannot follow it. Heavier
-running weights make it hold the path and then fail at the end, where the
-flight-path error it built up needs more alpha than the thrust margin allows.
-The law knows nothing of the q limit.
+Weights (:class:`TrackingOptions`): ``Q = diag(70, 0.01)``, ``R = 1`` and a
+terminal weight ``Q_f = diag(1e3, 1e3)``. The law knows nothing of the q
+limit; it respects it by holding the reference's radius at each energy (the
+dynamic pressure is a function of altitude and speed only, so on the
+reference's R(E) it equals the reference's q). The flight-path angle is
+left nearly free along the way: a drag bias means more time, hence more
+climb, per unit energy, so holding R(E) takes a flatter path than the
+reference's, and a law that also holds gamma(E) builds up an error it must
+remove at the end with more alpha than the thrust margin allows (it then
+stalls below E_f). Measured on the five cases (latency 1, cycle 0.3 s):
+
+=========  ===============  ====================  =====================
+Q_R        q_max (kPa)      worst |dgamma_f|      reaches E_f
+=========  ===============  ====================  =====================
+0.01       144.5 to 152.4   0.13 deg              all
+10         142.0 to 142.5   0.20 deg              yes (cases 1, 3, 5)
+70         140.4 to 140.6   0.25 deg              all
+100        140.3 to 140.4   0.26 deg              yes (cases 1, 3, 5)
+=========  ===============  ====================  =====================
+
+Q_R = 70 is the smallest weight that keeps q within 140.7 kPa in all five cases.
 """
 
 from __future__ import annotations
@@ -50,7 +64,7 @@ class TrackingOptions:
     held at its value this long before the end, as flight codes do.
     """
 
-    state: tuple = (0.01, 0.01)
+    state: tuple = (70.0, 0.01)
     alpha: float = 1.0
     terminal: tuple = (1e3, 1e3)
     gain_hold_s: float = 5.0

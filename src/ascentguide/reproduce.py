@@ -1,0 +1,348 @@
+"""The paper's Table 2 and Figures 4 to 8: every case, every guidance law, and the hindsight optimum.
+
+:func:`run_case` flies one case with one law; :func:`reproduce` runs them
+all, caching each flight in ``DIR/runs/`` (written atomically, keyed by the
+scenario and the options), so an interrupted run resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .closedloop import fly
+from .dynamics import energy_of_si, normalised_from_si
+from .report import write_atomic, write_json
+
+LAWS = ("correction", "correction-adaptive", "tracking")
+SHORT = {"correction": "corr", "correction-adaptive": "adapt", "tracking": "track"}
+LAW_HELP = {
+    "correction": "the paper's optimal trajectory correction guidance, nominal model",
+    "correction-adaptive": "the same, with the in-flight estimate of the lift and drag scale factors",
+    "tracking": "energy-indexed LQR tracking of the off-line nominal optimum",
+}
+
+
+def make_law(name, scenario, nominal, reference):
+    """A guidance law by name, and the estimator it flies with (or None)."""
+    from .guidance.correction import CorrectionGuidance
+    from .guidance.estimation import AeroEstimator
+    from .guidance.tracking import TrackingGuidance
+
+    if name == "tracking":
+        return TrackingGuidance(nominal, reference), None
+    law = CorrectionGuidance(nominal, reference, scenario.guidance.options())
+    return law, (AeroEstimator(nominal) if name == "correction-adaptive" else None)
+
+
+def flight_record(truth, flight):
+    """Time histories (SI) and per-cycle status of a flight, as plain arrays."""
+    x = np.asarray(normalised_from_si(truth.vehicle, flight.x_si.T))
+    n = x.shape[1]
+    q, mach = (
+        np.asarray(v).ravel()
+        for v in truth.dynamics.outputs.map(n)(x, flight.command.T, truth.dispersion)[:2]
+    )
+    cycles = flight.cycles
+    keys = sorted({k for c in cycles for k, v in c.items() if np.isscalar(v) and not isinstance(v, str)})
+    return {
+        "time_s": flight.t_s,
+        "altitude_m": flight.x_si[:, 0],
+        "velocity_mps": flight.x_si[:, 1],
+        "flight_path_deg": np.degrees(flight.x_si[:, 2]),
+        "mass_kg": flight.x_si[:, 3],
+        "alpha_deg": np.degrees(flight.command[:, 0]),
+        "throttle": flight.command[:, 1],
+        "q_pa": q,
+        "mach": mach,
+        "energy": energy_of_si(flight.x_si[:, 0], flight.x_si[:, 1]),
+        "fuel_kg": flight.x_si[0, 3] - flight.x_si[:, 3],
+        "cycles": {k: np.array([c.get(k, np.nan) for c in cycles], float) for k in keys},
+    }
+
+
+def run_case(scenario, case, law_name, reference, hindsight_fuel_kg, progress=None):
+    """Fly one case with one law; the Table 2 row and the time histories."""
+    nominal = scenario.problem()
+    truth = scenario.problem(case)
+    law, estimator = make_law(law_name, scenario, nominal, reference)
+
+    def initial(e):
+        return reference.control_at(np.array([e]))[0]
+
+    flight = fly(
+        truth,
+        nominal,
+        law,
+        initial,
+        scenario.guidance.flight_options(),
+        estimator=estimator,
+        progress=progress,
+    )
+    record = flight_record(truth, flight)
+    ms = flight.cycle_ms()
+    row = {
+        "case": case,
+        "guidance": law_name,
+        **flight.terminal_errors(truth),
+        "fuel_kg": flight.fuel_kg,
+        "q_max_pa": float(np.max(record["q_pa"])),
+        "hindsight_fuel_kg": hindsight_fuel_kg,
+        "gap_percent": 100 * (flight.fuel_kg / hindsight_fuel_kg - 1),
+        "final_time_s": float(flight.t_s[-1]),
+        "reached_final_energy": flight.reached_final_energy,
+        "cycles": len(flight.cycles),
+        "cycle_ms_median": float(np.median(ms)) if len(ms) else 0.0,
+        "cycle_ms_max": float(np.max(ms)) if len(ms) else 0.0,
+        "wall_time_s": {k: float(v) for k, v in flight.wall_time_s.items()},
+    }
+    return row, record
+
+
+def fingerprint(scenario, laws):
+    """A key of everything a cached flight depends on."""
+    from . import __version__
+
+    text = json.dumps(
+        {"scenario": scenario.model_dump(mode="json"), "laws": list(laws), "version": __version__},
+        sort_keys=True,
+    )
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _save_run(path, row, record):
+    data = {
+        "row": row,
+        "record": {k: v for k, v in record.items() if k != "cycles"},
+        "cycles": record["cycles"],
+    }
+    write_json(path, data)
+
+
+def _load_run(path):
+    data = json.loads(Path(path).read_text())
+    record = {k: np.asarray(v, float) for k, v in data["record"].items()}
+    record["cycles"] = {k: np.asarray(v, float) for k, v in data["cycles"].items()}
+    return data["row"], record
+
+
+def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress=True):
+    """Run every case with every law and the hindsight optimum; write Table 2, figures, histories.
+
+    Returns
+    -------
+    dict
+        ``rows`` (one per case and law), ``hindsight`` (per case), the
+        nominal off-line optimum and the wall time.
+    """
+    import time
+
+    from tqdm import tqdm
+
+    from .cli import solve_offline
+
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    runs_dir = out / "runs" / fingerprint(scenario, laws)
+    nominal_solution = solve_offline(scenario)
+    reference = nominal_solution.trajectory
+    cases = [c.name for c in scenario.cases]
+    rows, records, hindsight = [], {}, {}
+    bar = tqdm(total=len(cases) * len(laws), unit="flight", disable=not show_progress, leave=False)
+    for case in cases:
+        h = solve_offline(scenario, case)
+        hindsight[case] = {"fuel_kg": h.fuel_kg, "final_time_s": h.final_time_s, "status": h.status}
+        for law_name in laws:
+            path = runs_dir / f"{case}-{law_name}.json"
+            bar.set_description(f"{case} {law_name}")
+            if path.exists() and not fresh:
+                row, record = _load_run(path)
+            else:
+                done = len(rows)
+
+                def progress(fraction, done=done):
+                    bar.n = done + fraction
+                    bar.refresh()
+
+                row, record = run_case(scenario, case, law_name, reference, h.fuel_kg, progress)
+                _save_run(path, row, record)
+            bar.n = len(rows) + 1
+            bar.refresh()
+            rows.append(row)
+            records[(case, law_name)] = record
+    bar.close()
+    result = {
+        "rows": rows,
+        "hindsight": hindsight,
+        "nominal_offline_fuel_kg": nominal_solution.fuel_kg,
+        "q_limit_pa": scenario.constraints.q_max_pa,
+        "latency_cycles": scenario.guidance.latency_cycles,
+        "laws": {k: LAW_HELP[k] for k in laws},
+    }
+    write_json(out / "table2.json", result)
+    write_atomic(out / "table2.csv", table_csv(rows))
+    write_histories(out / "histories.nc", records, scenario)
+    plot_figures(out, records, scenario.constraints.q_max_pa, cases, laws)
+    result["wall_time_s"] = time.perf_counter() - t_start
+    return result
+
+
+CSV_KEYS = (
+    "case",
+    "guidance",
+    "dr_f_m",
+    "dv_f_mps",
+    "dgamma_f_deg",
+    "fuel_kg",
+    "hindsight_fuel_kg",
+    "gap_percent",
+    "q_max_pa",
+    "final_time_s",
+    "reached_final_energy",
+    "cycles",
+    "cycle_ms_median",
+)
+
+
+def table_csv(rows):
+    """Table 2 as CSV text, one row per case and law."""
+    lines = [",".join(CSV_KEYS)]
+    for r in rows:
+        lines.append(
+            ",".join(str(r[k]) if isinstance(r[k], (str, bool)) else f"{r[k]:.6g}" for k in CSV_KEYS)
+        )
+    return "\n".join(lines) + "\n"
+
+
+def format_table(result):
+    """The printed Table 2: the paper's layout, then every law's terminal errors."""
+    rows = {(r["case"], r["guidance"]): r for r in result["rows"]}
+    laws = list(result["laws"])
+    cases = list(result["hindsight"])
+    head = f"{'case':<8}{'dr_f m':>9}{'dv_f m/s':>10}{'dgam_f deg':>11}"
+    head += "".join(f"{'fuel ' + SHORT.get(law, law):>12}" for law in laws)
+    head += f"{'hindsight':>11}" + "".join(f"{'gap ' + SHORT.get(law, law):>11}" for law in laws)
+    head += f"{'q_max kPa':>11}"
+    lines = [
+        "Table 2: terminal errors and q_max of the correction guidance (corr); fuel in kg, gaps in % "
+        "against the hindsight optimum",
+        head,
+    ]
+    for case in cases:
+        c = rows[(case, laws[0])]
+        line = f"{case:<8}{c['dr_f_m']:9.2f}{c['dv_f_mps']:10.4f}{c['dgamma_f_deg']:11.4f}"
+        line += "".join(f"{rows[(case, law)]['fuel_kg']:12.2f}" for law in laws)
+        line += f"{result['hindsight'][case]['fuel_kg']:11.2f}"
+        line += "".join(f"{rows[(case, law)]['gap_percent']:+11.3f}" for law in laws)
+        line += f"{c['q_max_pa'] / 1e3:11.3f}"
+        lines.append(line)
+    lines += ["", "Every law at E = E_f:"]
+    lines.append(
+        f"{'case':<8}{'guidance':<21}{'dr_f m':>9}{'dv_f m/s':>10}{'dgam_f deg':>11}{'fuel kg':>10}"
+        f"{'gap %':>8}{'q_max kPa':>11}{'t_f s':>8}{'cycles':>7}{'ms/cycle':>9}"
+    )
+    for r in result["rows"]:
+        flag = "" if r["reached_final_energy"] else "  E_f NOT REACHED"
+        lines.append(
+            f"{r['case']:<8}{r['guidance']:<21}{r['dr_f_m']:9.2f}{r['dv_f_mps']:10.4f}{r['dgamma_f_deg']:11.4f}"
+            f"{r['fuel_kg']:10.2f}{r['gap_percent']:+8.3f}{r['q_max_pa'] / 1e3:11.3f}{r['final_time_s']:8.2f}"
+            f"{r['cycles']:7d}{r['cycle_ms_median']:9.2f}{flag}"
+        )
+    return "\n".join(lines)
+
+
+def write_histories(path, records, scenario):
+    """One self-describing NetCDF file of every flight's time histories and cycle status."""
+    import xarray as xr
+
+    runs = [f"{case}/{law}" for case, law in records]
+    n_samples = max(len(r["time_s"]) for r in records.values())
+    cycle_keys = sorted({k for r in records.values() for k in r["cycles"]})
+    n_cycles = max((len(v) for r in records.values() for v in r["cycles"].values()), default=0)
+
+    def padded(values, n):
+        out = np.full(n, np.nan)
+        out[: len(values)] = values
+        return out
+
+    units = {
+        "time_s": "s",
+        "altitude_m": "m",
+        "velocity_mps": "m/s",
+        "flight_path_deg": "deg",
+        "mass_kg": "kg",
+        "alpha_deg": "deg",
+        "throttle": "1",
+        "q_pa": "Pa",
+        "mach": "1",
+        "energy": "normalised (V^2/2 - 1/R, units sqrt(g0 r0) and r0)",
+        "fuel_kg": "kg",
+    }
+    data = {
+        k: (("run", "sample"), np.stack([padded(r[k], n_samples) for r in records.values()]), {"units": u})
+        for k, u in units.items()
+    }
+    for k in cycle_keys:
+        data[f"cycle_{k}"] = (
+            ("run", "cycle"),
+            np.stack([padded(r["cycles"].get(k, []), n_cycles) for r in records.values()]),
+            {"description": f"guidance status per cycle: {k}"},
+        )
+    ds = xr.Dataset(
+        data,
+        coords={"run": runs},
+        attrs={
+            "title": "ascentguide closed-loop flights (Table 2 runs)",
+            "scenario": json.dumps(scenario.model_dump(mode="json")),
+            "padding": "NaN after the end of each run",
+        },
+    )
+    path = Path(path)
+    tmp = path.with_suffix(".nc.tmp")
+    ds.to_netcdf(tmp, engine="scipy")
+    tmp.replace(path)
+
+
+FIGURES = (
+    ("figure4_altitude.png", "altitude_m", "altitude (km)", 1e-3),
+    ("figure5_velocity.png", "velocity_mps", "speed (m/s)", 1.0),
+    ("figure6_flight_path.png", "flight_path_deg", "flight-path angle (deg)", 1.0),
+    ("figure7_alpha.png", "alpha_deg", "angle of attack (deg)", 1.0),
+    ("figure8_dynamic_pressure.png", "q_pa", "dynamic pressure (kPa)", 1e-3),
+)
+
+
+def plot_figures(out, records, q_max_pa, cases, laws):
+    """Figures 4 to 8: one quantity against time, all cases; correction solid, tracking dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    styles = {"correction": "-", "correction-adaptive": ":", "tracking": "--"}
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for name, key, label, scale in FIGURES:
+        fig, ax = plt.subplots(figsize=(7.5, 4.5))
+        for i, case in enumerate(cases):
+            for law in laws:
+                r = records[(case, law)]
+                ax.plot(
+                    r["time_s"],
+                    np.asarray(r[key]) * scale,
+                    styles.get(law, "-"),
+                    color=colours[i % len(colours)],
+                    lw=1.2 if law == "correction" else 0.9,
+                    label=f"{case} {law}",
+                )
+        if key == "q_pa":
+            ax.axhline(q_max_pa * scale, color="k", lw=1, ls="-.", label="q limit")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6, ncol=3)
+        fig.tight_layout()
+        fig.savefig(Path(out) / name, dpi=120)
+        plt.close(fig)

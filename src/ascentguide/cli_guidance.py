@@ -138,8 +138,8 @@ def _cmd_reproduce(args):
     import json
     import sys
 
-    from .reproduce import format_table, reproduce
     from .report import _plain
+    from .reproduce import format_table, reproduce
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario)

@@ -137,7 +137,7 @@ def energy_rate(problem, x_si, command, dispersion=None):
     rates = np.asarray(problem.dynamics.time_si(x_si, command(e), p)).ravel()
     r = EARTH_RADIUS_M + x_si[0]
     # E = V^2/2 - 1/R in units of the velocity unit and the Earth radius
-    return float((x_si[1] * rates[1] / VELOCITY_UNIT_MPS**2 + EARTH_RADIUS_M * rates[0] / r**2))
+    return float(x_si[1] * rates[1] / VELOCITY_UNIT_MPS**2 + EARTH_RADIUS_M * rates[0] / r**2)
 
 
 def fly(

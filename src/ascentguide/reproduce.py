@@ -222,7 +222,8 @@ def format_table(result):
     rows = {(r["case"], r["guidance"]): r for r in result["rows"]}
     laws = list(result["laws"])
     cases = list(result["hindsight"])
-    head = f"{'case':<8}{'dr_f m':>9}{'dv_f m/s':>10}{'dgam_f deg':>11}"
+    w = max(8, 2 + max(len(c) for c in cases))
+    head = f"{'case':<{w}}{'dr_f m':>9}{'dv_f m/s':>10}{'dgam_f deg':>11}"
     head += "".join(f"{'fuel ' + SHORT.get(law, law):>12}" for law in laws)
     head += f"{'hindsight':>11}" + "".join(f"{'gap ' + SHORT.get(law, law):>11}" for law in laws)
     head += f"{'q_max kPa':>11}"
@@ -233,7 +234,7 @@ def format_table(result):
     ]
     for case in cases:
         c = rows[(case, laws[0])]
-        line = f"{case:<8}{c['dr_f_m']:9.2f}{c['dv_f_mps']:10.4f}{c['dgamma_f_deg']:11.4f}"
+        line = f"{case:<{w}}{c['dr_f_m']:9.2f}{c['dv_f_mps']:10.4f}{c['dgamma_f_deg']:11.4f}"
         line += "".join(f"{rows[(case, law)]['fuel_kg']:12.2f}" for law in laws)
         line += f"{result['hindsight'][case]['fuel_kg']:11.2f}"
         line += "".join(f"{rows[(case, law)]['gap_percent']:+11.3f}" for law in laws)
@@ -241,13 +242,13 @@ def format_table(result):
         lines.append(line)
     lines += ["", "Every law at E = E_f:"]
     lines.append(
-        f"{'case':<8}{'guidance':<21}{'dr_f m':>9}{'dv_f m/s':>10}{'dgam_f deg':>11}{'fuel kg':>10}"
+        f"{'case':<{w}}{'guidance':<21}{'dr_f m':>9}{'dv_f m/s':>10}{'dgam_f deg':>11}{'fuel kg':>10}"
         f"{'gap %':>8}{'q_max kPa':>11}{'t_f s':>8}{'cycles':>7}{'ms/cycle':>9}"
     )
     for r in result["rows"]:
         flag = "" if r["reached_final_energy"] else "  E_f NOT REACHED"
         lines.append(
-            f"{r['case']:<8}{r['guidance']:<21}{r['dr_f_m']:9.2f}{r['dv_f_mps']:10.4f}{r['dgamma_f_deg']:11.4f}"
+            f"{r['case']:<{w}}{r['guidance']:<21}{r['dr_f_m']:9.2f}{r['dv_f_mps']:10.4f}{r['dgamma_f_deg']:11.4f}"
             f"{r['fuel_kg']:10.2f}{r['gap_percent']:+8.3f}{r['q_max_pa'] / 1e3:11.3f}{r['final_time_s']:8.2f}"
             f"{r['cycles']:7d}{r['cycle_ms_median']:9.2f}{flag}"
         )

@@ -1,0 +1,125 @@
+"""The truth plant, the tracking baseline and closed-loop flights (issue 4)."""
+
+import numpy as np
+import pytest
+
+from ascentguide.cli import solve_offline
+from ascentguide.closedloop import FlightOptions, Navigation, fly
+from ascentguide.dynamics import energy_of_si, si_from_normalised
+from ascentguide.guidance.correction import CorrectionGuidance
+from ascentguide.guidance.estimation import AeroEstimator
+from ascentguide.guidance.tracking import TrackingGuidance
+from ascentguide.plant import Plant
+from ascentguide.reproduce import flight_record
+from ascentguide.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def setup():
+    scenario = load_scenario()
+    reference = solve_offline(scenario).trajectory
+    return scenario, scenario.problem(), reference
+
+
+def _initial(reference):
+    return lambda e: reference.control_at(np.array([e]))[0]
+
+
+def test_plant_ends_exactly_at_the_final_energy(setup):
+    scenario, nominal, reference = setup
+    x0 = si_from_normalised(nominal.vehicle, nominal.x0)
+    arc = Plant(nominal).propagate(x0, 0.0, 400.0, _initial(reference))
+    assert arc.reached_final_energy
+    # Event location (not the next step): E at the last sample equals E_f to rounding.
+    assert abs(energy_of_si(*arc.final[:2]) - nominal.ef) < 1e-12
+
+
+def test_plant_flies_the_schedule_against_its_own_energy(setup):
+    # A step schedule in E: alpha 1 deg below E_mid, 3 deg above. One arc across the
+    # switch must land where two arcs land that are split at E_mid by event location.
+    scenario, nominal, _ = setup
+    x0 = si_from_normalised(nominal.vehicle, nominal.x0)
+    e_mid = nominal.e0 + 0.1 * (nominal.ef - nominal.e0)
+
+    def command(alpha_deg):
+        return lambda e: np.array([np.radians(alpha_deg), 1.0])
+
+    def schedule(e):
+        return command(1.0 if e < e_mid else 3.0)(e)
+
+    whole = Plant(nominal, rtol=1e-12).propagate(x0, 0.0, 20.0, schedule)
+    first = Plant(nominal, rtol=1e-12)
+    first.final_energy = e_mid
+    arc1 = first.propagate(x0, 0.0, 20.0, command(1.0))
+    assert arc1.reached_final_energy and 0 < arc1.t_s[-1] < 20.0
+    arc2 = Plant(nominal, rtol=1e-12).propagate(arc1.final, arc1.t_s[-1], 20.0 - arc1.t_s[-1], command(3.0))
+    # Measured agreement 1e-6 m, 2e-10 rad; a schedule read against time would miss by metres.
+    assert abs(whole.final[0] - arc2.final[0]) < 1e-3
+    assert abs(whole.final[2] - arc2.final[2]) < 1e-8
+    flat = Plant(nominal).propagate(x0, 0.0, 20.0, command(1.0))
+    assert abs(flat.final[2] - whole.final[2]) > np.radians(0.5)  # the switch matters
+
+
+def test_tracking_reaches_the_target_on_a_nominal_flight(setup):
+    scenario, nominal, reference = setup
+    flight = fly(nominal, nominal, TrackingGuidance(nominal, reference), _initial(reference))
+    err = flight.terminal_errors(nominal)
+    # Measured 2.2 m, -0.011 m/s, -0.008 deg (no dispersion: only the last 3 s frozen
+    # and the 40-interval reference's interpolation error remain).
+    assert flight.reached_final_energy
+    assert abs(err["dr_f_m"]) < 10.0
+    assert abs(err["dv_f_mps"]) < 0.05
+    assert abs(err["dgamma_f_deg"]) < 0.02
+    assert abs(flight.fuel_kg / 5212.71 - 1) < 0.001  # the off-line optimum's fuel
+
+
+@pytest.mark.slow
+def test_correction_guidance_closed_loop_case4(setup):
+    # Case 4 (CL -10 %, CD +10 %, +1000 m), one-cycle latency, 0.3 s cycle.
+    scenario, nominal, reference = setup
+    truth = scenario.problem("case4")
+    guidance = CorrectionGuidance(nominal, reference, scenario.guidance.options())
+    flight = fly(truth, nominal, guidance, _initial(reference), scenario.guidance.flight_options())
+    err = flight.terminal_errors(truth)
+    assert flight.reached_final_energy
+    # The paper's Table 2 worst figures (issue 4); measured -2.8 m, 0.014 m/s, -0.15 deg.
+    assert abs(err["dr_f_m"]) <= 110.0
+    assert abs(err["dv_f_mps"]) <= 0.5
+    assert abs(err["dgamma_f_deg"]) <= 0.25
+    accepted = np.mean([c["accepted"] for c in flight.cycles])
+    assert accepted >= 0.95, accepted  # measured 0.98: a few cycles keep the last reference
+    q_flown = flight_record(truth, flight)["q_pa"].max()
+    assert q_flown <= 140_700.0  # issue 4; measured 139.75 kPa
+
+
+@pytest.mark.slow
+def test_estimator_learns_the_aerodynamic_bias(setup):
+    scenario, nominal, reference = setup
+    truth = scenario.problem("case1")
+    guidance = CorrectionGuidance(nominal, reference, scenario.guidance.options())
+    estimator = AeroEstimator(nominal)
+    flight = fly(
+        truth, nominal, guidance, _initial(reference), scenario.guidance.flight_options(), estimator=estimator
+    )
+    # The truth is CL x 0.9, CD x 1.1 (case 1); measured within 1e-6 at the end.
+    assert abs(estimator.p[0] - 0.9) < 1e-4 and abs(estimator.p[1] - 1.1) < 1e-4
+    err = flight.terminal_errors(truth)
+    # Ten times the paper's accuracy (issue 4's goal); measured 3 mm, 1e-5 m/s, 1e-4 deg.
+    assert abs(err["dr_f_m"]) <= 10.0
+    assert abs(err["dv_f_mps"]) <= 0.05
+    assert abs(err["dgamma_f_deg"]) <= 0.02
+
+
+def test_navigation_errors_are_reproducible():
+    nav = Navigation(bias=(10.0, 0.0, 0.0, 0.0), noise_std=(1.0, 0.1, 1e-4, 0.0), seed=3)
+    again = Navigation(bias=(10.0, 0.0, 0.0, 0.0), noise_std=(1.0, 0.1, 1e-4, 0.0), seed=3)
+    x = np.array([20_000.0, 1000.0, 0.0, 110_000.0])
+    a, b = nav.measure(x), again.measure(x)
+    assert np.array_equal(a, b)
+    assert a[3] == x[3]  # no noise asked on the mass
+    assert 0 < abs(a[0] - x[0] - 10.0) < 6.0  # bias plus a (< 6 sigma) noise draw
+
+
+def test_flight_options_reject_other_latencies():
+    with pytest.raises(ValueError):
+        FlightOptions(latency_cycles=2)

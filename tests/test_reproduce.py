@@ -1,0 +1,85 @@
+"""The full Table 2 reproduction on the default scenario (issue 4's acceptance), about 65 s."""
+
+import json
+
+import numpy as np
+import pytest
+
+from ascentguide.reproduce import reproduce
+from ascentguide.scenario import load_scenario
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("results")
+    return reproduce(load_scenario(), out, show_progress=False), out
+
+
+def _rows(result, law):
+    return [r for r in result[0]["rows"] if r["guidance"] == law]
+
+
+def test_correction_guidance_meets_the_papers_table2(result):
+    rows = _rows(result, "correction")
+    assert len(rows) == 5
+    for r in rows:  # the paper's worst figures; measured <= 3.0 m, 0.015 m/s, 0.15 deg
+        assert r["reached_final_energy"]
+        assert abs(r["dr_f_m"]) <= 110.0
+        assert abs(r["dv_f_mps"]) <= 0.5
+        assert abs(r["dgamma_f_deg"]) <= 0.25
+        assert r["q_max_pa"] <= 140_700.0  # measured <= 139.75 kPa
+        assert r["gap_percent"] <= 1.0  # measured +0.47 to +0.51 %
+
+
+def test_adaptive_correction_reaches_ten_times_the_papers_accuracy(result):
+    for r in _rows(result, "correction-adaptive"):  # measured < 5 mm, 1e-4 m/s, 1e-3 deg
+        assert abs(r["dr_f_m"]) <= 10.0
+        assert abs(r["dv_f_mps"]) <= 0.05
+        assert abs(r["dgamma_f_deg"]) <= 0.02
+        assert r["q_max_pa"] <= 140_700.0
+        assert r["gap_percent"] < 0.3  # measured +0.21 to +0.26 %
+
+
+def test_tracking_reaches_the_target_within_the_same_tolerances(result):
+    tracking = {r["case"]: r for r in _rows(result, "tracking")}
+    adaptive = {r["case"]: r for r in _rows(result, "correction-adaptive")}
+    for case, r in tracking.items():  # measured <= 34 m, 0.17 m/s, 0.25 deg, 140.6 kPa
+        assert r["reached_final_energy"]
+        assert abs(r["dr_f_m"]) <= 110.0
+        assert abs(r["dv_f_mps"]) <= 0.5
+        assert abs(r["dgamma_f_deg"]) <= 0.25
+        assert r["q_max_pa"] <= 140_700.0
+        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 6.8 to 25.7 kg more
+
+
+def test_every_flight_burns_at_least_the_hindsight_optimum(result):
+    # The hindsight optimum is a lower bound for any law that meets the constraints.
+    for r in result[0]["rows"]:
+        assert r["fuel_kg"] >= r["hindsight_fuel_kg"] * (1 - 1e-4)
+
+
+def test_files_and_json_schema(result):
+    import xarray as xr
+
+    _, out = result
+    table = json.loads((out / "table2.json").read_text())
+    keys = {"case", "guidance", "dr_f_m", "dv_f_mps", "dgamma_f_deg", "fuel_kg", "q_max_pa"}
+    keys |= {"hindsight_fuel_kg", "cycles", "cycle_ms_median"}
+    assert len(table["rows"]) == 15 and all(keys <= set(r) for r in table["rows"])
+    assert (out / "table2.csv").read_text().count("\n") == 16
+    for n in range(4, 9):
+        assert len(list(out.glob(f"figure{n}_*.png"))) == 1
+    with xr.open_dataset(out / "histories.nc", engine="scipy") as ds:
+        assert ds.sizes["run"] == 15
+        alt = ds["altitude_m"].sel(run="case4/correction").values
+        assert abs(np.nanmax(alt) - 35_000.0) < 110.0
+        assert ds["q_pa"].attrs["units"] == "Pa"
+
+
+def test_a_second_run_resumes_from_the_cache(result, tmp_path):
+    first, out = result
+    again = reproduce(load_scenario(), out, show_progress=False)
+    assert again["rows"] == first["rows"]
+    assert again["wall_time_s"] < 0.5 * first["wall_time_s"]

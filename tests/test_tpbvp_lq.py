@@ -73,3 +73,26 @@ def test_solution_is_exact_at_machine_precision_for_a_fine_mesh():
     # At N = 64, Hermite-Simpson reproduces control and costate to < 1e-8.
     err_w, err_lam, err_z = _solve(64, "hermite-simpson")
     assert max(err_w, err_lam, err_z) < 1e-8
+
+
+@pytest.mark.parametrize("scheme", ["simpson", "hermite-simpson"])
+def test_base_merit_reuses_the_linearisation_exactly(scheme):
+    # The line search's first evaluation comes from the linearisation's blocks; it must
+    # equal the merit function and the AD directional derivative of the cost (to rounding).
+    from ascentguide.cli import solve_offline
+    from ascentguide.guidance.correction import CorrectionGuidance, GuidanceOptions
+    from ascentguide.scenario import load_scenario
+
+    scenario = load_scenario()
+    g = CorrectionGuidance(
+        scenario.problem(), solve_offline(scenario).trajectory, GuidanceOptions(scheme=scheme)
+    )
+    tp, (s, Z, Wp, Lam), p = g.tpbvp, g._ref, g.dispersion
+    zc = Z[:, 0] + 0.01
+    blocks, _ = tp.linearise(Z, Wp, Lam, p, s)
+    rng = np.random.default_rng(0)
+    dZ, dW = rng.standard_normal(Z.shape), rng.standard_normal(Wp.shape)
+    d = np.concatenate([dZ.ravel(order="F"), dW.ravel(order="F")])
+    direct = [float(v) for v in tp.merit(Z, Wp, zc, p, s)] + [float(tp.cost_derivative(Z, Wp, p, s, d))]
+    reused = [float(v) for v in tp.base_merit(blocks, Z, zc, s, dZ, dW)]
+    assert np.allclose(reused, direct, rtol=1e-12, atol=1e-12)  # measured 4e-14

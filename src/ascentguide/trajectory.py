@@ -16,10 +16,21 @@ def interleave(nodes, mids):
     return out
 
 
+_MAPPED = {}
+
+
+def mapped(function, n):
+    """``function.map(n)``, built once (building a map costs more than calling it)."""
+    key = (id(function), n)
+    if key not in _MAPPED:
+        _MAPPED[key] = (function, function.map(n))  # holding function keeps its id unique
+    return _MAPPED[key][1]
+
+
 def time_along_energy(problem, grid_e, state, control, dispersion=None):
     """Time (s) along an energy grid with midpoints: Simpson's rule on dtau/dE."""
     p = problem.dispersion if dispersion is None else dispersion
-    rate = np.asarray(problem.energy_rate.map(len(grid_e))(state.T, control.T, p)).ravel()
+    rate = np.asarray(mapped(problem.energy_rate, len(grid_e))(state.T, control.T, p)).ravel()
     y = 1.0 / rate
     h = grid_e[2] - grid_e[0]
     y0, ym, y1 = y[:-1:2], y[1::2], y[2::2]

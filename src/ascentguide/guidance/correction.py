@@ -148,6 +148,7 @@ class CorrectionGuidance:
         self.dispersion = np.asarray(problem.dispersion, float)
         self._build()
         self._ref = None  # (s grid, Z, W at all points, Lambda), scaled
+        self._reference = None  # (the _ref it was built from, its Trajectory)
         self._last = None  # previous cycle, for eq. (30)
         self.eta = 0.0
         self._set_reference_from(reference, reference.energy[0])
@@ -169,6 +170,7 @@ class CorrectionGuidance:
         smooth = fuel + o.control_weight * bounds + o.q_weight * sigmoid_weighted(c_q, a)
         G = ca.Function("G", [z, w, p], [smooth])
         self.q_ratio = ca.Function("cq", [z, p], [c_q])
+        self._q_nodes = self.q_ratio.map(o.nodes + 1)
         Wf = ca.Function("W", [z], [pr.w(X_OFFSET + X_SCALE * z)])
         self.tpbvp = LinearTPBVP(F, G, Wf, o.nodes, o.scheme, o.huu_floor)
 
@@ -187,15 +189,20 @@ class CorrectionGuidance:
 
     def reference(self):
         """The current reference as a :class:`Trajectory` (normalised units)."""
+        if self._reference is not None and self._reference[0] is self._ref:
+            return self._reference[1]  # built at the end of the last step, reused to re-base
         s, Z, Wp, Lam = self._ref
-        _, Zm = (np.asarray(v) for v in self.tpbvp.defects(Z, Wp, self.dispersion, s))
+        if self.options.scheme == "simpson":
+            Zm = 0.5 * (Z[:, :-1] + Z[:, 1:])  # eq. (53)'s midpoint rule, no model call needed
+        else:
+            _, Zm = (np.asarray(v) for v in self.tpbvp.defects(Z, Wp, self.dispersion, s))
         z_all = interleave(Z, Zm)
         lam_all = interleave(Lam, 0.5 * (Lam[:, :-1] + Lam[:, 1:]))
         e_all = np.linspace(s[0], s[-1], 2 * len(s) - 1) * self.span
         state = (X_OFFSET[:, None] + X_SCALE[:, None] * z_all).T
         control = (U_SCALE[:, None] * Wp).T
         t = time_along_energy(self.problem, e_all, state, control, self.dispersion)
-        return Trajectory(
+        traj = Trajectory(
             energy=e_all,
             state=state,
             control=control,
@@ -204,6 +211,8 @@ class CorrectionGuidance:
             costate=(lam_all * COST_SCALE / X_SCALE[:, None]).T,
             midpoints=True,
         )
+        self._reference = (self._ref, traj)
+        return traj
 
     # -- one guidance cycle ----------------------------------------------------
     def step(self, navigation_state_si, time_s=None):
@@ -239,10 +248,8 @@ class CorrectionGuidance:
         times["solve"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        cost, defect, w_err, init = (float(v) for v in tp.merit(Z, Wp, z_c, p, s))
+        cost, defect, w_err, init, dcost = (float(v) for v in tp.base_merit(blocks, Z, z_c, s, dz, dw))
         violation = defect + w_err + init
-        d = np.concatenate([dz.ravel(order="F"), dw.ravel(order="F")])
-        dcost = float(tp.cost_derivative(Z, Wp, p, s, d))
         finite = np.all(np.isfinite(X))
         # eta > max|lambda| makes the L1 penalty exact. It is raised only when the
         # margin gets thin, and then well above, so it stays fixed between rare
@@ -318,7 +325,7 @@ class CorrectionGuidance:
                 eta * float(np.sum(np.abs(z_c - z_prev - moved))) / (-delta_p * step * o.convergence_margin)
             )
         self._last = (z_c, ref, energy_c)
-        q_all = np.asarray(self.q_ratio.map(Z.shape[1])(Z, p)).ravel()
+        q_all = np.asarray(self._q_nodes(Z, p)).ravel()
         cond = float(np.linalg.cond(np.asarray(ca.densify(A)), 1)) if o.condition_number else float("nan")
         times["total"] = sum(times.values())
         return StepStatus(

@@ -65,6 +65,7 @@ class LinearTPBVP:
         self._build_point(F, G, huu_floor)
         self._build_system(F, W)
         self._build_merit(F, G, W)
+        self._build_base_merit(W)
 
     # -- pointwise derivatives of the Hamiltonian -------------------------
     def _build_point(self, F, G, huu_floor):
@@ -93,7 +94,9 @@ class LinearTPBVP:
             Hw,
         ]
         self._block_shapes = [(b.size1(), b.size2()) for b in blocks]
-        packed = ca.vertcat(*[ca.vec(b) for b in blocks])
+        # Common subexpressions (the atmosphere, the aerodynamic polynomials) are
+        # shared by f, g and their derivatives: eliminating them halves the cost.
+        packed = ca.cse(ca.vertcat(*[ca.vec(b) for b in blocks]))
         self.point = ca.Function("point", [z, w, lam, p], [packed])
         self.n_block = packed.numel()
 
@@ -193,6 +196,45 @@ class LinearTPBVP:
         res.append(lam[N] - ca.mtimes(w_jac.T, omega))
         return ca.vertcat(*res), ca.horzcat(*dz), ca.horzcat(*lam), ca.horzcat(*dw_all)
 
+    def _build_base_merit(self, W):
+        """Merit terms at the reference and the cost's derivative along (dz, dw), from the blocks.
+
+        The linearisation already evaluated f, g and their gradients at every
+        node and midpoint; the line search's first evaluation reuses them.
+        """
+        N, nz, nw = self.N, self.nz, self.nw
+        Bs = ca.SX.sym("blocks", self.n_block, 2 * N + 1)
+        Z, zc, s = ca.SX.sym("Z", nz, N + 1), ca.SX.sym("zc", nz), ca.SX.sym("s", N + 1)
+        dZ, dW = ca.SX.sym("dZ", nz, N + 1), ca.SX.sym("dW", nw, 2 * N + 1)
+        pts = [self._unpack(Bs[:, j]) for j in range(2 * N + 1)]
+        cost, dcost, defects = 0, 0, []
+        for i in range(1, N + 1):
+            h = s[i] - s[i - 1]
+            j0, jm, j1 = 2 * i - 2, 2 * i - 1, 2 * i
+            (g0, f0, gz0, gw0, fz0, fw0, *_), (gm, fm, gzm, gwm, *_), (g1, f1, gz1, gw1, fz1, fw1, *_) = (
+                pts[j0],
+                pts[jm],
+                pts[j1],
+            )
+            dzm = 0.5 * (dZ[:, i - 1] + dZ[:, i])
+            if self.scheme == "hermite-simpson":
+                dzm = dzm + h / 8 * (fz0 @ dZ[:, i - 1] + fw0 @ dW[:, j0] - fz1 @ dZ[:, i] - fw1 @ dW[:, j1])
+            cost += h / 6 * (g0 + 4 * gm + g1)
+            dg = [
+                ca.dot(gz0, dZ[:, i - 1]) + ca.dot(gw0, dW[:, j0]),
+                ca.dot(gzm, dzm) + ca.dot(gwm, dW[:, jm]),
+                ca.dot(gz1, dZ[:, i]) + ca.dot(gw1, dW[:, j1]),
+            ]
+            dcost += h / 6 * (dg[0] + 4 * dg[1] + dg[2])
+            defects.append(Z[:, i] - Z[:, i - 1] - h / 6 * (f0 + 4 * fm + f1))
+        l1 = (
+            ca.sum1(ca.fabs(ca.vertcat(*defects))),
+            ca.sum1(ca.fabs(W(Z[:, N]))),
+            ca.sum1(ca.fabs(Z[:, 0] - zc)),
+        )
+        #: (blocks, Z, z_c, s, dZ, dW) -> (cost, |defects|_1, |W|_1, |z_0 - z_c|_1, dcost along d)
+        self.base_merit = ca.Function("base_merit", [Bs, Z, zc, s, dZ, dW], [cost, *l1, dcost])
+
     # -- the nonlinear discrete problem, for the line search -----------------
     def _build_merit(self, F, G, W):
         N, nz, nw = self.N, self.nz, self.nw
@@ -219,6 +261,57 @@ class LinearTPBVP:
         self.cost_derivative = ca.Function("dcost", [Z, Wp, p, s, d], [ca.jtimes(cost, y, d)])
         #: defects per segment and the midpoint states
         self.defects = ca.Function("defects", [Z, Wp, p, s], [defects, Zm])
+
+    # -- the whole correction step as one function (for code generation) ---
+    def step_function(self, armijo, backtrack, max_backtracks, solver="qr"):
+        """One correction step, linearise to update, as a single CasADi function.
+
+        The same algorithm as :meth:`CorrectionGuidance.step`: eta rule, exact
+        L1 penalty, Armijo backtracking with l = backtrack^m. The line search
+        is a chain of short-circuit conditionals, so trial m is evaluated only
+        if trial m - 1 failed (as the Python loop does); the linear solve is
+        CasADi's sparse QR, which generates C.
+
+        Inputs ``(Z, Wp, Lam, z_c, p, s, eta_prev)``; outputs ``(Z_new, Wp_new,
+        Lam_new, stats)`` with ``stats = [step, eta, penalty, trial_penalty,
+        delta_p, cost, violation, defect, w_err, init, hu_norm]``.
+        """
+        N, nz, nw = self.N, self.nz, self.nw
+        Z, Wp = ca.MX.sym("Z", nz, N + 1), ca.MX.sym("Wp", nw, 2 * N + 1)
+        Lam, zc = ca.MX.sym("Lam", nz, N + 1), ca.MX.sym("zc", nz)
+        p, s, eta_prev = ca.MX.sym("p", self.np_), ca.MX.sym("s", N + 1), ca.MX.sym("eta_prev")
+        blocks, _ = self.linearise(Z, Wp, Lam, p, s)
+        A, b = self.assemble(blocks, Z, zc, s)
+        X = ca.solve(A, b, solver)
+        dz, lam_new, dw = self.recover(blocks, Z, zc, s, X)
+        cost, defect, w_err, init, dcost = self.base_merit(blocks, Z, zc, s, dz, dw)
+        violation = defect + w_err + init
+        lam_max = ca.mmax(ca.fabs(lam_new))
+        eta = ca.if_else(eta_prev >= 1.1 * lam_max, eta_prev, 1.5 * lam_max)
+        eta = ca.if_else(ca.logic_and(violation > 1e-14, dcost > 0), ca.fmax(eta, 2 * dcost / violation), eta)
+        penalty = cost + eta * violation
+        delta_p = dcost - eta * violation
+
+        def trial(m):
+            step = backtrack**m
+            c_t, d_t, w_t, i_t = self.merit(Z + step * dz, Wp + step * dw, zc, p, s)
+            value = c_t + eta * (d_t + w_t + i_t)
+            ok = value <= penalty + armijo * step * delta_p
+            fail = ca.vertcat(0.0, penalty) if m == max_backtracks else trial(m + 1)
+            return ca.if_else(ok, ca.vertcat(step, value), fail, True)
+
+        descent = ca.logic_and(delta_p < 0, lam_max == lam_max)  # lam_max == lam_max: not NaN
+        chosen = ca.if_else(descent, trial(0), ca.vertcat(0.0, penalty), True)
+        step = chosen[0]
+        hu = ca.mmax(ca.fabs(blocks[-nw:, :]))
+        stats = ca.vertcat(step, eta, penalty, chosen[1], delta_p, cost, violation, defect, w_err, init, hu)
+        return ca.Function(
+            "correction_step",
+            [Z, Wp, Lam, zc, p, s, eta_prev],
+            [Z + step * dz, Wp + step * dw, Lam + step * (lam_new - Lam), stats],
+            ["Z", "Wp", "Lam", "z_c", "p", "s", "eta_prev"],
+            ["Z_new", "Wp_new", "Lam_new", "stats"],
+        )
 
     # -- numeric helpers ---------------------------------------------------
     def solve(self, A, b):

@@ -29,6 +29,24 @@ def register(sub, scenario_arg):
     p.add_argument("--fresh", action="store_true", help="ignore flights cached in DIR/runs/")
     p.set_defaults(run=_cmd_reproduce)
 
+    p = sub.add_parser(
+        "bench", help="cost per guidance cycle: correction (Python, C), IPOPT re-optimisation, tracking"
+    )
+    scenario_arg(p)
+    p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
+    p.add_argument(
+        "--quick", action="store_true", help="a tiny run (smoke test): every 40th cycle, N = 5, 10"
+    )
+    p.add_argument("--no-c", action="store_true", help="skip the generated-C step")
+    p.set_defaults(run=_cmd_bench)
+
+    p = sub.add_parser("codegen", help="write the correction step as C, with a header and an example")
+    scenario_arg(p)
+    p.add_argument(
+        "--out", metavar="DIR", default="ascentguide_c", help="output directory (default ascentguide_c/)"
+    )
+    p.set_defaults(run=_cmd_codegen)
+
 
 def converge(scenario, from_case=None, steps=20, scheme="simpson"):
     """Apply ``steps`` corrections at the frozen nominal initial state.
@@ -157,4 +175,37 @@ def _cmd_reproduce(args):
         f"wrote {args.out}/table2.csv, table2.json, histories.nc, figure4-8 PNGs "
         f"({result['wall_time_s']:.1f} s)"
     )
+    return 0
+
+
+def _cmd_bench(args):
+    import sys
+
+    from .bench import format_report, run
+    from .report import write_json
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    result = run(
+        scenario, quick=args.quick, with_c=not args.no_c, progress=lambda m: print(m, file=sys.stderr)
+    )
+    print(format_report(result))
+    if args.json:
+        write_json(args.json, result)
+    return 0
+
+
+def _cmd_codegen(args):
+    from . import codegen
+    from .cli import solve_offline
+    from .dynamics import si_from_normalised
+    from .guidance.correction import CorrectionGuidance
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    nominal = scenario.problem()
+    guidance = CorrectionGuidance(nominal, solve_offline(scenario).trajectory, scenario.guidance.options())
+    files = codegen.generate(args.out, guidance, si_from_normalised(nominal.vehicle, nominal.x0))
+    print(f"wrote {files['source']}, {files['header']}, {files['example']}, example_data.h and Makefile")
+    print(f"build and run the example: cd {args.out} && make && ./example")
     return 0

@@ -122,6 +122,50 @@ def _energy_guess(problem, grid_e):
     return x, u
 
 
+class EnergyDomainNLP:
+    """The Hermite-Simpson NLP of eq. (11) on [E_c, E_f], built once.
+
+    The energy span ``E_f - E_c`` is the NLP parameter ``p`` and the initial
+    state enters through the bounds, so one solver serves every initial
+    state: the off-line solve, and full re-optimisation at every guidance
+    cycle (the "NLP guidance" benchmark).
+    """
+
+    def __init__(self, problem, intervals):
+        self.problem, self.n = problem, intervals
+        p = problem.dispersion
+        z, w, th = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("d_e")
+        x = X_OFFSET + X_SCALE * z
+        u = U_SCALE * w
+        F = ca.Function("F", [z, w, th], [th * problem.f(x, u, p) / X_SCALE])
+        G = ca.Function("G", [z, w, th], [th * problem.g(x, u, p) / _FUEL_SCALE])
+        P = ca.Function("P", [z, w], [ca.vertcat(problem.c(x, p), problem.energy_rate(x, u, p))])
+        self.hs = hs = _HermiteSimpson(F, G, intervals, 4, 2, ntheta=1)
+        n = intervals
+        path = ca.horzcat(P.map(n + 1)(hs.z, hs.w), P.map(n)(hs.zm, hs.wm))
+        x_end = X_OFFSET + X_SCALE * hs.z[:, -1]
+        self.g = ca.vertcat(hs.defects, problem.w(x_end), ca.vec(path))
+        n_def, n_w = hs.defects.numel(), 2
+        self.lbg = np.concatenate([np.zeros(n_def + n_w), np.tile([-np.inf, MIN_ENERGY_RATE], path.shape[1])])
+        self.ubg = np.concatenate([np.zeros(n_def + n_w), np.tile([0.0, np.inf], path.shape[1])])
+        self.x = ca.vertcat(ca.vec(hs.z), ca.vec(hs.w), ca.vec(hs.zm), ca.vec(hs.wm))
+
+    def solver(self, options):
+        """An IPOPT solver of the NLP; call it with ``p = E_f - E_c``."""
+        nlp = {"x": self.x, "f": self.hs.cost, "g": self.g, "p": self.hs.theta}
+        return ca.nlpsol("energy_domain", "ipopt", nlp, options)
+
+    def bounds(self, z0):
+        """Variable bounds with the initial scaled state ``z0`` fixed."""
+        n, problem, hs = self.n, self.problem, self.hs
+        z_lo, z_hi = (X_LOWER - X_OFFSET) / X_SCALE, (X_UPPER - X_OFFSET) / X_SCALE
+        lbz, ubz = np.tile(z_lo[:, None], (1, n + 1)), np.tile(z_hi[:, None], (1, n + 1))
+        lbz[:, 0] = ubz[:, 0] = z0
+        lbw = np.tile((problem.u_lower / U_SCALE)[:, None], (1, n + 1))
+        ubw = np.tile((problem.u_upper / U_SCALE)[:, None], (1, n + 1))
+        return hs.pack(lbz, lbw, lbz[:, 1:], lbw[:, :n]), hs.pack(ubz, ubw, ubz[:, 1:], ubw[:, :n])
+
+
 def solve_energy_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_level=0):
     """Solve eq. (11) over [E0, E_f] by Hermite-Simpson collocation and IPOPT.
 
@@ -147,35 +191,11 @@ def solve_energy_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_
         fine.solve_time_s += coarse.solve_time_s
         fine.iterations += coarse.iterations
         return fine
-    p = problem.dispersion
     e0, ef = problem.e0, problem.ef
     d_e = ef - e0
-    z, w, th = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("th", 0)
-    x = X_OFFSET + X_SCALE * z
-    u = U_SCALE * w
-    F = ca.Function("F", [z, w, th], [d_e * problem.f(x, u, p) / X_SCALE])
-    G = ca.Function("G", [z, w, th], [d_e * problem.g(x, u, p) / _FUEL_SCALE])
-    P = ca.Function("P", [z, w, th], [ca.vertcat(problem.c(x, p), problem.energy_rate(x, u, p))])
-    hs = _HermiteSimpson(F, G, intervals, 4, 2)
-    n = intervals
-
-    path = ca.horzcat(
-        P.map(n + 1)(hs.z, hs.w, ca.DM.zeros(0, n + 1)), P.map(n)(hs.zm, hs.wm, ca.DM.zeros(0, n))
-    )
-    x_end = X_OFFSET + X_SCALE * hs.z[:, -1]
-    g = ca.vertcat(hs.defects, problem.w(x_end), ca.vec(path))
-    n_def, n_w = hs.defects.numel(), 2
-    lbg = np.concatenate([np.zeros(n_def + n_w), np.tile([-np.inf, MIN_ENERGY_RATE], path.shape[1])])
-    ubg = np.concatenate([np.zeros(n_def + n_w), np.tile([0.0, np.inf], path.shape[1])])
-
-    z0 = (problem.x0 - X_OFFSET) / X_SCALE
-    z_lo, z_hi = (X_LOWER - X_OFFSET) / X_SCALE, (X_UPPER - X_OFFSET) / X_SCALE
-    lbz, ubz = np.tile(z_lo[:, None], (1, n + 1)), np.tile(z_hi[:, None], (1, n + 1))
-    lbz[:, 0] = ubz[:, 0] = z0
-    lbw = np.tile((problem.u_lower / U_SCALE)[:, None], (1, n + 1))
-    ubw = np.tile((problem.u_upper / U_SCALE)[:, None], (1, n + 1))
-    lbx = hs.pack(lbz, lbw, lbz[:, 1:], lbw[:, :n])
-    ubx = hs.pack(ubz, ubw, ubz[:, 1:], ubw[:, :n])
+    nlp = EnergyDomainNLP(problem, intervals)
+    hs, n = nlp.hs, intervals
+    lbx, ubx = nlp.bounds((problem.x0 - X_OFFSET) / X_SCALE)
 
     grid_e = e0 + d_e * np.linspace(0, 1, 2 * n + 1)
     if guess is None:
@@ -187,11 +207,9 @@ def solve_energy_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_
 
     # A warm start keeps its active bounds only with a small initial barrier.
     warm = {} if guess is None else _WARM_START
-    solver = ca.nlpsol(
-        "energy_domain", "ipopt", {"x": hs.vars, "f": hs.cost, "g": g}, _ipopt_options(print_level, **warm)
-    )
+    solver = nlp.solver(_ipopt_options(print_level, **warm))
     t_start = time.perf_counter()
-    sol = solver(x0=x_init, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    sol = solver(x0=x_init, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=d_e)
     solve_time = time.perf_counter() - t_start
     stats = solver.stats()
 

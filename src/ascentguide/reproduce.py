@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -82,7 +83,9 @@ def run_case(scenario, case, law_name, reference, hindsight_fuel_kg, progress=No
         estimator=estimator,
         progress=progress,
     )
+    t0 = time.perf_counter()
     record = flight_record(truth, flight)
+    recording_s = time.perf_counter() - t0
     ms = flight.cycle_ms()
     row = {
         "case": case,
@@ -97,7 +100,7 @@ def run_case(scenario, case, law_name, reference, hindsight_fuel_kg, progress=No
         "cycles": len(flight.cycles),
         "cycle_ms_median": float(np.median(ms)) if len(ms) else 0.0,
         "cycle_ms_max": float(np.max(ms)) if len(ms) else 0.0,
-        "wall_time_s": {k: float(v) for k, v in flight.wall_time_s.items()},
+        "wall_time_s": {**{k: float(v) for k, v in flight.wall_time_s.items()}, "recording": recording_s},
     }
     return row, record
 
@@ -138,8 +141,6 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
         ``rows`` (one per case and law), ``hindsight`` (per case), the
         nominal off-line optimum and the wall time.
     """
-    import time
-
     from tqdm import tqdm
 
     from .cli import solve_offline

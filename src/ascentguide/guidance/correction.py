@@ -127,6 +127,14 @@ class GuidanceResult:
         return self.command.control_at(np.atleast_1d(energy))[0]
 
 
+def _message(accepted, finite, delta_p):
+    if accepted:
+        return "ok"
+    if not finite:
+        return "non-finite direction"
+    return "no descent direction" if delta_p >= 0 else "line search failed"
+
+
 class CorrectionGuidance:
     """Optimal trajectory correction guidance for one problem.
 
@@ -150,6 +158,7 @@ class CorrectionGuidance:
         self._ref = None  # (s grid, Z, W at all points, Lambda), scaled
         self._reference = None  # (the _ref it was built from, its Trajectory)
         self._last = None  # previous cycle, for eq. (30)
+        self._compiled = None  # the core step as one compiled function, if attached
         self.eta = 0.0
         self._set_reference_from(reference, reference.energy[0])
 
@@ -215,6 +224,15 @@ class CorrectionGuidance:
         return traj
 
     # -- one guidance cycle ----------------------------------------------------
+    def use_compiled_step(self, function):
+        """Run the core of every step through ``function`` (see :mod:`ascentguide.codegen`).
+
+        ``function`` has the signature of :meth:`LinearTPBVP.step_function`,
+        e.g. the generated C loaded back with ``casadi.external``. Pass None
+        to return to the phase-by-phase CasADi path.
+        """
+        self._compiled = function
+
     def step(self, navigation_state_si, time_s=None):
         """One guidance cycle from the navigation state ``[h m, v m/s, gamma rad, m kg]``.
 
@@ -224,7 +242,6 @@ class CorrectionGuidance:
         -------
         GuidanceResult
         """
-        o, tp, p = self.options, self.tpbvp, self.dispersion
         times = {}
         t0 = time.perf_counter()
         x_c = np.asarray(normalised_from_si(self.problem.vehicle, np.asarray(navigation_state_si, float)))
@@ -233,9 +250,19 @@ class CorrectionGuidance:
         s_new = self._grid(energy_c)
         if not np.array_equal(s_new, self._ref[0]):
             self._set_reference_from(self.reference(), energy_c)
-        s, Z, Wp, Lam = self._ref
         times["rebase"] = time.perf_counter() - t0
+        if self._compiled is None:
+            record, A = self._correct(z_c, times)
+        else:
+            record, A = self._correct_compiled(z_c, times), None
+        ref = self.reference()
+        status = self._status(A, times, z_c, energy_c, ref, **record)
+        return GuidanceResult(command=self._command(ref), reference=ref, status=status)
 
+    def _correct(self, z_c, times):
+        """Linearise, assemble, solve and line-search, phase by phase; update the reference."""
+        o, tp, p = self.options, self.tpbvp, self.dispersion
+        s, Z, Wp, Lam = self._ref
         t0 = time.perf_counter()
         blocks, _ = tp.linearise(Z, Wp, Lam, p, s)
         times["linearise"] = time.perf_counter() - t0
@@ -274,25 +301,11 @@ class CorrectionGuidance:
                     break
                 step *= o.backtrack
         if accepted:
-            message = "ok"
             self._ref = (s, Z + step * dz, Wp + step * dw, Lam + step * (lam_new - Lam))
         else:
             step, trial_penalty = 0.0, penalty
-            message = (
-                "non-finite direction"
-                if not finite
-                else ("no descent direction" if delta_p >= 0 else "line search failed")
-            )
         times["line_search"] = time.perf_counter() - t0
-
-        ref = self.reference()
-        status = self._status(
-            blocks,
-            A,
-            times,
-            z_c,
-            energy_c,
-            ref,
+        record = dict(
             step_size=step,
             cost=cost,
             violation=violation,
@@ -303,19 +316,50 @@ class CorrectionGuidance:
             defect_norm=defect,
             w_norm=w_err,
             initial_error_norm=init,
+            hu_norm=float(np.max(np.abs(np.asarray(blocks)[-tp.nw :, :]))),  # H_w is the last block
             backtracks=backtracks,
             accepted=accepted,
-            message=message,
+            message=_message(accepted, finite, delta_p),
         )
-        return GuidanceResult(command=self._command(ref), reference=ref, status=status)
+        return record, A
 
-    def _status(self, blocks, A, times, z_c, energy_c, ref, **line_search):
-        """The step's record; ``line_search`` holds the fields the line search measured."""
+    def _correct_compiled(self, z_c, times):
+        """The same correction as :meth:`_correct`, in one call of the compiled step."""
+        s, Z, Wp, Lam = self._ref
+        t0 = time.perf_counter()
+        Z_new, W_new, L_new, stats = self._compiled(Z, Wp, Lam, z_c, self.dispersion, s, self.eta)
+        times["compiled_step"] = time.perf_counter() - t0
+        step, eta, penalty, trial, delta_p, cost, violation, defect, w_err, init, hu = np.asarray(
+            stats
+        ).ravel()
+        self.eta = float(eta)
+        accepted = step > 0
+        if accepted:
+            self._ref = (s, np.asarray(Z_new), np.asarray(W_new), np.asarray(L_new))
+        backtracks = int(round(np.log(step) / np.log(self.options.backtrack))) if accepted else 0
+        return dict(
+            step_size=float(step),
+            cost=float(cost),
+            violation=float(violation),
+            penalty_before=float(penalty),
+            penalty_after=float(trial),
+            delta_p=float(delta_p),
+            eta=float(eta),
+            defect_norm=float(defect),
+            w_norm=float(w_err),
+            initial_error_norm=float(init),
+            hu_norm=float(hu),
+            backtracks=backtracks,
+            accepted=bool(accepted),
+            message=_message(accepted, np.isfinite(hu), delta_p),
+        )
+
+    def _status(self, A, times, z_c, energy_c, ref, **record):
+        """The step's record; ``record`` holds what the correction measured."""
         o, tp, p = self.options, self.tpbvp, self.dispersion
-        hu = np.asarray(blocks)[-2:, :]  # H_w is the last block
         Z = self._ref[1]
         # Eq. (30): the state's departure from the previous reference over one cycle.
-        step, delta_p, eta = (line_search[k] for k in ("step_size", "delta_p", "eta"))
+        step, delta_p, eta = (record[k] for k in ("step_size", "delta_p", "eta"))
         ratio = 0.0
         if self._last is not None and step > 0 and delta_p < 0:
             z_prev, traj_prev, e_prev = self._last
@@ -326,12 +370,12 @@ class CorrectionGuidance:
             )
         self._last = (z_c, ref, energy_c)
         q_all = np.asarray(self._q_nodes(Z, p)).ravel()
-        cond = float(np.linalg.cond(np.asarray(ca.densify(A)), 1)) if o.condition_number else float("nan")
+        with_cond = o.condition_number and A is not None
+        cond = float(np.linalg.cond(np.asarray(ca.densify(A)), 1)) if with_cond else float("nan")
         times["total"] = sum(times.values())
         return StepStatus(
-            **line_search,
+            **record,
             eq30_ratio=ratio,
-            hu_norm=float(np.max(np.abs(hu))),
             fuel_kg=ref.fuel_kg,
             q_max_pa=float((1 + q_all.max()) * self.problem.q_max_pa),
             system_size=tp.n_unknowns,

@@ -62,6 +62,7 @@ class LinearTPBVP:
         self.nW = W.size1_out(0)
         self.n_points = 2 * nodes + 1
         self.n_unknowns = 2 * self.nz * (nodes + 1) + self.nW
+        self._F, self._G = F, G
         self._build_point(F, G, huu_floor)
         self._build_system(F, W)
         self._build_merit(F, G, W)
@@ -238,15 +239,18 @@ class LinearTPBVP:
     # -- the nonlinear discrete problem, for the line search -----------------
     def _build_merit(self, F, G, W):
         N, nz, nw = self.N, self.nz, self.nw
+        z, w, pp = ca.SX.sym("z", nz), ca.SX.sym("w", nw), ca.SX.sym("p", self.np_)
+        # f and g share the atmosphere and the aerodynamics: one function, CSE'd
+        FG = ca.Function("FG", [z, w, pp], [ca.cse(ca.vertcat(F(z, w, pp), G(z, w, pp)))])
         Z = ca.MX.sym("Z", nz, N + 1)
         Wp = ca.MX.sym("Wp", nw, 2 * N + 1)
         zc, p, s = ca.MX.sym("zc", nz), ca.MX.sym("p", self.np_), ca.MX.sym("s", N + 1)
         h = s[1:] - s[:-1]
-        Fn = F.map(N + 1)(Z, Wp[:, ::2], p)
+        FGn = FG.map(N + 1)(Z, Wp[:, ::2], p)
+        Fn, Gn = FGn[:nz, :], FGn[nz:, :]
         Zm = self._midpoints(Z, Fn, h)
-        Fm = F.map(N)(Zm, Wp[:, 1::2], p)
-        Gn = G.map(N + 1)(Z, Wp[:, ::2], p)
-        Gm = G.map(N)(Zm, Wp[:, 1::2], p)
+        FGm = FG.map(N)(Zm, Wp[:, 1::2], p)
+        Fm, Gm = FGm[:nz, :], FGm[nz:, :]
         hr = ca.repmat(h.T, nz, 1)
         defects = Z[:, 1:] - Z[:, :-1] - hr / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:])
         cost = ca.sum2(h.T / 6 * (Gn[:, :-1] + 4 * Gm + Gn[:, 1:]))
@@ -287,6 +291,8 @@ class LinearTPBVP:
         cost, defect, w_err, init, dcost = self.base_merit(blocks, Z, zc, s, dz, dw)
         violation = defect + w_err + init
         lam_max = ca.mmax(ca.fabs(lam_new))
+        finite = lam_max == lam_max  # false for NaN
+        lam_max = ca.if_else(finite, lam_max, 0.0)
         eta = ca.if_else(eta_prev >= 1.1 * lam_max, eta_prev, 1.5 * lam_max)
         eta = ca.if_else(ca.logic_and(violation > 1e-14, dcost > 0), ca.fmax(eta, 2 * dcost / violation), eta)
         penalty = cost + eta * violation
@@ -300,10 +306,10 @@ class LinearTPBVP:
             fail = ca.vertcat(0.0, penalty) if m == max_backtracks else trial(m + 1)
             return ca.if_else(ok, ca.vertcat(step, value), fail, True)
 
-        descent = ca.logic_and(delta_p < 0, lam_max == lam_max)  # lam_max == lam_max: not NaN
+        descent = ca.logic_and(delta_p < 0, finite)
         chosen = ca.if_else(descent, trial(0), ca.vertcat(0.0, penalty), True)
         step = chosen[0]
-        hu = ca.mmax(ca.fabs(blocks[-nw:, :]))
+        hu = ca.if_else(finite, ca.mmax(ca.fabs(blocks[-nw:, :])), ca.inf)
         stats = ca.vertcat(step, eta, penalty, chosen[1], delta_p, cost, violation, defect, w_err, init, hu)
         return ca.Function(
             "correction_step",

@@ -1,0 +1,267 @@
+"""Cost per guidance cycle, side by side in one run (issue 5).
+
+:func:`run` replays the navigation states of a closed-loop case-4 flight
+(the states the correction guidance was given, latency included) through:
+
+(a) the correction step in the Python and CasADi path;
+(b) the same step from CasADi-generated C, compiled with the system's C
+    compiler, loaded back with ``casadi.external`` (its outputs are checked
+    against (a) at every cycle). Reported three ways: the C call alone (the
+    headline figure), with the Python re-basing and output objects around it,
+    and in a pure C loop (the generated example program);
+(c) NLP guidance: IPOPT on the same problem and N, warm-started;
+(d) the tracking law.
+
+It also times the generated step in a pure C loop, splits the wall time of
+closed-loop runs into plant, guidance, prediction and recording, and measures
+how one step's cost grows with N. Every figure is measured in the same run.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import tempfile
+import time
+
+import numpy as np
+
+
+def machine():
+    """What the figures were measured on."""
+    import casadi
+
+    cpu = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as handle:
+            cpu = next(
+                (line.split(":", 1)[1].strip() for line in handle if line.startswith("model name")), cpu
+            )
+    except OSError:
+        pass
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "casadi": casadi.__version__,
+    }
+
+
+def _summary(ms):
+    ms = np.asarray(ms, float)
+    return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)), "max": float(np.max(ms))}
+
+
+def record_states(scenario, case):
+    """The inputs the correction guidance was given over a closed-loop flight of ``case``."""
+    from .closedloop import fly
+    from .guidance.correction import CorrectionGuidance
+
+    nominal = scenario.problem()
+    reference = _reference(scenario)
+    law = CorrectionGuidance(nominal, reference, scenario.guidance.options())
+    states, step = [], law.step
+
+    def recording(x, time_s=None):
+        states.append(np.array(x, float))
+        return step(x, time_s)
+
+    law.step = recording
+    fly(
+        scenario.problem(case),
+        nominal,
+        law,
+        lambda e: reference.control_at(np.array([e]))[0],
+        scenario.guidance.flight_options(),
+    )
+    return np.array(states)
+
+
+_REFERENCES = {}
+
+
+def _reference(scenario):
+    from .cli import solve_offline
+
+    key = id(scenario)
+    if key not in _REFERENCES:
+        _REFERENCES[key] = (scenario, solve_offline(scenario).trajectory)
+    return _REFERENCES[key][1]
+
+
+def replay(law, states):
+    """Wall time (ms) of every call and the results."""
+    times, results = [], []
+    for x in states:
+        t0 = time.perf_counter()
+        results.append(law.step(x))
+        times.append(1e3 * (time.perf_counter() - t0))
+    return np.array(times), results
+
+
+def _relative_difference(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1.0)))
+
+
+def n_scaling(scenario, nodes=(5, 10, 20, 40, 80), repeats=30):
+    """Median step time (Python path) at a frozen state for each N, and the fitted exponent."""
+    from .dynamics import si_from_normalised
+    from .guidance.correction import CorrectionGuidance
+
+    nominal = scenario.problem()
+    reference = _reference(scenario)
+    x0 = si_from_normalised(nominal.vehicle, nominal.x0)
+    rows = []
+    for n in nodes:
+        options = scenario.guidance.options()
+        options.nodes = n
+        law = CorrectionGuidance(nominal, reference, options)
+        for _ in range(5):  # converge first: the steady state of a cycle
+            law.step(x0)
+        ms, results = replay(law, [x0] * repeats)
+        phases = {
+            k: float(np.median([1e3 * r.status.time_s[k] for r in results])) for k in results[0].status.time_s
+        }
+        rows.append({"nodes": n, "step_ms_median": float(np.median(ms)), "phases_ms_median": phases})
+    x, y = np.log([r["nodes"] for r in rows]), np.log([r["step_ms_median"] for r in rows])
+    slope = float(np.polyfit(x, y, 1)[0]) if len(rows) > 1 else float("nan")
+    return {"rows": rows, "exponent": slope}
+
+
+def closed_loop_breakdown(scenario, laws=("correction",)):
+    """Where the wall time of closed-loop runs goes, per case: plant, guidance, prediction, recording."""
+    from .cli import solve_offline
+    from .reproduce import run_case
+
+    reference = _reference(scenario)
+    out = {}
+    for case in (c.name for c in scenario.cases):
+        hindsight = solve_offline(scenario, case).fuel_kg
+        for law in laws:
+            row, _ = run_case(scenario, case, law, reference, hindsight)
+            out[f"{case}/{law}"] = row["wall_time_s"]
+    return out
+
+
+def run(scenario, case="case4", quick=False, with_c=True, progress=print):
+    """Run the whole benchmark; returns the JSON-ready figures."""
+    from . import codegen
+    from .guidance.correction import CorrectionGuidance
+    from .guidance.replan import NLPGuidance
+    from .guidance.tracking import TrackingGuidance
+
+    t_start = time.perf_counter()
+    nominal, reference = scenario.problem(), _reference(scenario)
+    progress(f"recording the navigation states of a closed-loop {case} flight")
+    states = record_states(scenario, case)
+    if quick:
+        states = states[::40]
+    result = {"machine": machine(), "case": case, "cycles": len(states), "nodes": scenario.guidance.nodes}
+
+    def correction():
+        return CorrectionGuidance(nominal, reference, scenario.guidance.options())
+
+    progress(f"(a) correction step, Python and CasADi path, {len(states)} cycles")
+    ms_a, res_a = replay(correction(), states)
+    result["correction_ms"] = _summary(ms_a)
+    phase_keys = res_a[0].status.time_s
+    result["correction_phases_ms_median"] = {
+        k: float(np.median([1e3 * r.status.time_s[k] for r in res_a])) for k in phase_keys
+    }
+
+    if with_c and codegen.compiler() is not None:
+        progress("(b) generating and compiling the C step")
+        with tempfile.TemporaryDirectory() as tmp:
+            law_c = correction()
+            t0 = time.perf_counter()
+            files = codegen.generate(tmp, law_c, states[0])
+            library = codegen.compile_shared(files["source"])
+            result["c_build_s"] = time.perf_counter() - t0
+            law_c = correction()
+            law_c.use_compiled_step(codegen.load_step(library))
+            ms_b, res_b = replay(law_c, states)
+            example = codegen.build_example(tmp)
+        # The C step itself (one casadi.external call); the Python re-basing and the
+        # output objects around it are the same as in (a) and are reported apart.
+        result["correction_c_ms"] = _summary([1e3 * r.status.time_s["compiled_step"] for r in res_b])
+        result["correction_c_with_python_wrapper_ms"] = _summary(ms_b)
+        result["correction_c_in_c_loop_ms"] = float(example["microseconds_per_step"][0]) / 1e3
+        result["c_matches_python_max_relative"] = max(
+            max(
+                _relative_difference(rb.reference.state, ra.reference.state),
+                _relative_difference(rb.command.control, ra.command.control),
+            )
+            for ra, rb in zip(res_a, res_b)
+        )
+
+    progress(f"(c) NLP guidance: IPOPT, N = {scenario.guidance.nodes}, warm-started")
+    ms_c, res_c = replay(NLPGuidance(nominal, reference, scenario.guidance.nodes), states)
+    result["ipopt_ms"] = _summary(ms_c)
+    result["ipopt_success_fraction"] = float(np.mean([r.status["success"] for r in res_c]))
+    result["ipopt_iterations_median"] = float(np.median([r.status["iterations"] for r in res_c]))
+
+    progress("(d) tracking law")
+    ms_d, _ = replay(TrackingGuidance(nominal, reference), states)
+    result["tracking_ms"] = _summary(ms_d)
+
+    flat = {
+        "correction_ms_median": result["correction_ms"]["median"],
+        "correction_ms_p99": result["correction_ms"]["p99"],
+        "ipopt_ms_median": result["ipopt_ms"]["median"],
+        "ratio_ipopt_over_correction": result["ipopt_ms"]["median"] / result["correction_ms"]["median"],
+    }
+    if "correction_c_ms" in result:
+        flat["correction_c_ms_median"] = result["correction_c_ms"]["median"]
+        flat["ratio_ipopt_over_correction_c"] = (
+            result["ipopt_ms"]["median"] / result["correction_c_ms"]["median"]
+        )
+    result.update(flat)
+
+    progress("N scaling of one step (Python path)")
+    result["n_scaling"] = n_scaling(scenario, nodes=(5, 10) if quick else (5, 10, 20, 40, 80))
+    if not quick:
+        progress("closed-loop time breakdown per case")
+        result["closed_loop_wall_time_s"] = closed_loop_breakdown(scenario)
+    result["wall_time_s"] = time.perf_counter() - t_start
+    return result
+
+
+def format_report(r):
+    """A short human-readable report of :func:`run`'s figures."""
+
+    def line(name, s):
+        return f"  {name:<34} median {s['median']:8.3f}  p99 {s['p99']:8.3f}  max {s['max']:8.3f} ms"
+
+    out = [
+        f"cost per guidance cycle, {r['cycles']} cycles of a closed-loop {r['case']} flight, N = {r['nodes']}"
+    ]
+    out.append(line("(a) correction, Python/CasADi", r["correction_ms"]))
+    if "correction_c_ms" in r:
+        out.append(line("(b) correction, generated C call", r["correction_c_ms"]))
+        out.append(line("    with the Python wrapper", r["correction_c_with_python_wrapper_ms"]))
+        out.append(
+            f"      in a pure C loop: {1e3 * r['correction_c_in_c_loop_ms']:.1f} us per step; "
+            f"matches (a) to {r['c_matches_python_max_relative']:.1e} relative"
+        )
+    out.append(line("(c) NLP guidance, IPOPT", r["ipopt_ms"]))
+    out.append(
+        f"      {100 * r['ipopt_success_fraction']:.0f} % converged, median {r['ipopt_iterations_median']:.0f} iterations"
+    )
+    out.append(line("(d) tracking LQR", r["tracking_ms"]))
+    out.append(f"  ratio (c)/(a) = {r['ratio_ipopt_over_correction']:.1f}")
+    if "ratio_ipopt_over_correction_c" in r:
+        out.append(f"  ratio (c)/(b) = {r['ratio_ipopt_over_correction_c']:.1f}")
+    ph = r["correction_phases_ms_median"]
+    out.append("  (a) by phase, median ms: " + ", ".join(f"{k} {v:.3f}" for k, v in ph.items()))
+    ns = r["n_scaling"]
+    out.append(
+        "  N scaling: "
+        + ", ".join(f"N={x['nodes']}: {x['step_ms_median']:.2f} ms" for x in ns["rows"])
+        + f"; exponent {ns['exponent']:.2f}"
+    )
+    for run_name, t in r.get("closed_loop_wall_time_s", {}).items():
+        out.append(f"  {run_name}: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
+    out.append(f"  benchmark wall time {r['wall_time_s']:.0f} s")
+    return "\n".join(out)

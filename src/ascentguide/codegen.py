@@ -1,0 +1,189 @@
+"""A C guidance step a flight-software engineer can take away.
+
+:func:`generate` writes, from the one symbolic model:
+
+* ``ascentguide_step.c`` and ``ascentguide_step.h``: CasADi-generated C of
+  the whole correction step (linearise, assemble, sparse QR solve, line
+  search, update), the function ``correction_step`` with CasADi's calling
+  convention (``arg``, ``res``, integer and real work vectors);
+* ``example.c`` and ``example_data.h``: a program that calls one step on a
+  recorded guidance input, prints the outputs and times repeated calls;
+* ``Makefile``.
+
+The step has no dependency beyond libm. Its inputs and outputs are the
+scaled arrays of :class:`ascentguide.guidance.correction.CorrectionGuidance`
+(column-major): ``Z`` (4 x N+1) scaled states at the nodes, ``Wp`` (2 x 2N+1)
+scaled controls at nodes and midpoints, ``Lam`` (4 x N+1) costates,
+``z_c`` (4) the scaled navigation state, ``p`` (4) the dispersion the model
+assumes, ``s`` (N+1) the node energies, ``eta_prev``; and ``Z_new``,
+``Wp_new``, ``Lam_new`` and ``stats`` = [step, eta, penalty, trial penalty,
+delta p, cost, violation, |defects|, |W|, |z_0 - z_c|, |H_u|]. Re-basing the
+reference onto the new nodes and converting SI to scaled units are a few
+lines each around it (see ``CorrectionGuidance.step``).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+STEP_NAME = "correction_step"
+SOURCE = "ascentguide_step.c"
+CFLAGS = ("-O2", "-fPIC")
+
+
+def step_function(guidance):
+    """The guidance's whole correction step as one CasADi function."""
+    o = guidance.options
+    return guidance.tpbvp.step_function(o.armijo, o.backtrack, o.max_backtracks)
+
+
+def _c_array(name, values):
+    flat = np.asarray(values, float).ravel(order="F")
+    body = ", ".join(repr(float(v)) for v in flat)
+    return f"static const casadi_real {name}[{len(flat)}] = {{{body}}};\n"
+
+
+def example_inputs(guidance, navigation_state_si):
+    """The step's inputs after re-basing the guidance's reference at a navigation state."""
+    from .dynamics import normalised_from_si
+    from .problem import X_OFFSET, X_SCALE
+
+    x_c = np.asarray(normalised_from_si(guidance.problem.vehicle, np.asarray(navigation_state_si, float)))
+    energy_c = float(x_c[1] ** 2 / 2 - 1 / x_c[0])
+    if not np.array_equal(guidance._grid(energy_c), guidance._ref[0]):
+        guidance._set_reference_from(guidance.reference(), energy_c)
+    s, Z, Wp, Lam = guidance._ref
+    return [Z, Wp, Lam, (x_c - X_OFFSET) / X_SCALE, guidance.dispersion, s, guidance.eta]
+
+
+EXAMPLE = r"""/* One correction step of ascentguide, from generated C.  Build: make; run: ./example */
+#include <stdio.h>
+#include <time.h>
+#include "ascentguide_step.h"
+#include "example_data.h"
+
+int main(void) {
+  static const casadi_real eta_prev[1] = {ETA_PREV};
+  static casadi_real z_new[sizeof Z / sizeof Z[0]], wp_new[sizeof WP / sizeof WP[0]];
+  static casadi_real lam_new[sizeof LAM / sizeof LAM[0]], stats[11];
+  /* CasADi uses arg and res beyond the inputs and outputs as work space: size them by _work. */
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  correction_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  enum { MAX_ARG = 256, MAX_IW = 100000, MAX_W = 1000000 };
+  static const casadi_real *arg[MAX_ARG];
+  static casadi_real *res[MAX_ARG];
+  static casadi_int iw[MAX_IW];
+  static casadi_real w[MAX_W];
+  if (sz_arg > MAX_ARG || sz_res > MAX_ARG || sz_iw > MAX_IW || sz_w > MAX_W) {
+    fprintf(stderr, "work vectors too small\n");
+    return 1;
+  }
+  arg[0] = Z; arg[1] = WP; arg[2] = LAM; arg[3] = ZC; arg[4] = P; arg[5] = S; arg[6] = eta_prev;
+  res[0] = z_new; res[1] = wp_new; res[2] = lam_new; res[3] = stats;
+  if (correction_step(arg, res, iw, w, 0)) return 1;
+  printf("stats");
+  for (int i = 0; i < 11; ++i) printf(" %.17g", stats[i]);
+  printf("\nZ_new");
+  for (unsigned i = 0; i < sizeof z_new / sizeof z_new[0]; ++i) printf(" %.17g", z_new[i]);
+  printf("\nWp_new");
+  for (unsigned i = 0; i < sizeof wp_new / sizeof wp_new[0]; ++i) printf(" %.17g", wp_new[i]);
+  printf("\nLam_new");
+  for (unsigned i = 0; i < sizeof lam_new / sizeof lam_new[0]; ++i) printf(" %.17g", lam_new[i]);
+  const int repeats = 2000;
+  struct timespec t0, t1;
+  clock_gettime(CLOCK_MONOTONIC, &t0);
+  for (int k = 0; k < repeats; ++k) {
+    arg[0] = Z; arg[1] = WP; arg[2] = LAM; arg[3] = ZC; arg[4] = P; arg[5] = S; arg[6] = eta_prev;
+    res[0] = z_new; res[1] = wp_new; res[2] = lam_new; res[3] = stats;
+    correction_step(arg, res, iw, w, 0);
+  }
+  clock_gettime(CLOCK_MONOTONIC, &t1);
+  double us = ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / 1e3 / repeats;
+  printf("\nmicroseconds_per_step %.3f\n", us);
+  return 0;
+}
+"""
+
+MAKEFILE = """CFLAGS ?= -O2
+example: example.c ascentguide_step.c ascentguide_step.h example_data.h
+\t$(CC) $(CFLAGS) -o example example.c ascentguide_step.c -lm
+libascentguide_step.so: ascentguide_step.c
+\t$(CC) $(CFLAGS) -fPIC -shared -o $@ $< -lm
+clean:
+\trm -f example libascentguide_step.so
+"""
+
+
+def generate(out_dir, guidance, navigation_state_si):
+    """Write the C step, its header, an example program and a Makefile into ``out_dir``.
+
+    Returns
+    -------
+    dict
+        Paths written, and ``inputs``: the example's inputs as arrays.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    function = step_function(guidance)
+    cg = ca.CodeGenerator(SOURCE, {"with_header": True})
+    cg.add(function)
+    cg.generate(str(out) + "/")
+    inputs = example_inputs(guidance, navigation_state_si)
+    names = ("Z", "WP", "LAM", "ZC", "P", "S")
+    data = "/* A recorded guidance input (scaled units, column-major). */\n"
+    data += "".join(_c_array(n, v) for n, v in zip(names, inputs[:6]))
+    data += f"#define ETA_PREV {float(inputs[6])!r}\n"
+    (out / "example_data.h").write_text(data)
+    (out / "example.c").write_text(EXAMPLE)
+    (out / "Makefile").write_text(MAKEFILE)
+    return {
+        "source": out / SOURCE,
+        "header": out / "ascentguide_step.h",
+        "example": out / "example.c",
+        "inputs": inputs,
+        "function": function,
+    }
+
+
+def compiler():
+    """The system's C compiler, or None."""
+    return shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+
+
+def compile_shared(source, flags=CFLAGS):
+    """Compile generated C into a shared library next to it; returns its path."""
+    cc = compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler (cc, gcc or clang) on PATH")
+    source = Path(source)
+    library = source.with_suffix(".so")
+    subprocess.run([cc, *flags, "-shared", "-o", str(library), str(source), "-lm"], check=True)
+    return library
+
+
+def load_step(library):
+    """The compiled step, callable like the CasADi function it was generated from."""
+    return ca.external(STEP_NAME, str(library))
+
+
+def build_example(out_dir):
+    """Compile and run the example; returns its parsed output."""
+    cc = compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler (cc, gcc or clang) on PATH")
+    out = Path(out_dir)
+    exe = out / "example"
+    subprocess.run(
+        [cc, "-O2", "-o", str(exe), str(out / "example.c"), str(out / SOURCE), "-lm"], check=True, cwd=out
+    )
+    text = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
+    parsed = {}
+    for line in text.splitlines():
+        key, *values = line.split()
+        parsed[key] = np.array([float(v) for v in values])
+    return parsed

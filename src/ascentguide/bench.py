@@ -247,7 +247,8 @@ def format_report(r):
         )
     out.append(line("(c) NLP guidance, IPOPT", r["ipopt_ms"]))
     out.append(
-        f"      {100 * r['ipopt_success_fraction']:.0f} % converged, median {r['ipopt_iterations_median']:.0f} iterations"
+        f"      {100 * r['ipopt_success_fraction']:.0f} % converged, "
+        f"median {r['ipopt_iterations_median']:.0f} iterations"
     )
     out.append(line("(d) tracking LQR", r["tracking_ms"]))
     out.append(f"  ratio (c)/(a) = {r['ratio_ipopt_over_correction']:.1f}")

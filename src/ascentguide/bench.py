@@ -105,6 +105,29 @@ def _relative_difference(a, b):
     return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1.0)))
 
 
+def _per_cycle_match(make, compiled, states):
+    """Largest relative difference of (b)'s reference and command from (a)'s, cycle by cycle.
+
+    Both start every cycle from (a)'s state, so the figure is the step's own
+    agreement, not rounding carried over hundreds of cycles.
+    """
+    import copy
+
+    law_a, law_b = make(), make()
+    law_b.use_compiled_step(compiled)
+    worst = 0.0
+    for x in states:
+        law_b._ref, law_b.eta = law_a._ref, law_a.eta
+        law_b._reference, law_b._last = law_a._reference, copy.copy(law_a._last)
+        ra, rb = law_a.step(x), law_b.step(x)
+        worst = max(
+            worst,
+            _relative_difference(rb.reference.state, ra.reference.state),
+            _relative_difference(rb.command.control, ra.command.control),
+        )
+    return worst
+
+
 def n_scaling(scenario, nodes=(5, 10, 20, 40, 80), repeats=30):
     """Median step time (Python path) at a frozen state for each N, and the fitted exponent."""
     from .dynamics import si_from_normalised
@@ -164,7 +187,8 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
         return CorrectionGuidance(nominal, reference, scenario.guidance.options())
 
     progress(f"(a) correction step, Python and CasADi path, {len(states)} cycles")
-    ms_a, res_a = replay(correction(), states)
+    law_a = correction()
+    ms_a, res_a = replay(law_a, states)
     result["correction_ms"] = _summary(ms_a)
     phase_keys = res_a[0].status.time_s
     result["correction_phases_ms_median"] = {
@@ -174,26 +198,24 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
     if with_c and codegen.compiler() is not None:
         progress("(b) generating and compiling the C step")
         with tempfile.TemporaryDirectory() as tmp:
-            law_c = correction()
+            law_b = correction()
             t0 = time.perf_counter()
-            files = codegen.generate(tmp, law_c, states[0])
+            files = codegen.generate(tmp, law_b, states[0])
             library = codegen.compile_shared(files["source"])
             result["c_build_s"] = time.perf_counter() - t0
-            law_c = correction()
-            law_c.use_compiled_step(codegen.load_step(library))
-            ms_b, res_b = replay(law_c, states)
+            compiled = codegen.load_step(library)
             example = codegen.build_example(tmp)
-        # The C step itself (one casadi.external call); the Python re-basing and the
+        law_b = correction()
+        law_b.use_compiled_step(compiled)
+        ms_b, res_b = replay(law_b, states)
+        # The C call itself (one casadi.external call); the Python re-basing and the
         # output objects around it are the same as in (a) and are reported apart.
         result["correction_c_ms"] = _summary([1e3 * r.status.time_s["compiled_step"] for r in res_b])
         result["correction_c_with_python_wrapper_ms"] = _summary(ms_b)
         result["correction_c_in_c_loop_ms"] = float(example["microseconds_per_step"][0]) / 1e3
-        result["c_matches_python_max_relative"] = max(
-            max(
-                _relative_difference(rb.reference.state, ra.reference.state),
-                _relative_difference(rb.command.control, ra.command.control),
-            )
-            for ra, rb in zip(res_a, res_b)
+        result["c_matches_python_per_cycle_max_relative"] = _per_cycle_match(correction, compiled, states)
+        result["c_flight_long_drift_max_relative"] = max(
+            _relative_difference(rb.reference.state, ra.reference.state) for ra, rb in zip(res_a, res_b)
         )
 
     progress(f"(c) NLP guidance: IPOPT, N = {scenario.guidance.nodes}, warm-started")
@@ -243,7 +265,11 @@ def format_report(r):
         out.append(line("    with the Python wrapper", r["correction_c_with_python_wrapper_ms"]))
         out.append(
             f"      in a pure C loop: {1e3 * r['correction_c_in_c_loop_ms']:.1f} us per step; "
-            f"matches (a) to {r['c_matches_python_max_relative']:.1e} relative"
+            f"matches (a) per cycle to {r['c_matches_python_per_cycle_max_relative']:.1e} relative"
+        )
+        out.append(
+            f"      (each path carrying its own reference over the replay: "
+            f"{r['c_flight_long_drift_max_relative']:.1e})"
         )
     out.append(line("(c) NLP guidance, IPOPT", r["ipopt_ms"]))
     out.append(

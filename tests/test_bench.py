@@ -1,0 +1,21 @@
+"""A smoke run of the cost benchmark at a tiny size (the full one is `ascentguide bench`)."""
+
+import pytest
+
+from ascentguide.bench import format_report, run
+from ascentguide.scenario import load_scenario
+
+
+@pytest.mark.slow
+def test_benchmark_runs_and_reports_every_figure():
+    r = run(load_scenario(), quick=True, with_c=False, progress=lambda m: None)
+    for key in (
+        "correction_ms_median",
+        "correction_ms_p99",
+        "ipopt_ms_median",
+        "ratio_ipopt_over_correction",
+    ):
+        assert r[key] > 0
+    assert r["machine"]["cores"] >= 1
+    assert [row["nodes"] for row in r["n_scaling"]["rows"]] == [5, 10]
+    assert "(c) NLP guidance" in format_report(r)

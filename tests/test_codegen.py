@@ -1,0 +1,57 @@
+"""The generated-C guidance step (issue 5): compiled with cc, checked against Python."""
+
+import numpy as np
+import pytest
+
+from ascentguide import codegen
+from ascentguide.cli import solve_offline
+from ascentguide.dynamics import si_from_normalised
+from ascentguide.guidance.correction import CorrectionGuidance
+from ascentguide.scenario import load_scenario
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on PATH"),
+]
+
+
+@pytest.fixture(scope="module")
+def generated(tmp_path_factory):
+    scenario = load_scenario()
+    nominal = scenario.problem()
+    reference = solve_offline(scenario, "case4").trajectory  # a wrong reference: a real correction
+    guidance = CorrectionGuidance(nominal, reference, scenario.guidance.options())
+    out = tmp_path_factory.mktemp("c")
+    files = codegen.generate(out, guidance, si_from_normalised(nominal.vehicle, nominal.x0))
+    return scenario, reference, files, out
+
+
+def test_example_program_matches_python(generated):
+    # The example compiled with cc, run as its own process: same outputs as the CasADi
+    # function it was generated from (measured: identical to the last bit).
+    _, _, files, out = generated
+    printed = codegen.build_example(out)
+    Z, Wp, Lam, stats = (np.asarray(v) for v in files["function"](*files["inputs"]))
+    assert printed["stats"][0] > 0  # the step was taken
+    for key, want in (("Z_new", Z), ("Wp_new", Wp), ("Lam_new", Lam), ("stats", stats)):
+        got, want = printed[key], want.ravel(order="F")
+        assert np.max(np.abs(got - want) / np.maximum(np.abs(want), 1.0)) <= 1e-9
+
+
+def test_compiled_step_drives_the_guidance_like_python(generated):
+    # The shared library loaded back into CorrectionGuidance: five cycles at moving
+    # states give the same references as the phase-by-phase Python path, to 1e-9.
+    scenario, reference, files, _ = generated
+    nominal = scenario.problem()
+    library = codegen.compile_shared(files["source"])
+    python = CorrectionGuidance(nominal, reference, scenario.guidance.options())
+    compiled = CorrectionGuidance(nominal, reference, scenario.guidance.options())
+    compiled.use_compiled_step(codegen.load_step(library))
+    x = si_from_normalised(nominal.vehicle, nominal.x0)
+    for k in range(5):
+        state = x + np.array([30.0 * k, 3.0 * k, 1e-4 * k, -10.0 * k])
+        a, b = python.step(state), compiled.step(state)
+        assert b.status.accepted == a.status.accepted
+        scale = np.maximum(np.abs(a.reference.state), 1.0)
+        assert np.max(np.abs(b.reference.state - a.reference.state) / scale) <= 1e-9
+        assert np.max(np.abs(b.command.control - a.command.control)) <= 1e-9

@@ -147,10 +147,29 @@ def n_scaling(scenario, nodes=(5, 10, 20, 40, 80), repeats=30):
         phases = {
             k: float(np.median([1e3 * r.status.time_s[k] for r in results])) for k in results[0].status.time_s
         }
-        rows.append({"nodes": n, "step_ms_median": float(np.median(ms)), "phases_ms_median": phases})
-    x, y = np.log([r["nodes"] for r in rows]), np.log([r["step_ms_median"] for r in rows])
-    slope = float(np.polyfit(x, y, 1)[0]) if len(rows) > 1 else float("nan")
-    return {"rows": rows, "exponent": slope}
+        core = sum(phases[k] for k in ("linearise", "assemble", "solve"))
+        backtracks = float(np.median([r.status.backtracks for r in results]))
+        rows.append(
+            {
+                "nodes": n,
+                "step_ms_median": float(np.median(ms)),
+                "linearise_to_solve_ms_median": core,
+                "backtracks_median": backtracks,
+                "phases_ms_median": phases,
+            }
+        )
+
+    def exponent(key):
+        x, y = np.log([r["nodes"] for r in rows]), np.log([r[key] for r in rows])
+        return float(np.polyfit(x, y, 1)[0]) if len(rows) > 1 else float("nan")
+
+    # The line search's cost depends on how many trials each N needs at this state,
+    # so the one-linear-solve phases are fitted on their own too.
+    return {
+        "rows": rows,
+        "exponent": exponent("step_ms_median"),
+        "exponent_linearise_to_solve": exponent("linearise_to_solve_ms_median"),
+    }
 
 
 def closed_loop_breakdown(scenario, laws=("correction",)):
@@ -286,7 +305,8 @@ def format_report(r):
     out.append(
         "  N scaling: "
         + ", ".join(f"N={x['nodes']}: {x['step_ms_median']:.2f} ms" for x in ns["rows"])
-        + f"; exponent {ns['exponent']:.2f}"
+        + f"; exponent {ns['exponent']:.2f} (linearise + assemble + solve: "
+        f"{ns['exponent_linearise_to_solve']:.2f})"
     )
     for run_name, t in r.get("closed_loop_wall_time_s", {}).items():
         out.append(f"  {run_name}: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))

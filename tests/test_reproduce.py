@@ -24,13 +24,13 @@ def _rows(result, law):
 def test_correction_guidance_meets_the_papers_table2(result):
     rows = _rows(result, "correction")
     assert len(rows) == 5
-    for r in rows:  # the paper's worst figures; measured <= 3.0 m, 0.015 m/s, 0.15 deg
+    for r in rows:  # the paper's worst figures; measured <= 8.0 m, 0.039 m/s, 0.141 deg
         assert r["reached_final_energy"]
         assert abs(r["dr_f_m"]) <= 110.0
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
-        assert r["q_max_pa"] <= 140_700.0  # measured <= 139.75 kPa
-        assert r["gap_percent"] <= 1.0  # measured +0.47 to +0.51 %
+        assert r["q_max_pa"] <= 140_700.0  # measured <= 139.64 kPa
+        assert r["gap_percent"] <= 1.0  # measured +0.44 to +0.54 %
 
 
 def test_adaptive_correction_reaches_ten_times_the_papers_accuracy(result):
@@ -39,7 +39,7 @@ def test_adaptive_correction_reaches_ten_times_the_papers_accuracy(result):
         assert abs(r["dv_f_mps"]) <= 0.05
         assert abs(r["dgamma_f_deg"]) <= 0.02
         assert r["q_max_pa"] <= 140_700.0
-        assert r["gap_percent"] < 0.3  # measured +0.21 to +0.26 %
+        assert r["gap_percent"] < 0.3  # measured +0.21 to +0.28 %
 
 
 def test_tracking_reaches_the_target_within_the_same_tolerances(result):
@@ -51,7 +51,7 @@ def test_tracking_reaches_the_target_within_the_same_tolerances(result):
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
         assert r["q_max_pa"] <= 140_700.0
-        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 6.8 to 25.7 kg more
+        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 6.3 to 25.7 kg more
 
 
 def test_every_flight_burns_at_least_the_hindsight_optimum(result):

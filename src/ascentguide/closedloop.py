@@ -13,6 +13,9 @@ current energy. The flight ends at E = E_f by event location. Near the end
 the guidance is frozen (the last schedule is flown) once the time to go is
 below ``freeze_time_to_go_s``: the remaining interval is then too short for
 the controls to correct anything and the linear TPBVP becomes singular.
+Within ``watch_time_to_go_s`` of the end, a rejected correction step freezes
+it too: there the plan can leave the region where one step per cycle
+converges, and further steps only make it worse.
 """
 
 from __future__ import annotations
@@ -60,6 +63,12 @@ class FlightOptions:
         from (eq. 11, the default); 0: at once.
     freeze_time_to_go_s : float
         Stop updating the command when the predicted time to go is shorter.
+    watch_time_to_go_s : float
+        Within this time to go, the first rejected correction step (a failed
+        line search), or a penalty weight eta grown more than
+        ``eta_growth_limit`` times its value on entering this window, also
+        freezes the command in force.
+    eta_growth_limit : float
     max_time_s : float
         Give up if E_f is not reached by then.
     """
@@ -67,6 +76,8 @@ class FlightOptions:
     cycle_s: float = 0.3
     latency_cycles: int = 1
     freeze_time_to_go_s: float = 3.0
+    watch_time_to_go_s: float = 10.0
+    eta_growth_limit: float = 10.0
     max_time_s: float = 600.0
 
     def __post_init__(self):
@@ -140,6 +151,14 @@ def energy_rate(problem, x_si, command, dispersion=None):
     return float(x_si[1] * rates[1] / VELOCITY_UNIT_MPS**2 + EARTH_RADIUS_M * rates[0] / r**2)
 
 
+def _degraded(status, eta_watch, options):
+    """A correction step that says the guidance has stopped converging."""
+    if status.get("accepted") is False:
+        return True
+    eta = status.get("eta")
+    return eta is not None and eta_watch is not None and eta > options.eta_growth_limit * eta_watch
+
+
 def fly(
     truth,
     model,
@@ -187,11 +206,13 @@ def fly(
     reached = False
     p_model = np.asarray(model.dispersion, float)
     previous = None  # (navigation state, command flown) at the start of the last cycle
+    eta_watch = None  # the correction guidance's eta on entering the watch window
     while t < o.max_time_s:
         e_now = energy_of_si(x[0], x[1])
         if not frozen:
             rate = energy_rate(model, x, active, p_model)
-            frozen = rate > 0 and (truth.ef - e_now) / rate < o.freeze_time_to_go_s
+            time_to_go = (truth.ef - e_now) / rate if rate > 0 else np.inf
+            frozen = time_to_go < o.freeze_time_to_go_s
         pending = None
         if not frozen:
             nav = navigation.measure(x)
@@ -222,7 +243,15 @@ def fly(
                 }
             )
             pending = result.command_at
-            if o.latency_cycles == 0:
+            if time_to_go < o.watch_time_to_go_s and _degraded(status, eta_watch, o):
+                # Near the end, a rejected step or a penalty weight that blows up says
+                # the plan has left the region where one correction per cycle converges.
+                # Keep the command in force to the end.
+                frozen, pending = True, None
+                cycles[-1]["message"] = "frozen: guidance degraded near the end"
+            if time_to_go >= o.watch_time_to_go_s:
+                eta_watch = status.get("eta")
+            if o.latency_cycles == 0 and pending is not None:
                 active, pending = pending, None
         previous = (nav, active) if not frozen else None
         w0 = time.perf_counter()

@@ -123,3 +123,18 @@ def test_navigation_errors_are_reproducible():
 def test_flight_options_reject_other_latencies():
     with pytest.raises(ValueError):
         FlightOptions(latency_cycles=2)
+
+
+@pytest.mark.slow
+def test_zero_latency_case1_lands(setup):
+    # Without the terminal health rule this flight lost E_f (eta 0.8 -> 415 over the
+    # last 9 s); measured with it: -7.0 m, 0.034 m/s, -0.104 deg.
+    scenario, nominal, reference = setup
+    truth = scenario.problem("case1")
+    options = scenario.guidance.flight_options()
+    options.latency_cycles = 0
+    guidance = CorrectionGuidance(nominal, reference, scenario.guidance.options())
+    flight = fly(truth, nominal, guidance, _initial(reference), options)
+    err = flight.terminal_errors(truth)
+    assert flight.reached_final_energy
+    assert abs(err["dr_f_m"]) <= 110.0 and abs(err["dv_f_mps"]) <= 0.5 and abs(err["dgamma_f_deg"]) <= 0.25

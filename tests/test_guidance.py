@@ -69,3 +69,26 @@ def test_smoothing_functions():
         assert abs(s - dfp) < 1e-12
         assert abs(sw - v * s) < 1e-15
     assert abs(float(f(1e4)[0]) - 1e4) < 1e-9  # no overflow far from the kink
+
+
+def test_bad_navigation_input_never_corrupts_the_command():
+    # NaN, wrong shape, or a state past E_f: the step keeps its reference and emits the
+    # same bounded, finite command; a good state afterwards is corrected as usual.
+    from ascentguide.cli import solve_offline
+    from ascentguide.dynamics import si_from_normalised
+    from ascentguide.guidance.correction import CorrectionGuidance
+
+    scenario = load_scenario()
+    nominal = scenario.problem()
+    g = CorrectionGuidance(nominal, solve_offline(scenario).trajectory, scenario.guidance.options())
+    x0 = si_from_normalised(nominal.vehicle, nominal.x0)
+    good = g.step(x0)
+    for bad in ([np.nan, 1000.0, 0.0, 110_000.0], [1.0, 2.0], [36_000.0, 2100.0, 0.0, 100_000.0]):
+        r = g.step(bad)
+        assert not r.status.accepted and r.status.message.startswith("rejected")
+        u = r.command.control
+        assert np.all(np.isfinite(u))
+        assert np.all(u >= nominal.u_lower - 1e-15) and np.all(u <= nominal.u_upper + 1e-15)
+        assert np.array_equal(u, good.command.control)
+    again = g.step(x0).status  # converged: a step, or nothing left to descend
+    assert again.message in ("ok", "no descent direction") and np.isfinite(again.penalty_before)

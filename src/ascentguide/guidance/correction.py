@@ -244,9 +244,14 @@ class CorrectionGuidance:
         """
         times = {}
         t0 = time.perf_counter()
-        x_c = np.asarray(normalised_from_si(self.problem.vehicle, np.asarray(navigation_state_si, float)))
+        x_si = np.asarray(navigation_state_si, float)
+        if x_si.shape != (4,) or not np.all(np.isfinite(x_si)):
+            return self._hold("rejected: navigation state not four finite numbers", times)
+        x_c = np.asarray(normalised_from_si(self.problem.vehicle, x_si))
         z_c = (x_c - X_OFFSET) / X_SCALE
         energy_c = float(x_c[1] ** 2 / 2 - 1 / x_c[0])
+        if not energy_c < self.problem.ef - 1e-9 * abs(self.problem.ef):
+            return self._hold("rejected: at or past the final energy", times)
         s_new = self._grid(energy_c)
         if not np.array_equal(s_new, self._ref[0]):
             self._set_reference_from(self.reference(), energy_c)
@@ -257,6 +262,26 @@ class CorrectionGuidance:
             record, A = self._correct_compiled(z_c, times), None
         ref = self.reference()
         status = self._status(A, times, z_c, energy_c, ref, **record)
+        return GuidanceResult(command=self._command(ref), reference=ref, status=status)
+
+    def _hold(self, message, times):
+        """Keep the reference and its command: the input cannot be corrected from."""
+        ref = self.reference()
+        z = self._ref[1][:, 0]
+        record = dict.fromkeys(
+            ("step_size", "cost", "violation", "penalty_before", "penalty_after", "delta_p"), 0.0
+        )
+        record.update(
+            eta=self.eta,
+            defect_norm=0.0,
+            w_norm=0.0,
+            initial_error_norm=0.0,
+            hu_norm=0.0,
+            backtracks=0,
+            accepted=False,
+            message=message,
+        )
+        status = self._status(None, times, z, ref.energy[0], ref, **record)
         return GuidanceResult(command=self._command(ref), reference=ref, status=status)
 
     def _correct(self, z_c, times):

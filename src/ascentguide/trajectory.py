@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -134,3 +134,15 @@ class Trajectory:
     def time_at(self, energy):
         """Time (s) at normalised energies."""
         return np.interp(energy, self.energy, self.time_s)
+
+
+@dataclass
+class ScheduleResult:
+    """One guidance cycle's output: a command schedule u(E) and a status record."""
+
+    command: Trajectory
+    status: dict = field(default_factory=dict)
+
+    def command_at(self, energy):
+        """The command [alpha rad, throttle] at a normalised energy."""
+        return self.command.control_at(np.atleast_1d(energy))[0]

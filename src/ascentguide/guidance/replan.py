@@ -9,25 +9,13 @@ previous cycle's primal and dual solution.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..dynamics import normalised_from_si
 from ..offline import _WARM_START, EnergyDomainNLP, _ipopt_options
 from ..problem import U_SCALE, X_OFFSET, X_SCALE
-from ..trajectory import Trajectory, interleave
-
-
-@dataclass
-class ReplanResult:
-    """One cycle of the NLP guidance."""
-
-    command: Trajectory
-    status: dict = field(default_factory=dict)
-
-    def command_at(self, energy):
-        return self.command.control_at(np.atleast_1d(energy))[0]
+from ..trajectory import ScheduleResult, Trajectory, interleave
 
 
 class NLPGuidance:
@@ -92,4 +80,4 @@ class NLPGuidance:
             "solve_time_s": elapsed,
             "fuel_kg": traj.fuel_kg,
         }
-        return ReplanResult(command=traj, status=status)
+        return ScheduleResult(command=traj, status=status)

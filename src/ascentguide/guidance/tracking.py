@@ -43,7 +43,7 @@ Q_R = 70 is the smallest weight that keeps q within 140.7 kPa in all five cases.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -52,7 +52,7 @@ from scipy.integrate import solve_ivp
 from ..constants import EARTH_RADIUS_M
 from ..dynamics import normalised_from_si
 from ..problem import U_SCALE, X_OFFSET, X_SCALE
-from ..trajectory import Trajectory
+from ..trajectory import ScheduleResult, Trajectory
 
 
 @dataclass
@@ -68,18 +68,6 @@ class TrackingOptions:
     alpha: float = 1.0
     terminal: tuple = (1e3, 1e3)
     gain_hold_s: float = 5.0
-
-
-@dataclass
-class TrackingResult:
-    """One cycle of the tracking law: a command schedule and a status record."""
-
-    command: Trajectory
-    status: dict = field(default_factory=dict)
-
-    def command_at(self, energy):
-        """The command [alpha rad, throttle] at a normalised energy, within bounds."""
-        return self.command.control_at(np.atleast_1d(energy))[0]
 
 
 class TrackingGuidance:
@@ -176,4 +164,4 @@ class TrackingGuidance:
             "alpha_correction_deg": float(np.degrees(du)),
             "time_s": {"total": time.perf_counter() - t0},
         }
-        return TrackingResult(command=command, status=status)
+        return ScheduleResult(command=command, status=status)

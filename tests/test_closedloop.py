@@ -138,3 +138,14 @@ def test_zero_latency_case1_lands(setup):
     err = flight.terminal_errors(truth)
     assert flight.reached_final_energy
     assert abs(err["dr_f_m"]) <= 110.0 and abs(err["dv_f_mps"]) <= 0.5 and abs(err["dgamma_f_deg"]) <= 0.25
+
+
+def test_scalar_command_path_is_bit_identical(setup):
+    # The plant's per-call path must fly exactly what control_at gives (no new rounding).
+    _, _, reference = setup
+    rng = np.random.default_rng(0)
+    energies = np.concatenate(
+        [rng.uniform(reference.energy[0] - 0.01, reference.energy[-1] + 0.01, 2000), reference.energy]
+    )
+    for e in energies:
+        assert np.array_equal(reference.control_at(np.array([e]))[0], reference.control_at_energy(e))

@@ -72,7 +72,7 @@ def record_states(scenario, case):
         scenario.problem(case),
         nominal,
         law,
-        lambda e: reference.control_at(np.array([e]))[0],
+        reference.control_at_energy,
         scenario.guidance.flight_options(),
     )
     return np.array(states)

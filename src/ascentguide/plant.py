@@ -108,7 +108,7 @@ def reintegrate(problem, trajectory, max_time_factor=1.5):
     x0 = si_from_normalised(problem.vehicle, trajectory.state[0])
 
     def command(e):
-        return trajectory.control_at(np.array([e]))[0]
+        return trajectory.control_at_energy(e)
 
     arc = plant.propagate(x0, 0.0, max_time_factor * trajectory.time_s[-1], command)
     end = si_from_normalised(problem.vehicle, trajectory.state[-1])

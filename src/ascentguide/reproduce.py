@@ -72,7 +72,7 @@ def run_case(scenario, case, law_name, reference, hindsight_fuel_kg, progress=No
     law, estimator = make_law(law_name, scenario, nominal, reference)
 
     def initial(e):
-        return reference.control_at(np.array([e]))[0]
+        return reference.control_at_energy(e)
 
     flight = fly(
         truth,

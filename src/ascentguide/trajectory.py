@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -127,6 +128,25 @@ class Trajectory:
         """Control at normalised energies (clipped to the grid)."""
         return self._interpolate(self.control, energy)
 
+    def control_at_energy(self, energy):
+        """The control at one normalised energy, as :meth:`control_at` gives it, to the bit.
+
+        The plant calls this at every right-hand side; plain floats make it about
+        ten times cheaper than the array path, with the same operations in the same order.
+        """
+        if not self.midpoints:
+            return self.control_at(np.array([energy]))[0]
+        if getattr(self, "_scalar", None) is None:
+            self._scalar = (self.energy.tolist(), self.energy[::2].tolist(), self.control)
+        grid, ends, values = self._scalar
+        e = min(max(float(energy), grid[0]), grid[-1])
+        k = min(max(bisect.bisect_right(ends, e) - 1, 0), len(ends) - 2)
+        e0, em, e1 = grid[2 * k], grid[2 * k + 1], grid[2 * k + 2]
+        l0 = (e - em) * (e - e1) / ((e0 - em) * (e0 - e1))
+        lm = (e - e0) * (e - e1) / ((em - e0) * (em - e1))
+        l1 = (e - e0) * (e - em) / ((e1 - e0) * (e1 - em))
+        return l0 * values[2 * k] + lm * values[2 * k + 1] + l1 * values[2 * k + 2]
+
     def costate_at(self, energy):
         """Costate at normalised energies (clipped to the grid)."""
         return self._interpolate(self.costate, energy)
@@ -145,4 +165,4 @@ class ScheduleResult:
 
     def command_at(self, energy):
         """The command [alpha rad, throttle] at a normalised energy."""
-        return self.command.control_at(np.atleast_1d(energy))[0]
+        return self.command.control_at_energy(energy)

@@ -124,7 +124,7 @@ class GuidanceResult:
 
     def command_at(self, energy):
         """The command [alpha rad, throttle] at a normalised energy, within bounds."""
-        return self.command.control_at(np.atleast_1d(energy))[0]
+        return self.command.control_at_energy(energy)
 
 
 def _message(accepted, finite, delta_p):

@@ -100,6 +100,13 @@ def replay(law, states):
     return np.array(times), results
 
 
+def _phase_medians(results):
+    """Median wall time (ms) of each phase of the correction steps."""
+    return {
+        k: float(np.median([1e3 * r.status.time_s[k] for r in results])) for k in results[0].status.time_s
+    }
+
+
 def _relative_difference(a, b):
     a, b = np.asarray(a, float), np.asarray(b, float)
     return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1.0)))
@@ -144,9 +151,7 @@ def n_scaling(scenario, nodes=(5, 10, 20, 40, 80), repeats=30):
         for _ in range(5):  # converge first: the steady state of a cycle
             law.step(x0)
         ms, results = replay(law, [x0] * repeats)
-        phases = {
-            k: float(np.median([1e3 * r.status.time_s[k] for r in results])) for k in results[0].status.time_s
-        }
+        phases = _phase_medians(results)
         core = sum(phases[k] for k in ("linearise", "assemble", "solve"))
         backtracks = float(np.median([r.status.backtracks for r in results]))
         rows.append(
@@ -209,10 +214,7 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
     law_a = correction()
     ms_a, res_a = replay(law_a, states)
     result["correction_ms"] = _summary(ms_a)
-    phase_keys = res_a[0].status.time_s
-    result["correction_phases_ms_median"] = {
-        k: float(np.median([1e3 * r.status.time_s[k] for r in res_a])) for k in phase_keys
-    }
+    result["correction_phases_ms_median"] = _phase_medians(res_a)
 
     if with_c and codegen.compiler() is not None:
         progress("(b) generating and compiling the C step")

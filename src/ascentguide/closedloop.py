@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .constants import EARTH_RADIUS_M, VELOCITY_UNIT_MPS
-from .dynamics import energy_of_si, si_from_normalised
+from .constants import TIME_UNIT_S
+from .dynamics import energy, energy_of_si, normalised_from_si, si_from_normalised
 from .plant import Plant
 
 
@@ -142,13 +142,10 @@ def predict(problem, x_si, duration_s, command, dispersion=None, steps=3):
 
 
 def energy_rate(problem, x_si, command, dispersion=None):
-    """dE/dt (normalised energy per second) of the guidance model at ``x_si``."""
-    e = energy_of_si(x_si[0], x_si[1])
+    """dE/dt (normalised energy per second) of the guidance model at ``x_si`` (eq. 9)."""
     p = problem.dispersion if dispersion is None else dispersion
-    rates = np.asarray(problem.dynamics.time_si(x_si, command(e), p)).ravel()
-    r = EARTH_RADIUS_M + x_si[0]
-    # E = V^2/2 - 1/R in units of the velocity unit and the Earth radius
-    return float(x_si[1] * rates[1] / VELOCITY_UNIT_MPS**2 + EARTH_RADIUS_M * rates[0] / r**2)
+    x = normalised_from_si(problem.vehicle, np.asarray(x_si, float))
+    return float(problem.energy_rate(x, command(energy(x)), p)) / TIME_UNIT_S
 
 
 def _degraded(status, eta_watch, options):
@@ -200,7 +197,8 @@ def fly(
     plant = Plant(truth)
     x = np.asarray(si_from_normalised(truth.vehicle, truth.x0) if x0_si is None else x0_si, float)
     t, active, frozen = 0.0, initial_command, False
-    ts, xs, us, cycles = [np.array([t])], [x[:, None]], [np.asarray(active(energy_of_si(x[0], x[1])))], []
+    ts, xs, cycles = [np.array([t])], [x[:, None]], []
+    us = [np.asarray(active(energy_of_si(x[0], x[1]))).reshape(1, 2)]
     wall = {"plant": 0.0, "guidance": 0.0, "prediction": 0.0}
     e_span = truth.ef - energy_of_si(x[0], x[1])
     reached = False
@@ -269,7 +267,6 @@ def fly(
             break
         if pending is not None:
             active = pending
-    us[0] = us[0].reshape(1, 2)
     return Flight(
         t_s=np.concatenate(ts),
         x_si=np.concatenate(xs, axis=1).T,

@@ -50,11 +50,11 @@ def _c_array(name, values):
 
 def example_inputs(guidance, navigation_state_si):
     """The step's inputs after re-basing the guidance's reference at a navigation state."""
-    from .dynamics import normalised_from_si
+    from .dynamics import energy, normalised_from_si
     from .problem import X_OFFSET, X_SCALE
 
     x_c = np.asarray(normalised_from_si(guidance.problem.vehicle, np.asarray(navigation_state_si, float)))
-    energy_c = float(x_c[1] ** 2 / 2 - 1 / x_c[0])
+    energy_c = float(energy(x_c))
     if not np.array_equal(guidance._grid(energy_c), guidance._ref[0]):
         guidance._set_reference_from(guidance.reference(), energy_c)
     s, Z, Wp, Lam = guidance._ref

@@ -70,15 +70,11 @@ def run_case(scenario, case, law_name, reference, hindsight_fuel_kg, progress=No
     nominal = scenario.problem()
     truth = scenario.problem(case)
     law, estimator = make_law(law_name, scenario, nominal, reference)
-
-    def initial(e):
-        return reference.control_at_energy(e)
-
     flight = fly(
         truth,
         nominal,
         law,
-        initial,
+        reference.control_at_energy,
         scenario.guidance.flight_options(),
         estimator=estimator,
         progress=progress,

@@ -33,7 +33,7 @@ from dataclasses import asdict, dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..dynamics import normalised_from_si
+from ..dynamics import energy, normalised_from_si
 from ..problem import U_SCALE, X_OFFSET, X_SCALE
 from ..trajectory import Trajectory, interleave, time_along_energy
 from .smoothing import sigmoid_weighted, softplus
@@ -249,7 +249,7 @@ class CorrectionGuidance:
             return self._hold("rejected: navigation state not four finite numbers", times)
         x_c = np.asarray(normalised_from_si(self.problem.vehicle, x_si))
         z_c = (x_c - X_OFFSET) / X_SCALE
-        energy_c = float(x_c[1] ** 2 / 2 - 1 / x_c[0])
+        energy_c = float(energy(x_c))
         if not energy_c < self.problem.ef - 1e-9 * abs(self.problem.ef):
             return self._hold("rejected: at or past the final energy", times)
         s_new = self._grid(energy_c)
@@ -262,6 +262,7 @@ class CorrectionGuidance:
             record, A = self._correct_compiled(z_c, times), None
         ref = self.reference()
         status = self._status(A, times, z_c, energy_c, ref, **record)
+        self._last = (z_c, ref, energy_c)  # eq. (30) compares the next cycle with this one
         return GuidanceResult(command=self._command(ref), reference=ref, status=status)
 
     def _hold(self, message, times):
@@ -393,7 +394,6 @@ class CorrectionGuidance:
             ratio = (
                 eta * float(np.sum(np.abs(z_c - z_prev - moved))) / (-delta_p * step * o.convergence_margin)
             )
-        self._last = (z_c, ref, energy_c)
         q_all = np.asarray(self._q_nodes(Z, p)).ravel()
         with_cond = o.condition_number and A is not None
         cond = float(np.linalg.cond(np.asarray(ca.densify(A)), 1)) if with_cond else float("nan")

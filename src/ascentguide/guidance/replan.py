@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from ..dynamics import normalised_from_si
+from ..dynamics import energy, normalised_from_si
 from ..offline import _WARM_START, EnergyDomainNLP, _ipopt_options
 from ..problem import U_SCALE, X_OFFSET, X_SCALE
 from ..trajectory import ScheduleResult, Trajectory, interleave
@@ -46,7 +46,7 @@ class NLPGuidance:
         """Solve from the navigation state; returns the command and IPOPT's statistics."""
         pr, n, hs = self.problem, self.n, self.nlp.hs
         x_c = np.asarray(normalised_from_si(pr.vehicle, np.asarray(navigation_state_si, float)))
-        e_c = float(x_c[1] ** 2 / 2 - 1 / x_c[0])
+        e_c = float(energy(x_c))
         grid = np.linspace(e_c, pr.ef, 2 * n + 1)
         z = ((self._guess.state_at(grid) - X_OFFSET) / X_SCALE).T
         w = (self._guess.control_at(grid) / U_SCALE).T

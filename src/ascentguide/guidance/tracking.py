@@ -50,7 +50,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..constants import EARTH_RADIUS_M
-from ..dynamics import normalised_from_si
+from ..dynamics import energy, normalised_from_si
 from ..problem import U_SCALE, X_OFFSET, X_SCALE
 from ..trajectory import ScheduleResult, Trajectory
 
@@ -145,7 +145,7 @@ class TrackingGuidance:
         t0 = time.perf_counter()
         ref = self.reference
         x_c = np.asarray(normalised_from_si(self.problem.vehicle, np.asarray(navigation_state_si, float)))
-        energy_c = float(x_c[1] ** 2 / 2 - 1 / x_c[0])
+        energy_c = float(energy(x_c))
         z_err = (x_c - ref.state_at(np.array([energy_c]))[0]) / X_SCALE
         y = z_err[[0, 2]]
         du = -U_SCALE[0] * float(self.gain_at(energy_c) @ y)

@@ -78,16 +78,21 @@ def record_states(scenario, case):
     return np.array(states)
 
 
-_REFERENCES = {}
+_NOMINAL = {}
 
 
-def _reference(scenario):
+def _nominal(scenario):
+    """The scenario's nominal off-line optimum, solved once per benchmark run."""
     from .cli import solve_offline
 
     key = id(scenario)
-    if key not in _REFERENCES:
-        _REFERENCES[key] = (scenario, solve_offline(scenario).trajectory)
-    return _REFERENCES[key][1]
+    if key not in _NOMINAL:
+        _NOMINAL[key] = (scenario, solve_offline(scenario))  # holding scenario keeps its id unique
+    return _NOMINAL[key][1]
+
+
+def _reference(scenario):
+    return _nominal(scenario).trajectory
 
 
 def replay(law, states):
@@ -185,7 +190,7 @@ def closed_loop_breakdown(scenario, laws=("correction",)):
     reference = _reference(scenario)
     out = {}
     for case in (c.name for c in scenario.cases):
-        hindsight = solve_offline(scenario, case).fuel_kg
+        hindsight = solve_offline(scenario, case, nominal=_nominal(scenario)).fuel_kg
         for law in laws:
             row, _ = run_case(scenario, case, law, reference, hindsight)
             out[f"{case}/{law}"] = row["wall_time_s"]

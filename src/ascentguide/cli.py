@@ -32,16 +32,18 @@ def trajectory_series(problem, trajectory):
     }
 
 
-def solve_offline(scenario, case=None):
+def solve_offline(scenario, case=None, nominal=None):
     """The off-line optimum of the nominal problem, or of a case's hindsight problem.
 
     A hindsight problem is seeded with the nominal optimum: its cold start is
     fragile (the alpha arcs on the bound), its warm start takes ~20 iterations.
+    Pass ``nominal`` (a solution already computed) to solve several cases
+    without solving the nominal problem again for each.
     """
     from .offline import solve_energy_domain
 
     n = scenario.optimizer.intervals
-    sol = solve_energy_domain(scenario.problem(), n)
+    sol = nominal if nominal is not None else solve_energy_domain(scenario.problem(), n)
     if case is not None and sol.success:
         nominal_time = sol.solve_time_s
         sol = solve_energy_domain(scenario.problem(case), n, guess=sol.trajectory)

@@ -63,7 +63,7 @@ def converge(scenario, from_case=None, steps=20, scheme="simpson"):
     from_case = from_case or scenario.cases[min(3, len(scenario.cases) - 1)].name
     nominal = scenario.problem()
     offline = solve_offline(scenario)
-    wrong = solve_offline(scenario, from_case)
+    wrong = solve_offline(scenario, from_case, nominal=offline)
     g = scenario.guidance
     options = GuidanceOptions(
         nodes=g.nodes, sharpness=g.sharpness, throttle_sharpness=g.throttle_sharpness, scheme=scheme

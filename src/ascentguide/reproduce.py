@@ -150,7 +150,7 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
     rows, records, hindsight = [], {}, {}
     bar = tqdm(total=len(cases) * len(laws), unit="flight", disable=not show_progress, leave=False)
     for case in cases:
-        h = solve_offline(scenario, case)
+        h = solve_offline(scenario, case, nominal=nominal_solution)
         hindsight[case] = {"fuel_kg": h.fuel_kg, "final_time_s": h.final_time_s, "status": h.status}
         for law_name in laws:
             path = runs_dir / f"{case}-{law_name}.json"

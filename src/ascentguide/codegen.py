@@ -50,15 +50,10 @@ def _c_array(name, values):
 
 def example_inputs(guidance, navigation_state_si):
     """The step's inputs after re-basing the guidance's reference at a navigation state."""
-    from .dynamics import energy, normalised_from_si
-    from .problem import X_OFFSET, X_SCALE
-
-    x_c = np.asarray(normalised_from_si(guidance.problem.vehicle, np.asarray(navigation_state_si, float)))
-    energy_c = float(energy(x_c))
-    if not np.array_equal(guidance._grid(energy_c), guidance._ref[0]):
-        guidance._set_reference_from(guidance.reference(), energy_c)
+    z_c, energy_c = guidance.scaled_state(navigation_state_si)
+    guidance.rebase(energy_c)
     s, Z, Wp, Lam = guidance._ref
-    return [Z, Wp, Lam, (x_c - X_OFFSET) / X_SCALE, guidance.dispersion, s, guidance.eta]
+    return [Z, Wp, Lam, z_c, guidance.dispersion, s, guidance.eta]
 
 
 EXAMPLE = r"""/* One correction step of ascentguide, from generated C.  Build: make; run: ./example */

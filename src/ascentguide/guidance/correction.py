@@ -223,6 +223,16 @@ class CorrectionGuidance:
         self._reference = (self._ref, traj)
         return traj
 
+    def scaled_state(self, navigation_state_si):
+        """The scaled state ``z_c`` and normalised energy of an SI navigation state."""
+        x_c = np.asarray(normalised_from_si(self.problem.vehicle, np.asarray(navigation_state_si, float)))
+        return (x_c - X_OFFSET) / X_SCALE, float(energy(x_c))
+
+    def rebase(self, energy_c):
+        """Re-sample the reference on the nodes of [energy_c, E_f] (identity if unchanged)."""
+        if not np.array_equal(self._grid(energy_c), self._ref[0]):
+            self._set_reference_from(self.reference(), energy_c)
+
     # -- one guidance cycle ----------------------------------------------------
     def use_compiled_step(self, function):
         """Run the core of every step through ``function`` (see :mod:`ascentguide.codegen`).
@@ -247,14 +257,10 @@ class CorrectionGuidance:
         x_si = np.asarray(navigation_state_si, float)
         if x_si.shape != (4,) or not np.all(np.isfinite(x_si)):
             return self._hold("rejected: navigation state not four finite numbers", times)
-        x_c = np.asarray(normalised_from_si(self.problem.vehicle, x_si))
-        z_c = (x_c - X_OFFSET) / X_SCALE
-        energy_c = float(energy(x_c))
+        z_c, energy_c = self.scaled_state(x_si)
         if not energy_c < self.problem.ef - 1e-9 * abs(self.problem.ef):
             return self._hold("rejected: at or past the final energy", times)
-        s_new = self._grid(energy_c)
-        if not np.array_equal(s_new, self._ref[0]):
-            self._set_reference_from(self.reference(), energy_c)
+        self.rebase(energy_c)
         times["rebase"] = time.perf_counter() - t0
         if self._compiled is None:
             record, A = self._correct(z_c, times)

@@ -92,3 +92,28 @@ def test_bad_navigation_input_never_corrupts_the_command():
         assert np.array_equal(u, good.command.control)
     again = g.step(x0).status  # converged: a step, or nothing left to descend
     assert again.message in ("ok", "no descent direction") and np.isfinite(again.penalty_before)
+
+
+def test_throttle_active_set_puts_the_throttle_on_its_bound_exactly():
+    # The nominal optimum rides full throttle. One correction from its own initial
+    # state: with the paper's softplus alone the plan sits ln(mu/nu)/a inside the
+    # bound (measured 0.9975 at a = 3000); with the active set it is on it exactly.
+    import dataclasses
+
+    from ascentguide.cli import solve_offline
+    from ascentguide.dynamics import si_from_normalised
+    from ascentguide.guidance.correction import CorrectionGuidance
+
+    sc = load_scenario()
+    problem, ref = sc.problem(), solve_offline(sc).trajectory
+    x0 = np.asarray(si_from_normalised(problem.vehicle, problem.x0)).ravel()
+    throttle = {}
+    for bounds in ("smooth", "active-set"):
+        options = dataclasses.replace(sc.guidance.options(), throttle_bounds=bounds)
+        law = CorrectionGuidance(problem, ref, options)
+        for _ in range(3):
+            result = law.step(x0)
+        assert result.status.accepted
+        throttle[bounds] = result.reference.throttle
+    assert np.max(np.abs(throttle["active-set"] - 1.0)) < 1e-12
+    assert 1e-3 < np.mean(1.0 - throttle["smooth"]) < 5e-3

@@ -96,3 +96,36 @@ def test_base_merit_reuses_the_linearisation_exactly(scheme):
     direct = [float(v) for v in tp.merit(Z, Wp, zc, p, s)] + [float(tp.cost_derivative(Z, Wp, p, s, d))]
     reused = [float(v) for v in tp.base_merit(blocks, Z, zc, s, dZ, dW)]
     assert np.allclose(reused, direct, rtol=1e-12, atol=1e-12)  # measured 4e-14
+
+
+def test_pinned_control_gives_the_lq_solution_with_that_input():
+    # A second control w2 in the same channel, pinned by the active-set hook to
+    # w2 = 0.3 at every point: the free w1 must be the closed-form LQ control of
+    # the affine system z' = A z + B (w1 + 0.3) (augmented matrix exponential),
+    # and w2 must sit on its pin exactly. Hermite-Simpson at N = 64: < 1e-8.
+    c, n = 0.3, 64
+    z, w, p = ca.SX.sym("z", 2), ca.SX.sym("w", 2), ca.SX.sym("p", 0)
+    F = ca.Function("F", [z, w, p], [ca.mtimes(A_LQ, z) + ca.mtimes(B_LQ, w[0] + w[1])])
+    G = ca.Function("G", [z, w, p], [0.5 * (ca.bilin(Q_LQ, z, z) + ca.sumsqr(w))])
+    W = ca.Function("W", [z], [z[0] - Z1_END])
+    hw = ca.SX.sym("hw", 2)
+    pin = ca.Function("pin", [w, hw], [ca.vertcat(0, 1), ca.vertcat(0, c - w[1])])
+    tp = LinearTPBVP(F, G, W, n, "hermite-simpson", pin=pin)
+    s = np.linspace(0, 1, n + 1)
+    Z, Wp, Lam = np.zeros((2, n + 1)), np.zeros((2, 2 * n + 1)), np.zeros((2, n + 1))
+    blocks, _ = tp.linearise(Z, Wp, Lam, [], s)
+    A, b = tp.assemble(blocks, Z, Z0, s)
+    dz, lam, dw = (np.asarray(v) for v in tp.recover(blocks, Z, Z0, s, tp.solve(A, b)))
+
+    M = np.zeros((5, 5))  # [z; lambda; 1]
+    M[:4, :4] = np.block([[A_LQ, -B_LQ @ B_LQ.T], [-Q_LQ, -A_LQ.T]])
+    M[:2, 4] = (B_LQ * c).ravel()
+    phi = expm(M)
+    lhs = np.array([phi[0, 2:4], phi[3, 2:4]])
+    rhs = np.array([Z1_END - phi[0, :2] @ Z0 - phi[0, 4], -phi[3, :2] @ Z0 - phi[3, 4]])
+    y0 = np.concatenate([Z0, np.linalg.solve(lhs, rhs), [1.0]])
+    y = np.array([expm(M * si) @ y0 for si in np.linspace(0, 1, 2 * n + 1)])
+    w1_exact = -(B_LQ.T @ y[:, 2:4].T).ravel()
+    assert np.max(np.abs(dw[0] - w1_exact)) < 1e-8
+    assert np.max(np.abs(dw[1] - c)) < 1e-14
+    assert np.max(np.abs(dz.T - y[::2, :2])) < 1e-8

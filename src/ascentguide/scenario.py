@@ -72,6 +72,7 @@ class GuidanceSpec(_Strict):
     nodes: int = Field(10, ge=2, le=200)
     sharpness: float = Field(300.0, gt=0, le=1e6)
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)
+    throttle_bounds: Literal["active-set", "smooth"] = "active-set"
 
     def options(self):
         """The correction guidance's options."""
@@ -81,6 +82,7 @@ class GuidanceSpec(_Strict):
             nodes=self.nodes,
             sharpness=self.sharpness,
             throttle_sharpness=self.throttle_sharpness,
+            throttle_bounds=self.throttle_bounds,
             condition_number=False,
         )
 

@@ -58,6 +58,17 @@ class GuidanceOptions:
         a of the throttle bounds. The throttle rides its upper bound; the
         softplus holds it about ln(mu/nu)/a inside, which costs fuel, and as
         it enters H almost linearly it takes a sharper a than alpha does.
+    throttle_bounds : {"active-set", "smooth"}
+        "smooth": the paper's softplus alone. "active-set" (beyond the
+        paper): where the reference throttle is within ``active_set_band``
+        of a bound and the bound's multiplier (from H_w without the
+        softplus) is positive, the correction puts it on the bound exactly
+        and solves for alpha alone there. Near the end, with a wrong model,
+        the smoothed plan asks ever more throttle above 1 and the line
+        search stalls; on the bound it cannot.
+    active_set_band : float
+        Width of that band, in throttle units; wider than the softplus
+        offset ln(mu/nu)/a so that a point released from the bound returns.
     control_weight, q_weight : float
         Penalty weights mu of the control bounds and of the q limit.
     armijo, backtrack, convergence_margin : float
@@ -74,6 +85,8 @@ class GuidanceOptions:
     scheme: str = "simpson"
     sharpness: float = 300.0
     throttle_sharpness: float = 3000.0
+    throttle_bounds: str = "active-set"
+    active_set_band: float = 5e-3
     control_weight: float = 1000.0
     q_weight: float = 10.0
     armijo: float = 0.1
@@ -181,7 +194,42 @@ class CorrectionGuidance:
         self.q_ratio = ca.Function("cq", [z, p], [c_q])
         self._q_nodes = self.q_ratio.map(o.nodes + 1)
         Wf = ca.Function("W", [z], [pr.w(X_OFFSET + X_SCALE * z)])
-        self.tpbvp = LinearTPBVP(F, G, Wf, o.nodes, o.scheme, o.huu_floor)
+        pin = None
+        if o.throttle_bounds == "active-set":
+            pin = self._pin(w, o.control_weight * ca.gradient(bounds, w), w_lo, w_hi, controls=(1,))
+        elif o.throttle_bounds != "smooth":
+            raise ValueError(f"throttle_bounds must be 'active-set' or 'smooth', got {o.throttle_bounds!r}")
+        self.tpbvp = LinearTPBVP(F, G, Wf, o.nodes, o.scheme, o.huu_floor, pin)
+
+    def _pin(self, w, bound_gradient, lo, hi, controls):
+        """The active set of the bounds of ``controls`` at one point, ``(w, H_w) -> (mask, dw)``.
+
+        A control within the band of a bound is put on it unless the bound's
+        multiplier nu (dH/dw without the softplus) pulls it inside harder
+        than the softplus would let it: by more than the band times the
+        softplus curvature at the bound, mu a / 4, the smoothed problem's own
+        Newton step would leave the band. Releasing at nu > 0 instead chatters
+        (a released point at the kink; the adaptive case 3 then failed 217
+        line searches). Only the throttle is pinned: alpha's lower bound by
+        this rule chattered mid-flight (cases 3 to 5 landed 20 to 40 m short),
+        so alpha keeps the paper's softplus.
+        """
+        o = self.options
+        hw = ca.SX.sym("hw", 2)
+        band = o.active_set_band / U_SCALE
+        sharp = (o.sharpness, o.throttle_sharpness)
+        mask, step = [], []
+        for j in range(2):
+            if j not in controls:
+                mask.append(0), step.append(0)
+                continue
+            nu = hw[j] - bound_gradient[j]
+            release = band[j] * o.control_weight * sharp[j] / 4
+            upper = ca.logic_and(w[j] >= hi[j] - band[j], nu < release)
+            lower = ca.logic_and(w[j] <= lo[j] + band[j], nu > -release)
+            mask.append(ca.logic_or(upper, lower))
+            step.append(ca.if_else(upper, hi[j] - w[j], ca.if_else(lower, lo[j] - w[j], 0)))
+        return ca.Function("pin", [w, hw], [ca.vertcat(*mask), ca.vertcat(*step)])
 
     # -- reference handling ---------------------------------------------------
     def _grid(self, energy_c):
@@ -348,7 +396,7 @@ class CorrectionGuidance:
             defect_norm=defect,
             w_norm=w_err,
             initial_error_norm=init,
-            hu_norm=float(np.max(np.abs(np.asarray(blocks)[-tp.nw :, :]))),  # H_w is the last block
+            hu_norm=float(np.max(np.abs(np.asarray(blocks)[-tp.nw :, :]))),  # free H_w: the last block
             backtracks=backtracks,
             accepted=accepted,
             message=_message(accepted, finite, delta_p),

@@ -52,9 +52,15 @@ class LinearTPBVP:
         Smallest eigenvalue allowed in H_ww: an indefinite H_ww is shifted up
         so that dw is a descent direction. The shift changes the direction,
         not the fixed point (dw = 0 needs H_w = 0 whatever H_ww is).
+    pin : casadi.Function, optional
+        ``(w, H_w) -> (mask, dw_pinned)``, both of size nw: the active set of
+        hard control bounds at one point. Where ``mask`` is 1 the control's
+        stationarity row is replaced by ``dw = dw_pinned`` (the step onto its
+        bound) and its H_w, then a bound multiplier, leaves the convergence
+        measure. Without it every control is free (the paper's smoothing).
     """
 
-    def __init__(self, F, G, W, nodes, scheme="simpson", huu_floor=1e-3):
+    def __init__(self, F, G, W, nodes, scheme="simpson", huu_floor=1e-3, pin=None):
         if scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
         self.N, self.scheme = nodes, scheme
@@ -63,13 +69,13 @@ class LinearTPBVP:
         self.n_points = 2 * nodes + 1
         self.n_unknowns = 2 * self.nz * (nodes + 1) + self.nW
         self._F, self._G = F, G
-        self._build_point(F, G, huu_floor)
+        self._build_point(F, G, huu_floor, pin)
         self._build_system(F, W)
         self._build_merit(F, G, W)
         self._build_base_merit(W)
 
     # -- pointwise derivatives of the Hamiltonian -------------------------
-    def _build_point(self, F, G, huu_floor):
+    def _build_point(self, F, G, huu_floor, pin):
         nz, nw = self.nz, self.nw
         z, w, lam, p = ca.SX.sym("z", nz), ca.SX.sym("w", nw), ca.SX.sym("lam", nz), ca.SX.sym("p", self.np_)
         f, g = F(z, w, p), G(z, w, p)
@@ -82,6 +88,7 @@ class LinearTPBVP:
         else:
             eig_min = ca.mmin(ca.diag(Hww))  # exact for the diagonal case of the tests
         Hww = Hww + ca.fmax(0, huu_floor - eig_min) * ca.DM.eye(nw)
+        mask, dw_pin = pin(w, Hw) if pin is not None else (ca.SX.zeros(nw), ca.SX.zeros(nw))
         blocks = [
             g,
             f,
@@ -92,7 +99,9 @@ class LinearTPBVP:
             ca.jacobian(Hz, z),
             ca.jacobian(Hw, z),
             Hww,
-            Hw,
+            mask,
+            dw_pin,
+            (1 - mask) * Hw,  # last: the stationarity residual of the free controls
         ]
         self._block_shapes = [(b.size1(), b.size2()) for b in blocks]
         # Common subexpressions (the atmosphere, the aerodynamic polynomials) are
@@ -167,8 +176,11 @@ class LinearTPBVP:
 
         def at(j, dzj, lamj):
             """dw, the linear part of dz', all of dz', and lambda' at point j."""
-            g, f, gz, gw, fz, fw, hzz, hwz, hww, _ = self._unpack(Bs[:, j])
-            dw = -ca.solve(hww, gw + ca.mtimes(hwz, dzj) + ca.mtimes(fw.T, lamj))
+            g, f, gz, gw, fz, fw, hzz, hwz, hww, mask, dw_pin, _ = self._unpack(Bs[:, j])
+            # free rows: H_ww dw = -(H_w + H_wz dz + F_w^T lambda); pinned rows: dw = dw_pin
+            free = ca.diag(1 - mask)
+            kkt = free @ hww + ca.diag(mask)
+            dw = ca.solve(kkt, mask * dw_pin - free @ (gw + ca.mtimes(hwz, dzj) + ca.mtimes(fw.T, lamj)))
             ydz = ca.mtimes(fz, dzj) + ca.mtimes(fw, dw)
             ylam = -gz - ca.mtimes(hzz, dzj) - ca.mtimes(hwz.T, dw) - ca.mtimes(fz.T, lamj)
             return dw, ydz, f + ydz, ylam

@@ -24,22 +24,22 @@ def _rows(result, law):
 def test_correction_guidance_meets_the_papers_table2(result):
     rows = _rows(result, "correction")
     assert len(rows) == 5
-    for r in rows:  # the paper's worst figures; measured <= 8.0 m, 0.039 m/s, 0.141 deg
+    for r in rows:  # the paper's worst figures; measured <= 8.3 m, 0.040 m/s, 0.111 deg
         assert r["reached_final_energy"]
         assert abs(r["dr_f_m"]) <= 110.0
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
-        assert r["q_max_pa"] <= 140_700.0  # measured <= 139.64 kPa
-        assert r["gap_percent"] <= 1.0  # measured +0.44 to +0.54 %
+        assert r["q_max_pa"] <= 140_700.0  # measured <= 139.62 kPa
+        assert r["gap_percent"] <= 1.0  # measured +0.34 to +0.37 %
 
 
 def test_adaptive_correction_reaches_ten_times_the_papers_accuracy(result):
-    for r in _rows(result, "correction-adaptive"):  # measured < 5 mm, 1e-4 m/s, 1e-3 deg
+    for r in _rows(result, "correction-adaptive"):  # measured <= 6 cm, 3e-4 m/s, 4e-4 deg
         assert abs(r["dr_f_m"]) <= 10.0
         assert abs(r["dv_f_mps"]) <= 0.05
         assert abs(r["dgamma_f_deg"]) <= 0.02
         assert r["q_max_pa"] <= 140_700.0
-        assert r["gap_percent"] < 0.3  # measured +0.21 to +0.28 %
+        assert r["gap_percent"] < 0.3  # measured +0.11 to +0.14 %
 
 
 def test_tracking_reaches_the_target_within_the_same_tolerances(result):
@@ -51,7 +51,18 @@ def test_tracking_reaches_the_target_within_the_same_tolerances(result):
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
         assert r["q_max_pa"] <= 140_700.0
-        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 6.3 to 25.7 kg more
+        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 11.7 to 31.3 kg more
+
+
+def test_correction_saves_fuel_over_tracking_growing_with_the_altitude_error(result):
+    # The paper's claim for its own law (nominal model). Measured savings: cases 2 to 5
+    # 2.75, 5.18, 7.83, 17.09 kg. Case 1 (no initial error) is NOT asserted: there the
+    # correction burns 0.96 kg more than tracking (see docs/closed_loop.md).
+    corr = {r["case"]: r["fuel_kg"] for r in _rows(result, "correction")}
+    track = {r["case"]: r["fuel_kg"] for r in _rows(result, "tracking")}
+    saving = {c: track[c] - corr[c] for c in corr}
+    assert all(saving[c] > 0 for c in ("case2", "case3", "case4", "case5"))
+    assert saving["case4"] > saving["case2"] and saving["case5"] > saving["case3"]  # +-1000 m vs +-500 m
 
 
 def test_every_flight_burns_at_least_the_hindsight_optimum(result):

@@ -24,7 +24,7 @@ def _rows(result, law):
 def test_correction_guidance_meets_the_papers_table2(result):
     rows = _rows(result, "correction")
     assert len(rows) == 5
-    for r in rows:  # the paper's worst figures; measured <= 8.3 m, 0.040 m/s, 0.111 deg
+    for r in rows:  # the paper's worst figures; measured <= 8.1 m, 0.040 m/s, 0.111 deg
         assert r["reached_final_energy"]
         assert abs(r["dr_f_m"]) <= 110.0
         assert abs(r["dv_f_mps"]) <= 0.5
@@ -34,7 +34,7 @@ def test_correction_guidance_meets_the_papers_table2(result):
 
 
 def test_adaptive_correction_reaches_ten_times_the_papers_accuracy(result):
-    for r in _rows(result, "correction-adaptive"):  # measured <= 6 cm, 3e-4 m/s, 4e-4 deg
+    for r in _rows(result, "correction-adaptive"):  # measured <= 1.2 m, 6e-3 m/s, 2e-3 deg
         assert abs(r["dr_f_m"]) <= 10.0
         assert abs(r["dv_f_mps"]) <= 0.05
         assert abs(r["dgamma_f_deg"]) <= 0.02
@@ -56,7 +56,7 @@ def test_tracking_reaches_the_target_within_the_same_tolerances(result):
 
 def test_correction_saves_fuel_over_tracking_growing_with_the_altitude_error(result):
     # The paper's claim for its own law (nominal model). Measured savings: cases 2 to 5
-    # 2.75, 5.18, 7.83, 17.09 kg. Case 1 (no initial error) is NOT asserted: there the
+    # 2.75, 5.18, 7.23, 17.09 kg. Case 1 (no initial error) is NOT asserted: there the
     # correction burns 0.96 kg more than tracking (see docs/closed_loop.md).
     corr = {r["case"]: r["fuel_kg"] for r in _rows(result, "correction")}
     track = {r["case"]: r["fuel_kg"] for r in _rows(result, "tracking")}

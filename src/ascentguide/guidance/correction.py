@@ -60,15 +60,20 @@ class GuidanceOptions:
         it enters H almost linearly it takes a sharper a than alpha does.
     throttle_bounds : {"active-set", "smooth"}
         "smooth": the paper's softplus alone. "active-set" (beyond the
-        paper): where the reference throttle is within ``active_set_band``
-        of a bound and the bound's multiplier (from H_w without the
-        softplus) is positive, the correction puts it on the bound exactly
-        and solves for alpha alone there. Near the end, with a wrong model,
-        the smoothed plan asks ever more throttle above 1 and the line
-        search stalls; on the bound it cannot.
+        paper): a throttle within ``active_set_band`` of a bound is pinned,
+        on the bound while its multiplier holds it there (then alpha alone
+        is solved at that point), else at the band's edge (see ``_pin``).
+        With the softplus alone the plan sits ln(mu/nu)/a inside the bound
+        (0.9975 at a = 3000), which costs fuel, and sharpening a stalls the
+        line search near the end.
     active_set_band : float
         Width of that band, in throttle units; wider than the softplus
-        offset ln(mu/nu)/a so that a point released from the bound returns.
+        offset ln(mu/nu)/a, so that a free point near the bound enters it.
+    active_set_release : float
+        How far the bound's multiplier must pull inward (scaled H per unit
+        scaled throttle; along these flights it is -0.1 to -1 on the bound)
+        before a throttle leaves its bound. 0.03 released too early in the
+        cl +10 % case (0.20 deg), 0.1 and 0.3 gave the same flights.
     control_weight, q_weight : float
         Penalty weights mu of the control bounds and of the q limit.
     armijo, backtrack, convergence_margin : float
@@ -87,6 +92,7 @@ class GuidanceOptions:
     throttle_sharpness: float = 3000.0
     throttle_bounds: str = "active-set"
     active_set_band: float = 5e-3
+    active_set_release: float = 0.1
     control_weight: float = 1000.0
     q_weight: float = 10.0
     armijo: float = 0.1
@@ -204,31 +210,34 @@ class CorrectionGuidance:
     def _pin(self, w, bound_gradient, lo, hi, controls):
         """The active set of the bounds of ``controls`` at one point, ``(w, H_w) -> (mask, dw)``.
 
-        A control within the band of a bound is put on it unless the bound's
-        multiplier nu (dH/dw without the softplus) pulls it inside harder
-        than the softplus would let it: by more than the band times the
-        softplus curvature at the bound, mu a / 4, the smoothed problem's own
-        Newton step would leave the band. Releasing at nu > 0 instead chatters
-        (a released point at the kink; the adaptive case 3 then failed 217
-        line searches). Only the throttle is pinned: alpha's lower bound by
-        this rule chattered mid-flight (cases 3 to 5 landed 20 to 40 m short),
-        so alpha keeps the paper's softplus.
+        Every point within the band of a bound is pinned: on the bound while
+        the bound's multiplier (dH/dw without the softplus) holds it there,
+        else, once the multiplier pulls it inside by more than
+        ``active_set_release``, at the band's inner edge, off the softplus's
+        kink, from where it moves freely next cycle. Measured alternatives:
+        releasing a point on the bound itself leaves its Newton step at the
+        kink of a stiff penalty (99 failed line searches in the cl +10 %,
+        cd -10 % case); releasing at the edge as soon as the multiplier turns
+        (threshold 0) chattered in the adaptive case 5 (27 failed, 9.8 m);
+        never releasing leaves no throttle to shed when the plan must climb
+        less (cl +10 %: 0.257 deg). Only the throttle is pinned: alpha's lower
+        bound by the same kind of rule broke the line search mid-flight
+        (cases 3 to 5 landed 20 to 40 m short), so alpha keeps the softplus.
         """
-        o = self.options
         hw = ca.SX.sym("hw", 2)
-        band = o.active_set_band / U_SCALE
-        sharp = (o.sharpness, o.throttle_sharpness)
+        band, release = self.options.active_set_band / U_SCALE, self.options.active_set_release
         mask, step = [], []
         for j in range(2):
             if j not in controls:
                 mask.append(0), step.append(0)
                 continue
-            nu = hw[j] - bound_gradient[j]
-            release = band[j] * o.control_weight * sharp[j] / 4
-            upper = ca.logic_and(w[j] >= hi[j] - band[j], nu < release)
-            lower = ca.logic_and(w[j] <= lo[j] + band[j], nu > -release)
-            mask.append(ca.logic_or(upper, lower))
-            step.append(ca.if_else(upper, hi[j] - w[j], ca.if_else(lower, lo[j] - w[j], 0)))
+            nu = hw[j] - bound_gradient[j]  # < 0: H falls as w_j rises
+            # the band's edge itself is outside: a point put there is free next cycle
+            near_hi, near_lo = w[j] > hi[j] - 0.999 * band[j], w[j] < lo[j] + 0.999 * band[j]
+            to_hi = ca.if_else(nu < release, hi[j], hi[j] - band[j])
+            to_lo = ca.if_else(nu > -release, lo[j], lo[j] + band[j])
+            mask.append(ca.logic_or(near_hi, near_lo))
+            step.append(ca.if_else(near_hi, to_hi - w[j], ca.if_else(near_lo, to_lo - w[j], 0)))
         return ca.Function("pin", [w, hw], [ca.vertcat(*mask), ca.vertcat(*step)])
 
     # -- reference handling ---------------------------------------------------

@@ -65,6 +65,18 @@ def test_correction_saves_fuel_over_tracking_growing_with_the_altitude_error(res
     assert saving["case4"] > saving["case2"] and saving["case5"] > saving["case3"]  # +-1000 m vs +-500 m
 
 
+def test_equal_terms_optimum_is_a_lower_bound_and_correction_beats_tracking_on_it(result):
+    # The hindsight optimum with each flight's own landing as the target and its q_max as
+    # the limit: the flight is feasible for it, so it burns at least that (to the 40-interval
+    # discretisation, 1e-4). On those terms the paper's law beats tracking in all five
+    # cases (measured: +0.35 to +0.38 % against +0.38 to +0.72 %), case 1 included.
+    for r in result[0]["rows"]:
+        assert r["fuel_kg"] >= r["equal_terms_fuel_kg"] * (1 - 1e-4)
+    corr = {r["case"]: r["equal_terms_gap_percent"] for r in _rows(result, "correction")}
+    track = {r["case"]: r["equal_terms_gap_percent"] for r in _rows(result, "tracking")}
+    assert all(corr[c] < track[c] for c in corr)
+
+
 def test_every_flight_burns_at_least_the_hindsight_optimum(result):
     # The hindsight optimum is a lower bound for any law that meets the constraints.
     for r in result[0]["rows"]:

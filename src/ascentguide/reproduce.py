@@ -19,6 +19,7 @@ from .dynamics import energy_of_si, normalised_from_si
 from .report import write_atomic, write_json
 
 LAWS = ("correction", "correction-adaptive", "tracking")
+ROW_SCHEMA = 2  # bump when a cached row's keys change, so old caches are not reused
 SHORT = {"correction": "corr", "correction-adaptive": "adapt", "tracking": "track"}
 LAW_HELP = {
     "correction": "the paper's optimal trajectory correction guidance, nominal model",
@@ -101,12 +102,54 @@ def run_case(scenario, case, law_name, reference, hindsight_fuel_kg, progress=No
     return row, record
 
 
+def equal_terms(scenario, case, row, hindsight_solution):
+    """The hindsight optimum on a flight's own terms, and the flight's gap to it.
+
+    The target becomes the flight's landing and the q limit its q_max (if
+    above the limit): a law that lands looser than asked, or rides above
+    the q limit, is not credited for it. The flight is feasible for this
+    problem, so its fuel is at least this optimum's (up to discretisation).
+    NaN if the flight missed E_f or the NLP does not converge.
+    """
+    from .cli import solve_offline
+
+    nan = {"equal_terms_fuel_kg": float("nan"), "equal_terms_gap_percent": float("nan")}
+    if not row["reached_final_energy"]:
+        return nan
+    t, c = scenario.target, scenario.constraints
+    target = t.model_copy(
+        update={
+            "altitude_m": t.altitude_m + row["dr_f_m"],
+            "velocity_mps": t.velocity_mps + row["dv_f_mps"],
+            "flight_path_deg": t.flight_path_deg + row["dgamma_f_deg"],
+        }
+    )
+    limits = c.model_copy(update={"q_max_pa": max(c.q_max_pa, row["q_max_pa"])})
+    # Continuation: the q limit first, then the target; both at once from the
+    # hindsight optimum failed to converge for a flight 4.8 % above the q limit.
+    stages = [scenario.model_copy(update={"constraints": limits})] if limits.q_max_pa > c.q_max_pa else []
+    stages.append(scenario.model_copy(update={"target": target, "constraints": limits}))
+    solution = hindsight_solution
+    try:
+        for stage in stages:
+            solution = solve_offline(stage, case, nominal=solution)
+    except RuntimeError:
+        return nan
+    fuel = solution.fuel_kg
+    return {"equal_terms_fuel_kg": fuel, "equal_terms_gap_percent": 100 * (row["fuel_kg"] / fuel - 1)}
+
+
 def fingerprint(scenario, laws):
     """A key of everything a cached flight depends on."""
     from . import __version__
 
     text = json.dumps(
-        {"scenario": scenario.model_dump(mode="json"), "laws": list(laws), "version": __version__},
+        {
+            "scenario": scenario.model_dump(mode="json"),
+            "laws": list(laws),
+            "version": __version__,
+            "row_schema": ROW_SCHEMA,
+        },
         sort_keys=True,
     )
     return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -165,6 +208,7 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
                     bar.refresh()
 
                 row, record = run_case(scenario, case, law_name, reference, h.fuel_kg, progress)
+                row.update(equal_terms(scenario, case, row, h))
                 _save_run(path, row, record)
             bar.n = len(rows) + 1
             bar.refresh()
@@ -196,6 +240,8 @@ CSV_KEYS = (
     "fuel_kg",
     "hindsight_fuel_kg",
     "gap_percent",
+    "equal_terms_fuel_kg",
+    "equal_terms_gap_percent",
     "q_max_pa",
     "final_time_s",
     "reached_final_energy",
@@ -237,16 +283,21 @@ def format_table(result):
         line += "".join(f"{rows[(case, law)]['gap_percent']:+11.3f}" for law in laws)
         line += f"{c['q_max_pa'] / 1e3:11.3f}"
         lines.append(line)
-    lines += ["", "Every law at E = E_f:"]
+    lines += [
+        "",
+        "Every law at E = E_f (gap=: against the hindsight optimum on the flight's own terms,"
+        " its landing as the target and its q_max as the limit):",
+    ]
     lines.append(
         f"{'case':<{w}}{'guidance':<21}{'dr_f m':>9}{'dv_f m/s':>10}{'dgam_f deg':>11}{'fuel kg':>10}"
-        f"{'gap %':>8}{'q_max kPa':>11}{'t_f s':>8}{'cycles':>7}{'ms/cycle':>9}"
+        f"{'gap %':>8}{'gap= %':>8}{'q_max kPa':>11}{'t_f s':>8}{'cycles':>7}{'ms/cycle':>9}"
     )
     for r in result["rows"]:
         flag = "" if r["reached_final_energy"] else "  E_f NOT REACHED"
         lines.append(
             f"{r['case']:<{w}}{r['guidance']:<21}{r['dr_f_m']:9.2f}{r['dv_f_mps']:10.4f}{r['dgamma_f_deg']:11.4f}"
-            f"{r['fuel_kg']:10.2f}{r['gap_percent']:+8.3f}{r['q_max_pa'] / 1e3:11.3f}{r['final_time_s']:8.2f}"
+            f"{r['fuel_kg']:10.2f}{r['gap_percent']:+8.3f}{r['equal_terms_gap_percent']:+8.3f}"
+            f"{r['q_max_pa'] / 1e3:11.3f}{r['final_time_s']:8.2f}"
             f"{r['cycles']:7d}{r['cycle_ms_median']:9.2f}{flag}"
         )
     return "\n".join(lines)

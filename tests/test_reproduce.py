@@ -87,7 +87,11 @@ def test_files_and_json_schema(result):
     import xarray as xr
 
     _, out = result
-    table = json.loads((out / "table2.json").read_text())
+
+    def strict(name):  # JSON has no NaN or Infinity: other tools reject them
+        raise ValueError(f"non-standard JSON constant {name}")
+
+    table = json.loads((out / "table2.json").read_text(), parse_constant=strict)
     keys = {"case", "guidance", "dr_f_m", "dv_f_mps", "dgamma_f_deg", "fuel_kg", "q_max_pa"}
     keys |= {"hindsight_fuel_kg", "cycles", "cycle_ms_median"}
     assert len(table["rows"]) == 15 and all(keys <= set(r) for r in table["rows"])

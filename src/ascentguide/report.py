@@ -25,12 +25,15 @@ def write_atomic(path, text):
 
 
 def _plain(value):
+    """Plain Python values for JSON; a non-finite number becomes null (JSON has no NaN)."""
+    if isinstance(value, (float, np.floating)) and not np.isfinite(value):
+        return None
     if isinstance(value, dict):
         return {k: _plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
     if isinstance(value, np.ndarray):
-        return value.tolist()
+        return _plain(value.tolist())
     if isinstance(value, (np.floating, np.integer, np.bool_)):
         return value.item()
     return value

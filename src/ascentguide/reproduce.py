@@ -166,9 +166,10 @@ def _save_run(path, row, record):
 
 def _load_run(path):
     data = json.loads(Path(path).read_text())
+    row = {k: float("nan") if v is None else v for k, v in data["row"].items()}  # null was NaN
     record = {k: np.asarray(v, float) for k, v in data["record"].items()}
     record["cycles"] = {k: np.asarray(v, float) for k, v in data["cycles"].items()}
-    return data["row"], record
+    return row, record
 
 
 def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress=True):

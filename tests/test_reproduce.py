@@ -110,3 +110,11 @@ def test_a_second_run_resumes_from_the_cache(result, tmp_path):
     again = reproduce(load_scenario(), out, show_progress=False)
     assert again["rows"] == first["rows"]
     assert again["wall_time_s"] < 0.5 * first["wall_time_s"]
+
+
+def test_equal_terms_is_nan_for_a_flight_that_missed_the_final_energy():
+    # No optimum is solved for a flight that never reached E_f: its landing is not a target.
+    from ascentguide.reproduce import equal_terms
+
+    out = equal_terms(load_scenario(), "case1", {"reached_final_energy": False}, None)
+    assert np.isnan(out["equal_terms_fuel_kg"]) and np.isnan(out["equal_terms_gap_percent"])

@@ -83,3 +83,23 @@ def test_dispersion_is_a_parameter_not_a_new_model():
     gravity = -np.sin(x[2]) / x[0] ** 2
     assert abs((d2[1] - gravity) / (d1[1] - gravity) - 1.1) < 1e-12
     assert not np.allclose(nominal, np.asarray(dyn.normalised(x, u, [0.9, 1.1, 1, 1])).ravel())
+
+
+def test_fast_call_is_bit_identical_and_returns_fresh_arrays():
+    # The plant's buffered right-hand side must be the same virtual machine, exactly,
+    # and each call must return its own array (the integrator keeps earlier stages).
+    from ascentguide.dynamics import FastCall
+    from ascentguide.scenario import load_scenario
+
+    problem = load_scenario().problem("case4")
+    slow, fast = problem.dynamics.time_si, FastCall(problem.dynamics.time_si)
+    rng = np.random.default_rng(1)
+    first = None
+    for _ in range(50):
+        x = np.array([rng.uniform(15e3, 40e3), rng.uniform(800, 2200), rng.uniform(-0.1, 0.1), 1.05e5])
+        u = np.array([rng.uniform(0.0, 0.2), rng.uniform(0.0, 1.0)])
+        out = fast(x, u, problem.dispersion)
+        assert np.array_equal(out, np.asarray(slow(x, u, problem.dispersion)).ravel())
+        if first is None:
+            first, kept = out, out.copy()
+    assert np.array_equal(first, kept)

@@ -125,11 +125,11 @@ class Flight:
 
 def predict(problem, x_si, duration_s, command, dispersion=None, steps=3):
     """The guidance model's state after flying ``command(E)`` for ``duration_s`` (RK4)."""
-    rhs = problem.dynamics.time_si
+    rhs = problem.dynamics.time_si_fast
     p = problem.dispersion if dispersion is None else dispersion
 
     def f(x):
-        return np.asarray(rhs(x, command(energy_of_si(x[0], x[1])), p)).ravel()
+        return rhs(x, command(energy_of_si(x[0], x[1])), p)
 
     x, h = np.asarray(x_si, float), duration_s / steps
     for _ in range(steps):

@@ -18,6 +18,7 @@ with other numbers, never a rebuilt model.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -166,6 +167,32 @@ def energy_of_si(altitude_m, velocity_mps):
     return (velocity_mps / VELOCITY_UNIT_MPS) ** 2 / 2 - 1 / (1.0 + altitude_m / EARTH_RADIUS_M)
 
 
+class FastCall:
+    """A dense CasADi function called through a fixed buffer: about 1 us a call instead of 35.
+
+    For the integrator's right-hand side, called tens of thousands of times
+    per flight with small arrays, where converting arguments to and from
+    CasADi's matrices costs 20 times the evaluation. Same virtual machine,
+    so the results are bit-identical. Not for concurrent use of one object.
+    """
+
+    def __init__(self, function):
+        self._args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self._outs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        self._buffer, self._evaluate = function.buffer()
+        for i, a in enumerate(self._args):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(self._outs):
+            self._buffer.set_res(i, memoryview(r))
+
+    def __call__(self, *args):
+        """The first output, as a new flat array."""
+        for buffer, value in zip(self._args, args):
+            buffer[:] = value
+        self._evaluate()
+        return self._outs[0].copy()
+
+
 class Dynamics:
     """Compiled numeric functions of one vehicle's equations of motion.
 
@@ -191,3 +218,8 @@ class Dynamics:
             names,
             ["q_pa", "mach", "dEdtau", "thrust_n", "lift_over_drag"],
         )
+
+    @cached_property
+    def time_si_fast(self):
+        """``time_si`` through a :class:`FastCall` buffer, for integrators (one per object)."""
+        return FastCall(self.time_si)

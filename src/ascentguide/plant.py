@@ -47,7 +47,7 @@ class Plant:
         self.problem = problem
         self.dispersion = np.asarray(problem.dispersion if dispersion is None else dispersion, float)
         self.rtol, self.atol = rtol, atol
-        self._rhs = problem.dynamics.time_si
+        self._rhs = problem.dynamics.time_si_fast
         self.final_energy = problem.ef
 
     def energy(self, x_si):
@@ -68,7 +68,7 @@ class Plant:
 
         def f(_t, x):
             u = command(self.energy(x))
-            return np.asarray(rhs(x, u, p)).ravel()
+            return rhs(x, u, p)
 
         def at_final_energy(_t, x):
             return self.energy(x) - self.final_energy

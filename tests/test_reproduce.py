@@ -1,4 +1,4 @@
-"""The full Table 2 reproduction on the default scenario (issue 4's acceptance), about 65 s."""
+"""The full Table 2 reproduction on the default scenario (issue 4's acceptance), about 30 s."""
 
 import json
 

@@ -116,5 +116,5 @@ def test_equal_terms_is_nan_for_a_flight_that_missed_the_final_energy():
     # No optimum is solved for a flight that never reached E_f: its landing is not a target.
     from ascentguide.reproduce import equal_terms
 
-    out = equal_terms(load_scenario(), "case1", {"reached_final_energy": False}, None)
+    out = equal_terms(load_scenario(), "case1", {"reached_final_energy": False}, ())
     assert np.isnan(out["equal_terms_fuel_kg"]) and np.isnan(out["equal_terms_gap_percent"])

@@ -19,7 +19,7 @@ from .dynamics import energy_of_si, normalised_from_si
 from .report import write_atomic, write_json
 
 LAWS = ("correction", "correction-adaptive", "tracking")
-ROW_SCHEMA = 2  # bump when a cached row's keys change, so old caches are not reused
+ROW_SCHEMA = 3  # bump when a cached row's keys change, so old caches are not reused
 SHORT = {"correction": "corr", "correction-adaptive": "adapt", "tracking": "track"}
 LAW_HELP = {
     "correction": "the paper's optimal trajectory correction guidance, nominal model",
@@ -102,14 +102,17 @@ def run_case(scenario, case, law_name, reference, hindsight_fuel_kg, progress=No
     return row, record
 
 
-def equal_terms(scenario, case, row, hindsight_solution):
+def equal_terms(scenario, case, row, seeds):
     """The hindsight optimum on a flight's own terms, and the flight's gap to it.
 
     The target becomes the flight's landing and the q limit its q_max (if
     above the limit): a law that lands looser than asked, or rides above
     the q limit, is not credited for it. The flight is feasible for this
     problem, so its fuel is at least this optimum's (up to discretisation).
-    NaN if the flight missed E_f or the NLP does not converge.
+    IPOPT finds local optima: it is solved from each of ``seeds`` (off-line
+    solutions, e.g. the case's hindsight optimum and the nominal one) and
+    the lowest fuel is kept. NaN if the flight missed E_f or no solve
+    converged.
     """
     from .cli import solve_offline
 
@@ -129,13 +132,17 @@ def equal_terms(scenario, case, row, hindsight_solution):
     # hindsight optimum failed to converge for a flight 4.8 % above the q limit.
     stages = [scenario.model_copy(update={"constraints": limits})] if limits.q_max_pa > c.q_max_pa else []
     stages.append(scenario.model_copy(update={"target": target, "constraints": limits}))
-    solution = hindsight_solution
-    try:
-        for stage in stages:
-            solution = solve_offline(stage, case, nominal=solution)
-    except RuntimeError:
+    fuels = []
+    for solution in seeds:
+        try:
+            for stage in stages:
+                solution = solve_offline(stage, case, nominal=solution)
+        except RuntimeError:
+            continue
+        fuels.append(solution.fuel_kg)
+    if not fuels:
         return nan
-    fuel = solution.fuel_kg
+    fuel = min(fuels)
     return {"equal_terms_fuel_kg": fuel, "equal_terms_gap_percent": 100 * (row["fuel_kg"] / fuel - 1)}
 
 
@@ -209,7 +216,7 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
                     bar.refresh()
 
                 row, record = run_case(scenario, case, law_name, reference, h.fuel_kg, progress)
-                row.update(equal_terms(scenario, case, row, h))
+                row.update(equal_terms(scenario, case, row, (h, nominal_solution)))
                 _save_run(path, row, record)
             bar.n = len(rows) + 1
             bar.refresh()

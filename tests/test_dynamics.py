@@ -103,3 +103,25 @@ def test_fast_call_is_bit_identical_and_returns_fresh_arrays():
         if first is None:
             first, kept = out, out.copy()
     assert np.array_equal(first, kept)
+
+
+def test_fast_call_is_safe_across_threads():
+    # One FastCall object, four threads evaluating different states at once: each must
+    # get its own state's derivative (a shared buffer would mix them up).
+    from concurrent.futures import ThreadPoolExecutor
+
+    from ascentguide.dynamics import FastCall
+    from ascentguide.scenario import load_scenario
+
+    problem = load_scenario().problem()
+    fast, slow = FastCall(problem.dynamics.time_si), problem.dynamics.time_si
+    u = np.array([0.05, 1.0])
+
+    def run(k):
+        x = np.array([20e3 + 1e3 * k, 1000.0 + 100 * k, 0.01 * k, 1.1e5])
+        results = [fast(x, u, problem.dispersion) for _ in range(2000)]
+        expected = np.asarray(slow(x, u, problem.dispersion)).ravel()
+        return all(np.array_equal(r, expected) for r in results)
+
+    with ThreadPoolExecutor(4) as pool:
+        assert all(pool.map(run, range(4)))

@@ -17,6 +17,7 @@ with other numbers, never a rebuilt model.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -173,24 +174,33 @@ class FastCall:
     For the integrator's right-hand side, called tens of thousands of times
     per flight with small arrays, where converting arguments to and from
     CasADi's matrices costs 20 times the evaluation. Same virtual machine,
-    so the results are bit-identical. Not for concurrent use of one object.
+    so the results are bit-identical. Each thread gets its own buffer, so
+    one object may serve threads that fly at the same time (Dask workers).
     """
 
     def __init__(self, function):
-        self._args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
-        self._outs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
-        self._buffer, self._evaluate = function.buffer()
-        for i, a in enumerate(self._args):
-            self._buffer.set_arg(i, memoryview(a))
-        for i, r in enumerate(self._outs):
-            self._buffer.set_res(i, memoryview(r))
+        self._function = function
+        self._local = threading.local()
+
+    def _buffers(self):
+        f = self._function
+        args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        buffer, evaluate = f.buffer()
+        for i, a in enumerate(args):
+            buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(outs):
+            buffer.set_res(i, memoryview(r))
+        self._local.state = (args, outs, buffer, evaluate)  # the buffer must outlive its evaluator
+        return self._local.state
 
     def __call__(self, *args):
         """The first output, as a new flat array."""
-        for buffer, value in zip(self._args, args):
+        state = getattr(self._local, "state", None) or self._buffers()
+        for buffer, value in zip(state[0], args):
             buffer[:] = value
-        self._evaluate()
-        return self._outs[0].copy()
+        state[3]()
+        return state[1][0].copy()
 
 
 class Dynamics:

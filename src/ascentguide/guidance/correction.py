@@ -229,7 +229,8 @@ class CorrectionGuidance:
         mask, step = [], []
         for j in range(2):
             if j not in controls:
-                mask.append(0), step.append(0)
+                mask.append(0)
+                step.append(0)
                 continue
             nu = hw[j] - bound_gradient[j]  # < 0: H falls as w_j rises
             # the band's edge itself is outside: a point put there is free next cycle

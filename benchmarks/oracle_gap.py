@@ -4,11 +4,13 @@ Not a test. It separates the two parts of the paper's law's gap: what the model
 error costs (Table 2's correction row minus this) and what the N = 10 plan with its
 smoothing costs (this). Writes benchmarks/results/oracle_gap.json.
 
-    python benchmarks/oracle_gap.py
+    python benchmarks/oracle_gap.py [--nodes N] [--scheme simpson|hermite-simpson] [--cases case1 case4]
 """
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -16,17 +18,19 @@ from ascentguide.report import write_json
 from ascentguide.scenario import load_scenario
 
 
-def fly_oracle(case):
+def fly_oracle(job):
     from ascentguide.cli import solve_offline
     from ascentguide.closedloop import fly
     from ascentguide.guidance.correction import CorrectionGuidance
 
+    case, changes = job
     scenario = load_scenario()
     truth = scenario.problem(case)
     nominal = solve_offline(scenario)
     hindsight = solve_offline(scenario, case, nominal=nominal).fuel_kg
     reference = nominal.trajectory
-    law = CorrectionGuidance(truth, reference, scenario.guidance.options())  # the guidance knows the truth
+    options = dataclasses.replace(scenario.guidance.options(), **changes)
+    law = CorrectionGuidance(truth, reference, options)  # the guidance knows the truth
     flight = fly(truth, truth, law, reference.control_at_energy, scenario.guidance.flight_options())
     return {
         "case": case,
@@ -38,11 +42,16 @@ def fly_oracle(case):
 
 
 def main():
-    cases = [c.name for c in load_scenario().cases]
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--nodes", type=int, default=10)
+    parser.add_argument("--scheme", default="simpson", choices=("simpson", "hermite-simpson"))
+    parser.add_argument("--cases", nargs="*", default=[c.name for c in load_scenario().cases])
+    args = parser.parse_args()
+    changes = {"nodes": args.nodes, "scheme": args.scheme}
     with ProcessPoolExecutor(2) as pool:
-        rows = list(pool.map(fly_oracle, cases))
+        rows = list(pool.map(fly_oracle, [(c, changes) for c in args.cases]))
     out = Path(__file__).parent / "results" / "oracle_gap.json"
-    write_json(out, {"rows": rows})
+    write_json(out, {"options": changes, "rows": rows})
     for r in rows:
         print(
             f"{r['case']}: {r['dr_f_m']:+.2f} m, {r['dgamma_f_deg']:+.4f} deg, "

@@ -19,7 +19,6 @@ from .dynamics import energy_of_si, normalised_from_si
 from .report import write_atomic, write_json
 
 LAWS = ("correction", "correction-adaptive", "tracking")
-ROW_SCHEMA = 3  # bump when a cached row's keys change, so old caches are not reused
 SHORT = {"correction": "corr", "correction-adaptive": "adapt", "tracking": "track"}
 LAW_HELP = {
     "correction": "the paper's optimal trajectory correction guidance, nominal model",
@@ -146,8 +145,16 @@ def equal_terms(scenario, case, row, seeds):
     return {"equal_terms_fuel_kg": fuel, "equal_terms_gap_percent": 100 * (row["fuel_kg"] / fuel - 1)}
 
 
+def _source_hash():
+    """A hash of the package's own source: a changed model or law invalidates cached flights."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.rglob("*.py")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def fingerprint(scenario, laws):
-    """A key of everything a cached flight depends on."""
+    """A key of everything a cached flight depends on: scenario, laws and the code itself."""
     from . import __version__
 
     text = json.dumps(
@@ -155,7 +162,7 @@ def fingerprint(scenario, laws):
             "scenario": scenario.model_dump(mode="json"),
             "laws": list(laws),
             "version": __version__,
-            "row_schema": ROW_SCHEMA,
+            "source": _source_hash(),
         },
         sort_keys=True,
     )

@@ -2,7 +2,8 @@
 
 :func:`run_case` flies one case with one law; :func:`reproduce` runs them
 all, caching each flight in ``DIR/runs/`` (written atomically, keyed by the
-scenario and the options), so an interrupted run resumes where it stopped.
+scenario, the laws and a hash of the package source), so an interrupted run
+resumes where it stopped, and changed code never serves a stale flight.
 """
 
 from __future__ import annotations

@@ -117,3 +117,29 @@ def test_throttle_active_set_puts_the_throttle_on_its_bound_exactly():
         throttle[bounds] = result.reference.throttle
     assert np.max(np.abs(throttle["active-set"] - 1.0)) < 1e-12
     assert 1e-3 < np.mean(1.0 - throttle["smooth"]) < 5e-3
+
+
+def test_throttle_pin_rule_on_the_bound_at_the_band_edge_or_free():
+    # The active-set rule at one point (GuidanceOptions: band 5e-3, release 0.1; scaled
+    # throttle = throttle): within the band and held by the bound -> onto the bound; within
+    # the band but pulled inward by more than the release -> to the band's inner edge;
+    # outside the band -> free. Alpha is never pinned.
+    from ascentguide.cli import solve_offline
+    from ascentguide.guidance.correction import CorrectionGuidance
+
+    sc = load_scenario()
+    problem = sc.problem()
+    law = CorrectionGuidance(problem, solve_offline(sc).trajectory, sc.guidance.options())
+    w_sym = ca.SX.sym("w", 2)
+    pin = law._pin(w_sym, ca.SX.zeros(2), [0.0, 0.0], [1.2, 1.0], controls=(1,))
+
+    def at(throttle, nu):
+        mask, dw = pin([0.5, throttle], [0.0, nu])
+        return float(mask[0]), float(mask[1]), float(dw[1])
+
+    assert at(0.998, -0.3) == (0.0, 1.0, pytest.approx(0.002, abs=1e-15))
+    assert at(0.998, +0.3) == (0.0, 1.0, pytest.approx(0.995 - 0.998, abs=1e-15))
+    assert at(0.998, +0.05) == (0.0, 1.0, pytest.approx(0.002, abs=1e-15))  # below the release
+    assert at(0.990, -0.3) == (0.0, 0.0, 0.0)  # outside the band
+    assert at(0.995, +0.3) == (0.0, 0.0, 0.0)  # on the band's edge: free
+    assert at(0.002, +0.3) == (0.0, 1.0, pytest.approx(-0.002, abs=1e-15))  # lower bound

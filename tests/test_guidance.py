@@ -15,6 +15,14 @@ def run():
     return converge(load_scenario(), "case4", 20)
 
 
+@pytest.fixture(scope="module")
+def nominal_reference():
+    # The off-line nominal optimum, solved once for the tests that start from it.
+    from ascentguide.cli import solve_offline
+
+    return solve_offline(load_scenario()).trajectory
+
+
 def test_penalty_decreases_at_every_step(run):
     steps = run["steps"]
     for r in steps:  # Armijo at the eta in force (eq. 24)
@@ -71,16 +79,15 @@ def test_smoothing_functions():
     assert abs(float(f(1e4)[0]) - 1e4) < 1e-9  # no overflow far from the kink
 
 
-def test_bad_navigation_input_never_corrupts_the_command():
+def test_bad_navigation_input_never_corrupts_the_command(nominal_reference):
     # NaN, wrong shape, or a state past E_f: the step keeps its reference and emits the
     # same bounded, finite command; a good state afterwards is corrected as usual.
-    from ascentguide.cli import solve_offline
     from ascentguide.dynamics import si_from_normalised
     from ascentguide.guidance.correction import CorrectionGuidance
 
     scenario = load_scenario()
     nominal = scenario.problem()
-    g = CorrectionGuidance(nominal, solve_offline(scenario).trajectory, scenario.guidance.options())
+    g = CorrectionGuidance(nominal, nominal_reference, scenario.guidance.options())
     x0 = si_from_normalised(nominal.vehicle, nominal.x0)
     good = g.step(x0)
     for bad in ([np.nan, 1000.0, 0.0, 110_000.0], [1.0, 2.0], [36_000.0, 2100.0, 0.0, 100_000.0]):
@@ -94,18 +101,17 @@ def test_bad_navigation_input_never_corrupts_the_command():
     assert again.message in ("ok", "no descent direction") and np.isfinite(again.penalty_before)
 
 
-def test_throttle_active_set_puts_the_throttle_on_its_bound_exactly():
+def test_throttle_active_set_puts_the_throttle_on_its_bound_exactly(nominal_reference):
     # The nominal optimum rides full throttle. One correction from its own initial
     # state: with the paper's softplus alone the plan sits ln(mu/nu)/a inside the
     # bound (measured 0.9975 at a = 3000); with the active set it is on it exactly.
     import dataclasses
 
-    from ascentguide.cli import solve_offline
     from ascentguide.dynamics import si_from_normalised
     from ascentguide.guidance.correction import CorrectionGuidance
 
     sc = load_scenario()
-    problem, ref = sc.problem(), solve_offline(sc).trajectory
+    problem, ref = sc.problem(), nominal_reference
     x0 = np.asarray(si_from_normalised(problem.vehicle, problem.x0)).ravel()
     throttle = {}
     for bounds in ("smooth", "active-set"):
@@ -119,17 +125,15 @@ def test_throttle_active_set_puts_the_throttle_on_its_bound_exactly():
     assert 1e-3 < np.mean(1.0 - throttle["smooth"]) < 5e-3
 
 
-def test_throttle_pin_rule_on_the_bound_at_the_band_edge_or_free():
+def test_throttle_pin_rule_on_the_bound_at_the_band_edge_or_free(nominal_reference):
     # The active-set rule at one point (GuidanceOptions: band 5e-3, release 0.1; scaled
     # throttle = throttle): within the band and held by the bound -> onto the bound; within
     # the band but pulled inward by more than the release -> to the band's inner edge;
     # outside the band -> free. Alpha is never pinned.
-    from ascentguide.cli import solve_offline
     from ascentguide.guidance.correction import CorrectionGuidance
 
     sc = load_scenario()
-    problem = sc.problem()
-    law = CorrectionGuidance(problem, solve_offline(sc).trajectory, sc.guidance.options())
+    law = CorrectionGuidance(sc.problem(), nominal_reference, sc.guidance.options())
     w_sym = ca.SX.sym("w", 2)
     pin = law._pin(w_sym, ca.SX.zeros(2), [0.0, 0.0], [1.2, 1.0], controls=(1,))
 

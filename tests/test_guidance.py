@@ -147,3 +147,63 @@ def test_throttle_pin_rule_on_the_bound_at_the_band_edge_or_free(nominal_referen
     assert at(0.990, -0.3) == (0.0, 0.0, 0.0)  # outside the band
     assert at(0.995, +0.3) == (0.0, 0.0, 0.0)  # on the band's edge: free
     assert at(0.002, +0.3) == (0.0, 1.0, pytest.approx(-0.002, abs=1e-15))  # lower bound
+
+
+def test_alpha_bound_offset_puts_the_plan_on_alpha_s_bound(nominal_reference):
+    # The nominal optimum starts on alpha's lower bound (0 deg). Eight corrections from
+    # its own initial state: the paper's softplus holds the plan's first alpha
+    # ln(mu/nu)/a inside the bound (measured 0.115 deg, still creeping up, |H_u| 3.5);
+    # centred 0.17 deg below the bound it converges (|H_u| 5e-4) at -0.018 deg, which
+    # the command clips to the bound.
+    import dataclasses
+
+    from ascentguide.dynamics import si_from_normalised
+    from ascentguide.guidance.correction import CorrectionGuidance
+
+    sc = load_scenario()
+    problem = sc.problem()
+    x0 = np.asarray(si_from_normalised(problem.vehicle, problem.x0)).ravel()
+    first = {}
+    for offset in (0.0, 0.17):
+        options = dataclasses.replace(sc.guidance.options(), alpha_bound_offset_deg=offset)
+        law = CorrectionGuidance(problem, nominal_reference, options)
+        for _ in range(8):
+            result = law.step(x0)
+            assert result.status.accepted
+        first[offset] = (result.reference.alpha_deg[0], result.status.hu_norm, result.command.alpha_deg[0])
+    alpha, hu, command = first[0.0]
+    assert 0.05 < alpha < 0.25 and hu > 1.0
+    alpha, hu, command = first[0.17]
+    assert abs(alpha) < 0.05 and hu < 1e-2 and command == 0.0
+
+
+def test_held_bound_curvature_outside_a_bound_only(nominal_reference):
+    # At a point with alpha 0.29 deg below its bound (scaled -0.05) the softplus of eq. (45)
+    # is linear: its curvature mu a s(1 - s) is 1000 * 300 * 3.1e-7 = 0.09. Held, H_ww(alpha)
+    # gains mu a (1/4 - s(1 - s)) = 75000 - 0.09, and nothing else changes: not H_w (the
+    # fixed point), not the other blocks, not H_ww at a point inside the bounds. (The
+    # eigenvalue floor of H_ww is switched off here: it would hide the difference.)
+    import dataclasses
+
+    from ascentguide.guidance.correction import CorrectionGuidance
+
+    sc = load_scenario()
+    problem = sc.problem()
+    blocks = {}
+    for held in (False, True):
+        options = dataclasses.replace(sc.guidance.options(), held_bound_curvature=held, huu_floor=-1e9)
+        law = CorrectionGuidance(problem, nominal_reference, options)
+        z, lam = law._ref[1][:, 5], law._ref[3][:, 5]
+        for alpha in (-0.05, 0.3):
+            column = law.tpbvp.point(z, [alpha, 0.9], lam, problem.dispersion)
+            blocks[held, alpha] = law.tpbvp._unpack(column)
+    hww = 8  # position of H_ww in the point's blocks
+    y = 0.05
+    s = 1 / (1 + np.exp(-300 * y))
+    extra = 1000 * 300 * (0.25 - s * (1 - s))
+    gained = np.asarray(blocks[True, -0.05][hww] - blocks[False, -0.05][hww])
+    assert gained == pytest.approx(np.diag([extra, 0.0]), rel=1e-12, abs=1e-9)
+    for k in range(len(blocks[True, -0.05])):
+        if k != hww:
+            assert np.array_equal(np.asarray(blocks[True, -0.05][k]), np.asarray(blocks[False, -0.05][k]))
+        assert np.array_equal(np.asarray(blocks[True, 0.3][k]), np.asarray(blocks[False, 0.3][k]))

@@ -36,7 +36,7 @@ import numpy as np
 from ..dynamics import energy, normalised_from_si
 from ..problem import U_SCALE, X_OFFSET, X_SCALE
 from ..trajectory import Trajectory, interleave, time_along_energy
-from .smoothing import sigmoid_weighted, softplus
+from .smoothing import sigmoid_weighted, softplus, softplus_curvature_deficit
 from .tpbvp import LinearTPBVP
 
 COST_SCALE = X_SCALE[3]  # cost unit: the fuel scale, in mu
@@ -74,6 +74,27 @@ class GuidanceOptions:
         scaled throttle; along these flights it is -0.1 to -1 on the bound)
         before a throttle leaves its bound. 0.03 released too early in the
         cl +10 % case (0.20 deg), 0.1 and 0.3 gave the same flights.
+    alpha_bound_offset_deg : float
+        Centre the softplus of alpha's lower bound this far below the bound
+        (beyond the paper; 0, the paper's, by default). The softplus holds
+        the plan ln(mu/nu)/a inside a bound; the nominal optimum rides
+        alpha = 0 for about a third of the flight, where the plan then holds
+        0.15 to 0.17 deg, and a nominal flight burns 0.13 % more than the
+        optimum (tracking: 0.01 %). 0.17 deg puts the plan on the bound
+        (commands are clipped to it) and halves that loss, but the plan may
+        then sit below the bound it is flown at, and on random dispersions
+        it failed more line searches (486 against 76 in 20 flights) and
+        missed the paper's tolerances in 2 of 20. See docs/closed_loop.md.
+    held_bound_curvature : bool
+        Beyond the paper. The softplus's curvature a s (1 - s) peaks at a/4 on
+        its bound and vanishes outside it, where its gradient saturates at mu:
+        a control that a step or the re-basing leaves outside a bound gets a
+        Newton step as long as mu over the model's own curvature, and the
+        line search fails cycle after cycle (a N = 20 flight with cl +7.5 %
+        was lost that way). True holds the peak curvature outside the bounds
+        in H_ww; like ``huu_floor`` it changes the direction, not the fixed
+        point. On 30 random dispersions it cut the failed line searches from
+        74 to 16 and saved 0.6 kg (median); on 20 others from 76 to 0.
     control_weight, q_weight : float
         Penalty weights mu of the control bounds and of the q limit.
     armijo, backtrack, convergence_margin : float
@@ -93,6 +114,8 @@ class GuidanceOptions:
     throttle_bounds: str = "active-set"
     active_set_band: float = 5e-3
     active_set_release: float = 0.1
+    alpha_bound_offset_deg: float = 0.0
+    held_bound_curvature: bool = True
     control_weight: float = 1000.0
     q_weight: float = 10.0
     armijo: float = 0.1
@@ -191,9 +214,11 @@ class CorrectionGuidance:
         w_lo, w_hi = pr.u_lower / U_SCALE, pr.u_upper / U_SCALE
         a = o.sharpness
         sharp = (a, o.throttle_sharpness)
-        bounds = sum(
-            softplus(w[j] - w_hi[j], sharp[j]) + softplus(w_lo[j] - w[j], sharp[j]) for j in range(2)
-        )
+        # the softplus of alpha's lower bound centred alpha_bound_offset_deg below it
+        lo_smooth = w_lo - np.array([np.radians(o.alpha_bound_offset_deg) / U_SCALE[0], 0.0])
+        # each bound as (y, a), penalised by softplus(y, a): y > 0 is outside
+        outside = [[(w[j] - w_hi[j], sharp[j]), (lo_smooth[j] - w[j], sharp[j])] for j in range(2)]
+        bounds = sum(softplus(y, aj) for pair in outside for y, aj in pair)
         c_q = pr.c(x, p)
         smooth = fuel + o.control_weight * bounds + o.q_weight * sigmoid_weighted(c_q, a)
         G = ca.Function("G", [z, w, p], [smooth])
@@ -205,7 +230,11 @@ class CorrectionGuidance:
             pin = self._pin(w, o.control_weight * ca.gradient(bounds, w), w_lo, w_hi, controls=(1,))
         elif o.throttle_bounds != "smooth":
             raise ValueError(f"throttle_bounds must be 'active-set' or 'smooth', got {o.throttle_bounds!r}")
-        self.tpbvp = LinearTPBVP(F, G, Wf, o.nodes, o.scheme, o.huu_floor, pin)
+        curvature = None
+        if o.held_bound_curvature:
+            held = [sum(softplus_curvature_deficit(y, aj) for y, aj in pair) for pair in outside]
+            curvature = ca.Function("held", [w], [o.control_weight * ca.diag(ca.vertcat(*held))])
+        self.tpbvp = LinearTPBVP(F, G, Wf, o.nodes, o.scheme, o.huu_floor, pin, curvature)
 
     def _pin(self, w, bound_gradient, lo, hi, controls):
         """The active set of the bounds of ``controls`` at one point, ``(w, H_w) -> (mask, dw)``.

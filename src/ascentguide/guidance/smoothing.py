@@ -16,6 +16,16 @@ def softplus(y, a):
     return (ca.fmax(ay, 0) + ca.log1p(ca.exp(-ca.fabs(ay)))) / a
 
 
+def softplus_curvature_deficit(y, a):
+    """What f_p''(y, a) = a s (1 - s) lacks of its peak a / 4 beyond the bound (y > 0).
+
+    Outside a bound the softplus turns linear, its gradient saturates and its
+    curvature vanishes; adding this holds the curvature at its peak there.
+    """
+    s = sigmoid(y, a)
+    return ca.if_else(y > 0, a * (0.25 - s * (1 - s)), 0)
+
+
 def sigmoid_weighted(c, a):
     """Eq. (49) with the zeroth derivative of C: c s(a c), a smooth max(0, c).
 

@@ -58,9 +58,13 @@ class LinearTPBVP:
         stationarity row is replaced by ``dw = dw_pinned`` (the step onto its
         bound) and its H_w, then a bound multiplier, leaves the convergence
         measure. Without it every control is free (the paper's smoothing).
+    curvature : casadi.Function, optional
+        ``w -> nw x nw``, added to H_ww before the floor: a curvature the
+        exact Hessian lacks (see :class:`.correction.GuidanceOptions`). Like
+        the floor it changes the direction, not the fixed point.
     """
 
-    def __init__(self, F, G, W, nodes, scheme="simpson", huu_floor=1e-3, pin=None):
+    def __init__(self, F, G, W, nodes, scheme="simpson", huu_floor=1e-3, pin=None, curvature=None):
         if scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
         self.N, self.scheme = nodes, scheme
@@ -69,19 +73,21 @@ class LinearTPBVP:
         self.n_points = 2 * nodes + 1
         self.n_unknowns = 2 * self.nz * (nodes + 1) + self.nW
         self._F, self._G = F, G
-        self._build_point(F, G, huu_floor, pin)
+        self._build_point(F, G, huu_floor, pin, curvature)
         self._build_system(F, W)
         self._build_merit(F, G, W)
         self._build_base_merit(W)
 
     # -- pointwise derivatives of the Hamiltonian -------------------------
-    def _build_point(self, F, G, huu_floor, pin):
+    def _build_point(self, F, G, huu_floor, pin, curvature=None):
         nz, nw = self.nz, self.nw
         z, w, lam, p = ca.SX.sym("z", nz), ca.SX.sym("w", nw), ca.SX.sym("lam", nz), ca.SX.sym("p", self.np_)
         f, g = F(z, w, p), G(z, w, p)
         H = g + ca.dot(lam, f)
         Hz, Hw = ca.gradient(H, z), ca.gradient(H, w)
         Hww = ca.jacobian(Hw, w)
+        if curvature is not None:
+            Hww = Hww + curvature(w)
         if nw == 2:  # closed-form smallest eigenvalue of the symmetric 2x2
             a, b, d = Hww[0, 0], 0.5 * (Hww[0, 1] + Hww[1, 0]), Hww[1, 1]
             eig_min = 0.5 * (a + d) - ca.sqrt(0.25 * (a - d) ** 2 + b**2)

@@ -29,12 +29,12 @@ def test_correction_guidance_meets_the_papers_table2(result):
         assert abs(r["dr_f_m"]) <= 110.0
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
-        assert r["q_max_pa"] <= 140_700.0  # measured <= 139.62 kPa
-        assert r["gap_percent"] <= 1.0  # measured +0.34 to +0.37 %
+        assert r["q_max_pa"] <= 140_700.0  # measured <= 139.68 kPa
+        assert r["gap_percent"] <= 1.0  # measured +0.32 to +0.35 %
 
 
 def test_adaptive_correction_reaches_ten_times_the_papers_accuracy(result):
-    for r in _rows(result, "correction-adaptive"):  # measured <= 1.2 m, 6e-3 m/s, 2e-3 deg
+    for r in _rows(result, "correction-adaptive"):  # measured <= 0.03 m, 2e-4 m/s, 2e-4 deg
         assert abs(r["dr_f_m"]) <= 10.0
         assert abs(r["dv_f_mps"]) <= 0.05
         assert abs(r["dgamma_f_deg"]) <= 0.02
@@ -51,17 +51,18 @@ def test_tracking_reaches_the_target_within_the_same_tolerances(result):
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
         assert r["q_max_pa"] <= 140_700.0
-        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 11.7 to 31.3 kg more
+        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 12.5 to 30.4 kg more
 
 
 def test_correction_saves_fuel_over_tracking_growing_with_the_altitude_error(result):
-    # The paper's claim for its own law (nominal model). Measured savings: cases 2 to 5
-    # 2.75, 5.18, 7.23, 17.09 kg. Case 1 (no initial error) is NOT asserted: there the
-    # correction burns 0.96 kg more than tracking (see docs/closed_loop.md).
+    # The paper's claim for its own law (nominal model). Measured savings: 0.08, 2.93,
+    # 5.62, 10.11, 18.40 kg. Case 1 (no initial error) is a near tie, 0.08 kg (1.5e-5):
+    # it is asserted so that a change that loses it shows; with the paper's exact softplus
+    # curvature (held_bound_curvature = False) tracking burned 0.96 kg less there.
     corr = {r["case"]: r["fuel_kg"] for r in _rows(result, "correction")}
     track = {r["case"]: r["fuel_kg"] for r in _rows(result, "tracking")}
     saving = {c: track[c] - corr[c] for c in corr}
-    assert all(saving[c] > 0 for c in ("case2", "case3", "case4", "case5"))
+    assert all(saving[c] > 0 for c in corr)
     assert saving["case4"] > saving["case2"] and saving["case5"] > saving["case3"]  # +-1000 m vs +-500 m
 
 
@@ -69,7 +70,7 @@ def test_equal_terms_optimum_is_a_lower_bound_and_correction_beats_tracking_on_i
     # The hindsight optimum with each flight's own landing as the target and its q_max as
     # the limit: the flight is feasible for it, so it burns at least that (to the 40-interval
     # discretisation, 1e-4). On those terms the paper's law beats tracking in all five
-    # cases (measured: +0.35 to +0.38 % against +0.38 to +0.72 %), case 1 included.
+    # cases (measured: +0.32 to +0.36 % against +0.38 to +0.72 %), case 1 included.
     for r in result[0]["rows"]:
         assert r["fuel_kg"] >= r["equal_terms_fuel_kg"] * (1 - 1e-4)
     corr = {r["case"]: r["equal_terms_gap_percent"] for r in _rows(result, "correction")}

@@ -79,12 +79,12 @@ class GuidanceOptions:
         (beyond the paper; 0, the paper's, by default). The softplus holds
         the plan ln(mu/nu)/a inside a bound; the nominal optimum rides
         alpha = 0 for about a third of the flight, where the plan then holds
-        0.15 to 0.17 deg, and a nominal flight burns 0.13 % more than the
+        0.15 to 0.17 deg, and a nominal flight burns 0.11 % more than the
         optimum (tracking: 0.01 %). 0.17 deg puts the plan on the bound
-        (commands are clipped to it) and halves that loss, but the plan may
-        then sit below the bound it is flown at, and on random dispersions
-        it failed more line searches (486 against 76 in 20 flights) and
-        missed the paper's tolerances in 2 of 20. See docs/closed_loop.md.
+        (commands are clipped to it) and nearly halves that loss, but the
+        plan may then sit below the bound it is flown at: on 30 random
+        dispersions it missed the paper's tolerances once (878 m) and failed
+        105 line searches against 16 (``benchmarks/alpha_bound_study.py``).
     held_bound_curvature : bool
         Beyond the paper. The softplus's curvature a s (1 - s) peaks at a/4 on
         its bound and vanishes outside it, where its gradient saturates at mu:

@@ -119,3 +119,20 @@ def test_equal_terms_is_nan_for_a_flight_that_missed_the_final_energy():
 
     out = equal_terms(load_scenario(), "case1", {"reached_final_energy": False}, ())
     assert np.isnan(out["equal_terms_fuel_kg"]) and np.isnan(out["equal_terms_gap_percent"])
+
+
+def test_the_flight_itself_seeds_its_equal_terms_optimum(result):
+    # The flown trajectory is feasible for its own equal-terms problem: from it alone IPOPT
+    # converges, to a lower bound of the flight (measured for case 1's correction flight:
+    # 5450.71 kg, 0.07 kg below the optimum from the two optimal seeds), and the table keeps
+    # the lowest over all three seeds.
+    from ascentguide.reproduce import _load_run, equal_terms, flown_seed
+
+    first, out = result
+    (path,) = (out / "runs").glob("*/case1-correction.json")
+    row, record = _load_run(path)
+    scenario = load_scenario()
+    alone = equal_terms(scenario, "case1", row, (flown_seed(scenario.problem("case1"), record),))
+    assert np.isfinite(alone["equal_terms_fuel_kg"])
+    assert row["fuel_kg"] >= alone["equal_terms_fuel_kg"] * (1 - 1e-4)
+    assert row["equal_terms_fuel_kg"] <= alone["equal_terms_fuel_kg"] + 1e-9

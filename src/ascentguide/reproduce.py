@@ -12,12 +12,14 @@ import hashlib
 import json
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 from .closedloop import fly
 from .dynamics import energy_of_si, normalised_from_si
 from .report import write_atomic, write_json
+from .trajectory import Trajectory
 
 LAWS = ("correction", "correction-adaptive", "tracking")
 SHORT = {"correction": "corr", "correction-adaptive": "adapt", "tracking": "track"}
@@ -132,18 +134,44 @@ def equal_terms(scenario, case, row, seeds):
     # hindsight optimum failed to converge for a flight 4.8 % above the q limit.
     stages = [scenario.model_copy(update={"constraints": limits})] if limits.q_max_pa > c.q_max_pa else []
     stages.append(scenario.model_copy(update={"target": target, "constraints": limits}))
-    fuels = []
-    for solution in seeds:
+
+    def solved(solution):
         try:
             for stage in stages:
                 solution = solve_offline(stage, case, nominal=solution)
         except RuntimeError:
-            continue
-        fuels.append(solution.fuel_kg)
+            return None
+        return solution.fuel_kg
+
+    fuels = [f for f in map(solved, seeds) if f is not None]
     if not fuels:
         return nan
     fuel = min(fuels)
     return {"equal_terms_fuel_kg": fuel, "equal_terms_gap_percent": 100 * (row["fuel_kg"] / fuel - 1)}
+
+
+def flown_seed(truth, record):
+    """A flight's own trajectory (normalised, against energy) as a seed for :func:`solve_offline`.
+
+    The flight is feasible for its equal-terms problem, so it is a natural
+    start: IPOPT converged from it where both optimal seeds failed (the
+    speed -30 m/s correction flight of ``examples/other_cases.toml``), and
+    for the case-1 correction flight it found an optimum 0.07 kg lower.
+    """
+    x_si = np.stack([record["altitude_m"], record["velocity_mps"], np.radians(record["flight_path_deg"])])
+    x = np.asarray(normalised_from_si(truth.vehicle, np.vstack([x_si, record["mass_kg"]]))).T
+    e = np.asarray(record["energy"])
+    rising = np.concatenate([[True], np.diff(e) > 0])  # interpolation wants increasing energy
+    control = np.stack([np.radians(record["alpha_deg"]), record["throttle"]], axis=1)
+    trajectory = Trajectory(
+        energy=e[rising],
+        state=x[rising],
+        control=control[rising],
+        time_s=np.asarray(record["time_s"])[rising],
+        mass_ref_kg=truth.vehicle.initial_mass_kg,
+    )
+    # solve_offline reads a seed's trajectory, success and solve time
+    return SimpleNamespace(trajectory=trajectory, success=True, solve_time_s=0.0)
 
 
 def _source_hash():
@@ -224,7 +252,8 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
                     bar.refresh()
 
                 row, record = run_case(scenario, case, law_name, reference, h.fuel_kg, progress)
-                row.update(equal_terms(scenario, case, row, (h, nominal_solution)))
+                seeds = (h, nominal_solution, flown_seed(scenario.problem(case), record))
+                row.update(equal_terms(scenario, case, row, seeds))
                 _save_run(path, row, record)
             bar.n = len(rows) + 1
             bar.refresh()

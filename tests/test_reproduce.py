@@ -1,4 +1,4 @@
-"""The full Table 2 reproduction on the default scenario (issue 4's acceptance), about 30 s."""
+"""The full Table 2 reproduction on the default scenario (issue 4's acceptance), about 75 s."""
 
 import json
 
@@ -70,7 +70,7 @@ def test_equal_terms_optimum_is_a_lower_bound_and_correction_beats_tracking_on_i
     # The hindsight optimum with each flight's own landing as the target and its q_max as
     # the limit: the flight is feasible for it, so it burns at least that (to the 40-interval
     # discretisation, 1e-4). On those terms the paper's law beats tracking in all five
-    # cases (measured: +0.32 to +0.36 % against +0.38 to +0.72 %), case 1 included.
+    # cases (measured: +0.33 to +0.36 % against +0.38 to +0.72 %), case 1 included.
     for r in result[0]["rows"]:
         assert r["fuel_kg"] >= r["equal_terms_fuel_kg"] * (1 - 1e-4)
     corr = {r["case"]: r["equal_terms_gap_percent"] for r in _rows(result, "correction")}
@@ -125,7 +125,7 @@ def test_the_flight_itself_seeds_its_equal_terms_optimum(result):
     # The flown trajectory is feasible for its own equal-terms problem: from it alone IPOPT
     # converges, to a lower bound of the flight (measured for case 1's correction flight:
     # 5450.71 kg, 0.07 kg below the optimum from the two optimal seeds), and the table keeps
-    # the lowest over all three seeds.
+    # the lowest over all its seeds (these two and every flight of the case).
     from ascentguide.reproduce import _load_run, equal_terms, flown_seed
 
     first, out = result

@@ -112,8 +112,8 @@ def equal_terms(scenario, case, row, seeds):
     the q limit, is not credited for it. The flight is feasible for this
     problem, so its fuel is at least this optimum's (up to discretisation).
     IPOPT finds local optima: it is solved from each of ``seeds`` (off-line
-    solutions, e.g. the case's hindsight optimum and the nominal one) and
-    the lowest fuel is kept. NaN if the flight missed E_f or no solve
+    solutions, e.g. the case's hindsight optimum and the nominal one, or
+    flights, see :func:`flown_seed`) and the lowest fuel is kept. NaN if the flight missed E_f or no solve
     converged.
     """
     from .cli import solve_offline
@@ -172,6 +172,38 @@ def flown_seed(truth, record):
     )
     # solve_offline reads a seed's trajectory, success and solve time
     return SimpleNamespace(trajectory=trajectory, success=True, solve_time_s=0.0)
+
+
+def best_hindsight(scenario, case, solution, records, cache_path, fresh=False):
+    """The lowest hindsight optimum found: from the nominal optimum and from every flight of the case.
+
+    IPOPT finds local optima, and a flight is a start near a good one: in the
+    cl +10 % case of ``examples/other_cases.toml`` the adaptive flight's
+    trajectory led to an optimum 0.92 kg below the one from the nominal
+    seed. ``solution`` is the nominal-seeded optimum, ``records`` the
+    flights' time histories by law. The result is cached at ``cache_path``.
+    """
+    from .cli import solve_offline
+
+    if cache_path.exists() and not fresh:
+        return json.loads(cache_path.read_text())
+    best = {
+        "fuel_kg": solution.fuel_kg,
+        "final_time_s": solution.final_time_s,
+        "status": solution.status,
+        "seed": "nominal",
+        "nominal_seed_fuel_kg": solution.fuel_kg,
+    }
+    truth = scenario.problem(case)
+    for law, record in records.items():
+        try:
+            found = solve_offline(scenario, case, nominal=flown_seed(truth, record))
+        except RuntimeError:
+            continue
+        if found.fuel_kg < best["fuel_kg"]:
+            best.update(fuel_kg=found.fuel_kg, final_time_s=found.final_time_s, status=found.status, seed=law)
+    write_json(cache_path, best)
+    return best
 
 
 def _source_hash():
@@ -238,7 +270,7 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
     bar = tqdm(total=len(cases) * len(laws), unit="flight", disable=not show_progress, leave=False)
     for case in cases:
         h = solve_offline(scenario, case, nominal=nominal_solution)
-        hindsight[case] = {"fuel_kg": h.fuel_kg, "final_time_s": h.final_time_s, "status": h.status}
+        case_rows = []
         for law_name in laws:
             path = runs_dir / f"{case}-{law_name}.json"
             bar.set_description(f"{case} {law_name}")
@@ -252,13 +284,23 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
                     bar.refresh()
 
                 row, record = run_case(scenario, case, law_name, reference, h.fuel_kg, progress)
-                seeds = (h, nominal_solution, flown_seed(scenario.problem(case), record))
-                row.update(equal_terms(scenario, case, row, seeds))
-                _save_run(path, row, record)
+                _save_run(path, row, record)  # saved at once; its optimum on equal terms follows
             bar.n = len(rows) + 1
             bar.refresh()
             rows.append(row)
+            case_rows.append((path, row))
             records[(case, law_name)] = record
+        # IPOPT finds local optima; every flight of the case seeds both optima below
+        flown = {law: records[(case, law)] for law in laws}
+        hindsight[case] = best_hindsight(scenario, case, h, flown, runs_dir / f"{case}-hindsight.json", fresh)
+        truth = scenario.problem(case)
+        seeds = (h, nominal_solution, *(flown_seed(truth, r) for r in flown.values()))
+        for (path, row), law_name in zip(case_rows, laws):
+            if "equal_terms_fuel_kg" not in row:
+                row.update(equal_terms(scenario, case, row, seeds))
+                _save_run(path, row, records[(case, law_name)])
+            row["hindsight_fuel_kg"] = hindsight[case]["fuel_kg"]
+            row["gap_percent"] = 100 * (row["fuel_kg"] / row["hindsight_fuel_kg"] - 1)
     bar.close()
     result = {
         "rows": rows,

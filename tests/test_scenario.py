@@ -29,6 +29,11 @@ def test_default_scenario_is_the_papers():
             "nodes = 1",
             "guidance.nodes: Input should be greater than or equal to 2 (allowed range 2 to 200)",
         ),
+        (
+            "alpha_bound_offset_deg = 0.0",
+            "alpha_bound_offset_deg = 2.0",
+            "guidance.alpha_bound_offset_deg: Input should be less than or equal to 1 (allowed range 0 to 1)",
+        ),
         ("q_max_pa = 140000.0", "q_max = 1", "constraints.q_max: Extra inputs are not permitted"),
         (
             "alpha_max_deg = 12.0",

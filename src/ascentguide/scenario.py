@@ -73,6 +73,8 @@ class GuidanceSpec(_Strict):
     sharpness: float = Field(300.0, gt=0, le=1e6)
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)
     throttle_bounds: Literal["active-set", "smooth"] = "active-set"
+    held_bound_curvature: bool = True
+    alpha_bound_offset_deg: float = Field(0.0, ge=0, le=1)
 
     def options(self):
         """The correction guidance's options."""
@@ -83,6 +85,8 @@ class GuidanceSpec(_Strict):
             sharpness=self.sharpness,
             throttle_sharpness=self.throttle_sharpness,
             throttle_bounds=self.throttle_bounds,
+            held_bound_curvature=self.held_bound_curvature,
+            alpha_bound_offset_deg=self.alpha_bound_offset_deg,
             condition_number=False,
         )
 

@@ -113,8 +113,8 @@ def equal_terms(scenario, case, row, seeds):
     problem, so its fuel is at least this optimum's (up to discretisation).
     IPOPT finds local optima: it is solved from each of ``seeds`` (off-line
     solutions, e.g. the case's hindsight optimum and the nominal one, or
-    flights, see :func:`flown_seed`) and the lowest fuel is kept. NaN if the flight missed E_f or no solve
-    converged.
+    flights, see :func:`flown_seed`) and the lowest fuel is kept. NaN if
+    the flight missed E_f or no solve converged.
     """
     from .cli import solve_offline
 
@@ -179,7 +179,7 @@ def best_hindsight(scenario, case, solution, records, cache_path, fresh=False):
 
     IPOPT finds local optima, and a flight is a start near a good one: in the
     cl +10 % case of ``examples/other_cases.toml`` the adaptive flight's
-    trajectory led to an optimum 0.92 kg below the one from the nominal
+    trajectory led to an optimum 1.40 kg below the one from the nominal
     seed. ``solution`` is the nominal-seeded optimum, ``records`` the
     flights' time histories by law. The result is cached at ``cache_path``.
     """

@@ -19,12 +19,10 @@ Writes benchmarks/results/alpha_bound_study.json.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import numpy as np
-from throttle_bounds_sweep import Q_LIMIT_PA, TOLERANCES, random_cases
+from dispersed import fly_dispersed, random_cases
 
 from ascentguide.report import write_json
 
@@ -43,41 +41,7 @@ VARIANTS = {
 def fly_one(job):
     """One flight: ``(scenario file or None, case name, case update or None, variant)``."""
     path, case, update, variant = job
-    from ascentguide.cli import solve_offline
-    from ascentguide.closedloop import fly
-    from ascentguide.guidance.correction import CorrectionGuidance
-    from ascentguide.guidance.tracking import TrackingGuidance
-    from ascentguide.reproduce import flight_record
-    from ascentguide.scenario import load_scenario
-
-    scenario = load_scenario(path)
-    if update is not None:
-        scenario = scenario.model_copy(update={"cases": [scenario.cases[0].model_copy(update=update)]})
-    model = scenario.problem()
-    truth = model if case == "nominal" else scenario.problem(case)
-    reference = solve_offline(scenario).trajectory
-    options = VARIANTS[variant]
-    if options is None:
-        law = TrackingGuidance(model, reference)
-    else:
-        law = CorrectionGuidance(
-            model, reference, dataclasses.replace(scenario.guidance.options(), **options)
-        )
-    flight = fly(truth, model, law, reference.control_at_energy, scenario.guidance.flight_options())
-    errors = flight.terminal_errors(truth)
-    q_max = float(np.max(flight_record(truth, flight)["q_pa"]))
-    within = flight.reached_final_energy and q_max <= Q_LIMIT_PA
-    within = within and all(abs(errors[k]) <= v for k, v in TOLERANCES.items())
-    return {
-        "case": case,
-        "variant": variant,
-        **errors,
-        "fuel_kg": flight.fuel_kg,
-        "nominal_optimum_fuel_kg": reference.fuel_kg,
-        "q_max_pa": q_max,
-        "within_paper_tolerances_and_q": bool(within),
-        "failed_steps": sum(1 for c in flight.cycles if not c.get("accepted", True)),
-    }
+    return {"case": case, "variant": variant, **fly_dispersed(path, case, update, VARIANTS[variant])}
 
 
 def main():

@@ -11,69 +11,28 @@ Writes benchmarks/results/throttle_bounds_sweep.json.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from dispersed import fly_dispersed, random_cases
 
 from ascentguide.report import write_json
 
 MODES = ("smooth", "active-set")
-TOLERANCES = {"dr_f_m": 110.0, "dv_f_mps": 0.5, "dgamma_f_deg": 0.25}  # the paper's Table 2 worst
-Q_LIMIT_PA = 140_700.0
-
-
-def random_cases(n, seed):
-    rng = np.random.default_rng(seed)
-    return [
-        {
-            "name": f"r{k:02d}",
-            "cl_bias": float(rng.uniform(-0.1, 0.1)),
-            "cd_bias": float(rng.uniform(-0.1, 0.1)),
-            "d_altitude_m": float(rng.uniform(-1000, 1000)),
-            "d_velocity_mps": float(rng.uniform(-30, 30)),
-            "d_flight_path_deg": float(rng.uniform(-1, 1)),
-        }
-        for k in range(n)
-    ]
 
 
 def fly_case(job):
     """One flight of the correction guidance; its terminal errors, fuel, q_max and failed steps."""
     case, mode = job
-    from ascentguide.cli import solve_offline
-    from ascentguide.closedloop import fly
-    from ascentguide.guidance.correction import CorrectionGuidance
-    from ascentguide.reproduce import flight_record
-    from ascentguide.scenario import load_scenario
-
-    base = load_scenario()
-    scenario = base.model_copy(update={"cases": [base.cases[0].model_copy(update=case)]})
-    model, truth = scenario.problem(), scenario.problem(case["name"])
-    reference = solve_offline(scenario).trajectory
-    options = dataclasses.replace(scenario.guidance.options(), throttle_bounds=mode)
-    law = CorrectionGuidance(model, reference, options)
-    flight = fly(truth, model, law, reference.control_at_energy, scenario.guidance.flight_options())
-    return {
-        "case": case,
-        "throttle_bounds": mode,
-        "reached_final_energy": flight.reached_final_energy,
-        **flight.terminal_errors(truth),
-        "fuel_kg": flight.fuel_kg,
-        "q_max_pa": float(np.max(flight_record(truth, flight)["q_pa"])),
-        "failed_steps": sum(1 for c in flight.cycles if not c.get("accepted", True)),
-    }
+    row = fly_dispersed(None, case["name"], case, {"throttle_bounds": mode})
+    return {"case": case, "throttle_bounds": mode, **row}
 
 
 def summary(rows, mode):
     mine = [r for r in rows if r["throttle_bounds"] == mode]
     landed = [r for r in mine if r["reached_final_energy"]]
-    within = [
-        r
-        for r in landed
-        if all(abs(r[k]) <= v for k, v in TOLERANCES.items()) and r["q_max_pa"] <= Q_LIMIT_PA
-    ]
+    within = [r for r in mine if r["within_paper_tolerances_and_q"]]
     return {
         "flights": len(mine),
         "reached_final_energy": len(landed),

@@ -1,0 +1,73 @@
+"""Shared by the studies: random dispersion cases and one closed-loop flight of a dispersed case.
+
+Not a benchmark itself. Imported by ``throttle_bounds_sweep.py`` and
+``alpha_bound_study.py`` (run from this directory, which Python puts on the path).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+TOLERANCES = {"dr_f_m": 110.0, "dv_f_mps": 0.5, "dgamma_f_deg": 0.25}  # the paper's Table 2 worst
+Q_LIMIT_PA = 140_700.0
+
+
+def random_cases(n, seed):
+    """``n`` seeded cases: CL, CD +-10 %, altitude +-1000 m, speed +-30 m/s, flight path +-1 deg."""
+    rng = np.random.default_rng(seed)
+    return [
+        {
+            "name": f"r{k:02d}",
+            "cl_bias": float(rng.uniform(-0.1, 0.1)),
+            "cd_bias": float(rng.uniform(-0.1, 0.1)),
+            "d_altitude_m": float(rng.uniform(-1000, 1000)),
+            "d_velocity_mps": float(rng.uniform(-30, 30)),
+            "d_flight_path_deg": float(rng.uniform(-1, 1)),
+        }
+        for k in range(n)
+    ]
+
+
+def fly_dispersed(path, case, update, options):
+    """One flight and its figures.
+
+    ``path``: scenario file or None (the default); ``case``: a case name, or
+    "nominal" for the undispersed vehicle; ``update``: fields that replace
+    the scenario's first case (a random case), or None; ``options``: changes
+    to the correction guidance's options, or None for the tracking law.
+    """
+    from ascentguide.cli import solve_offline
+    from ascentguide.closedloop import fly
+    from ascentguide.guidance.correction import CorrectionGuidance
+    from ascentguide.guidance.tracking import TrackingGuidance
+    from ascentguide.reproduce import flight_record
+    from ascentguide.scenario import load_scenario
+
+    scenario = load_scenario(path)
+    if update is not None:
+        scenario = scenario.model_copy(update={"cases": [scenario.cases[0].model_copy(update=update)]})
+    model = scenario.problem()
+    truth = model if case == "nominal" else scenario.problem(case)
+    reference = solve_offline(scenario).trajectory
+    if options is None:
+        law = TrackingGuidance(model, reference)
+    else:
+        law = CorrectionGuidance(
+            model, reference, dataclasses.replace(scenario.guidance.options(), **options)
+        )
+    flight = fly(truth, model, law, reference.control_at_energy, scenario.guidance.flight_options())
+    errors = flight.terminal_errors(truth)
+    q_max = float(np.max(flight_record(truth, flight)["q_pa"]))
+    within = flight.reached_final_energy and q_max <= Q_LIMIT_PA
+    within = within and all(abs(errors[k]) <= v for k, v in TOLERANCES.items())
+    return {
+        "reached_final_energy": flight.reached_final_energy,
+        **errors,
+        "fuel_kg": flight.fuel_kg,
+        "nominal_optimum_fuel_kg": reference.fuel_kg,
+        "q_max_pa": q_max,
+        "within_paper_tolerances_and_q": bool(within),
+        "failed_steps": sum(1 for c in flight.cycles if not c.get("accepted", True)),
+    }

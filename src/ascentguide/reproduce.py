@@ -174,14 +174,15 @@ def flown_seed(truth, record):
     return SimpleNamespace(trajectory=trajectory, success=True, solve_time_s=0.0)
 
 
-def best_hindsight(scenario, case, solution, records, cache_path, fresh=False):
+def best_hindsight(scenario, case, solution, flown, cache_path, fresh=False):
     """The lowest hindsight optimum found: from the nominal optimum and from every flight of the case.
 
     IPOPT finds local optima, and a flight is a start near a good one: in the
     cl +10 % case of ``examples/other_cases.toml`` the adaptive flight's
     trajectory led to an optimum 1.40 kg below the one from the nominal
-    seed. ``solution`` is the nominal-seeded optimum, ``records`` the
-    flights' time histories by law. The result is cached at ``cache_path``.
+    seed. ``solution`` is the nominal-seeded optimum, ``flown`` the flights
+    as seeds (:func:`flown_seed`) by law. The result is cached at
+    ``cache_path``.
     """
     from .cli import solve_offline
 
@@ -194,10 +195,9 @@ def best_hindsight(scenario, case, solution, records, cache_path, fresh=False):
         "seed": "nominal",
         "nominal_seed_fuel_kg": solution.fuel_kg,
     }
-    truth = scenario.problem(case)
-    for law, record in records.items():
+    for law, seed in flown.items():
         try:
-            found = solve_offline(scenario, case, nominal=flown_seed(truth, record))
+            found = solve_offline(scenario, case, nominal=seed)
         except RuntimeError:
             continue
         if found.fuel_kg < best["fuel_kg"]:
@@ -291,10 +291,10 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
             case_rows.append((path, row))
             records[(case, law_name)] = record
         # IPOPT finds local optima; every flight of the case seeds both optima below
-        flown = {law: records[(case, law)] for law in laws}
-        hindsight[case] = best_hindsight(scenario, case, h, flown, runs_dir / f"{case}-hindsight.json", fresh)
         truth = scenario.problem(case)
-        seeds = (h, nominal_solution, *(flown_seed(truth, r) for r in flown.values()))
+        flown = {law: flown_seed(truth, records[(case, law)]) for law in laws}
+        hindsight[case] = best_hindsight(scenario, case, h, flown, runs_dir / f"{case}-hindsight.json", fresh)
+        seeds = (h, nominal_solution, *flown.values())
         for (path, row), law_name in zip(case_rows, laws):
             if "equal_terms_fuel_kg" not in row:
                 row.update(equal_terms(scenario, case, row, seeds))

@@ -195,7 +195,7 @@ def test_held_bound_curvature_outside_a_bound_only(nominal_reference):
         law = CorrectionGuidance(problem, nominal_reference, options)
         z, lam = law._ref[1][:, 5], law._ref[3][:, 5]
         for alpha in (-0.05, 0.3):
-            column = law.tpbvp.point(z, [alpha, 0.9], lam, problem.dispersion)
+            column = law.tpbvp.point(z, [alpha, 0.9], lam, problem.dispersion, np.zeros(6))
             blocks[held, alpha] = law.tpbvp._unpack(column)
     hww = 8  # position of H_ww in the point's blocks
     y = 0.05
@@ -207,3 +207,33 @@ def test_held_bound_curvature_outside_a_bound_only(nominal_reference):
         if k != hww:
             assert np.array_equal(np.asarray(blocks[True, -0.05][k]), np.asarray(blocks[False, -0.05][k]))
         assert np.array_equal(np.asarray(blocks[True, 0.3][k]), np.asarray(blocks[False, 0.3][k]))
+
+
+def test_anchored_guidance_holds_the_offline_optimum_exactly(nominal_reference):
+    # With the anchor (the off-line optimum, 40 Hermite-Simpson intervals) made a
+    # solution of the N = 10 problem by its tilt and shift, a step from the anchor's
+    # own initial state moves nothing (measured 6e-13 in scaled
+    # units), and the command is the anchor's u(E) itself, within bounds; without
+    # the anchor the same step moves the plan by 0.28 (the mesh and the softplus).
+    import dataclasses
+
+    from ascentguide.dynamics import si_from_normalised
+    from ascentguide.guidance.correction import CorrectionGuidance
+
+    sc = load_scenario()
+    problem = sc.problem()
+    x0 = np.asarray(si_from_normalised(problem.vehicle, problem.x0))
+    moved = {}
+    for anchored in (False, True):
+        options = dataclasses.replace(sc.guidance.options(), anchored=anchored)
+        law = CorrectionGuidance(problem, nominal_reference, options)
+        before = [v.copy() for v in law._ref[1:3]]
+        result = law.step(x0)
+        moved[anchored] = max(float(np.max(np.abs(a - b))) for a, b in zip(law._ref[1:3], before))
+        assert result.status.accepted
+    assert moved[True] < 1e-6
+    assert moved[False] > 1e-2
+    energies = np.linspace(problem.e0, problem.ef, 57)[:-1]
+    anchor_u = np.clip(nominal_reference.control_at(energies), problem.u_lower, problem.u_upper)
+    command = np.array([result.command_at(e) for e in energies])
+    assert np.max(np.abs(command - anchor_u)) < 1e-6

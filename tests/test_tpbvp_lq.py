@@ -45,10 +45,11 @@ def _solve(n, scheme):
     tp = LinearTPBVP(F, G, W, n, scheme)
     s = np.linspace(0, 1, n + 1)
     Z, Wp, Lam = np.zeros((2, n + 1)), np.zeros((1, 2 * n + 1)), np.zeros((2, n + 1))
-    blocks, _ = tp.linearise(Z, Wp, Lam, [], s)
-    A, b = tp.assemble(blocks, Z, Z0, s)
+    tilt, shift = tp.no_offsets()
+    blocks, _ = tp.linearise(Z, Wp, Lam, [], s, tilt)
+    A, b = tp.assemble(blocks, Z, Z0, s, shift)
     X = tp.solve(A, b)
-    dz, lam, dw = (np.asarray(v) for v in tp.recover(blocks, Z, Z0, s, X))
+    dz, lam, dw = (np.asarray(v) for v in tp.recover(blocks, Z, Z0, s, shift, X))
     z_ex, lam_ex, w_ex = _exact(np.linspace(0, 1, 2 * n + 1))
     return (
         np.max(np.abs(dw.ravel() - w_ex.ravel())),
@@ -89,12 +90,14 @@ def test_base_merit_reuses_the_linearisation_exactly(scheme):
     )
     tp, (s, Z, Wp, Lam), p = g.tpbvp, g._ref, g.dispersion
     zc = Z[:, 0] + 0.01
-    blocks, _ = tp.linearise(Z, Wp, Lam, p, s)
+    tilt, shift = tp.no_offsets()
+    blocks, _ = tp.linearise(Z, Wp, Lam, p, s, tilt)
     rng = np.random.default_rng(0)
     dZ, dW = rng.standard_normal(Z.shape), rng.standard_normal(Wp.shape)
     d = np.concatenate([dZ.ravel(order="F"), dW.ravel(order="F")])
-    direct = [float(v) for v in tp.merit(Z, Wp, zc, p, s)] + [float(tp.cost_derivative(Z, Wp, p, s, d))]
-    reused = [float(v) for v in tp.base_merit(blocks, Z, zc, s, dZ, dW)]
+    direct = [float(v) for v in tp.merit(Z, Wp, zc, p, s, tilt, shift)]
+    direct.append(float(tp.cost_derivative(Z, Wp, p, s, tilt, shift, d)))
+    reused = [float(v) for v in tp.base_merit(blocks, Z, zc, s, shift, dZ, dW)]
     assert np.allclose(reused, direct, rtol=1e-12, atol=1e-12)  # measured 4e-14
 
 
@@ -113,9 +116,10 @@ def test_pinned_control_gives_the_lq_solution_with_that_input():
     tp = LinearTPBVP(F, G, W, n, "hermite-simpson", pin=pin)
     s = np.linspace(0, 1, n + 1)
     Z, Wp, Lam = np.zeros((2, n + 1)), np.zeros((2, 2 * n + 1)), np.zeros((2, n + 1))
-    blocks, _ = tp.linearise(Z, Wp, Lam, [], s)
-    A, b = tp.assemble(blocks, Z, Z0, s)
-    dz, lam, dw = (np.asarray(v) for v in tp.recover(blocks, Z, Z0, s, tp.solve(A, b)))
+    tilt, shift = tp.no_offsets()
+    blocks, _ = tp.linearise(Z, Wp, Lam, [], s, tilt)
+    A, b = tp.assemble(blocks, Z, Z0, s, shift)
+    dz, lam, dw = (np.asarray(v) for v in tp.recover(blocks, Z, Z0, s, shift, tp.solve(A, b)))
 
     M = np.zeros((5, 5))  # [z; lambda; 1]
     M[:4, :4] = np.block([[A_LQ, -B_LQ @ B_LQ.T], [-Q_LQ, -A_LQ.T]])

@@ -15,7 +15,9 @@ scaled arrays of :class:`ascentguide.guidance.correction.CorrectionGuidance`
 (column-major): ``Z`` (4 x N+1) scaled states at the nodes, ``Wp`` (2 x 2N+1)
 scaled controls at nodes and midpoints, ``Lam`` (4 x N+1) costates,
 ``z_c`` (4) the scaled navigation state, ``p`` (4) the dispersion the model
-assumes, ``s`` (N+1) the node energies, ``eta_prev``; and ``Z_new``,
+assumes, ``s`` (N+1) the node energies, ``eta_prev``, ``tilt`` (6 x 2N+1)
+and ``shift`` (4 x N+1), the offsets of an anchored guidance (zeros for
+the paper's; see ``LinearTPBVP.offsets``); and ``Z_new``,
 ``Wp_new``, ``Lam_new`` and ``stats`` = [step, eta, penalty, trial penalty,
 delta p, cost, violation, |defects|, |W|, |z_0 - z_c|, |H_u|]. Re-basing the
 reference onto the new nodes and converting SI to scaled units are a few
@@ -53,7 +55,7 @@ def example_inputs(guidance, navigation_state_si):
     z_c, energy_c = guidance.scaled_state(navigation_state_si)
     guidance.rebase(energy_c)
     s, Z, Wp, Lam = guidance._ref
-    return [Z, Wp, Lam, z_c, guidance.dispersion, s, guidance.eta]
+    return [Z, Wp, Lam, z_c, guidance.dispersion, s, guidance.eta, *guidance._offsets]
 
 
 EXAMPLE = r"""/* One correction step of ascentguide, from generated C.  Build: make; run: ./example */
@@ -69,7 +71,7 @@ int main(void) {
   /* CasADi uses arg and res beyond the inputs and outputs as work space: size them by _work. */
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
   correction_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  enum { MAX_ARG = 256, MAX_IW = 100000, MAX_W = 1000000 };
+  enum { MAX_ARG = 1024, MAX_IW = 100000, MAX_W = 1000000 };
   static const casadi_real *arg[MAX_ARG];
   static casadi_real *res[MAX_ARG];
   static casadi_int iw[MAX_IW];
@@ -79,6 +81,7 @@ int main(void) {
     return 1;
   }
   arg[0] = Z; arg[1] = WP; arg[2] = LAM; arg[3] = ZC; arg[4] = P; arg[5] = S; arg[6] = eta_prev;
+  arg[7] = TILT; arg[8] = SHIFT;
   res[0] = z_new; res[1] = wp_new; res[2] = lam_new; res[3] = stats;
   if (correction_step(arg, res, iw, w, 0)) return 1;
   printf("stats");
@@ -94,6 +97,7 @@ int main(void) {
   clock_gettime(CLOCK_MONOTONIC, &t0);
   for (int k = 0; k < repeats; ++k) {
     arg[0] = Z; arg[1] = WP; arg[2] = LAM; arg[3] = ZC; arg[4] = P; arg[5] = S; arg[6] = eta_prev;
+    arg[7] = TILT; arg[8] = SHIFT;
     res[0] = z_new; res[1] = wp_new; res[2] = lam_new; res[3] = stats;
     correction_step(arg, res, iw, w, 0);
   }
@@ -133,6 +137,7 @@ def generate(out_dir, guidance, navigation_state_si):
     data = "/* A recorded guidance input (scaled units, column-major). */\n"
     data += "".join(_c_array(n, v) for n, v in zip(names, inputs[:6]))
     data += f"#define ETA_PREV {float(inputs[6])!r}\n"
+    data += "".join(_c_array(n, v) for n, v in zip(("TILT", "SHIFT"), inputs[7:]))
     (out / "example_data.h").write_text(data)
     (out / "example.c").write_text(EXAMPLE)
     (out / "Makefile").write_text(MAKEFILE)

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..dynamics import energy, normalised_from_si
 from ..problem import U_SCALE, X_OFFSET, X_SCALE
-from ..trajectory import Trajectory, interleave, time_along_energy
+from ..trajectory import Trajectory, interleave, mapped, time_along_energy
 from .smoothing import sigmoid_weighted, softplus, softplus_curvature_deficit
 from .tpbvp import LinearTPBVP
 
@@ -105,6 +105,16 @@ class GuidanceOptions:
         Smallest eigenvalue kept in H_uu (see :class:`LinearTPBVP`).
     condition_number : bool
         Compute the 1-norm condition number of A each step (costs ~1 ms).
+    anchored : bool
+        Beyond the paper. Solve each cycle for the change of the off-line
+        optimum rather than for the coarse smoothed problem's own optimum:
+        the first reference, sampled on each cycle's mesh, is made an exact
+        solution by a tilt of the running cost and a shift of the defects
+        (:meth:`LinearTPBVP.offsets`), the plan is carried from cycle to
+        cycle as its difference from that reference, and the command is the
+        reference's own u(E) plus the plan's difference. Without a
+        dispersion the guidance then flies the off-line optimum; the N = 10
+        mesh and the softplus decide only the correction.
     """
 
     nodes: int = 10
@@ -124,6 +134,7 @@ class GuidanceOptions:
     max_backtracks: int = 12
     huu_floor: float = 1.0
     condition_number: bool = True
+    anchored: bool = False
 
 
 @dataclass
@@ -163,10 +174,25 @@ class GuidanceResult:
     command: Trajectory
     reference: Trajectory
     status: StepStatus
+    schedule: object = None  # u(E), when it is finer than the command's points
 
     def command_at(self, energy):
         """The command [alpha rad, throttle] at a normalised energy, within bounds."""
+        if self.schedule is not None:
+            return self.schedule(energy)
         return self.command.control_at_energy(energy)
+
+
+class CorrectedSchedule:
+    """u(E) = the anchor's control plus the plan's change of it, within bounds."""
+
+    def __init__(self, anchor, change, lower, upper):
+        self.anchor, self.change, self.lower, self.upper = anchor, change, lower, upper
+
+    def __call__(self, energy):
+        u = self.anchor.control_at_energy(energy) + self.change.control_at_energy(energy)
+        u = np.minimum(np.maximum(u, self.lower), self.upper)
+        return np.where(np.isfinite(u), u, 0.5 * (self.lower + self.upper))
 
 
 def _message(accepted, finite, delta_p):
@@ -202,6 +228,11 @@ class CorrectionGuidance:
         self._last = None  # previous cycle, for eq. (30)
         self._compiled = None  # the core step as one compiled function, if attached
         self.eta = 0.0
+        #: the off-line optimum the plan is a change of (``anchored``), and its dispersion
+        self._anchor = reference if self.options.anchored else None
+        self._anchor_p = self.dispersion.copy()
+        self._anchor_ref = None  # the anchor sampled on the current grid
+        self._offsets = self.tpbvp.no_offsets()  # (tilt, shift)
         self._set_reference_from(reference, reference.energy[0])
 
     # -- the smoothed problem in scaled variables --------------------------
@@ -274,14 +305,95 @@ class CorrectionGuidance:
     def _grid(self, energy_c):
         return np.linspace(energy_c, self.problem.ef, self.options.nodes + 1) / self.span
 
-    def _set_reference_from(self, traj, energy_c):
-        s = self._grid(energy_c)
+    def _samples(self, traj, s):
+        """``(Z, Wp, Lambda)`` of a trajectory on the nodes ``s``, scaled."""
         e = s * self.span
         e_all = np.linspace(e[0], e[-1], 2 * len(e) - 1)
         Z = ((traj.state_at(e) - X_OFFSET) / X_SCALE).T
         Wp = (traj.control_at(e_all) / U_SCALE).T
         lam = traj.costate_at(e) * X_SCALE / COST_SCALE if traj.costate is not None else np.zeros_like(Z.T)
-        self._ref = (s, Z, Wp, lam.T)
+        return Z, Wp, lam.T
+
+    def _set_reference_from(self, traj, energy_c):
+        s = self._grid(energy_c)
+        if self._anchor is None:
+            self._ref = (s, *self._samples(traj, s))
+            return
+        anchor = self._lifted(*self._samples(self._anchor, s), s)
+        plan = anchor
+        if self._ref is not None:  # carry the plan's change of the anchor to the new grid
+            change = self._samples(self._change(), s)
+            plan = tuple(a + d for a, d in zip(anchor, change))
+        tilt, shift = (np.asarray(v) for v in self.tpbvp.offsets(*anchor, self._anchor_p, s))
+        if not np.array_equal(self.dispersion, self._anchor_p):
+            # The shift is the coarse rule's error along the anchor. Under another
+            # model p it is not the anchor's defect under p (that holds the
+            # dispersion's own effect, which the plan must see): move it by the
+            # change of the coarse rule less that of an accurate quadrature.
+            shift_p = np.asarray(self.tpbvp.offsets(*anchor, self.dispersion, s)[1])
+            shift[:, :-1] = shift_p[:, :-1] + self._anchor_quadrature(s)
+        self._offsets = (tilt, shift)
+        self._anchor_ref = anchor
+        self._ref = (s, *plan)
+
+    def _anchor_quadrature(self, s, points=8):
+        """Per segment, the integral of F(p) - F(p_anchor) along the anchor (Gauss-Legendre)."""
+        x, weights = np.polynomial.legendre.leggauss(points)
+        h = np.diff(s)
+        at = (s[:-1, None] + 0.5 * h[:, None] * (x + 1)).ravel() * self.span
+        Z = ((self._anchor.state_at(at) - X_OFFSET) / X_SCALE).T
+        W = (self._anchor.control_at(at) / U_SCALE).T
+        F = mapped(self.tpbvp._F, at.size)
+        dF = np.asarray(F(Z, W, self.dispersion)) - np.asarray(F(Z, W, self._anchor_p))
+        return np.einsum("ink,k,n->in", dF.reshape(len(dF), len(h), points), 0.5 * weights, h)
+
+    def _lifted(self, Z, Wp, Lam, s):
+        """The anchor with alpha lifted off its bound to where the softplus holds it.
+
+        On an arc where the optimum rides alpha's lower bound, the bound's
+        multiplier q is what the softplus must supply, and it does so at
+        ln(mu / q - 1) / a above the bound (the paper's smoothing bias).
+        Cancelling the bias by the tilt instead would centre the plan on the
+        softplus's kink, where a Newton step is good for 1/a only. The lift
+        keeps the plan on the smooth side; the command subtracts it again.
+        """
+        o, tp = self.options, self.tpbvp
+        blocks = np.asarray(tp.linearise(Z, Wp, Lam, self._anchor_p, s, tp.no_offsets()[0])[0])
+        nw = tp.nw
+        # a pinned throttle goes where the active set puts it
+        Wp = Wp + blocks[-3 * nw : -2 * nw] * blocks[-2 * nw : -nw]
+        h_alpha = blocks[-nw, :]  # dH/d alpha, softplus included
+        mu, a = o.control_weight, o.sharpness
+        lo = self.problem.u_lower[0] / U_SCALE[0] - np.radians(o.alpha_bound_offset_deg) / U_SCALE[0]
+        alpha = Wp[0]
+        q = h_alpha + mu / (1 + np.exp(-a * (lo - alpha)))  # the multiplier the bound must supply
+        held = (alpha - lo < 1 / a) & (q > 0) & (q < 0.5 * mu)
+        lift = np.where(held, lo + np.log(mu / np.where(held, q, 1.0) - 1) / a, alpha)
+        Wp[0] = np.maximum(alpha, lift)
+        return Z, Wp, Lam
+
+    def _change(self):
+        """The plan minus the anchor on the current grid, as a trajectory ``_samples`` reads."""
+        s, *plan = self._ref
+        dZ, dW, dL = (p - a for p, a in zip(plan, self._anchor_ref))
+        mid = lambda v: interleave(v, 0.5 * (v[:, :-1] + v[:, 1:]))  # noqa: E731
+        e_all = np.linspace(s[0], s[-1], 2 * len(s) - 1) * self.span
+        return Trajectory(
+            energy=e_all,
+            state=(X_OFFSET[:, None] + X_SCALE[:, None] * mid(dZ)).T,
+            control=(U_SCALE[:, None] * dW).T,
+            time_s=np.zeros_like(e_all),
+            mass_ref_kg=self.problem.vehicle.initial_mass_kg,
+            costate=(mid(dL) * COST_SCALE / X_SCALE[:, None]).T,
+            midpoints=True,
+        )
+
+    def _schedule(self):
+        """The command u(E) of an anchored plan (None for the paper's plan)."""
+        if self._anchor is None:
+            return None
+        pr = self.problem
+        return CorrectedSchedule(self._anchor, self._change(), pr.u_lower, pr.u_upper)
 
     def reference(self):
         """The current reference as a :class:`Trajectory` (normalised units)."""
@@ -356,7 +468,7 @@ class CorrectionGuidance:
         ref = self.reference()
         status = self._status(A, times, z_c, energy_c, ref, **record)
         self._last = (z_c, ref, energy_c)  # eq. (30) compares the next cycle with this one
-        return GuidanceResult(command=self._command(ref), reference=ref, status=status)
+        return GuidanceResult(self._command(ref), ref, status, self._schedule())
 
     def _hold(self, message, times):
         """Keep the reference and its command: the input cannot be corrected from."""
@@ -376,25 +488,27 @@ class CorrectionGuidance:
             message=message,
         )
         status = self._status(None, times, z, ref.energy[0], ref, **record)
-        return GuidanceResult(command=self._command(ref), reference=ref, status=status)
+        return GuidanceResult(self._command(ref), ref, status, self._schedule())
 
     def _correct(self, z_c, times):
         """Linearise, assemble, solve and line-search, phase by phase; update the reference."""
         o, tp, p = self.options, self.tpbvp, self.dispersion
         s, Z, Wp, Lam = self._ref
+        tilt, shift = self._offsets
         t0 = time.perf_counter()
-        blocks, _ = tp.linearise(Z, Wp, Lam, p, s)
+        blocks, _ = tp.linearise(Z, Wp, Lam, p, s, tilt)
         times["linearise"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        A, b = tp.assemble(blocks, Z, z_c, s)
+        A, b = tp.assemble(blocks, Z, z_c, s, shift)
         times["assemble"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         X = tp.solve(A, b)
-        dz, lam_new, dw = (np.asarray(v) for v in tp.recover(blocks, Z, z_c, s, X))
+        dz, lam_new, dw = (np.asarray(v) for v in tp.recover(blocks, Z, z_c, s, shift, X))
         times["solve"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        cost, defect, w_err, init, dcost = (float(v) for v in tp.base_merit(blocks, Z, z_c, s, dz, dw))
+        merit0 = tp.base_merit(blocks, Z, z_c, s, shift, dz, dw)
+        cost, defect, w_err, init, dcost = (float(v) for v in merit0)
         violation = defect + w_err + init
         finite = np.all(np.isfinite(X))
         # eta > max|lambda| makes the L1 penalty exact. It is raised only when the
@@ -413,7 +527,7 @@ class CorrectionGuidance:
             for m in range(o.max_backtracks + 1):  # l = eps2^m
                 backtracks = m
                 Zt, Wt = Z + step * dz, Wp + step * dw
-                c_t, d_t, w_t, i_t = (float(v) for v in tp.merit(Zt, Wt, z_c, p, s))
+                c_t, d_t, w_t, i_t = (float(v) for v in tp.merit(Zt, Wt, z_c, p, s, tilt, shift))
                 trial_penalty = c_t + eta * (d_t + w_t + i_t)
                 if np.isfinite(trial_penalty) and trial_penalty <= penalty + o.armijo * step * delta_p:
                     accepted = True
@@ -446,7 +560,9 @@ class CorrectionGuidance:
         """The same correction as :meth:`_correct`, in one call of the compiled step."""
         s, Z, Wp, Lam = self._ref
         t0 = time.perf_counter()
-        Z_new, W_new, L_new, stats = self._compiled(Z, Wp, Lam, z_c, self.dispersion, s, self.eta)
+        Z_new, W_new, L_new, stats = self._compiled(
+            Z, Wp, Lam, z_c, self.dispersion, s, self.eta, *self._offsets
+        )
         times["compiled_step"] = time.perf_counter() - t0
         step, eta, penalty, trial, delta_p, cost, violation, defect, w_err, init, hu = np.asarray(
             stats

@@ -82,7 +82,8 @@ class LinearTPBVP:
     def _build_point(self, F, G, huu_floor, pin, curvature=None):
         nz, nw = self.nz, self.nw
         z, w, lam, p = ca.SX.sym("z", nz), ca.SX.sym("w", nw), ca.SX.sym("lam", nz), ca.SX.sym("p", self.np_)
-        f, g = F(z, w, p), G(z, w, p)
+        tilt = ca.SX.sym("tilt", nz + nw)
+        f, g = F(z, w, p), G(z, w, p) - ca.dot(tilt, ca.vertcat(z, w))
         H = g + ca.dot(lam, f)
         Hz, Hw = ca.gradient(H, z), ca.gradient(H, w)
         Hww = ca.jacobian(Hw, w)
@@ -113,7 +114,7 @@ class LinearTPBVP:
         # Common subexpressions (the atmosphere, the aerodynamic polynomials) are
         # shared by f, g and their derivatives: eliminating them halves the cost.
         packed = ca.cse(ca.vertcat(*[ca.vec(b) for b in blocks]))
-        self.point = ca.Function("point", [z, w, lam, p], [packed])
+        self.point = ca.Function("point", [z, w, lam, p, tilt], [packed])
         self.n_block = packed.numel()
 
     def _unpack(self, column):
@@ -138,30 +139,72 @@ class LinearTPBVP:
         Lam = ca.MX.sym("Lam", nz, N + 1)
         p = ca.MX.sym("p", self.np_)
         s = ca.MX.sym("s", N + 1)
+        T = ca.MX.sym("tilt", nz + nw, 2 * N + 1)
         h = s[1:] - s[:-1]
         Fn = F.map(N + 1)(Z, Wp[:, ::2], p)
         Zm = self._midpoints(Z, Fn, h)
         Lm = 0.5 * (Lam[:, :-1] + Lam[:, 1:])
         Zall, Lall = self._interleave(Z, Zm), self._interleave(Lam, Lm)
-        blocks = self.point.map(2 * N + 1)(Zall, Wp, Lall, p)
-        #: (Z, W at all points, Lambda, p, s) -> derivative blocks at all points
-        self.linearise = ca.Function("linearise", [Z, Wp, Lam, p, s], [blocks, Zm])
+        blocks = self.point.map(2 * N + 1)(Zall, Wp, Lall, p, T)
+        #: (Z, W at all points, Lambda, p, s, tilt) -> derivative blocks at all points
+        self.linearise = ca.Function("linearise", [Z, Wp, Lam, p, s, T], [blocks, Zm])
 
         B_sym = ca.SX.sym("blocks", self.n_block, 2 * N + 1)
         Zs, zc, ss = ca.SX.sym("Z", nz, N + 1), ca.SX.sym("zc", nz), ca.SX.sym("s", N + 1)
+        shift = ca.SX.sym("shift", nz, N + 1)
         X = ca.SX.sym("X", self.n_unknowns)
-        r, dz_n, lam_n, dw_all = self._residual(B_sym, Zs, zc, ss, X, W)
+        r, dz_n, lam_n, dw_all = self._residual(B_sym, Zs, zc, ss, X, W, shift)
         A = ca.jacobian(r, X)
         b = -ca.substitute(r, X, ca.DM.zeros(X.shape))
-        #: (blocks, Z, z_c, s) -> (A, B) of eq. (54), A sparse
-        self.assemble = ca.Function("assemble", [B_sym, Zs, zc, ss], [A, b])
-        #: (blocks, Z, z_c, s, X) -> dz at nodes, lambda at nodes, dw at all points
-        self.recover = ca.Function("recover", [B_sym, Zs, zc, ss, X], [dz_n, lam_n, dw_all])
+        #: (blocks, Z, z_c, s, shift) -> (A, B) of eq. (54), A sparse
+        self.assemble = ca.Function("assemble", [B_sym, Zs, zc, ss, shift], [A, b])
+        #: (blocks, Z, z_c, s, shift, X) -> dz at nodes, lambda at nodes, dw at all points
+        self.recover = ca.Function("recover", [B_sym, Zs, zc, ss, shift, X], [dz_n, lam_n, dw_all])
+        self._build_offsets(Z, Wp, Lam, p, s, W)
         sp = A.sparsity()
         rows, cols = sp.get_triplet()
         self._rows, self._cols = np.array(rows), np.array(cols)
         self.lower = int(np.max(self._rows - self._cols))
         self.upper = int(np.max(self._cols - self._rows))
+
+    def _build_offsets(self, Z, Wp, Lam, p, s, W):
+        """The tilt and shift that make a given trajectory an exact solution.
+
+        Evaluated at an accurate optimum (the off-line one, sampled on this
+        mesh), the discrete conditions leave residuals: the mesh's defects,
+        the costate equations' errors and the smoothed bounds' stationarity
+        bias. A running cost tilted by ``-tilt . (z, w)`` at each point and
+        defects shifted by ``shift`` cancel them (the tau correction of a
+        full-approximation multigrid scheme), so that the coarse on-line
+        problem solves for the optimum's change, with the accuracy of the
+        off-line mesh where nothing is dispersed.
+        """
+        N, nz, nw = self.N, self.nz, self.nw
+        blocks, _ = self.linearise(Z, Wp, Lam, p, s, ca.MX.zeros(nz + nw, 2 * N + 1))
+        Lm = 0.5 * (Lam[:, :-1] + Lam[:, 1:])
+        Lall = self._interleave(Lam, Lm)
+        pts = [self._unpack(blocks[:, j]) for j in range(2 * N + 1)]
+        # the free controls' stationarity residual (pinned ones keep their multiplier)
+        tilt_w = ca.horzcat(*[pt[-1] for pt in pts])
+        # -H_z at each point, with dw = 0 once tilt_w holds
+        ylam = [-pt[2] - ca.mtimes(pt[4].T, Lall[:, j]) for j, pt in enumerate(pts)]
+        tilt_z, shift = [], []
+        for i in range(1, N + 1):
+            h = s[i] - s[i - 1]
+            j0, jm, j1 = 2 * i - 2, 2 * i - 1, 2 * i
+            r_lam = Lam[:, i] - Lam[:, i - 1] - h / 6 * (ylam[j0] + 4 * ylam[jm] + ylam[j1])
+            tilt_z += [ca.MX.zeros(nz), 1.5 * r_lam / h]  # put on the midpoint: weight 4 h / 6
+            f0, fm, f1 = pts[j0][1], pts[jm][1], pts[j1][1]
+            shift.append(Z[:, i] - Z[:, i - 1] - h / 6 * (f0 + 4 * fm + f1))
+        tilt_z.append(ca.MX.zeros(nz))
+        # transversality: the part of lambda(s_f) that no omega explains
+        zN = ca.MX.sym("zN", nz)
+        w_jac = ca.Function("Wz", [zN], [ca.jacobian(W(zN), zN)])(Z[:, N])
+        omega = ca.solve(ca.mtimes(w_jac, w_jac.T), ca.mtimes(w_jac, Lam[:, N]))
+        shift.append(Lam[:, N] - ca.mtimes(w_jac.T, omega))
+        tilt = ca.vertcat(ca.horzcat(*tilt_z), tilt_w)
+        #: (Z, W, Lambda, p, s) -> (tilt, shift) that make (Z, W, Lambda) a fixed point
+        self.offsets = ca.Function("offsets", [Z, Wp, Lam, p, s], [tilt, ca.horzcat(*shift)])
 
     @staticmethod
     def _interleave(nodes, mids):
@@ -173,7 +216,7 @@ class LinearTPBVP:
                 cols.append(mids[:, i])
         return ca.horzcat(*cols)
 
-    def _residual(self, Bs, Z, zc, s, X, W):
+    def _residual(self, Bs, Z, zc, s, X, W, shift):
         N, nz = self.N, self.nz
         per = 2 * nz
         dz = [X[per * i : per * i + nz] for i in range(N + 1)]
@@ -204,7 +247,9 @@ class LinearTPBVP:
                 dzm = dzm + hi / 8 * (ydz0 - ydz1)
                 lamm = lamm + hi / 8 * (yl0 - yl1)
             dwm, _, yzm, ylm = at(2 * i - 1, dzm, lamm)
-            res.append(dz[i] - dz[i - 1] + Z[:, i] - Z[:, i - 1] - hi / 6 * (yz0 + 4 * yzm + yz1))
+            res.append(
+                dz[i] - dz[i - 1] + Z[:, i] - Z[:, i - 1] - hi / 6 * (yz0 + 4 * yzm + yz1) - shift[:, i - 1]
+            )
             res.append(lam[i] - lam[i - 1] - hi / 6 * (yl0 + 4 * ylm + yl1))
             dw_all += [dw0, dwm]
         dw_all.append(node[N][0])
@@ -212,7 +257,7 @@ class LinearTPBVP:
         Wz = ca.Function("Wz", [zN], [W(zN), ca.jacobian(W(zN), zN)])
         w_val, w_jac = Wz(Z[:, N])
         res.append(ca.mtimes(w_jac, dz[N]) + w_val)
-        res.append(lam[N] - ca.mtimes(w_jac.T, omega))
+        res.append(lam[N] - ca.mtimes(w_jac.T, omega) - shift[:, N])
         return ca.vertcat(*res), ca.horzcat(*dz), ca.horzcat(*lam), ca.horzcat(*dw_all)
 
     def _build_base_merit(self, W):
@@ -225,8 +270,10 @@ class LinearTPBVP:
         Bs = ca.SX.sym("blocks", self.n_block, 2 * N + 1)
         Z, zc, s = ca.SX.sym("Z", nz, N + 1), ca.SX.sym("zc", nz), ca.SX.sym("s", N + 1)
         dZ, dW = ca.SX.sym("dZ", nz, N + 1), ca.SX.sym("dW", nw, 2 * N + 1)
+        shift = ca.SX.sym("shift", nz, N + 1)
         pts = [self._unpack(Bs[:, j]) for j in range(2 * N + 1)]
-        cost, dcost, defects = 0, 0, []
+        # the terminal cost shift(s_f) . z(s_f) that the transversality shift stands for
+        cost, dcost, defects = ca.dot(shift[:, N], Z[:, N]), ca.dot(shift[:, N], dZ[:, N]), []
         for i in range(1, N + 1):
             h = s[i] - s[i - 1]
             j0, jm, j1 = 2 * i - 2, 2 * i - 1, 2 * i
@@ -245,44 +292,52 @@ class LinearTPBVP:
                 ca.dot(gz1, dZ[:, i]) + ca.dot(gw1, dW[:, j1]),
             ]
             dcost += h / 6 * (dg[0] + 4 * dg[1] + dg[2])
-            defects.append(Z[:, i] - Z[:, i - 1] - h / 6 * (f0 + 4 * fm + f1))
+            defects.append(Z[:, i] - Z[:, i - 1] - h / 6 * (f0 + 4 * fm + f1) - shift[:, i - 1])
         l1 = (
             ca.sum1(ca.fabs(ca.vertcat(*defects))),
             ca.sum1(ca.fabs(W(Z[:, N]))),
             ca.sum1(ca.fabs(Z[:, 0] - zc)),
         )
-        #: (blocks, Z, z_c, s, dZ, dW) -> (cost, |defects|_1, |W|_1, |z_0 - z_c|_1, dcost along d)
-        self.base_merit = ca.Function("base_merit", [Bs, Z, zc, s, dZ, dW], [cost, *l1, dcost])
+        #: (blocks, Z, z_c, s, shift, dZ, dW) -> (cost, |defects|_1, |W|_1, |z_0 - z_c|_1, dcost along d)
+        self.base_merit = ca.Function("base_merit", [Bs, Z, zc, s, shift, dZ, dW], [cost, *l1, dcost])
 
     # -- the nonlinear discrete problem, for the line search -----------------
     def _build_merit(self, F, G, W):
         N, nz, nw = self.N, self.nz, self.nw
         z, w, pp = ca.SX.sym("z", nz), ca.SX.sym("w", nw), ca.SX.sym("p", self.np_)
+        tilt = ca.SX.sym("tilt", nz + nw)
         # f and g share the atmosphere and the aerodynamics: one function, CSE'd
-        FG = ca.Function("FG", [z, w, pp], [ca.cse(ca.vertcat(F(z, w, pp), G(z, w, pp)))])
+        g = G(z, w, pp) - ca.dot(tilt, ca.vertcat(z, w))
+        FG = ca.Function("FG", [z, w, pp, tilt], [ca.cse(ca.vertcat(F(z, w, pp), g))])
         Z = ca.MX.sym("Z", nz, N + 1)
         Wp = ca.MX.sym("Wp", nw, 2 * N + 1)
         zc, p, s = ca.MX.sym("zc", nz), ca.MX.sym("p", self.np_), ca.MX.sym("s", N + 1)
+        T, shift = ca.MX.sym("tilt", nz + nw, 2 * N + 1), ca.MX.sym("shift", nz, N + 1)
         h = s[1:] - s[:-1]
-        FGn = FG.map(N + 1)(Z, Wp[:, ::2], p)
+        FGn = FG.map(N + 1)(Z, Wp[:, ::2], p, T[:, ::2])
         Fn, Gn = FGn[:nz, :], FGn[nz:, :]
         Zm = self._midpoints(Z, Fn, h)
-        FGm = FG.map(N)(Zm, Wp[:, 1::2], p)
+        FGm = FG.map(N)(Zm, Wp[:, 1::2], p, T[:, 1::2])
         Fm, Gm = FGm[:nz, :], FGm[nz:, :]
         hr = ca.repmat(h.T, nz, 1)
-        defects = Z[:, 1:] - Z[:, :-1] - hr / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:])
-        cost = ca.sum2(h.T / 6 * (Gn[:, :-1] + 4 * Gm + Gn[:, 1:]))
+        defects = Z[:, 1:] - Z[:, :-1] - hr / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:]) - shift[:, :N]
+        cost = ca.sum2(h.T / 6 * (Gn[:, :-1] + 4 * Gm + Gn[:, 1:])) + ca.dot(shift[:, N], Z[:, N])
         w_end = W(Z[:, N])
         init = Z[:, 0] - zc
         y = ca.vertcat(ca.vec(Z), ca.vec(Wp))
         d = ca.MX.sym("d", y.numel())
         l1 = ca.sum1(ca.fabs(ca.vec(defects))), ca.sum1(ca.fabs(w_end)), ca.sum1(ca.fabs(init))
-        #: (Z, W, z_c, p, s) -> (cost, |defects|_1, |W|_1, |z_0 - z_c|_1)
-        self.merit = ca.Function("merit", [Z, Wp, zc, p, s], [cost, *l1])
+        #: (Z, W, z_c, p, s, tilt, shift) -> (cost, |defects|_1, |W|_1, |z_0 - z_c|_1)
+        self.merit = ca.Function("merit", [Z, Wp, zc, p, s, T, shift], [cost, *l1])
         #: directional derivative of the cost along d = [vec dZ; vec dW]
-        self.cost_derivative = ca.Function("dcost", [Z, Wp, p, s, d], [ca.jtimes(cost, y, d)])
-        #: defects per segment and the midpoint states
-        self.defects = ca.Function("defects", [Z, Wp, p, s], [defects, Zm])
+        self.cost_derivative = ca.Function("dcost", [Z, Wp, p, s, T, shift, d], [ca.jtimes(cost, y, d)])
+        # the same defects from F alone, unshifted, with the midpoint states
+        Fn_only = F.map(N + 1)(Z, Wp[:, ::2], p)
+        Zm_only = self._midpoints(Z, Fn_only, h)
+        Fm_only = F.map(N)(Zm_only, Wp[:, 1::2], p)
+        raw_only = Z[:, 1:] - Z[:, :-1] - hr / 6 * (Fn_only[:, :-1] + 4 * Fm_only + Fn_only[:, 1:])
+        #: defects per segment (unshifted) and the midpoint states
+        self.defects = ca.Function("defects", [Z, Wp, p, s], [raw_only, Zm_only])
 
     # -- the whole correction step as one function (for code generation) ---
     def step_function(self, armijo, backtrack, max_backtracks, solver="qr"):
@@ -294,19 +349,20 @@ class LinearTPBVP:
         if trial m - 1 failed (as the Python loop does); the linear solve is
         CasADi's sparse QR, which generates C.
 
-        Inputs ``(Z, Wp, Lam, z_c, p, s, eta_prev)``; outputs ``(Z_new, Wp_new,
-        Lam_new, stats)`` with ``stats = [step, eta, penalty, trial_penalty,
-        delta_p, cost, violation, defect, w_err, init, hu_norm]``.
+        Inputs ``(Z, Wp, Lam, z_c, p, s, eta_prev, tilt, shift)``; outputs
+        ``(Z_new, Wp_new, Lam_new, stats)`` with ``stats = [step, eta, penalty,
+        trial_penalty, delta_p, cost, violation, defect, w_err, init, hu_norm]``.
         """
         N, nz, nw = self.N, self.nz, self.nw
         Z, Wp = ca.MX.sym("Z", nz, N + 1), ca.MX.sym("Wp", nw, 2 * N + 1)
         Lam, zc = ca.MX.sym("Lam", nz, N + 1), ca.MX.sym("zc", nz)
         p, s, eta_prev = ca.MX.sym("p", self.np_), ca.MX.sym("s", N + 1), ca.MX.sym("eta_prev")
-        blocks, _ = self.linearise(Z, Wp, Lam, p, s)
-        A, b = self.assemble(blocks, Z, zc, s)
+        T, shift = ca.MX.sym("tilt", nz + nw, 2 * N + 1), ca.MX.sym("shift", nz, N + 1)
+        blocks, _ = self.linearise(Z, Wp, Lam, p, s, T)
+        A, b = self.assemble(blocks, Z, zc, s, shift)
         X = ca.solve(A, b, solver)
-        dz, lam_new, dw = self.recover(blocks, Z, zc, s, X)
-        cost, defect, w_err, init, dcost = self.base_merit(blocks, Z, zc, s, dz, dw)
+        dz, lam_new, dw = self.recover(blocks, Z, zc, s, shift, X)
+        cost, defect, w_err, init, dcost = self.base_merit(blocks, Z, zc, s, shift, dz, dw)
         violation = defect + w_err + init
         lam_max = ca.mmax(ca.fabs(lam_new))
         finite = lam_max == lam_max  # false for NaN
@@ -318,7 +374,7 @@ class LinearTPBVP:
 
         def trial(m):
             step = backtrack**m
-            c_t, d_t, w_t, i_t = self.merit(Z + step * dz, Wp + step * dw, zc, p, s)
+            c_t, d_t, w_t, i_t = self.merit(Z + step * dz, Wp + step * dw, zc, p, s, T, shift)
             value = c_t + eta * (d_t + w_t + i_t)
             ok = value <= penalty + armijo * step * delta_p
             fail = ca.vertcat(0.0, penalty) if m == max_backtracks else trial(m + 1)
@@ -331,13 +387,17 @@ class LinearTPBVP:
         stats = ca.vertcat(step, eta, penalty, chosen[1], delta_p, cost, violation, defect, w_err, init, hu)
         return ca.Function(
             "correction_step",
-            [Z, Wp, Lam, zc, p, s, eta_prev],
+            [Z, Wp, Lam, zc, p, s, eta_prev, T, shift],
             [Z + step * dz, Wp + step * dw, Lam + step * (lam_new - Lam), stats],
-            ["Z", "Wp", "Lam", "z_c", "p", "s", "eta_prev"],
+            ["Z", "Wp", "Lam", "z_c", "p", "s", "eta_prev", "tilt", "shift"],
             ["Z_new", "Wp_new", "Lam_new", "stats"],
         )
 
     # -- numeric helpers ---------------------------------------------------
+    def no_offsets(self):
+        """``(tilt, shift)`` of zeros: the problem as posed, with no anchor."""
+        return np.zeros((self.nz + self.nw, self.n_points)), np.zeros((self.nz, self.N + 1))
+
     def solve(self, A, b):
         """Solve the banded system by LAPACK's banded LU (gbsv); NaN if it is singular."""
         ab = np.zeros((self.lower + self.upper + 1, self.n_unknowns))

@@ -49,3 +49,25 @@ def test_fuel_converges_with_the_mesh():
     problem = AscentProblem()
     fuel = {n: solve_energy_domain(problem, n).fuel_kg for n in (20, 40, 80)}
     assert all(abs(f / fuel[80] - 1) < 5e-4 for f in fuel.values()), fuel
+
+
+def test_costates_make_the_hamiltonian_stationary_where_alpha_is_free():
+    # The costates handed to the guidance come from the NLP's defect multipliers
+    # (lambda = -nu). Where alpha is off its bound, dH/d alpha = 0 must hold with
+    # them, pointwise and independently of any mesh. Measured: max |H_alpha| 0.003
+    # (scaled H per scaled alpha) over the off-line grid; with the multipliers'
+    # sign (the bug this guards against) it was 0.78.
+    from ascentguide.guidance.correction import COST_SCALE, CorrectionGuidance
+    from ascentguide.problem import U_SCALE, X_OFFSET, X_SCALE
+
+    scenario = load_scenario()
+    ref = solve_energy_domain(scenario.problem(), scenario.optimizer.intervals).trajectory
+    law = CorrectionGuidance(scenario.problem(), ref, scenario.guidance.options())
+    Z, W = ((ref.state - X_OFFSET) / X_SCALE).T, (ref.control / U_SCALE).T
+    L = (ref.costate * X_SCALE / COST_SCALE).T
+    free = np.degrees(ref.control[:, 0]) > 0.05
+    h_alpha = [
+        float(np.asarray(law.tpbvp.point(Z[:, j], W[:, j], L[:, j], law.dispersion, np.zeros(6)))[-2, 0])
+        for j in np.flatnonzero(free)
+    ]
+    assert np.max(np.abs(h_alpha)) < 0.01

@@ -244,8 +244,10 @@ def solve_energy_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_
 def _costate_from_multipliers(nu):
     """Costate of the unscaled energy-domain problem on the full grid.
 
-    The multiplier of interval k's Simpson defect estimates the costate of the
-    scaled problem over that interval; we place it at the interval midpoint,
+    The multiplier of interval k's Simpson defect, with a minus sign, estimates
+    the costate of the scaled problem over that interval (for the defect
+    z_{k+1} - z_k - h/6 (...) the Lagrangian's stationarity in z_k is the
+    discrete lambda' = -H_z with lambda = -nu); we place it at the interval midpoint,
     average neighbours at interior nodes and extrapolate linearly at the ends.
     Scaling back: lambda_x = (fuel scale / x scale) lambda_z, with the running
     cost in fuel units of mu per unit E (the factor d_e cancels between the
@@ -259,7 +261,7 @@ def _costate_from_multipliers(nu):
         nodes[:, -1] = 1.5 * nu[:, -1] - 0.5 * nu[:, -2]
     else:
         nodes[:, 0] = nodes[:, -1] = nu[:, 0]
-    full = interleave(nodes, nu)
+    full = -interleave(nodes, nu)
     return (_FUEL_SCALE * full / X_SCALE[:, None]).T
 
 

@@ -1,5 +1,7 @@
 """The truth plant, the tracking baseline and closed-loop flights (issue 4)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -96,7 +98,9 @@ def test_correction_guidance_closed_loop_case4(setup):
 def test_estimator_learns_the_aerodynamic_bias(setup):
     scenario, nominal, reference = setup
     truth = scenario.problem("case1")
-    guidance = CorrectionGuidance(nominal, reference, scenario.guidance.options())
+    # the adaptive law solves the paper's problem (as reproduce flies it)
+    options = dataclasses.replace(scenario.guidance.options(), anchored=False)
+    guidance = CorrectionGuidance(nominal, reference, options)
     estimator = AeroEstimator(nominal)
     flight = fly(
         truth, nominal, guidance, _initial(reference), scenario.guidance.flight_options(), estimator=estimator

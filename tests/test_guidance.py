@@ -105,6 +105,7 @@ def test_throttle_active_set_puts_the_throttle_on_its_bound_exactly(nominal_refe
     # The nominal optimum rides full throttle. One correction from its own initial
     # state: with the paper's softplus alone the plan sits ln(mu/nu)/a inside the
     # bound (measured 0.9975 at a = 3000); with the active set it is on it exactly.
+    # (The paper's problem, not anchored: anchored, the plan stays on the anchor.)
     import dataclasses
 
     from ascentguide.dynamics import si_from_normalised
@@ -115,7 +116,7 @@ def test_throttle_active_set_puts_the_throttle_on_its_bound_exactly(nominal_refe
     x0 = np.asarray(si_from_normalised(problem.vehicle, problem.x0)).ravel()
     throttle = {}
     for bounds in ("smooth", "active-set"):
-        options = dataclasses.replace(sc.guidance.options(), throttle_bounds=bounds)
+        options = dataclasses.replace(sc.guidance.options(), throttle_bounds=bounds, anchored=False)
         law = CorrectionGuidance(problem, ref, options)
         for _ in range(3):
             result = law.step(x0)
@@ -165,7 +166,7 @@ def test_alpha_bound_offset_puts_the_plan_on_alpha_s_bound(nominal_reference):
     x0 = np.asarray(si_from_normalised(problem.vehicle, problem.x0)).ravel()
     first = {}
     for offset in (0.0, 0.17):
-        options = dataclasses.replace(sc.guidance.options(), alpha_bound_offset_deg=offset)
+        options = dataclasses.replace(sc.guidance.options(), alpha_bound_offset_deg=offset, anchored=False)
         law = CorrectionGuidance(problem, nominal_reference, options)
         for _ in range(8):
             result = law.step(x0)

@@ -8,6 +8,7 @@ resumes where it stopped, and changed code never serves a stale flight.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import time
@@ -38,7 +39,13 @@ def make_law(name, scenario, nominal, reference):
 
     if name == "tracking":
         return TrackingGuidance(nominal, reference), None
-    law = CorrectionGuidance(nominal, reference, scenario.guidance.options())
+    options = scenario.guidance.options()
+    if name == "correction-adaptive":
+        # The anchor is the nominal optimum; an estimate that moves the model far
+        # from nominal leaves it behind (anchored with the estimator: 1 of the 5
+        # paper's cases lost by kilometres), so the adaptive law solves the paper's problem.
+        options = dataclasses.replace(options, anchored=False)
+    law = CorrectionGuidance(nominal, reference, options)
     return law, (AeroEstimator(nominal) if name == "correction-adaptive" else None)
 
 

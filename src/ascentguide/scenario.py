@@ -75,6 +75,7 @@ class GuidanceSpec(_Strict):
     throttle_bounds: Literal["active-set", "smooth"] = "active-set"
     held_bound_curvature: bool = True
     alpha_bound_offset_deg: float = Field(0.0, ge=0, le=1)
+    anchored: bool = True
 
     def options(self):
         """The correction guidance's options."""
@@ -87,6 +88,7 @@ class GuidanceSpec(_Strict):
             throttle_bounds=self.throttle_bounds,
             held_bound_curvature=self.held_bound_curvature,
             alpha_bound_offset_deg=self.alpha_bound_offset_deg,
+            anchored=self.anchored,
             condition_number=False,
         )
 

@@ -17,7 +17,9 @@ scaled controls at nodes and midpoints, ``Lam`` (4 x N+1) costates,
 ``z_c`` (4) the scaled navigation state, ``p`` (4) the dispersion the model
 assumes, ``s`` (N+1) the node energies, ``eta_prev``, ``tilt`` (6 x 2N+1)
 and ``shift`` (4 x N+1), the offsets of an anchored guidance (zeros for
-the paper's; see ``LinearTPBVP.offsets``); and ``Z_new``,
+the paper's; see ``LinearTPBVP.offsets``; an anchored guidance's file also
+holds ``anchor_offsets``, which computes them from the anchor sampled on the
+nodes); and ``Z_new``,
 ``Wp_new``, ``Lam_new`` and ``stats`` = [step, eta, penalty, trial penalty,
 delta p, cost, violation, |defects|, |W|, |z_0 - z_c|, |H_u|]. Re-basing the
 reference onto the new nodes and converting SI to scaled units are a few
@@ -131,6 +133,8 @@ def generate(out_dir, guidance, navigation_state_si):
     function = step_function(guidance)
     cg = ca.CodeGenerator(SOURCE, {"with_header": True})
     cg.add(function)
+    if guidance._anchor_offsets is not None:  # the anchored guidance's offsets, from the anchor's samples
+        cg.add(guidance._anchor_offsets)
     cg.generate(str(out) + "/")
     inputs = example_inputs(guidance, navigation_state_si)
     names = ("Z", "WP", "LAM", "ZC", "P", "S")

@@ -36,7 +36,7 @@ import numpy as np
 from ..dynamics import energy, normalised_from_si
 from ..problem import U_SCALE, X_OFFSET, X_SCALE
 from ..trajectory import Trajectory, interleave, mapped, time_along_energy
-from .smoothing import sigmoid_weighted, softplus, softplus_curvature_deficit
+from .smoothing import sigmoid, sigmoid_weighted, softplus, softplus_curvature_deficit
 from .tpbvp import LinearTPBVP
 
 COST_SCALE = X_SCALE[3]  # cost unit: the fuel scale, in mu
@@ -191,8 +191,10 @@ class CorrectedSchedule:
 
     def __call__(self, energy):
         u = self.anchor.control_at_energy(energy) + self.change.control_at_energy(energy)
-        u = np.minimum(np.maximum(u, self.lower), self.upper)
-        return np.where(np.isfinite(u), u, 0.5 * (self.lower + self.upper))
+        u = np.minimum(np.maximum(u, self.lower), self.upper)  # NaN passes through: caught below
+        if u[0] != u[0] or u[1] != u[1]:
+            u = np.where(np.isfinite(u), u, 0.5 * (self.lower + self.upper))
+        return u
 
 
 def _message(accepted, finite, delta_p):
@@ -232,6 +234,7 @@ class CorrectionGuidance:
         self._anchor = reference if self.options.anchored else None
         self._anchor_p = self.dispersion.copy()
         self._anchor_ref = None  # the anchor sampled on the current grid
+        self._anchor_offsets = self._build_anchor_offsets() if self._anchor is not None else None
         self._offsets = self.tpbvp.no_offsets()  # (tilt, shift)
         self._set_reference_from(reference, reference.energy[0])
 
@@ -319,12 +322,13 @@ class CorrectionGuidance:
         if self._anchor is None:
             self._ref = (s, *self._samples(traj, s))
             return
-        anchor = self._lifted(*self._samples(self._anchor, s), s)
+        Z, Wp, Lam = self._samples(self._anchor, s)
+        Wp, tilt, shift = (np.asarray(v) for v in self._anchor_offsets(Z, Wp, Lam, self._anchor_p, s))
+        anchor = (Z, Wp, Lam)
         plan = anchor
         if self._ref is not None:  # carry the plan's change of the anchor to the new grid
             change = self._samples(self._change(), s)
             plan = tuple(a + d for a, d in zip(anchor, change))
-        tilt, shift = (np.asarray(v) for v in self.tpbvp.offsets(*anchor, self._anchor_p, s))
         if not np.array_equal(self.dispersion, self._anchor_p):
             # The shift is the coarse rule's error along the anchor. Under another
             # model p it is not the anchor's defect under p (that holds the
@@ -347,30 +351,32 @@ class CorrectionGuidance:
         dF = np.asarray(F(Z, W, self.dispersion)) - np.asarray(F(Z, W, self._anchor_p))
         return np.einsum("ink,k,n->in", dF.reshape(len(dF), len(h), points), 0.5 * weights, h)
 
-    def _lifted(self, Z, Wp, Lam, s):
-        """The anchor with alpha lifted off its bound to where the softplus holds it.
+    def _build_anchor_offsets(self):
+        """``(Z, Wp, Lambda, p, s) -> (Wp lifted, tilt, shift)`` of the anchor, in one call.
 
-        On an arc where the optimum rides alpha's lower bound, the bound's
-        multiplier q is what the softplus must supply, and it does so at
-        ln(mu / q - 1) / a above the bound (the paper's smoothing bias).
+        The lift: on an arc where the optimum rides alpha's lower bound, the
+        bound's multiplier q is what the softplus must supply, and it does so
+        at ln(mu / q - 1) / a above the bound (the paper's smoothing bias).
         Cancelling the bias by the tilt instead would centre the plan on the
         softplus's kink, where a Newton step is good for 1/a only. The lift
-        keeps the plan on the smooth side; the command subtracts it again.
+        keeps the plan on the smooth side; the command subtracts it again. A
+        pinned throttle goes where the active set puts it.
         """
         o, tp = self.options, self.tpbvp
-        blocks = np.asarray(tp.linearise(Z, Wp, Lam, self._anchor_p, s, tp.no_offsets()[0])[0])
-        nw = tp.nw
-        # a pinned throttle goes where the active set puts it
-        Wp = Wp + blocks[-3 * nw : -2 * nw] * blocks[-2 * nw : -nw]
-        h_alpha = blocks[-nw, :]  # dH/d alpha, softplus included
+        N, nz, nw = o.nodes, tp.nz, tp.nw
+        Z, Wp = ca.MX.sym("Z", nz, N + 1), ca.MX.sym("Wp", nw, 2 * N + 1)
+        Lam, p, s = ca.MX.sym("Lam", nz, N + 1), ca.MX.sym("p", tp.np_), ca.MX.sym("s", N + 1)
+        blocks, _ = tp.linearise(Z, Wp, Lam, p, s, ca.MX.zeros(nz + nw, 2 * N + 1))
+        Wp_pinned = Wp + blocks[-3 * nw : -2 * nw, :] * blocks[-2 * nw : -nw, :]
         mu, a = o.control_weight, o.sharpness
         lo = self.problem.u_lower[0] / U_SCALE[0] - np.radians(o.alpha_bound_offset_deg) / U_SCALE[0]
-        alpha = Wp[0]
-        q = h_alpha + mu / (1 + np.exp(-a * (lo - alpha)))  # the multiplier the bound must supply
-        held = (alpha - lo < 1 / a) & (q > 0) & (q < 0.5 * mu)
-        lift = np.where(held, lo + np.log(mu / np.where(held, q, 1.0) - 1) / a, alpha)
-        Wp[0] = np.maximum(alpha, lift)
-        return Z, Wp, Lam
+        alpha = Wp_pinned[0, :]
+        q = blocks[-nw, :] + mu * sigmoid(lo - alpha, a)  # dH/d alpha without the bound's softplus
+        held = ca.logic_and(ca.logic_and(alpha - lo < 1 / a, q > 0), q < 0.5 * mu)
+        lift = lo + ca.log(mu / ca.if_else(held, q, 0.5 * mu) - 1) / a
+        Wp_lifted = ca.vertcat(ca.if_else(held, ca.fmax(alpha, lift), alpha), Wp_pinned[1:, :])
+        tilt, shift = tp.offsets(Z, Wp_lifted, Lam, p, s)
+        return ca.Function("anchor_offsets", [Z, Wp, Lam, p, s], [Wp_lifted, tilt, shift])
 
     def _change(self):
         """The plan minus the anchor on the current grid, as a trajectory ``_samples`` reads."""

@@ -2,9 +2,9 @@
 
 Not a test. The nominal optimum rides alpha's lower bound for about a third of the
 flight; the softplus of eq. (45) holds the N = 10 plan 0.15 to 0.17 deg inside it.
-Each variant below (the default options but for what it names; "paper's curvature"
-is the exact softplus Hessian, without ``held_bound_curvature``) is flown (latency 1,
-0.3 s cycle):
+Each variant below (the default options but for what it names; all but the default
+solve the paper's problem, not anchored; "paper's curvature" is the exact softplus
+Hessian, without ``held_bound_curvature``) is flown (latency 1, 0.3 s cycle):
 
 1. on the nominal vehicle from the nominal state (gap to the nominal optimum);
 2. on the nine named cases (the paper's five and examples/other_cases.toml), fuel
@@ -28,12 +28,13 @@ from ascentguide.report import write_json
 
 OTHER = str(Path(__file__).parents[1] / "examples" / "other_cases.toml")
 VARIANTS = {
-    "paper's curvature": {"held_bound_curvature": False},
-    "default": {},
-    "offset 0.17 deg": {"alpha_bound_offset_deg": 0.17},
-    "N = 20": {"nodes": 20},
-    "N = 40": {"nodes": 40},
-    "N = 40, offset 0.17 deg": {"nodes": 40, "alpha_bound_offset_deg": 0.17},
+    "paper's curvature": {"anchored": False, "held_bound_curvature": False},
+    "paper's problem": {"anchored": False},
+    "offset 0.17 deg": {"anchored": False, "alpha_bound_offset_deg": 0.17},
+    "N = 20": {"anchored": False, "nodes": 20},
+    "N = 40": {"anchored": False, "nodes": 40},
+    "N = 40, offset 0.17 deg": {"anchored": False, "nodes": 40, "alpha_bound_offset_deg": 0.17},
+    "anchored (default)": {},
     "tracking": None,
 }
 

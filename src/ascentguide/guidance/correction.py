@@ -366,7 +366,7 @@ class CorrectionGuidance:
         N, nz, nw = o.nodes, tp.nz, tp.nw
         Z, Wp = ca.MX.sym("Z", nz, N + 1), ca.MX.sym("Wp", nw, 2 * N + 1)
         Lam, p, s = ca.MX.sym("Lam", nz, N + 1), ca.MX.sym("p", tp.np_), ca.MX.sym("s", N + 1)
-        blocks, _ = tp.linearise(Z, Wp, Lam, p, s, ca.MX.zeros(nz + nw, 2 * N + 1))
+        blocks = tp.first_derivatives(Z, Wp, Lam, p, s)  # ends with mask, dw_pin, free H_w
         Wp_pinned = Wp + blocks[-3 * nw : -2 * nw, :] * blocks[-2 * nw : -nw, :]
         mu, a = o.control_weight, o.sharpness
         lo = self.problem.u_lower[0] / U_SCALE[0] - np.radians(o.alpha_bound_offset_deg) / U_SCALE[0]

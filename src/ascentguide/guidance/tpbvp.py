@@ -116,10 +116,16 @@ class LinearTPBVP:
         packed = ca.cse(ca.vertcat(*[ca.vec(b) for b in blocks]))
         self.point = ca.Function("point", [z, w, lam, p, tilt], [packed])
         self.n_block = packed.numel()
+        # First derivatives only, for the offsets: f, g_z, f_z, mask, dw_pin, free H_w
+        light = [f, ca.gradient(g, z), ca.jacobian(f, z), mask, dw_pin, (1 - mask) * Hw]
+        self._light_shapes = [(b.size1(), b.size2()) for b in light]
+        self.point_light = ca.Function(
+            "point_light", [z, w, lam, p, tilt], [ca.cse(ca.vertcat(*[ca.vec(b) for b in light]))]
+        )
 
-    def _unpack(self, column):
+    def _unpack(self, column, shapes=None):
         out, k = [], 0
-        for r, c in self._block_shapes:
+        for r, c in shapes or self._block_shapes:
             out.append(ca.reshape(column[k : k + r * c], r, c))
             k += r * c
         return out
@@ -148,6 +154,12 @@ class LinearTPBVP:
         blocks = self.point.map(2 * N + 1)(Zall, Wp, Lall, p, T)
         #: (Z, W at all points, Lambda, p, s, tilt) -> derivative blocks at all points
         self.linearise = ca.Function("linearise", [Z, Wp, Lam, p, s, T], [blocks, Zm])
+        #: (Z, W, Lambda, p, s) -> f, g_z, f_z, mask, dw_pin, free H_w at all points, untilted
+        self.first_derivatives = ca.Function(
+            "first_derivatives",
+            [Z, Wp, Lam, p, s],
+            [self.point_light.map(2 * N + 1)(Zall, Wp, Lall, p, ca.MX.zeros(nz + nw, 2 * N + 1))],
+        )
 
         B_sym = ca.SX.sym("blocks", self.n_block, 2 * N + 1)
         Zs, zc, ss = ca.SX.sym("Z", nz, N + 1), ca.SX.sym("zc", nz), ca.SX.sym("s", N + 1)
@@ -179,22 +191,22 @@ class LinearTPBVP:
         problem solves for the optimum's change, with the accuracy of the
         off-line mesh where nothing is dispersed.
         """
-        N, nz, nw = self.N, self.nz, self.nw
-        blocks, _ = self.linearise(Z, Wp, Lam, p, s, ca.MX.zeros(nz + nw, 2 * N + 1))
+        N, nz = self.N, self.nz
+        blocks = self.first_derivatives(Z, Wp, Lam, p, s)
         Lm = 0.5 * (Lam[:, :-1] + Lam[:, 1:])
         Lall = self._interleave(Lam, Lm)
-        pts = [self._unpack(blocks[:, j]) for j in range(2 * N + 1)]
+        pts = [self._unpack(blocks[:, j], self._light_shapes) for j in range(2 * N + 1)]
         # the free controls' stationarity residual (pinned ones keep their multiplier)
         tilt_w = ca.horzcat(*[pt[-1] for pt in pts])
         # -H_z at each point, with dw = 0 once tilt_w holds
-        ylam = [-pt[2] - ca.mtimes(pt[4].T, Lall[:, j]) for j, pt in enumerate(pts)]
+        ylam = [-pt[1] - ca.mtimes(pt[2].T, Lall[:, j]) for j, pt in enumerate(pts)]
         tilt_z, shift = [], []
         for i in range(1, N + 1):
             h = s[i] - s[i - 1]
             j0, jm, j1 = 2 * i - 2, 2 * i - 1, 2 * i
             r_lam = Lam[:, i] - Lam[:, i - 1] - h / 6 * (ylam[j0] + 4 * ylam[jm] + ylam[j1])
             tilt_z += [ca.MX.zeros(nz), 1.5 * r_lam / h]  # put on the midpoint: weight 4 h / 6
-            f0, fm, f1 = pts[j0][1], pts[jm][1], pts[j1][1]
+            f0, fm, f1 = pts[j0][0], pts[jm][0], pts[j1][0]
             shift.append(Z[:, i] - Z[:, i - 1] - h / 6 * (f0 + 4 * fm + f1))
         tilt_z.append(ca.MX.zeros(nz))
         # transversality: the part of lambda(s_f) that no omega explains

@@ -153,3 +153,25 @@ def test_scalar_command_path_is_bit_identical(setup):
     )
     for e in energies:
         assert np.array_equal(reference.control_at(np.array([e]))[0], reference.control_at_energy(e))
+
+
+def test_a_plant_that_gives_up_ends_the_flight_on_record(setup, monkeypatch):
+    # A vehicle lost far off its path can make the adaptive integrator give up
+    # (it did in a study of unrobust variants). The flight must end there with
+    # its record and the reason, not raise: the fifth arc fails here.
+    scenario, nominal, reference = setup
+    calls = {"n": 0}
+    original = Plant.propagate
+
+    def failing(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 5:
+            raise RuntimeError("plant integration failed: Required step size is less than spacing")
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Plant, "propagate", failing)
+    flight = fly(nominal, nominal, TrackingGuidance(nominal, reference), _initial(reference))
+    assert not flight.reached_final_energy
+    assert "Required step size" in flight.failure
+    assert len(flight.t_s) == len(flight.x_si) == len(flight.command)
+    assert flight.t_s[-1] == pytest.approx(4 * 0.3)

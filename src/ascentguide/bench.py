@@ -19,6 +19,7 @@ how one step's cost grows with N. Every figure is measured in the same run.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 import tempfile
@@ -220,6 +221,10 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
     ms_a, res_a = replay(law_a, states)
     result["correction_ms"] = _summary(ms_a)
     result["correction_phases_ms_median"] = _phase_medians(res_a)
+    if scenario.guidance.anchored:  # the anchor's offsets cost a little: the paper's problem beside it
+        options = dataclasses.replace(scenario.guidance.options(), anchored=False)
+        ms_p, _ = replay(CorrectionGuidance(nominal, reference, options), states)
+        result["correction_paper_problem_ms"] = _summary(ms_p)
 
     if with_c and codegen.compiler() is not None:
         progress("(b) generating and compiling the C step")
@@ -286,6 +291,8 @@ def format_report(r):
         f"cost per guidance cycle, {r['cycles']} cycles of a closed-loop {r['case']} flight, N = {r['nodes']}"
     ]
     out.append(line("(a) correction, Python/CasADi", r["correction_ms"]))
+    if "correction_paper_problem_ms" in r:
+        out.append(line("    paper's problem, not anchored", r["correction_paper_problem_ms"]))
     if "correction_c_ms" in r:
         out.append(line("(b) correction, generated C call", r["correction_c_ms"]))
         out.append(line("    with the Python wrapper", r["correction_c_with_python_wrapper_ms"]))

@@ -91,7 +91,8 @@ class Flight:
 
     ``t_s``, ``x_si`` (n, 4), ``command`` (n, 2) are the plant's samples.
     ``cycles`` has one dict per guidance cycle: time, energy, navigation
-    state and the law's status.
+    state and the law's status. ``failure`` says why a flight stopped short
+    of E_f, if the plant could not go on (a vehicle lost far off its path).
     """
 
     t_s: np.ndarray
@@ -100,6 +101,7 @@ class Flight:
     cycles: list = field(default_factory=list)
     reached_final_energy: bool = False
     wall_time_s: dict = field(default_factory=dict)
+    failure: str = ""
 
     @property
     def final(self):
@@ -205,6 +207,7 @@ def fly(
     p_model = np.asarray(model.dispersion, float)
     previous = None  # (navigation state, command flown) at the start of the last cycle
     eta_watch = None  # the correction guidance's eta on entering the watch window
+    failure = ""
     while t < o.max_time_s:
         e_now = energy_of_si(x[0], x[1])
         if not frozen:
@@ -253,7 +256,11 @@ def fly(
                 active, pending = pending, None
         previous = (nav, active) if not frozen else None
         w0 = time.perf_counter()
-        arc = plant.propagate(x, t, o.cycle_s, active)
+        try:
+            arc = plant.propagate(x, t, o.cycle_s, active)
+        except RuntimeError as exc:  # the integrator gave up: the flight ends here, recorded
+            failure = str(exc)
+            break
         wall["plant"] += time.perf_counter() - w0
         ts.append(arc.t_s[1:])
         xs.append(arc.x_si[:, 1:])
@@ -274,4 +281,5 @@ def fly(
         cycles=cycles,
         reached_final_energy=reached,
         wall_time_s=wall,
+        failure=failure,
     )

@@ -175,3 +175,20 @@ def test_a_plant_that_gives_up_ends_the_flight_on_record(setup, monkeypatch):
     assert "Required step size" in flight.failure
     assert len(flight.t_s) == len(flight.x_si) == len(flight.command)
     assert flight.t_s[-1] == pytest.approx(4 * 0.3)
+
+
+def test_anchored_nominal_flight_keeps_most_of_the_offline_optimum(setup):
+    # A nominal flight (perfect model, no dispersion) against the off-line optimum it
+    # starts from (5212.71 kg): the paper's problem gives away 0.107 % (alpha's smoothed
+    # bound and the N = 10 mesh), the anchored default 0.037 % (measured; the LQR
+    # tracker 0.009 %). Both land within a few metres.
+    scenario, nominal, reference = setup
+    loss = {}
+    for anchored in (False, True):
+        options = dataclasses.replace(scenario.guidance.options(), anchored=anchored)
+        law = CorrectionGuidance(nominal, reference, options)
+        flight = fly(nominal, nominal, law, _initial(reference), scenario.guidance.flight_options())
+        assert flight.reached_final_energy
+        assert abs(flight.terminal_errors(nominal)["dr_f_m"]) < 20.0  # measured 0.0 and 3.9 m
+        loss[anchored] = flight.fuel_kg / reference.fuel_kg - 1
+    assert loss[True] < 0.0006 and loss[False] > 0.0009

@@ -24,22 +24,24 @@ def _rows(result, law):
 def test_correction_guidance_meets_the_papers_table2(result):
     rows = _rows(result, "correction")
     assert len(rows) == 5
-    for r in rows:  # the paper's worst figures; measured <= 8.1 m, 0.040 m/s, 0.111 deg
+    for r in rows:  # the paper's worst figures; measured (anchored) <= 10.5 m, 0.051 m/s, 0.116 deg
         assert r["reached_final_energy"]
         assert abs(r["dr_f_m"]) <= 110.0
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
-        assert r["q_max_pa"] <= 140_700.0  # measured <= 139.68 kPa
-        assert r["gap_percent"] <= 1.0  # measured +0.32 to +0.35 %
+        assert r["q_max_pa"] <= 140_700.0  # measured <= 139.97 kPa
+        assert (
+            r["gap_percent"] < 0.3
+        )  # the goal; measured +0.261 to +0.290 % (paper's problem: +0.32 to +0.36)
 
 
 def test_adaptive_correction_reaches_ten_times_the_papers_accuracy(result):
-    for r in _rows(result, "correction-adaptive"):  # measured <= 0.03 m, 2e-4 m/s, 2e-4 deg
+    for r in _rows(result, "correction-adaptive"):  # measured <= 0.01 m, 1e-4 m/s, 1e-4 deg
         assert abs(r["dr_f_m"]) <= 10.0
         assert abs(r["dv_f_mps"]) <= 0.05
         assert abs(r["dgamma_f_deg"]) <= 0.02
         assert r["q_max_pa"] <= 140_700.0
-        assert r["gap_percent"] < 0.3  # measured +0.11 to +0.14 %
+        assert r["gap_percent"] < 0.3  # measured +0.11 to +0.12 %
 
 
 def test_tracking_reaches_the_target_within_the_same_tolerances(result):
@@ -51,18 +53,19 @@ def test_tracking_reaches_the_target_within_the_same_tolerances(result):
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
         assert r["q_max_pa"] <= 140_700.0
-        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 12.5 to 30.4 kg more
+        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 12.4 to 30.7 kg more
 
 
 def test_correction_saves_fuel_over_tracking_growing_with_the_altitude_error(result):
-    # The paper's claim for its own law (nominal model). Measured savings: 0.08, 2.93,
-    # 5.62, 10.11, 18.40 kg. Case 1 (no initial error) is a near tie, 0.08 kg (1.5e-5):
-    # it is asserted so that a change that loses it shows; with the paper's exact softplus
-    # curvature (held_bound_curvature = False) tracking burned 0.96 kg less there.
+    # The paper's claim for its own law (nominal model). Measured savings of the anchored
+    # default: 3.07, 7.40, 9.04, 13.34, 21.45 kg. The paper's problem (anchored = false)
+    # made case 1 (no initial error) a tie, 0.01 kg; case 1 is asserted with a margin so
+    # that a change that loses the anchoring's gain shows.
     corr = {r["case"]: r["fuel_kg"] for r in _rows(result, "correction")}
     track = {r["case"]: r["fuel_kg"] for r in _rows(result, "tracking")}
     saving = {c: track[c] - corr[c] for c in corr}
     assert all(saving[c] > 0 for c in corr)
+    assert saving["case1"] > 1.0
     assert saving["case4"] > saving["case2"] and saving["case5"] > saving["case3"]  # +-1000 m vs +-500 m
 
 
@@ -70,7 +73,7 @@ def test_equal_terms_optimum_is_a_lower_bound_and_correction_beats_tracking_on_i
     # The hindsight optimum with each flight's own landing as the target and its q_max as
     # the limit: the flight is feasible for it, so it burns at least that (to the 40-interval
     # discretisation, 1e-4). On those terms the paper's law beats tracking in all five
-    # cases (measured: +0.33 to +0.36 % against +0.38 to +0.72 %), case 1 included.
+    # cases (measured: +0.27 to +0.30 % against +0.38 to +0.72 %), case 1 included.
     for r in result[0]["rows"]:
         assert r["fuel_kg"] >= r["equal_terms_fuel_kg"] * (1 - 1e-4)
     corr = {r["case"]: r["equal_terms_gap_percent"] for r in _rows(result, "correction")}

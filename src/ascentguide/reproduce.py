@@ -25,7 +25,7 @@ from .trajectory import Trajectory
 LAWS = ("correction", "correction-adaptive", "tracking")
 SHORT = {"correction": "corr", "correction-adaptive": "adapt", "tracking": "track"}
 LAW_HELP = {
-    "correction": "the paper's optimal trajectory correction guidance, nominal model",
+    "correction": "the paper's optimal trajectory correction guidance, anchored, nominal model",
     "correction-adaptive": "the same, with the in-flight estimate of the lift and drag scale factors",
     "tracking": "energy-indexed LQR tracking of the off-line nominal optimum",
 }

@@ -183,6 +183,14 @@ class GuidanceResult:
         return self.command.control_at_energy(energy)
 
 
+def within_bounds(u, lower, upper):
+    """Controls clipped to their bounds; guidance never emits NaN: it becomes the bounds' middle."""
+    u = np.minimum(np.maximum(u, lower), upper)  # NaN passes through the clip
+    if np.isnan(u).any():
+        u = np.where(np.isnan(u), 0.5 * (lower + upper), u)
+    return u
+
+
 class CorrectedSchedule:
     """u(E) = the anchor's control plus the plan's change of it, within bounds."""
 
@@ -191,10 +199,7 @@ class CorrectedSchedule:
 
     def __call__(self, energy):
         u = self.anchor.control_at_energy(energy) + self.change.control_at_energy(energy)
-        u = np.minimum(np.maximum(u, self.lower), self.upper)  # NaN passes through: caught below
-        if u[0] != u[0] or u[1] != u[1]:
-            u = np.where(np.isfinite(u), u, 0.5 * (self.lower + self.upper))
-        return u
+        return within_bounds(u, self.lower, self.upper)
 
 
 def _message(accepted, finite, delta_p):
@@ -250,6 +255,7 @@ class CorrectionGuidance:
         sharp = (a, o.throttle_sharpness)
         # the softplus of alpha's lower bound centred alpha_bound_offset_deg below it
         lo_smooth = w_lo - np.array([np.radians(o.alpha_bound_offset_deg) / U_SCALE[0], 0.0])
+        self._alpha_softplus_centre = float(lo_smooth[0])  # the anchor's lift is measured from it
         # each bound as (y, a), penalised by softplus(y, a): y > 0 is outside
         outside = [[(w[j] - w_hi[j], sharp[j]), (lo_smooth[j] - w[j], sharp[j])] for j in range(2)]
         bounds = sum(softplus(y, aj) for pair in outside for y, aj in pair)
@@ -369,7 +375,7 @@ class CorrectionGuidance:
         blocks = tp.first_derivatives(Z, Wp, Lam, p, s)  # ends with mask, dw_pin, free H_w
         Wp_pinned = Wp + blocks[-3 * nw : -2 * nw, :] * blocks[-2 * nw : -nw, :]
         mu, a = o.control_weight, o.sharpness
-        lo = self.problem.u_lower[0] / U_SCALE[0] - np.radians(o.alpha_bound_offset_deg) / U_SCALE[0]
+        lo = self._alpha_softplus_centre
         alpha = Wp_pinned[0, :]
         q = blocks[-nw, :] + mu * sigmoid(lo - alpha, a)  # dH/d alpha without the bound's softplus
         held = ca.logic_and(ca.logic_and(alpha - lo < 1 / a, q > 0), q < 0.5 * mu)
@@ -378,21 +384,33 @@ class CorrectionGuidance:
         tilt, shift = tp.offsets(Z, Wp_lifted, Lam, p, s)
         return ca.Function("anchor_offsets", [Z, Wp, Lam, p, s], [Wp_lifted, tilt, shift])
 
+    def _trajectory(self, s, Z, Zm, Wp, Lam, time_s=None):
+        """Scaled node and midpoint arrays on the nodes ``s`` as a :class:`Trajectory`.
+
+        The costate's midpoints are the nodes' average; ``time_s`` defaults to
+        the time along the energy grid under the guidance model.
+        """
+        e_all = np.linspace(s[0], s[-1], 2 * len(s) - 1) * self.span
+        state = (X_OFFSET[:, None] + X_SCALE[:, None] * interleave(Z, Zm)).T
+        control = (U_SCALE[:, None] * Wp).T
+        lam_all = interleave(Lam, 0.5 * (Lam[:, :-1] + Lam[:, 1:]))
+        if time_s is None:
+            time_s = time_along_energy(self.problem, e_all, state, control, self.dispersion)
+        return Trajectory(
+            energy=e_all,
+            state=state,
+            control=control,
+            time_s=time_s,
+            mass_ref_kg=self.problem.vehicle.initial_mass_kg,
+            costate=(lam_all * COST_SCALE / X_SCALE[:, None]).T,
+            midpoints=True,
+        )
+
     def _change(self):
         """The plan minus the anchor on the current grid, as a trajectory ``_samples`` reads."""
         s, *plan = self._ref
         dZ, dW, dL = (p - a for p, a in zip(plan, self._anchor_ref))
-        mid = lambda v: interleave(v, 0.5 * (v[:, :-1] + v[:, 1:]))  # noqa: E731
-        e_all = np.linspace(s[0], s[-1], 2 * len(s) - 1) * self.span
-        return Trajectory(
-            energy=e_all,
-            state=(X_OFFSET[:, None] + X_SCALE[:, None] * mid(dZ)).T,
-            control=(U_SCALE[:, None] * dW).T,
-            time_s=np.zeros_like(e_all),
-            mass_ref_kg=self.problem.vehicle.initial_mass_kg,
-            costate=(mid(dL) * COST_SCALE / X_SCALE[:, None]).T,
-            midpoints=True,
-        )
+        return self._trajectory(s, dZ, 0.5 * (dZ[:, :-1] + dZ[:, 1:]), dW, dL, np.zeros(2 * len(s) - 1))
 
     def _schedule(self):
         """The command u(E) of an anchored plan (None for the paper's plan)."""
@@ -410,21 +428,7 @@ class CorrectionGuidance:
             Zm = 0.5 * (Z[:, :-1] + Z[:, 1:])  # eq. (53)'s midpoint rule, no model call needed
         else:
             _, Zm = (np.asarray(v) for v in self.tpbvp.defects(Z, Wp, self.dispersion, s))
-        z_all = interleave(Z, Zm)
-        lam_all = interleave(Lam, 0.5 * (Lam[:, :-1] + Lam[:, 1:]))
-        e_all = np.linspace(s[0], s[-1], 2 * len(s) - 1) * self.span
-        state = (X_OFFSET[:, None] + X_SCALE[:, None] * z_all).T
-        control = (U_SCALE[:, None] * Wp).T
-        t = time_along_energy(self.problem, e_all, state, control, self.dispersion)
-        traj = Trajectory(
-            energy=e_all,
-            state=state,
-            control=control,
-            time_s=t,
-            mass_ref_kg=self.problem.vehicle.initial_mass_kg,
-            costate=(lam_all * COST_SCALE / X_SCALE[:, None]).T,
-            midpoints=True,
-        )
+        traj = self._trajectory(s, Z, Zm, Wp, Lam)
         self._reference = (self._ref, traj)
         return traj
 
@@ -626,10 +630,7 @@ class CorrectionGuidance:
 
     def _command(self, ref):
         """The command schedule: the reference controls, clipped to their bounds."""
-        lower, upper = self.problem.u_lower, self.problem.u_upper
-        control = np.clip(ref.control, lower, upper)
-        if not np.all(np.isfinite(control)):  # never emit NaN: fall back to the bounds' middle
-            control = np.where(np.isfinite(control), control, 0.5 * (lower + upper))
+        control = within_bounds(ref.control, self.problem.u_lower, self.problem.u_upper)
         return Trajectory(
             energy=ref.energy,
             state=ref.state,

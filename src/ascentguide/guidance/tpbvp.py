@@ -73,8 +73,11 @@ class LinearTPBVP:
         self.n_points = 2 * nodes + 1
         self.n_unknowns = 2 * self.nz * (nodes + 1) + self.nW
         self._F, self._G = F, G
+        zN = ca.SX.sym("zN", self.nz)
+        #: z(s_f) -> (W, W_z): the terminal conditions and their Jacobian
+        self._terminal = ca.Function("terminal", [zN], [W(zN), ca.jacobian(W(zN), zN)])
         self._build_point(F, G, huu_floor, pin, curvature)
-        self._build_system(F, W)
+        self._build_system(F)
         self._build_merit(F, G, W)
         self._build_base_merit(W)
 
@@ -138,7 +141,7 @@ class LinearTPBVP:
         return avg + ca.repmat(h.T, self.nz, 1) / 8 * (Fn[:, :-1] - Fn[:, 1:])
 
     # -- linearise, assemble, recover -------------------------------------
-    def _build_system(self, F, W):
+    def _build_system(self, F):
         N, nz, nw = self.N, self.nz, self.nw
         Z = ca.MX.sym("Z", nz, N + 1)
         Wp = ca.MX.sym("Wp", nw, 2 * N + 1)
@@ -165,21 +168,21 @@ class LinearTPBVP:
         Zs, zc, ss = ca.SX.sym("Z", nz, N + 1), ca.SX.sym("zc", nz), ca.SX.sym("s", N + 1)
         shift = ca.SX.sym("shift", nz, N + 1)
         X = ca.SX.sym("X", self.n_unknowns)
-        r, dz_n, lam_n, dw_all = self._residual(B_sym, Zs, zc, ss, X, W, shift)
+        r, dz_n, lam_n, dw_all = self._residual(B_sym, Zs, zc, ss, X, shift)
         A = ca.jacobian(r, X)
         b = -ca.substitute(r, X, ca.DM.zeros(X.shape))
         #: (blocks, Z, z_c, s, shift) -> (A, B) of eq. (54), A sparse
         self.assemble = ca.Function("assemble", [B_sym, Zs, zc, ss, shift], [A, b])
         #: (blocks, Z, z_c, s, shift, X) -> dz at nodes, lambda at nodes, dw at all points
         self.recover = ca.Function("recover", [B_sym, Zs, zc, ss, shift, X], [dz_n, lam_n, dw_all])
-        self._build_offsets(Z, Wp, Lam, p, s, W)
+        self._build_offsets(Z, Wp, Lam, p, s)
         sp = A.sparsity()
         rows, cols = sp.get_triplet()
         self._rows, self._cols = np.array(rows), np.array(cols)
         self.lower = int(np.max(self._rows - self._cols))
         self.upper = int(np.max(self._cols - self._rows))
 
-    def _build_offsets(self, Z, Wp, Lam, p, s, W):
+    def _build_offsets(self, Z, Wp, Lam, p, s):
         """The tilt and shift that make a given trajectory an exact solution.
 
         Evaluated at an accurate optimum (the off-line one, sampled on this
@@ -210,8 +213,7 @@ class LinearTPBVP:
             shift.append(Z[:, i] - Z[:, i - 1] - h / 6 * (f0 + 4 * fm + f1))
         tilt_z.append(ca.MX.zeros(nz))
         # transversality: the part of lambda(s_f) that no omega explains
-        zN = ca.MX.sym("zN", nz)
-        w_jac = ca.Function("Wz", [zN], [ca.jacobian(W(zN), zN)])(Z[:, N])
+        _, w_jac = self._terminal(Z[:, N])
         omega = ca.solve(ca.mtimes(w_jac, w_jac.T), ca.mtimes(w_jac, Lam[:, N]))
         shift.append(Lam[:, N] - ca.mtimes(w_jac.T, omega))
         tilt = ca.vertcat(ca.horzcat(*tilt_z), tilt_w)
@@ -228,7 +230,7 @@ class LinearTPBVP:
                 cols.append(mids[:, i])
         return ca.horzcat(*cols)
 
-    def _residual(self, Bs, Z, zc, s, X, W, shift):
+    def _residual(self, Bs, Z, zc, s, X, shift):
         N, nz = self.N, self.nz
         per = 2 * nz
         dz = [X[per * i : per * i + nz] for i in range(N + 1)]
@@ -265,9 +267,7 @@ class LinearTPBVP:
             res.append(lam[i] - lam[i - 1] - hi / 6 * (yl0 + 4 * ylm + yl1))
             dw_all += [dw0, dwm]
         dw_all.append(node[N][0])
-        zN = ca.SX.sym("zN", nz)
-        Wz = ca.Function("Wz", [zN], [W(zN), ca.jacobian(W(zN), zN)])
-        w_val, w_jac = Wz(Z[:, N])
+        w_val, w_jac = self._terminal(Z[:, N])
         res.append(ca.mtimes(w_jac, dz[N]) + w_val)
         res.append(lam[N] - ca.mtimes(w_jac.T, omega) - shift[:, N])
         return ca.vertcat(*res), ca.horzcat(*dz), ca.horzcat(*lam), ca.horzcat(*dw_all)

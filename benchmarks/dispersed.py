@@ -38,7 +38,7 @@ def fly_dispersed(path, case, update, options):
     the scenario's first case (a random case), or None; ``options``: changes
     to the correction guidance's options, or None for the tracking law.
     """
-    from ascentguide.cli import solve_offline
+    from ascentguide.cli import solve_reference
     from ascentguide.closedloop import fly
     from ascentguide.guidance.correction import CorrectionGuidance
     from ascentguide.guidance.tracking import TrackingGuidance
@@ -50,7 +50,7 @@ def fly_dispersed(path, case, update, options):
         scenario = scenario.model_copy(update={"cases": [scenario.cases[0].model_copy(update=update)]})
     model = scenario.problem()
     truth = model if case == "nominal" else scenario.problem(case)
-    reference = solve_offline(scenario).trajectory
+    reference = solve_reference(scenario).trajectory
     if options is None:
         law = TrackingGuidance(model, reference)
     else:

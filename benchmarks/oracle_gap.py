@@ -19,7 +19,7 @@ from ascentguide.scenario import load_scenario
 
 
 def fly_oracle(job):
-    from ascentguide.cli import solve_offline
+    from ascentguide.cli import solve_offline, solve_reference
     from ascentguide.closedloop import fly
     from ascentguide.guidance.correction import CorrectionGuidance
 
@@ -28,7 +28,7 @@ def fly_oracle(job):
     truth = scenario.problem(case)
     nominal = solve_offline(scenario)
     hindsight = solve_offline(scenario, case, nominal=nominal).fuel_kg
-    reference = nominal.trajectory
+    reference = solve_reference(scenario, nominal).trajectory
     options = dataclasses.replace(scenario.guidance.options(), **changes)
     law = CorrectionGuidance(truth, reference, options)  # the guidance knows the truth
     flight = fly(truth, truth, law, reference.control_at_energy, scenario.guidance.flight_options())

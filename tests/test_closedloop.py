@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ascentguide.cli import solve_offline
+from ascentguide.cli import solve_reference
 from ascentguide.closedloop import FlightOptions, Navigation, fly
 from ascentguide.dynamics import energy_of_si, si_from_normalised
 from ascentguide.guidance.correction import CorrectionGuidance
@@ -19,7 +19,7 @@ from ascentguide.scenario import load_scenario
 @pytest.fixture(scope="module")
 def setup():
     scenario = load_scenario()
-    reference = solve_offline(scenario).trajectory
+    reference = solve_reference(scenario).trajectory
     return scenario, scenario.problem(), reference
 
 
@@ -178,10 +178,11 @@ def test_a_plant_that_gives_up_ends_the_flight_on_record(setup, monkeypatch):
 
 
 def test_anchored_nominal_flight_keeps_most_of_the_offline_optimum(setup):
-    # A nominal flight (perfect model, no dispersion) against the off-line optimum it
-    # starts from (5212.71 kg): the paper's problem gives away 0.107 % (alpha's smoothed
-    # bound and the N = 10 mesh), the anchored default 0.037 % (measured; the LQR
-    # tracker 0.009 %). Both land within a few metres.
+    # A nominal flight (perfect model, no dispersion) against the reference it starts
+    # from (the optimum on 120 intervals, 5212.43 kg): the paper's problem gives away
+    # 0.109 % (alpha's smoothed bound and the N = 10 mesh), the anchored default 0.012 %
+    # (measured; the LQR tracker 0.008 %; on the 40-interval reference it was 0.037 %).
+    # Both land within 0.2 m.
     scenario, nominal, reference = setup
     loss = {}
     for anchored in (False, True):
@@ -189,6 +190,6 @@ def test_anchored_nominal_flight_keeps_most_of_the_offline_optimum(setup):
         law = CorrectionGuidance(nominal, reference, options)
         flight = fly(nominal, nominal, law, _initial(reference), scenario.guidance.flight_options())
         assert flight.reached_final_energy
-        assert abs(flight.terminal_errors(nominal)["dr_f_m"]) < 20.0  # measured 0.0 and 3.9 m
+        assert abs(flight.terminal_errors(nominal)["dr_f_m"]) < 2.0  # measured 0.004 and 0.10 m
         loss[anchored] = flight.fuel_kg / reference.fuel_kg - 1
-    assert loss[True] < 0.0006 and loss[False] > 0.0009
+    assert loss[True] < 0.0002 and loss[False] > 0.0009

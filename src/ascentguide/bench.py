@@ -83,17 +83,20 @@ _NOMINAL = {}
 
 
 def _nominal(scenario):
-    """The scenario's nominal off-line optimum, solved once per benchmark run."""
-    from .cli import solve_offline
+    """The scenario's nominal off-line optimum and the reference the laws fly, solved once per run."""
+    from .cli import solve_offline, solve_reference
 
     key = id(scenario)
     if key not in _NOMINAL:
-        _NOMINAL[key] = (scenario, solve_offline(scenario))  # holding scenario keeps its id unique
+        nominal = solve_offline(scenario)
+        # holding scenario keeps its id unique
+        _NOMINAL[key] = (scenario, nominal, solve_reference(scenario, nominal))
     return _NOMINAL[key][1]
 
 
 def _reference(scenario):
-    return _nominal(scenario).trajectory
+    _nominal(scenario)
+    return _NOMINAL[id(scenario)][2].trajectory
 
 
 def replay(law, states):

@@ -53,6 +53,37 @@ def solve_offline(scenario, case=None, nominal=None):
     return sol
 
 
+def refine(scenario, seed, case=None):
+    """The nominal problem, or a case's hindsight problem, solved on the reference mesh from ``seed``.
+
+    The reference mesh is ``[optimizer] reference_intervals``. The fuel of
+    the 40-interval optimum is within 0.3 kg of the finer meshes' (nominal:
+    5212.71 kg; 5212.72, 5212.43 and 5212.26 kg on 80, 120 and 160), but its
+    trajectory is not as close: the control's corners where alpha leaves its
+    bound fall inside intervals, and a law that follows the reference follows
+    their error (replayed open loop, the 40-interval optimum misses the target
+    by 10 m and 0.04 deg). Measured: the anchored correction's nominal loss
+    against the reference's fuel is 0.037 % on 40 intervals, 0.012 % on 120.
+    """
+    from .offline import solve_energy_domain
+
+    n = scenario.optimizer.reference_intervals
+    if case is None and n == seed.intervals:
+        return seed
+    sol = solve_energy_domain(scenario.problem(case), n, guess=seed.trajectory)
+    if not sol.success:
+        raise RuntimeError(f"the energy-domain NLP did not converge on {n} intervals: {sol.status}")
+    return sol
+
+
+def solve_reference(scenario, nominal=None):
+    """The reference the guidance laws fly: the nominal optimum on the reference mesh.
+
+    ``nominal``: the nominal optimum on the search mesh, if already solved.
+    """
+    return refine(scenario, nominal if nominal is not None else solve_offline(scenario))
+
+
 def optimize_summary(scenario, case=None):
     """Solve, cross-check and re-integrate one problem; the ``optimize`` JSON."""
     from .offline import solve_time_domain

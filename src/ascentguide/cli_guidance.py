@@ -197,14 +197,14 @@ def _cmd_bench(args):
 
 def _cmd_codegen(args):
     from . import codegen
-    from .cli import solve_offline
+    from .cli import solve_reference
     from .dynamics import si_from_normalised
     from .guidance.correction import CorrectionGuidance
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     nominal = scenario.problem()
-    guidance = CorrectionGuidance(nominal, solve_offline(scenario).trajectory, scenario.guidance.options())
+    guidance = CorrectionGuidance(nominal, solve_reference(scenario).trajectory, scenario.guidance.options())
     files = codegen.generate(args.out, guidance, si_from_normalised(nominal.vehicle, nominal.x0))
     print(f"wrote {files['source']}, {files['header']}, {files['example']}, example_data.h and Makefile")
     print(f"build and run the example: cd {args.out} && make && ./example")

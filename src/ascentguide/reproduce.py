@@ -143,18 +143,31 @@ def equal_terms(scenario, case, row, seeds):
     stages.append(scenario.model_copy(update={"target": target, "constraints": limits}))
 
     def solved(solution):
-        try:
-            for stage in stages:
-                solution = solve_offline(stage, case, nominal=solution)
-        except RuntimeError:
-            return None
-        return solution.fuel_kg
+        for stage in stages:
+            solution = solve_offline(stage, case, nominal=solution)
+        return solution
 
-    fuels = [f for f in map(solved, seeds) if f is not None]
-    if not fuels:
+    found = _lowest(solved, dict(enumerate(seeds)))
+    if found is None:
         return nan
-    fuel = min(fuels)
+    fuel = found[1].fuel_kg
     return {"equal_terms_fuel_kg": fuel, "equal_terms_gap_percent": 100 * (row["fuel_kg"] / fuel - 1)}
+
+
+def _lowest(solve, seeds):
+    """``(label, solution)`` of the lowest fuel of ``solve(seed)`` over ``seeds`` (label -> seed).
+
+    IPOPT finds local optima; a seed it fails from is skipped. None if it failed from all.
+    """
+    best = None
+    for label, seed in seeds.items():
+        try:
+            found = solve(seed)
+        except RuntimeError:
+            continue
+        if best is None or found.fuel_kg < best[1].fuel_kg:
+            best = (label, found)
+    return best
 
 
 def flown_seed(truth, record):
@@ -181,36 +194,43 @@ def flown_seed(truth, record):
     return SimpleNamespace(trajectory=trajectory, success=True, solve_time_s=0.0)
 
 
-def best_hindsight(scenario, case, solution, flown, cache_path, fresh=False):
-    """The lowest hindsight optimum found: from the nominal optimum and from every flight of the case.
+def best_hindsight(scenario, case, solution, flown, reference, cache_path, fresh=False):
+    """The lowest hindsight optimum found: from the nominal optima and from every flight of the case.
 
     IPOPT finds local optima, and a flight is a start near a good one: in the
     cl +10 % case of ``examples/other_cases.toml`` the adaptive flight's
     trajectory led to an optimum 1.40 kg below the one from the nominal
     seed. ``solution`` is the nominal-seeded optimum, ``flown`` the flights
-    as seeds (:func:`flown_seed`) by law. The result is cached at
-    ``cache_path``.
+    as seeds (:func:`flown_seed`) by law, both on the search mesh; the case
+    is also solved on the reference mesh from ``reference`` (the nominal
+    optimum the laws fly), the mesh the laws' reference has. Local optima and
+    the two meshes differ by up to 0.6 kg (case 3: 5457.27 and 5457.91 kg),
+    so the lowest is kept. The result is cached at ``cache_path``.
     """
-    from .cli import solve_offline
+    from .cli import refine, solve_offline
 
     if cache_path.exists() and not fresh:
         return json.loads(cache_path.read_text())
-    best = {
-        "fuel_kg": solution.fuel_kg,
-        "final_time_s": solution.final_time_s,
-        "status": solution.status,
-        "seed": "nominal",
+    seeds = {"nominal": solution, **flown, "reference": reference}
+
+    def solved(seed):
+        if seed is solution:
+            return solution
+        if seed is reference:
+            return refine(scenario, reference, case)
+        return solve_offline(scenario, case, nominal=seed)
+
+    seed, best = _lowest(solved, seeds)
+    record = {
+        "fuel_kg": best.fuel_kg,
+        "final_time_s": best.final_time_s,
+        "status": best.status,
+        "seed": seed,
+        "intervals": best.intervals,
         "nominal_seed_fuel_kg": solution.fuel_kg,
     }
-    for law, seed in flown.items():
-        try:
-            found = solve_offline(scenario, case, nominal=seed)
-        except RuntimeError:
-            continue
-        if found.fuel_kg < best["fuel_kg"]:
-            best.update(fuel_kg=found.fuel_kg, final_time_s=found.final_time_s, status=found.status, seed=law)
-    write_json(cache_path, best)
-    return best
+    write_json(cache_path, record)
+    return record
 
 
 def _source_hash():
@@ -265,13 +285,14 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
     """
     from tqdm import tqdm
 
-    from .cli import solve_offline
+    from .cli import solve_offline, solve_reference
 
     t_start = time.perf_counter()
     out = Path(out_dir)
     runs_dir = out / "runs" / fingerprint(scenario, laws)
     nominal_solution = solve_offline(scenario)
-    reference = nominal_solution.trajectory
+    reference_solution = solve_reference(scenario, nominal_solution)
+    reference = reference_solution.trajectory
     cases = [c.name for c in scenario.cases]
     rows, records, hindsight = [], {}, {}
     bar = tqdm(total=len(cases) * len(laws), unit="flight", disable=not show_progress, leave=False)
@@ -300,7 +321,9 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
         # IPOPT finds local optima; every flight of the case seeds both optima below
         truth = scenario.problem(case)
         flown = {law: flown_seed(truth, records[(case, law)]) for law in laws}
-        hindsight[case] = best_hindsight(scenario, case, h, flown, runs_dir / f"{case}-hindsight.json", fresh)
+        hindsight[case] = best_hindsight(
+            scenario, case, h, flown, reference_solution, runs_dir / f"{case}-hindsight.json", fresh
+        )
         seeds = (h, nominal_solution, *flown.values())
         for (path, row), law_name in zip(case_rows, laws):
             if "equal_terms_fuel_kg" not in row:
@@ -313,6 +336,7 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
         "rows": rows,
         "hindsight": hindsight,
         "nominal_offline_fuel_kg": nominal_solution.fuel_kg,
+        "reference_fuel_kg": reference.fuel_kg,
         "q_limit_pa": scenario.constraints.q_max_pa,
         "latency_cycles": scenario.guidance.latency_cycles,
         "laws": {k: LAW_HELP[k] for k in laws},

@@ -63,6 +63,7 @@ class ConstraintSpec(_Strict):
 
 class OptimizerSpec(_Strict):
     intervals: int = Field(40, ge=4, le=400)
+    reference_intervals: int = Field(120, ge=4, le=400)
 
 
 class GuidanceSpec(_Strict):

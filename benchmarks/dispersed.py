@@ -7,6 +7,7 @@ Not a benchmark itself. Imported by ``throttle_bounds_sweep.py`` and
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -30,6 +31,15 @@ def random_cases(n, seed):
     ]
 
 
+@functools.lru_cache(maxsize=4)
+def _reference(path):
+    """The reference the laws fly, solved once per scenario file and process."""
+    from ascentguide.cli import solve_reference
+    from ascentguide.scenario import load_scenario
+
+    return solve_reference(load_scenario(path)).trajectory
+
+
 def fly_dispersed(path, case, update, options):
     """One flight and its figures.
 
@@ -38,7 +48,6 @@ def fly_dispersed(path, case, update, options):
     the scenario's first case (a random case), or None; ``options``: changes
     to the correction guidance's options, or None for the tracking law.
     """
-    from ascentguide.cli import solve_reference
     from ascentguide.closedloop import fly
     from ascentguide.guidance.correction import CorrectionGuidance
     from ascentguide.guidance.tracking import TrackingGuidance
@@ -50,7 +59,7 @@ def fly_dispersed(path, case, update, options):
         scenario = scenario.model_copy(update={"cases": [scenario.cases[0].model_copy(update=update)]})
     model = scenario.problem()
     truth = model if case == "nominal" else scenario.problem(case)
-    reference = solve_reference(scenario).trajectory
+    reference = _reference(path)
     if options is None:
         law = TrackingGuidance(model, reference)
     else:

@@ -24,15 +24,13 @@ def _rows(result, law):
 def test_correction_guidance_meets_the_papers_table2(result):
     rows = _rows(result, "correction")
     assert len(rows) == 5
-    for r in rows:  # the paper's worst figures; measured (anchored) <= 10.5 m, 0.051 m/s, 0.116 deg
+    for r in rows:  # the paper's worst figures; measured (anchored) <= 8.3 m, 0.040 m/s, 0.109 deg
         assert r["reached_final_energy"]
         assert abs(r["dr_f_m"]) <= 110.0
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
-        assert r["q_max_pa"] <= 140_700.0  # measured <= 139.97 kPa
-        assert (
-            r["gap_percent"] < 0.3
-        )  # the goal; measured +0.261 to +0.290 % (paper's problem: +0.32 to +0.36)
+        assert r["q_max_pa"] <= 140_700.0  # measured <= 140.05 kPa
+        assert r["gap_percent"] < 0.3  # the goal; measured +0.238 to +0.284 %
 
 
 def test_adaptive_correction_reaches_ten_times_the_papers_accuracy(result):
@@ -41,26 +39,26 @@ def test_adaptive_correction_reaches_ten_times_the_papers_accuracy(result):
         assert abs(r["dv_f_mps"]) <= 0.05
         assert abs(r["dgamma_f_deg"]) <= 0.02
         assert r["q_max_pa"] <= 140_700.0
-        assert r["gap_percent"] < 0.3  # measured +0.11 to +0.12 %
+        assert r["gap_percent"] < 0.3  # measured +0.11 to +0.13 %
 
 
 def test_tracking_reaches_the_target_within_the_same_tolerances(result):
     tracking = {r["case"]: r for r in _rows(result, "tracking")}
     adaptive = {r["case"]: r for r in _rows(result, "correction-adaptive")}
-    for case, r in tracking.items():  # measured <= 34 m, 0.17 m/s, 0.25 deg, 140.6 kPa
+    for case, r in tracking.items():  # measured <= 20.4 m, 0.099 m/s, 0.155 deg, 140.64 kPa
         assert r["reached_final_energy"]
         assert abs(r["dr_f_m"]) <= 110.0
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
         assert r["q_max_pa"] <= 140_700.0
-        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 12.4 to 30.7 kg more
+        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 9.7 to 28.9 kg more
 
 
 def test_correction_saves_fuel_over_tracking_growing_with_the_altitude_error(result):
     # The paper's claim for its own law (nominal model). Measured savings of the anchored
-    # default: 3.07, 7.40, 9.04, 13.34, 21.45 kg. The paper's problem (anchored = false)
-    # made case 1 (no initial error) a tie, 0.01 kg; case 1 is asserted with a margin so
-    # that a change that loses the anchoring's gain shows.
+    # default: 1.99, 4.96, 6.91, 11.53, 20.33 kg (on the 40-interval reference: 3.07 to
+    # 21.45). Case 1 (no initial error) is asserted with a margin so that a change that
+    # loses the anchoring's gain shows: the paper's problem (anchored = false) loses it.
     corr = {r["case"]: r["fuel_kg"] for r in _rows(result, "correction")}
     track = {r["case"]: r["fuel_kg"] for r in _rows(result, "tracking")}
     saving = {c: track[c] - corr[c] for c in corr}
@@ -73,7 +71,7 @@ def test_equal_terms_optimum_is_a_lower_bound_and_correction_beats_tracking_on_i
     # The hindsight optimum with each flight's own landing as the target and its q_max as
     # the limit: the flight is feasible for it, so it burns at least that (to the 40-interval
     # discretisation, 1e-4). On those terms the paper's law beats tracking in all five
-    # cases (measured: +0.27 to +0.30 % against +0.38 to +0.72 %), case 1 included.
+    # cases (measured: +0.24 to +0.29 % against +0.33 to +0.68 %), case 1 included.
     for r in result[0]["rows"]:
         assert r["fuel_kg"] >= r["equal_terms_fuel_kg"] * (1 - 1e-4)
     corr = {r["case"]: r["equal_terms_gap_percent"] for r in _rows(result, "correction")}

@@ -25,6 +25,11 @@ def test_default_scenario_is_the_papers():
             "cases[0].cl_bias: Input should be greater than or equal to -0.5 (allowed range -0.5 to 0.5)",
         ),
         (
+            "reference_intervals = 120",
+            "reference_intervals = 1000",
+            "optimizer.reference_intervals: Input should be less than or equal to 400 (allowed range 4 to 400)",
+        ),
+        (
             "nodes = 10",
             "nodes = 1",
             "guidance.nodes: Input should be greater than or equal to 2 (allowed range 2 to 200)",

@@ -27,7 +27,8 @@ def test_default_scenario_is_the_papers():
         (
             "reference_intervals = 120",
             "reference_intervals = 1000",
-            "optimizer.reference_intervals: Input should be less than or equal to 400 (allowed range 4 to 400)",
+            "optimizer.reference_intervals: Input should be less than or equal to 400"
+            " (allowed range 4 to 400)",
         ),
         (
             "nodes = 10",

@@ -137,3 +137,17 @@ def test_the_flight_itself_seeds_its_equal_terms_optimum(result):
     assert np.isfinite(alone["equal_terms_fuel_kg"])
     assert row["fuel_kg"] >= alone["equal_terms_fuel_kg"] * (1 - 1e-4)
     assert row["equal_terms_fuel_kg"] <= alone["equal_terms_fuel_kg"] + 1e-9
+
+
+def test_a_dask_cluster_gives_the_serial_run_to_the_digit(tmp_path):
+    # Cases run on a local Dask cluster (the default on more than one core) must give
+    # exactly what one process gives: same code, same inputs, one case per worker.
+    scenario = load_scenario()
+    scenario = scenario.model_copy(update={"cases": [scenario.case("case1"), scenario.case("case4")]})
+    laws = ("tracking",)
+    serial = reproduce(scenario, tmp_path / "serial", laws=laws, show_progress=False, workers=1)
+    on_dask = reproduce(scenario, tmp_path / "dask", laws=laws, show_progress=False, workers=2)
+    assert [r["case"] for r in on_dask["rows"]] == ["case1", "case4"]
+    keys = ("fuel_kg", "dr_f_m", "dgamma_f_deg", "hindsight_fuel_kg", "equal_terms_fuel_kg")
+    for a, b in zip(serial["rows"], on_dask["rows"]):
+        assert all(a[k] == b[k] for k in keys)

@@ -2,6 +2,19 @@
 
 from __future__ import annotations
 
+import argparse
+
+
+def positive_int(text):
+    """An argparse type: an integer of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
 
 def register(sub, scenario_arg):
     """Add the guidance sub-commands to the parser."""
@@ -27,6 +40,12 @@ def register(sub, scenario_arg):
     p.add_argument("--json", action="store_true", help="print the results as JSON instead of the table")
     p.add_argument("--latency", type=int, choices=(0, 1), help="override the scenario's latency_cycles")
     p.add_argument("--fresh", action="store_true", help="ignore flights cached in DIR/runs/")
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        metavar="N",
+        help="cases in parallel on a local Dask cluster (default: the cores; 1: in this process)",
+    )
     p.set_defaults(run=_cmd_reproduce)
 
     p = sub.add_parser(
@@ -164,7 +183,11 @@ def _cmd_reproduce(args):
     if args.latency is not None:
         scenario.guidance.latency_cycles = args.latency
     result = reproduce(
-        scenario, args.out, fresh=args.fresh, show_progress=not args.json and sys.stderr.isatty()
+        scenario,
+        args.out,
+        fresh=args.fresh,
+        show_progress=not args.json and sys.stderr.isatty(),
+        workers=args.workers,
     )
     if args.json:
         print(json.dumps(_plain(result), indent=2))

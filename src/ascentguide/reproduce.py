@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -274,8 +275,83 @@ def _load_run(path):
     return row, record
 
 
-def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress=True):
+def reproduce_case(
+    scenario, case, laws, nominal_solution, reference_solution, runs_dir, fresh, progress=None
+):
+    """One case: every law's flight, the hindsight optimum and each flight's equal-terms optimum.
+
+    Each flight is cached in ``runs_dir`` as soon as it is flown. ``progress``
+    is called with the number of flights done (a float, within a flight).
+
+    Returns
+    -------
+    rows : list of dict
+    records : dict
+        Time histories by law.
+    hindsight : dict
+    """
+    from .cli import solve_offline
+
+    reference = reference_solution.trajectory
+    h = solve_offline(scenario, case, nominal=nominal_solution)
+    rows, records, paths = [], {}, []
+    for k, law_name in enumerate(laws):
+        path = runs_dir / f"{case}-{law_name}.json"
+        if path.exists() and not fresh:
+            row, record = _load_run(path)
+        else:
+            on_flight = None if progress is None else (lambda fraction, k=k: progress(k + fraction))
+            row, record = run_case(scenario, case, law_name, reference, h.fuel_kg, on_flight)
+            _save_run(path, row, record)  # saved at once; its optimum on equal terms follows
+        if progress is not None:
+            progress(k + 1)
+        rows.append(row)
+        paths.append(path)
+        records[law_name] = record
+    # IPOPT finds local optima; every flight of the case seeds both optima below
+    truth = scenario.problem(case)
+    flown = {law: flown_seed(truth, records[law]) for law in laws}
+    hindsight = best_hindsight(
+        scenario, case, h, flown, reference_solution, runs_dir / f"{case}-hindsight.json", fresh
+    )
+    seeds = (h, nominal_solution, *flown.values())
+    for path, row, law_name in zip(paths, rows, laws):
+        if "equal_terms_fuel_kg" not in row:
+            row.update(equal_terms(scenario, case, row, seeds))
+            _save_run(path, row, records[law_name])
+        row["hindsight_fuel_kg"] = hindsight["fuel_kg"]
+        row["gap_percent"] = 100 * (row["fuel_kg"] / row["hindsight_fuel_kg"] - 1)
+    return rows, records, hindsight
+
+
+def _on_dask(cases, run, workers, bar, n_laws):
+    """``run(case)`` for every case on a local Dask cluster of ``workers`` processes, in case order."""
+    import logging
+
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
+    with cluster, Client(cluster) as client:
+        futures = {client.submit(run, case, pure=False): case for case in cases}
+        done = {}
+        for future in as_completed(futures):
+            done[futures[future]] = future.result()  # a worker's exception is raised here
+            bar.update(n_laws)
+    return [done[case] for case in cases]
+
+
+def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress=True, workers=None):
     """Run every case with every law and the hindsight optimum; write Table 2, figures, histories.
+
+    ``workers``: processes of a local Dask cluster, one case each at a time
+    (default: the machine's cores, at most one per case); 1 runs in this
+    process, with a progress bar per flight.
 
     Returns
     -------
@@ -283,6 +359,8 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
         ``rows`` (one per case and law), ``hindsight`` (per case), the
         nominal off-line optimum and the wall time.
     """
+    from functools import partial
+
     from tqdm import tqdm
 
     from .cli import solve_offline, solve_reference
@@ -294,43 +372,32 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
     reference_solution = solve_reference(scenario, nominal_solution)
     reference = reference_solution.trajectory
     cases = [c.name for c in scenario.cases]
-    rows, records, hindsight = [], {}, {}
+    workers = min(len(cases), workers or os.cpu_count() or 1)
     bar = tqdm(total=len(cases) * len(laws), unit="flight", disable=not show_progress, leave=False)
-    for case in cases:
-        h = solve_offline(scenario, case, nominal=nominal_solution)
-        case_rows = []
-        for law_name in laws:
-            path = runs_dir / f"{case}-{law_name}.json"
-            bar.set_description(f"{case} {law_name}")
-            if path.exists() and not fresh:
-                row, record = _load_run(path)
-            else:
-                done = len(rows)
+    run = partial(
+        reproduce_case,
+        scenario,
+        laws=laws,
+        nominal_solution=nominal_solution,
+        reference_solution=reference_solution,
+        runs_dir=runs_dir,
+        fresh=fresh,
+    )
+    if workers > 1:
+        per_case = _on_dask(cases, run, workers, bar, len(laws))
+    else:
+        per_case = []
+        for n, case in enumerate(cases):
+            bar.set_description(case)
 
-                def progress(fraction, done=done):
-                    bar.n = done + fraction
-                    bar.refresh()
+            def progress(flights, n=n):
+                bar.n = n * len(laws) + flights
+                bar.refresh()
 
-                row, record = run_case(scenario, case, law_name, reference, h.fuel_kg, progress)
-                _save_run(path, row, record)  # saved at once; its optimum on equal terms follows
-            bar.n = len(rows) + 1
-            bar.refresh()
-            rows.append(row)
-            case_rows.append((path, row))
-            records[(case, law_name)] = record
-        # IPOPT finds local optima; every flight of the case seeds both optima below
-        truth = scenario.problem(case)
-        flown = {law: flown_seed(truth, records[(case, law)]) for law in laws}
-        hindsight[case] = best_hindsight(
-            scenario, case, h, flown, reference_solution, runs_dir / f"{case}-hindsight.json", fresh
-        )
-        seeds = (h, nominal_solution, *flown.values())
-        for (path, row), law_name in zip(case_rows, laws):
-            if "equal_terms_fuel_kg" not in row:
-                row.update(equal_terms(scenario, case, row, seeds))
-                _save_run(path, row, records[(case, law_name)])
-            row["hindsight_fuel_kg"] = hindsight[case]["fuel_kg"]
-            row["gap_percent"] = 100 * (row["fuel_kg"] / row["hindsight_fuel_kg"] - 1)
+            per_case.append(run(case, progress=progress))
+    rows = [row for case_rows, _, _ in per_case for row in case_rows]
+    records = {(case, law): rec for case, (_, recs, _) in zip(cases, per_case) for law, rec in recs.items()}
+    hindsight = {case: h for case, (_, _, h) in zip(cases, per_case)}
     bar.close()
     result = {
         "rows": rows,

@@ -13,12 +13,13 @@ Hessian, without ``held_bound_curvature``) is flown (latency 1, 0.3 s cycle):
 
 Writes benchmarks/results/alpha_bound_study.json.
 
-    python benchmarks/alpha_bound_study.py [--random 30] [--seed 11]
+    python benchmarks/alpha_bound_study.py [--random 30] [--seed 11] [--variants NAME ...]
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -49,16 +50,25 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--random", type=int, default=30)
     parser.add_argument("--seed", type=int, default=11)
+    parser.add_argument(
+        "--variants",
+        nargs="+",
+        choices=list(VARIANTS),
+        default=list(VARIANTS),
+        help="tracking is always flown",
+    )
     args = parser.parse_args()
+    variants = [v for v in VARIANTS if v in args.variants or v == "tracking"]
     named = [(None, "nominal", None)] + [(None, f"case{k}", None) for k in range(1, 6)]
     named += [(OTHER, c, None) for c in ("cl+10_cd-10", "speed-30", "gamma+1", "dense_weak")]
     drawn = [(None, c["name"], c) for c in random_cases(args.random, args.seed)]
-    jobs = [(*c, v) for c in named + drawn for v in VARIANTS]
+    jobs = [(*c, v) for c in named + drawn for v in variants]
     with ProcessPoolExecutor(2) as pool:
         rows = list(pool.map(fly_one, jobs))
     by = {(r["case"], r["variant"]): r for r in rows}
     result = {"random": args.random, "seed": args.seed, "variants": {}, "rows": rows}
-    for v in VARIANTS:
+    tracked = [c for _, c, _ in drawn if by[(c, "tracking")]["within_paper_tolerances_and_q"]]
+    for v in variants:
         nominal = by[("nominal", v)]
         versus = {c: by[(c, v)]["fuel_kg"] - by[(c, "tracking")]["fuel_kg"] for _, c, _ in named[1:]}
         mine = [by[(c, v)] for _, c, _ in drawn]
@@ -70,6 +80,10 @@ def main():
             "random_within_paper_tolerances_and_q": sum(r["within_paper_tolerances_and_q"] for r in mine),
             "random_worst_abs_dr_f_m": max(abs(r["dr_f_m"]) for r in mine) if mine else None,
             "random_failed_steps": sum(r["failed_steps"] for r in mine),
+            # against tracking, where tracking itself lands within the tolerances and q
+            "random_fuel_minus_tracking_kg": {
+                c: by[(c, v)]["fuel_kg"] - by[(c, "tracking")]["fuel_kg"] for c in tracked
+            },
         }
     out = Path(__file__).parent / "results" / "alpha_bound_study.json"
     write_json(out, result)
@@ -81,6 +95,12 @@ def main():
             f"  random: {s['random_within_paper_tolerances_and_q']}/{args.random} within,"
             f" worst {s['random_worst_abs_dr_f_m']:.0f} m, {s['random_failed_steps']} failed steps"
         )
+        if v != "tracking" and tracked:
+            d = sorted(s["random_fuel_minus_tracking_kg"].values())
+            print(
+                f"{'':23s} where tracking lands ({len(d)}): less fuel in {sum(x < 0 for x in d)},"
+                f" median {statistics.median(d):+.2f} kg, most {d[-1]:+.3f} kg"
+            )
     print(f"wrote {out}")
 
 

@@ -151,3 +151,18 @@ def test_a_dask_cluster_gives_the_serial_run_to_the_digit(tmp_path):
     keys = ("fuel_kg", "dr_f_m", "dgamma_f_deg", "hindsight_fuel_kg", "equal_terms_fuel_kg")
     for a, b in zip(serial["rows"], on_dask["rows"]):
         assert all(a[k] == b[k] for k in keys)
+
+
+def test_without_a_local_cluster_the_cases_run_in_process(monkeypatch, capsys):
+    # Where no local Dask cluster can start (no sockets, say), _on_dask says so and returns
+    # None, and reproduce runs the cases itself rather than failing.
+    import dask.distributed
+
+    from ascentguide.reproduce import _on_dask
+
+    def refuse(**_):
+        raise OSError("no sockets here")
+
+    monkeypatch.setattr(dask.distributed, "LocalCluster", refuse)
+    assert _on_dask(["case1"], lambda case: case, 2, None, 1) is None
+    assert "no sockets here" in capsys.readouterr().err

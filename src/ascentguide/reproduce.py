@@ -325,18 +325,26 @@ def reproduce_case(
 
 
 def _on_dask(cases, run, workers, bar, n_laws):
-    """``run(case)`` for every case on a local Dask cluster of ``workers`` processes, in case order."""
+    """``run(case)`` for every case on a local Dask cluster of ``workers`` processes, in case order.
+
+    None if the cluster cannot start (no local sockets, say): the caller runs the cases itself.
+    """
     import logging
+    import sys
 
     from dask.distributed import Client, LocalCluster, as_completed
 
-    cluster = LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=None,
-        silence_logs=logging.ERROR,
-    )
+    try:
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+    except (OSError, TimeoutError) as err:
+        print(f"reproduce: no local Dask cluster ({err}); running the cases in this process", file=sys.stderr)
+        return None
     with cluster, Client(cluster) as client:
         futures = {client.submit(run, case, pure=False): case for case in cases}
         done = {}
@@ -383,9 +391,8 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
         runs_dir=runs_dir,
         fresh=fresh,
     )
-    if workers > 1:
-        per_case = _on_dask(cases, run, workers, bar, len(laws))
-    else:
+    per_case = _on_dask(cases, run, workers, bar, len(laws)) if workers > 1 else None
+    if per_case is None:
         per_case = []
         for n, case in enumerate(cases):
             bar.set_description(case)

@@ -82,8 +82,8 @@ def record_states(scenario, case):
 _NOMINAL = {}
 
 
-def _nominal(scenario):
-    """The scenario's nominal off-line optimum and the reference the laws fly, solved once per run."""
+def _solved(scenario):
+    """``(nominal optimum, reference the laws fly)`` of the scenario, solved once per benchmark run."""
     from .cli import solve_offline, solve_reference
 
     key = id(scenario)
@@ -91,12 +91,15 @@ def _nominal(scenario):
         nominal = solve_offline(scenario)
         # holding scenario keeps its id unique
         _NOMINAL[key] = (scenario, nominal, solve_reference(scenario, nominal))
-    return _NOMINAL[key][1]
+    return _NOMINAL[key][1:]
+
+
+def _nominal(scenario):
+    return _solved(scenario)[0]
 
 
 def _reference(scenario):
-    _nominal(scenario)
-    return _NOMINAL[id(scenario)][2].trajectory
+    return _solved(scenario)[1].trajectory
 
 
 def replay(law, states):

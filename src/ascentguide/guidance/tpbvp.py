@@ -119,12 +119,11 @@ class LinearTPBVP:
         packed = ca.cse(ca.vertcat(*[ca.vec(b) for b in blocks]))
         self.point = ca.Function("point", [z, w, lam, p, tilt], [packed])
         self.n_block = packed.numel()
-        # First derivatives only, for the offsets: f, g_z, f_z, mask, dw_pin, free H_w
+        # First derivatives only, for the offsets: f, g_z, f_z, mask, dw_pin, free H_w, untilted
         light = [f, ca.gradient(g, z), ca.jacobian(f, z), mask, dw_pin, (1 - mask) * Hw]
         self._light_shapes = [(b.size1(), b.size2()) for b in light]
-        self.point_light = ca.Function(
-            "point_light", [z, w, lam, p, tilt], [ca.cse(ca.vertcat(*[ca.vec(b) for b in light]))]
-        )
+        untilted = ca.substitute(ca.vertcat(*[ca.vec(b) for b in light]), tilt, ca.SX.zeros(nz + nw))
+        self.point_light = ca.Function("point_light", [z, w, lam, p], [ca.cse(untilted)])
 
     def _unpack(self, column, shapes=None):
         out, k = [], 0
@@ -161,7 +160,7 @@ class LinearTPBVP:
         self.first_derivatives = ca.Function(
             "first_derivatives",
             [Z, Wp, Lam, p, s],
-            [self.point_light.map(2 * N + 1)(Zall, Wp, Lall, p, ca.MX.zeros(nz + nw, 2 * N + 1))],
+            [self.point_light.map(2 * N + 1)(Zall, Wp, Lall, p)],
         )
 
         B_sym = ca.SX.sym("blocks", self.n_block, 2 * N + 1)
@@ -332,7 +331,11 @@ class LinearTPBVP:
         FGm = FG.map(N)(Zm, Wp[:, 1::2], p, T[:, 1::2])
         Fm, Gm = FGm[:nz, :], FGm[nz:, :]
         hr = ca.repmat(h.T, nz, 1)
-        defects = Z[:, 1:] - Z[:, :-1] - hr / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:]) - shift[:, :N]
+
+        def simpson_defects(Fn, Fm):  # eq. (53)'s rule per segment
+            return Z[:, 1:] - Z[:, :-1] - hr / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:])
+
+        defects = simpson_defects(Fn, Fm) - shift[:, :N]
         cost = ca.sum2(h.T / 6 * (Gn[:, :-1] + 4 * Gm + Gn[:, 1:])) + ca.dot(shift[:, N], Z[:, N])
         w_end = W(Z[:, N])
         init = Z[:, 0] - zc
@@ -347,9 +350,8 @@ class LinearTPBVP:
         Fn_only = F.map(N + 1)(Z, Wp[:, ::2], p)
         Zm_only = self._midpoints(Z, Fn_only, h)
         Fm_only = F.map(N)(Zm_only, Wp[:, 1::2], p)
-        raw_only = Z[:, 1:] - Z[:, :-1] - hr / 6 * (Fn_only[:, :-1] + 4 * Fm_only + Fn_only[:, 1:])
         #: defects per segment (unshifted) and the midpoint states
-        self.defects = ca.Function("defects", [Z, Wp, p, s], [raw_only, Zm_only])
+        self.defects = ca.Function("defects", [Z, Wp, p, s], [simpson_defects(Fn_only, Fm_only), Zm_only])
 
     # -- the whole correction step as one function (for code generation) ---
     def step_function(self, armijo, backtrack, max_backtracks, solver="qr"):

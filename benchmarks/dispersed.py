@@ -32,12 +32,14 @@ def random_cases(n, seed):
 
 
 @functools.lru_cache(maxsize=4)
-def _reference(path):
-    """The reference the laws fly, solved once per scenario file and process."""
-    from ascentguide.cli import solve_reference
+def _references(path):
+    """The correction's and the tracking law's references, solved once per scenario file and process."""
+    from ascentguide.cli import solve_reference, solve_tracking_reference
     from ascentguide.scenario import load_scenario
 
-    return solve_reference(load_scenario(path)).trajectory
+    scenario = load_scenario(path)
+    reference = solve_reference(scenario)
+    return reference.trajectory, solve_tracking_reference(scenario, reference).trajectory
 
 
 def fly_dispersed(path, case, update, options):
@@ -59,14 +61,13 @@ def fly_dispersed(path, case, update, options):
         scenario = scenario.model_copy(update={"cases": [scenario.cases[0].model_copy(update=update)]})
     model = scenario.problem()
     truth = model if case == "nominal" else scenario.problem(case)
-    reference = _reference(path)
+    reference, tracked = _references(path)
     if options is None:
-        law = TrackingGuidance(model, reference)
+        law, flown = TrackingGuidance(model, tracked, scenario.tracking.options()), tracked
     else:
-        law = CorrectionGuidance(
-            model, reference, dataclasses.replace(scenario.guidance.options(), **options)
-        )
-    flight = fly(truth, model, law, reference.control_at_energy, scenario.guidance.flight_options())
+        options = dataclasses.replace(scenario.guidance.options(), **options)
+        law, flown = CorrectionGuidance(model, reference, options), reference
+    flight = fly(truth, model, law, flown.control_at_energy, scenario.guidance.flight_options())
     errors = flight.terminal_errors(truth)
     q_max = float(np.max(flight_record(truth, flight)["q_pa"]))
     within = flight.reached_final_energy and q_max <= Q_LIMIT_PA

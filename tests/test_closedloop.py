@@ -193,3 +193,32 @@ def test_anchored_nominal_flight_keeps_most_of_the_offline_optimum(setup):
         assert abs(flight.terminal_errors(nominal)["dr_f_m"]) < 2.0  # measured 0.004 and 0.10 m
         loss[anchored] = flight.fuel_kg / reference.fuel_kg - 1
     assert loss[True] < 0.0002 and loss[False] > 0.0009
+
+
+@pytest.mark.slow
+def test_tracking_lands_with_more_lift_only_with_an_alpha_margin():
+    # examples/other_cases.toml, cl +10 %, cd -10 %: alpha sits on its 0 deg bound and
+    # so does the nominal optimum over its last 23 s. Measured: on that optimum the
+    # tracking law lands 521 m high; on the optimum with alpha >= 1 deg
+    # ([tracking] alpha_margin_deg = 1), 32.8 m, -0.159 m/s, 0.186 deg, and the
+    # margin costs 16.2 kg nominally (5228.62 against 5212.43 kg).
+    from pathlib import Path
+
+    from ascentguide.cli import solve_tracking_reference
+
+    scenario = load_scenario(Path(__file__).parents[1] / "examples" / "other_cases.toml")
+    nominal, truth = scenario.problem(), scenario.problem("cl+10_cd-10")
+    reference = solve_reference(scenario)
+    margined = solve_tracking_reference(scenario, reference).trajectory
+    assert margined.control[:, 0].min() > np.radians(1.0 - 1e-3)
+    assert 10.0 < margined.fuel_kg - reference.trajectory.fuel_kg < 25.0
+    errors = {}
+    for name, ref in (("plain", reference.trajectory), ("margin", margined)):
+        law = TrackingGuidance(nominal, ref, scenario.tracking.options())
+        flight = fly(truth, nominal, law, _initial(ref), scenario.guidance.flight_options())
+        assert flight.reached_final_energy
+        errors[name] = flight.terminal_errors(truth)
+    assert errors["plain"]["dr_f_m"] > 300.0  # the paper's tolerance is 110 m
+    assert abs(errors["margin"]["dr_f_m"]) < 110.0
+    assert abs(errors["margin"]["dv_f_mps"]) < 0.5
+    assert abs(errors["margin"]["dgamma_f_deg"]) < 0.25

@@ -46,12 +46,32 @@ def test_default_scenario_is_the_papers():
             "alpha_max_deg = -1.0",
             "constraints: alpha_min_deg must be below alpha_max_deg",
         ),
+        (
+            "alpha_margin_deg = 0.0",
+            "alpha_margin_deg = 6.0",
+            "tracking.alpha_margin_deg: Input should be less than or equal to 5 (allowed range 0 to 5)",
+        ),
+        (
+            "state_weights = [70.0, 0.01]",
+            "state_weights = [70.0, -1.0]",
+            "tracking.state_weights[1]: Input should be greater than or equal to 0",
+        ),
     ],
 )
 def test_bad_fields_are_named(old, new, message):
     with pytest.raises(ScenarioError) as err:
         parse_scenario(default_scenario_text().replace(old, new, 1), "bad.toml")
     assert str(err.value) == f"bad.toml: {message}"
+
+
+def test_a_tracking_margin_must_leave_an_alpha_range():
+    text = default_scenario_text().replace("alpha_max_deg = 12.0", "alpha_max_deg = 2.0")
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(text.replace("alpha_margin_deg = 0.0", "alpha_margin_deg = 3.0"), "bad.toml")
+    assert str(err.value) == (
+        "bad.toml: scenario: tracking.alpha_margin_deg leaves no alpha range:"
+        " alpha_min_deg + margin >= alpha_max_deg"
+    )
 
 
 def test_cli_rejects_bad_scenario_without_traceback(tmp_path):

@@ -84,6 +84,30 @@ def solve_reference(scenario, nominal=None):
     return refine(scenario, nominal if nominal is not None else solve_offline(scenario))
 
 
+def solve_tracking_reference(scenario, reference):
+    """The reference the tracking law follows: ``reference`` re-solved with alpha's margin.
+
+    With ``[tracking] alpha_margin_deg`` > 0 the nominal problem is solved on
+    the reference mesh, warm from ``reference``, with alpha's lower bound
+    raised by the margin; the law's commands may still use the whole range.
+    A tracking law whose reference rides a control bound has no authority in
+    that direction (with cl +10 % the reference's last 23 s on alpha's 0 deg
+    bound leave it 521 m high at E_f; with a 1 deg margin, 33 m).
+    """
+    from .offline import solve_energy_domain
+
+    if scenario.tracking.alpha_margin_deg == 0:
+        return reference
+    n = scenario.optimizer.reference_intervals
+    problem = scenario.problem(constraints=scenario.tracking_constraints())
+    sol = solve_energy_domain(problem, n, guess=reference.trajectory)
+    if not sol.success:
+        raise RuntimeError(
+            f"the tracking reference (alpha margin) did not converge on {n} intervals: {sol.status}"
+        )
+    return sol
+
+
 def optimize_summary(scenario, case=None):
     """Solve, cross-check and re-integrate one problem; the ``optimize`` JSON."""
     from .offline import solve_time_domain

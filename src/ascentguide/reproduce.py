@@ -39,7 +39,7 @@ def make_law(name, scenario, nominal, reference):
     from .guidance.tracking import TrackingGuidance
 
     if name == "tracking":
-        return TrackingGuidance(nominal, reference), None
+        return TrackingGuidance(nominal, reference, scenario.tracking.options()), None
     options = scenario.guidance.options()
     if name == "correction-adaptive":
         # The anchor is the nominal optimum; an estimate that moves the model far
@@ -276,9 +276,20 @@ def _load_run(path):
 
 
 def reproduce_case(
-    scenario, case, laws, nominal_solution, reference_solution, runs_dir, fresh, progress=None
+    scenario,
+    case,
+    laws,
+    nominal_solution,
+    reference_solution,
+    runs_dir,
+    fresh,
+    progress=None,
+    tracking_reference=None,
 ):
     """One case: every law's flight, the hindsight optimum and each flight's equal-terms optimum.
+
+    ``tracking_reference``: the trajectory the tracking law follows, if not
+    the reference (``[tracking] alpha_margin_deg``).
 
     Each flight is cached in ``runs_dir`` as soon as it is flown. ``progress``
     is called with the number of flights done (a float, within a flight).
@@ -301,7 +312,10 @@ def reproduce_case(
             row, record = _load_run(path)
         else:
             on_flight = None if progress is None else (lambda fraction, k=k: progress(k + fraction))
-            row, record = run_case(scenario, case, law_name, reference, h.fuel_kg, on_flight)
+            own = (
+                tracking_reference if law_name == "tracking" and tracking_reference is not None else reference
+            )
+            row, record = run_case(scenario, case, law_name, own, h.fuel_kg, on_flight)
             _save_run(path, row, record)  # saved at once; its optimum on equal terms follows
         if progress is not None:
             progress(k + 1)
@@ -371,7 +385,7 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
 
     from tqdm import tqdm
 
-    from .cli import solve_offline, solve_reference
+    from .cli import solve_offline, solve_reference, solve_tracking_reference
 
     t_start = time.perf_counter()
     out = Path(out_dir)
@@ -379,6 +393,7 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
     nominal_solution = solve_offline(scenario)
     reference_solution = solve_reference(scenario, nominal_solution)
     reference = reference_solution.trajectory
+    tracking_solution = solve_tracking_reference(scenario, reference_solution) if "tracking" in laws else None
     cases = [c.name for c in scenario.cases]
     workers = min(len(cases), workers or os.cpu_count() or 1)
     bar = tqdm(total=len(cases) * len(laws), unit="flight", disable=not show_progress, leave=False)
@@ -390,6 +405,7 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
         reference_solution=reference_solution,
         runs_dir=runs_dir,
         fresh=fresh,
+        tracking_reference=None if tracking_solution is None else tracking_solution.trajectory,
     )
     per_case = _on_dask(cases, run, workers, bar, len(laws)) if workers > 1 else None
     if per_case is None:
@@ -411,6 +427,9 @@ def reproduce(scenario, out_dir="results", laws=LAWS, fresh=False, show_progress
         "hindsight": hindsight,
         "nominal_offline_fuel_kg": nominal_solution.fuel_kg,
         "reference_fuel_kg": reference.fuel_kg,
+        "tracking_reference_fuel_kg": None
+        if tracking_solution is None
+        else tracking_solution.trajectory.fuel_kg,
         "q_limit_pa": scenario.constraints.q_max_pa,
         "latency_cycles": scenario.guidance.latency_cycles,
         "laws": {k: LAW_HELP[k] for k in laws},
@@ -491,6 +510,12 @@ def format_table(result):
             f"{r['fuel_kg']:10.2f}{r['gap_percent']:+8.3f}{r['equal_terms_gap_percent']:+8.3f}"
             f"{r['q_max_pa'] / 1e3:11.3f}{r['final_time_s']:8.2f}"
             f"{r['cycles']:7d}{r['cycle_ms_median']:9.2f}{flag}"
+        )
+    margin_fuel = result.get("tracking_reference_fuel_kg")
+    if margin_fuel is not None and margin_fuel != result["reference_fuel_kg"]:
+        lines.append(
+            f"The tracking law follows a reference with alpha's margin ([tracking] alpha_margin_deg): "
+            f"{margin_fuel:.2f} kg nominal, against {result['reference_fuel_kg']:.2f} kg."
         )
     return "\n".join(lines)
 

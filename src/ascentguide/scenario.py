@@ -10,7 +10,7 @@ from __future__ import annotations
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -104,6 +104,33 @@ class GuidanceSpec(_Strict):
         )
 
 
+class TrackingSpec(_Strict):
+    """The tracking baseline: LQR weights (scaled units, see :mod:`.guidance.tracking`) and its reference."""
+
+    state_weights: tuple[Annotated[float, Field(ge=0, le=1e9)], Annotated[float, Field(ge=0, le=1e9)]] = (
+        70.0,
+        0.01,
+    )
+    alpha_weight: float = Field(1.0, gt=0, le=1e9)
+    terminal_weights: tuple[Annotated[float, Field(ge=0, le=1e9)], Annotated[float, Field(ge=0, le=1e9)]] = (
+        1e3,
+        1e3,
+    )
+    gain_hold_s: float = Field(5.0, ge=0, le=60)
+    alpha_margin_deg: float = Field(0.0, ge=0, le=5)
+
+    def options(self):
+        """The tracking law's options."""
+        from .guidance.tracking import TrackingOptions
+
+        return TrackingOptions(
+            state=self.state_weights,
+            alpha=self.alpha_weight,
+            terminal=self.terminal_weights,
+            gain_hold_s=self.gain_hold_s,
+        )
+
+
 class CaseSpec(_Strict):
     name: str = Field(min_length=1)
     cl_bias: float = Field(0.0, ge=-0.5, le=0.5)
@@ -129,6 +156,7 @@ class Scenario(_Strict):
     constraints: ConstraintSpec = ConstraintSpec()
     optimizer: OptimizerSpec = OptimizerSpec()
     guidance: GuidanceSpec = GuidanceSpec()
+    tracking: TrackingSpec = TrackingSpec()
     cases: list[CaseSpec] = []
     source: str = Field("<default>", exclude=True)
 
@@ -138,6 +166,20 @@ class Scenario(_Strict):
         if len(set(names)) != len(names):
             raise ValueError("case names must be unique")
         return self
+
+    @model_validator(mode="after")
+    def _margin_inside_alpha_range(self):
+        c = self.constraints
+        if c.alpha_min_deg + self.tracking.alpha_margin_deg >= c.alpha_max_deg:
+            raise ValueError(
+                "tracking.alpha_margin_deg leaves no alpha range: alpha_min_deg + margin >= alpha_max_deg"
+            )
+        return self
+
+    def tracking_constraints(self):
+        """The constraints of the tracking law's reference: alpha's lower bound raised by its margin."""
+        c = self.constraints
+        return c.model_copy(update={"alpha_min_deg": c.alpha_min_deg + self.tracking.alpha_margin_deg})
 
     def case(self, name):
         """The case called ``name``."""
@@ -164,13 +206,14 @@ class Scenario(_Strict):
             aerodynamics=aero, reference_area_m2=v.reference_area_m2, initial_mass_kg=v.initial_mass_kg
         )
 
-    def problem(self, case=None, vehicle=None):
+    def problem(self, case=None, vehicle=None, constraints=None):
         """The optimal-control problem: nominal, or a case's hindsight problem.
 
         The hindsight problem knows the case's dispersions and initial-state
-        error exactly.
+        error exactly. ``constraints``: other than the scenario's (the
+        tracking reference's, say).
         """
-        c, i = self.constraints, self.initial
+        c, i = constraints or self.constraints, self.initial
         case = self.case(case) if isinstance(case, str) else case
         d = case or CaseSpec(name="nominal")
         return AscentProblem(

@@ -166,3 +166,24 @@ def test_without_a_local_cluster_the_cases_run_in_process(monkeypatch, capsys):
     monkeypatch.setattr(dask.distributed, "LocalCluster", refuse)
     assert _on_dask(["case1"], lambda case: case, 2, None, 1) is None
     assert "no sockets here" in capsys.readouterr().err
+
+
+def test_own_scenario_both_laws_land_and_correction_burns_less(tmp_path):
+    # examples/other_cases.toml (cl +10 %, cd -10 %; speed -30 m/s; gamma +1 deg; density,
+    # thrust and drag), the tracking law with its 1 deg alpha margin. Measured: tracking
+    # <= 32.8 m, 0.159 m/s, 0.186 deg; correction <= 18.6 m, 0.090 m/s, 0.098 deg; the
+    # correction burns 8.29, 15.86, 8.75 and 18.77 kg less.
+    from pathlib import Path
+
+    scenario = load_scenario(Path(__file__).parents[1] / "examples" / "other_cases.toml")
+    out = reproduce(scenario, tmp_path, laws=("correction", "tracking"), show_progress=False)
+    rows = {(r["case"], r["guidance"]): r for r in out["rows"]}
+    for case in [c.name for c in scenario.cases]:
+        for law in ("correction", "tracking"):
+            r = rows[(case, law)]
+            assert r["reached_final_energy"]
+            assert abs(r["dr_f_m"]) <= 110.0
+            assert abs(r["dv_f_mps"]) <= 0.5
+            assert abs(r["dgamma_f_deg"]) <= 0.25
+        assert rows[(case, "correction")]["fuel_kg"] < rows[(case, "tracking")]["fuel_kg"]
+    assert out["tracking_reference_fuel_kg"] > out["reference_fuel_kg"] + 10.0  # measured +16.2 kg

@@ -38,6 +38,12 @@ Q_R        q_max (kPa)      worst |dgamma_f|      reaches E_f
 =========  ===============  ====================  =====================
 
 Q_R = 70 is the smallest weight that keeps q within 140.7 kPa in all five cases.
+
+The reference need not be the one the correction flies: where the optimum
+rides alpha's lower bound the law has no authority left to pull the path
+down (with cl +10 % it lands 521 m high), so ``[tracking] alpha_margin_deg``
+gives it the optimum re-solved with alpha kept above its bound
+(:func:`ascentguide.cli.solve_tracking_reference`).
 """
 
 from __future__ import annotations

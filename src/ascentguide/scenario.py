@@ -104,18 +104,15 @@ class GuidanceSpec(_Strict):
         )
 
 
+_Weight = Annotated[float, Field(ge=0, le=1e9)]
+
+
 class TrackingSpec(_Strict):
     """The tracking baseline: LQR weights (scaled units, see :mod:`.guidance.tracking`) and its reference."""
 
-    state_weights: tuple[Annotated[float, Field(ge=0, le=1e9)], Annotated[float, Field(ge=0, le=1e9)]] = (
-        70.0,
-        0.01,
-    )
+    state_weights: tuple[_Weight, _Weight] = (70.0, 0.01)
     alpha_weight: float = Field(1.0, gt=0, le=1e9)
-    terminal_weights: tuple[Annotated[float, Field(ge=0, le=1e9)], Annotated[float, Field(ge=0, le=1e9)]] = (
-        1e3,
-        1e3,
-    )
+    terminal_weights: tuple[_Weight, _Weight] = (1e3, 1e3)
     gain_hold_s: float = Field(5.0, ge=0, le=60)
     alpha_margin_deg: float = Field(0.0, ge=0, le=5)
 

@@ -14,6 +14,7 @@ Hessian, without ``held_bound_curvature``) is flown (latency 1, 0.3 s cycle):
 Writes benchmarks/results/alpha_bound_study.json.
 
     python benchmarks/alpha_bound_study.py [--random 30] [--seed 11] [--variants NAME ...]
+        [--tracking-margin-deg M] [--out FILE]
 """
 
 from __future__ import annotations
@@ -41,9 +42,10 @@ VARIANTS = {
 
 
 def fly_one(job):
-    """One flight: ``(scenario file or None, case name, case update or None, variant)``."""
-    path, case, update, variant = job
-    return {"case": case, "variant": variant, **fly_dispersed(path, case, update, VARIANTS[variant])}
+    """One flight: ``(scenario file or None, case name, case update or None, variant, tracking margin)``."""
+    path, case, update, variant, margin = job
+    flown = fly_dispersed(path, case, update, VARIANTS[variant], margin)
+    return {"case": case, "variant": variant, **flown}
 
 
 def main():
@@ -57,16 +59,33 @@ def main():
         default=list(VARIANTS),
         help="tracking is always flown",
     )
+    parser.add_argument(
+        "--tracking-margin-deg",
+        type=float,
+        default=None,
+        help="the tracking law's alpha margin on the default scenario's cases (its own: 0)",
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path(__file__).parent / "results" / "alpha_bound_study.json"
+    )
     args = parser.parse_args()
     variants = [v for v in VARIANTS if v in args.variants or v == "tracking"]
     named = [(None, "nominal", None)] + [(None, f"case{k}", None) for k in range(1, 6)]
     named += [(OTHER, c, None) for c in ("cl+10_cd-10", "speed-30", "gamma+1", "dense_weak")]
     drawn = [(None, c["name"], c) for c in random_cases(args.random, args.seed)]
-    jobs = [(*c, v) for c in named + drawn for v in variants]
+    jobs = [
+        (*c, v, args.tracking_margin_deg if c[0] is None else None) for c in named + drawn for v in variants
+    ]
     with ProcessPoolExecutor(2) as pool:
         rows = list(pool.map(fly_one, jobs))
     by = {(r["case"], r["variant"]): r for r in rows}
-    result = {"random": args.random, "seed": args.seed, "variants": {}, "rows": rows}
+    result = {
+        "random": args.random,
+        "seed": args.seed,
+        "tracking_margin_deg": args.tracking_margin_deg,
+        "variants": {},
+        "rows": rows,
+    }
     tracked = [c for _, c, _ in drawn if by[(c, "tracking")]["within_paper_tolerances_and_q"]]
     for v in variants:
         nominal = by[("nominal", v)]
@@ -85,7 +104,7 @@ def main():
                 c: by[(c, v)]["fuel_kg"] - by[(c, "tracking")]["fuel_kg"] for c in tracked
             },
         }
-    out = Path(__file__).parent / "results" / "alpha_bound_study.json"
+    out = args.out
     write_json(out, result)
     for v, s in result["variants"].items():
         beats = " ".join(f"{d:+.1f}" for d in s["fuel_minus_tracking_kg"].values())

@@ -31,37 +31,48 @@ def random_cases(n, seed):
     ]
 
 
-@functools.lru_cache(maxsize=4)
-def _references(path):
-    """The correction's and the tracking law's references, solved once per scenario file and process."""
-    from ascentguide.cli import solve_reference, solve_tracking_reference
+def _scenario(path, tracking_margin_deg=None):
+    """The scenario at ``path``, with another tracking margin if one is given."""
     from ascentguide.scenario import load_scenario
 
     scenario = load_scenario(path)
+    if tracking_margin_deg is None:
+        return scenario
+    tracking = scenario.tracking.model_copy(update={"alpha_margin_deg": tracking_margin_deg})
+    return scenario.model_copy(update={"tracking": tracking})
+
+
+@functools.lru_cache(maxsize=4)
+def _references(path, tracking_margin_deg=None):
+    """The correction's and the tracking law's references, solved once per scenario and process."""
+    from ascentguide.cli import solve_reference, solve_tracking_reference
+
+    scenario = _scenario(path, tracking_margin_deg)
     reference = solve_reference(scenario)
     return reference.trajectory, solve_tracking_reference(scenario, reference).trajectory
 
 
-def fly_dispersed(path, case, update, options):
+def fly_dispersed(path, case, update, options, tracking_margin_deg=None):
     """One flight and its figures.
 
     ``path``: scenario file or None (the default); ``case``: a case name, or
     "nominal" for the undispersed vehicle; ``update``: fields that replace
     the scenario's first case (a random case), or None; ``options``: changes
-    to the correction guidance's options, or None for the tracking law.
+    to the correction guidance's options, or None for the tracking law;
+    ``tracking_margin_deg``: replaces the scenario's ``[tracking]
+    alpha_margin_deg`` if given.
     """
     from ascentguide.closedloop import fly
     from ascentguide.guidance.correction import CorrectionGuidance
     from ascentguide.guidance.tracking import TrackingGuidance
     from ascentguide.reproduce import flight_record
-    from ascentguide.scenario import load_scenario
 
-    scenario = load_scenario(path)
+    scenario = _scenario(path, tracking_margin_deg)
     if update is not None:
         scenario = scenario.model_copy(update={"cases": [scenario.cases[0].model_copy(update=update)]})
     model = scenario.problem()
     truth = model if case == "nominal" else scenario.problem(case)
-    reference, tracked = _references(path)
+    reference, tracked = _references(path, tracking_margin_deg)
     if options is None:
         law, flown = TrackingGuidance(model, tracked, scenario.tracking.options()), tracked
     else:

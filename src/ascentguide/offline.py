@@ -23,7 +23,7 @@ import numpy as np
 from .constants import EARTH_RADIUS_M, VELOCITY_UNIT_MPS
 from .dynamics import energy, normalised_from_si, si_from_normalised
 from .problem import MIN_ENERGY_RATE, U_SCALE, X_LOWER, X_OFFSET, X_SCALE, X_UPPER
-from .trajectory import Trajectory, interleave, time_along_energy
+from .trajectory import Trajectory, interleave, simpson, time_along_energy
 
 DEFAULT_INTERVALS = 40
 COARSE_INTERVALS = 10  # mesh of the cold-start solve that seeds finer meshes
@@ -83,13 +83,13 @@ class _HermiteSimpson:
         Fm = F.map(n)(zm, wm, th_m)
         Gn = G.map(n + 1)(z, w, th_n)
         Gm = G.map(n)(zm, wm, th_m)
-        simpson = z[:, 1:] - z[:, :-1] - h / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:])
+        integral = z[:, 1:] - z[:, :-1] - simpson(h, Fn[:, :-1], Fm, Fn[:, 1:])
         hermite = zm - 0.5 * (z[:, :-1] + z[:, 1:]) - h / 8 * (Fn[:, :-1] - Fn[:, 1:])
-        self.cost = ca.sum2(h / 6 * (Gn[:, :-1] + 4 * Gm + Gn[:, 1:]))
-        self.defects = ca.vertcat(ca.vec(simpson), ca.vec(hermite))
+        self.cost = ca.sum2(simpson(h, Gn[:, :-1], Gm, Gn[:, 1:]))
+        self.defects = ca.vertcat(ca.vec(integral), ca.vec(hermite))
         self.z, self.w, self.zm, self.wm, self.theta = z, w, zm, wm, theta
         self.vars = ca.vertcat(ca.vec(z), ca.vec(w), ca.vec(zm), ca.vec(wm), theta)
-        self.n_simpson = simpson.numel()
+        self.n_simpson = integral.numel()
 
     def pack(self, z, w, zm, wm, theta=()):
         return np.concatenate(

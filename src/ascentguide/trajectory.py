@@ -28,6 +28,15 @@ def mapped(function, n):
     return _MAPPED[key][1]
 
 
+def simpson(h, start, mid, end):
+    """Simpson's rule over a segment of length ``h`` (eq. 53): h/6 (y_0 + 4 y_m + y_1).
+
+    Written once for NumPy and CasADi alike: the off-line NLP, the on-line
+    TPBVP and its merit all integrate with it.
+    """
+    return h / 6 * (start + 4 * mid + end)
+
+
 def time_along_energy(problem, grid_e, state, control, dispersion=None):
     """Time (s) along an energy grid with midpoints: Simpson's rule on dtau/dE."""
     p = problem.dispersion if dispersion is None else dispersion
@@ -35,7 +44,7 @@ def time_along_energy(problem, grid_e, state, control, dispersion=None):
     y = 1.0 / rate
     h = grid_e[2] - grid_e[0]
     y0, ym, y1 = y[:-1:2], y[1::2], y[2::2]
-    whole = h / 6 * (y0 + 4 * ym + y1)
+    whole = simpson(h, y0, ym, y1)
     half = h / 24 * (5 * y0 + 8 * ym - y1)  # the quadratic's integral over the first half
     tau = np.zeros_like(grid_e)
     tau[2::2] = np.cumsum(whole)

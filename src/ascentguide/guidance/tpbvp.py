@@ -33,6 +33,8 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import solve_banded
 
+from ..trajectory import simpson
+
 SCHEMES = ("simpson", "hermite-simpson")
 
 
@@ -206,10 +208,10 @@ class LinearTPBVP:
         for i in range(1, N + 1):
             h = s[i] - s[i - 1]
             j0, jm, j1 = 2 * i - 2, 2 * i - 1, 2 * i
-            r_lam = Lam[:, i] - Lam[:, i - 1] - h / 6 * (ylam[j0] + 4 * ylam[jm] + ylam[j1])
+            r_lam = Lam[:, i] - Lam[:, i - 1] - simpson(h, ylam[j0], ylam[jm], ylam[j1])
             tilt_z += [ca.MX.zeros(nz), 1.5 * r_lam / h]  # put on the midpoint: weight 4 h / 6
             f0, fm, f1 = pts[j0][0], pts[jm][0], pts[j1][0]
-            shift.append(Z[:, i] - Z[:, i - 1] - h / 6 * (f0 + 4 * fm + f1))
+            shift.append(Z[:, i] - Z[:, i - 1] - simpson(h, f0, fm, f1))
         tilt_z.append(ca.MX.zeros(nz))
         # transversality: the part of lambda(s_f) that no omega explains
         _, w_jac = self._terminal(Z[:, N])
@@ -261,9 +263,9 @@ class LinearTPBVP:
                 lamm = lamm + hi / 8 * (yl0 - yl1)
             dwm, _, yzm, ylm = at(2 * i - 1, dzm, lamm)
             res.append(
-                dz[i] - dz[i - 1] + Z[:, i] - Z[:, i - 1] - hi / 6 * (yz0 + 4 * yzm + yz1) - shift[:, i - 1]
+                dz[i] - dz[i - 1] + Z[:, i] - Z[:, i - 1] - simpson(hi, yz0, yzm, yz1) - shift[:, i - 1]
             )
-            res.append(lam[i] - lam[i - 1] - hi / 6 * (yl0 + 4 * ylm + yl1))
+            res.append(lam[i] - lam[i - 1] - simpson(hi, yl0, ylm, yl1))
             dw_all += [dw0, dwm]
         dw_all.append(node[N][0])
         w_val, w_jac = self._terminal(Z[:, N])
@@ -296,14 +298,14 @@ class LinearTPBVP:
             dzm = 0.5 * (dZ[:, i - 1] + dZ[:, i])
             if self.scheme == "hermite-simpson":
                 dzm = dzm + h / 8 * (fz0 @ dZ[:, i - 1] + fw0 @ dW[:, j0] - fz1 @ dZ[:, i] - fw1 @ dW[:, j1])
-            cost += h / 6 * (g0 + 4 * gm + g1)
+            cost += simpson(h, g0, gm, g1)
             dg = [
                 ca.dot(gz0, dZ[:, i - 1]) + ca.dot(gw0, dW[:, j0]),
                 ca.dot(gzm, dzm) + ca.dot(gwm, dW[:, jm]),
                 ca.dot(gz1, dZ[:, i]) + ca.dot(gw1, dW[:, j1]),
             ]
-            dcost += h / 6 * (dg[0] + 4 * dg[1] + dg[2])
-            defects.append(Z[:, i] - Z[:, i - 1] - h / 6 * (f0 + 4 * fm + f1) - shift[:, i - 1])
+            dcost += simpson(h, *dg)
+            defects.append(Z[:, i] - Z[:, i - 1] - simpson(h, f0, fm, f1) - shift[:, i - 1])
         l1 = (
             ca.sum1(ca.fabs(ca.vertcat(*defects))),
             ca.sum1(ca.fabs(W(Z[:, N]))),
@@ -332,11 +334,11 @@ class LinearTPBVP:
         Fm, Gm = FGm[:nz, :], FGm[nz:, :]
         hr = ca.repmat(h.T, nz, 1)
 
-        def simpson_defects(Fn, Fm):  # eq. (53)'s rule per segment
-            return Z[:, 1:] - Z[:, :-1] - hr / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:])
+        def simpson_defects(Fn, Fm):  # per segment
+            return Z[:, 1:] - Z[:, :-1] - simpson(hr, Fn[:, :-1], Fm, Fn[:, 1:])
 
         defects = simpson_defects(Fn, Fm) - shift[:, :N]
-        cost = ca.sum2(h.T / 6 * (Gn[:, :-1] + 4 * Gm + Gn[:, 1:])) + ca.dot(shift[:, N], Z[:, N])
+        cost = ca.sum2(simpson(h.T, Gn[:, :-1], Gm, Gn[:, 1:])) + ca.dot(shift[:, N], Z[:, N])
         w_end = W(Z[:, N])
         init = Z[:, 0] - zc
         y = ca.vertcat(ca.vec(Z), ca.vec(Wp))

@@ -94,3 +94,20 @@ def test_scenario_command_prints_the_default():
     )
     assert run.returncode == 0
     assert parse_scenario(run.stdout).cases[3].d_altitude_m == 1000.0
+
+
+def test_a_solve_that_fails_is_one_line_without_traceback(monkeypatch, capsys):
+    # IPOPT's failure (here forced) must reach the user as the problem, the mesh and the status.
+    from types import SimpleNamespace
+
+    from ascentguide import cli, offline
+
+    def failing(problem, intervals, guess=None):
+        return SimpleNamespace(success=False, status="Maximum_Iterations_Exceeded", trajectory=None)
+
+    monkeypatch.setattr(offline, "solve_energy_domain", failing)
+    assert cli.main(["optimize"]) == 3
+    assert capsys.readouterr().err == (
+        "ascentguide: <default>: the off-line NLP of the nominal problem did not converge"
+        " on 40 intervals (Maximum_Iterations_Exceeded)\n"
+    )

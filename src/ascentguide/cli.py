@@ -32,24 +32,39 @@ def trajectory_series(problem, trajectory):
     }
 
 
+class SolveError(RuntimeError):
+    """An off-line NLP that did not converge; the message says which problem and IPOPT's status."""
+
+
+def _not_converged(scenario, problem, n, solution):
+    """The error of an off-line NLP that failed: which problem, which mesh, IPOPT's status."""
+    return SolveError(
+        f"{scenario.source}: the off-line NLP of {problem} did not converge"
+        f" on {n} intervals ({solution.status})"
+    )
+
+
 def solve_offline(scenario, case=None, nominal=None):
     """The off-line optimum of the nominal problem, or of a case's hindsight problem.
 
     A hindsight problem is seeded with the nominal optimum: its cold start is
     fragile (the alpha arcs on the bound), its warm start takes ~20 iterations.
     Pass ``nominal`` (a solution already computed) to solve several cases
-    without solving the nominal problem again for each.
+    without solving the nominal problem again for each. Raises
+    :class:`SolveError` if IPOPT fails.
     """
     from .offline import solve_energy_domain
 
     n = scenario.optimizer.intervals
     sol = nominal if nominal is not None else solve_energy_domain(scenario.problem(), n)
-    if case is not None and sol.success:
+    if not sol.success:
+        raise _not_converged(scenario, "the nominal problem", n, sol)
+    if case is not None:
         nominal_time = sol.solve_time_s
         sol = solve_energy_domain(scenario.problem(case), n, guess=sol.trajectory)
         sol.extra["nominal_seed_solve_time_s"] = nominal_time
-    if not sol.success:
-        raise RuntimeError(f"the energy-domain NLP did not converge: {sol.status}")
+        if not sol.success:
+            raise _not_converged(scenario, f"case {case!r}", n, sol)
     return sol
 
 
@@ -72,7 +87,7 @@ def refine(scenario, seed, case=None):
         return seed
     sol = solve_energy_domain(scenario.problem(case), n, guess=seed.trajectory)
     if not sol.success:
-        raise RuntimeError(f"the energy-domain NLP did not converge on {n} intervals: {sol.status}")
+        raise _not_converged(scenario, "the nominal problem" if case is None else f"case {case!r}", n, sol)
     return sol
 
 
@@ -102,8 +117,9 @@ def solve_tracking_reference(scenario, reference):
     problem = scenario.problem(constraints=scenario.tracking_constraints())
     sol = solve_energy_domain(problem, n, guess=reference.trajectory)
     if not sol.success:
-        raise RuntimeError(
-            f"the tracking reference (alpha margin) did not converge on {n} intervals: {sol.status}"
+        margin = scenario.tracking.alpha_margin_deg
+        raise _not_converged(
+            scenario, f"the tracking reference ([tracking] alpha_margin_deg = {margin})", n, sol
         )
     return sol
 
@@ -212,6 +228,9 @@ def main(argv=None):
     except ScenarioError as err:
         print(f"ascentguide: {err}", file=sys.stderr)
         return 2
+    except SolveError as err:
+        print(f"ascentguide: {err}", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

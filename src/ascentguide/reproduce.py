@@ -14,12 +14,12 @@ import json
 import os
 import time
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
 from .closedloop import fly
 from .dynamics import energy_of_si, normalised_from_si
+from .offline import OptimalSolution
 from .report import write_atomic, write_json
 from .trajectory import Trajectory
 
@@ -174,6 +174,8 @@ def _lowest(solve, seeds):
 def flown_seed(truth, record):
     """A flight's own trajectory (normalised, against energy) as a seed for :func:`solve_offline`.
 
+    An :class:`~ascentguide.offline.OptimalSolution` whose status is "flown".
+
     The flight is feasible for its equal-terms problem, so it is a natural
     start: IPOPT converged from it where both optimal seeds failed (the
     speed -30 m/s correction flight of ``examples/other_cases.toml``), and
@@ -191,8 +193,16 @@ def flown_seed(truth, record):
         time_s=np.asarray(record["time_s"])[rising],
         mass_ref_kg=truth.vehicle.initial_mass_kg,
     )
-    # solve_offline reads a seed's trajectory, success and solve time
-    return SimpleNamespace(trajectory=trajectory, success=True, solve_time_s=0.0)
+    return OptimalSolution(
+        trajectory=trajectory,
+        fuel_kg=trajectory.fuel_kg,
+        final_time_s=float(trajectory.time_s[-1]),
+        solve_time_s=0.0,
+        iterations=0,
+        success=True,
+        status="flown",
+        intervals=0,  # plant samples, not a mesh
+    )
 
 
 def best_hindsight(scenario, case, solution, flown, reference, cache_path, fresh=False):

@@ -187,3 +187,29 @@ def test_own_scenario_both_laws_land_and_correction_burns_less(tmp_path):
             assert abs(r["dgamma_f_deg"]) <= 0.25
         assert rows[(case, "correction")]["fuel_kg"] < rows[(case, "tracking")]["fuel_kg"]
     assert out["tracking_reference_fuel_kg"] > out["reference_fuel_kg"] + 10.0  # measured +16.2 kg
+
+
+def test_a_failed_nominal_seeded_hindsight_leaves_the_other_seeds(tmp_path, monkeypatch):
+    # A user's case may be too far for IPOPT to reach from the nominal optimum. The case
+    # must still be flown and its hindsight found from the flight and the reference
+    # (here the nominal-seeded solves are made to fail; tracking, case 1).
+    from ascentguide import cli
+
+    real = cli.solve_offline
+
+    def no_nominal_seed(scenario, case=None, nominal=None):
+        if case is not None and nominal is not None and nominal.status != "flown":
+            raise cli.SolveError("refused")
+        return real(scenario, case, nominal)
+
+    monkeypatch.setattr(cli, "solve_offline", no_nominal_seed)
+    scenario = load_scenario()
+    scenario = scenario.model_copy(update={"cases": [scenario.case("case1")]})
+    out = reproduce(scenario, tmp_path, laws=("tracking",), show_progress=False, workers=1)
+    row, hindsight = out["rows"][0], out["hindsight"]["case1"]
+    assert hindsight["seed"] in ("tracking", "reference")
+    assert np.isnan(hindsight["nominal_seed_fuel_kg"])
+    # With every seed: 5450.55 kg (tracking +0.294 %). Measured here: 5451.09 kg from the
+    # reference seed, tracking +0.284 %; IPOPT's local optima differ by about 1 kg.
+    assert abs(hindsight["fuel_kg"] / 5450.55 - 1) < 2e-4
+    assert 0 < row["gap_percent"] < 1

@@ -211,18 +211,21 @@ def best_hindsight(scenario, case, solution, flown, reference, cache_path, fresh
     IPOPT finds local optima, and a flight is a start near a good one: in the
     cl +10 % case of ``examples/other_cases.toml`` the adaptive flight's
     trajectory led to an optimum 1.40 kg below the one from the nominal
-    seed. ``solution`` is the nominal-seeded optimum, ``flown`` the flights
+    seed. ``solution`` is the nominal-seeded optimum (None if that solve
+    failed), ``flown`` the flights
     as seeds (:func:`flown_seed`) by law, both on the search mesh; the case
     is also solved on the reference mesh from ``reference`` (the nominal
     optimum the laws fly), the mesh the laws' reference has. Local optima and
     the two meshes differ by up to 0.6 kg (case 3: 5457.27 and 5457.91 kg),
     so the lowest is kept. The result is cached at ``cache_path``.
     """
-    from .cli import refine, solve_offline
+    from .cli import SolveError, refine, solve_offline
 
     if cache_path.exists() and not fresh:
         return json.loads(cache_path.read_text())
     seeds = {"nominal": solution, **flown, "reference": reference}
+    if solution is None:  # the nominal-seeded solve failed
+        del seeds["nominal"]
 
     def solved(seed):
         if seed is solution:
@@ -231,14 +234,17 @@ def best_hindsight(scenario, case, solution, flown, reference, cache_path, fresh
             return refine(scenario, reference, case)
         return solve_offline(scenario, case, nominal=seed)
 
-    seed, best = _lowest(solved, seeds)
+    found = _lowest(solved, seeds)
+    if found is None:
+        raise SolveError(f"{scenario.source}: no hindsight optimum of case {case!r} from any seed")
+    seed, best = found
     record = {
         "fuel_kg": best.fuel_kg,
         "final_time_s": best.final_time_s,
         "status": best.status,
         "seed": seed,
         "intervals": best.intervals,
-        "nominal_seed_fuel_kg": solution.fuel_kg,
+        "nominal_seed_fuel_kg": float("nan") if solution is None else solution.fuel_kg,
     }
     write_json(cache_path, record)
     return record
@@ -311,10 +317,14 @@ def reproduce_case(
         Time histories by law.
     hindsight : dict
     """
-    from .cli import solve_offline
+    from .cli import SolveError, solve_offline
 
     reference = reference_solution.trajectory
-    h = solve_offline(scenario, case, nominal=nominal_solution)
+    try:
+        h = solve_offline(scenario, case, nominal=nominal_solution)
+    except SolveError:
+        h = None  # the flights and the reference seed the hindsight below
+    provisional = float("nan") if h is None else h.fuel_kg
     rows, records, paths = [], {}, []
     for k, law_name in enumerate(laws):
         path = runs_dir / f"{case}-{law_name}.json"
@@ -325,7 +335,7 @@ def reproduce_case(
             own = (
                 tracking_reference if law_name == "tracking" and tracking_reference is not None else reference
             )
-            row, record = run_case(scenario, case, law_name, own, h.fuel_kg, on_flight)
+            row, record = run_case(scenario, case, law_name, own, provisional, on_flight)
             _save_run(path, row, record)  # saved at once; its optimum on equal terms follows
         if progress is not None:
             progress(k + 1)
@@ -338,7 +348,7 @@ def reproduce_case(
     hindsight = best_hindsight(
         scenario, case, h, flown, reference_solution, runs_dir / f"{case}-hindsight.json", fresh
     )
-    seeds = (h, nominal_solution, *flown.values())
+    seeds = tuple(x for x in (h, nominal_solution, *flown.values()) if x is not None)
     for path, row, law_name in zip(paths, rows, laws):
         if "equal_terms_fuel_kg" not in row:
             row.update(equal_terms(scenario, case, row, seeds))

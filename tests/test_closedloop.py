@@ -66,13 +66,14 @@ def test_tracking_reaches_the_target_on_a_nominal_flight(setup):
     scenario, nominal, reference = setup
     flight = fly(nominal, nominal, TrackingGuidance(nominal, reference), _initial(reference))
     err = flight.terminal_errors(nominal)
-    # Measured 2.2 m, -0.011 m/s, -0.008 deg (no dispersion: only the last 3 s frozen
-    # and the 40-interval reference's interpolation error remain).
+    # Measured -0.04 m, 2e-4 m/s, -0.0016 deg (no dispersion: only the last 3 s frozen and
+    # the reference's interpolation error remain; on the 40-interval reference 2.2 m,
+    # -0.008 deg), and 0.008 % more fuel than the reference (5212.43 kg).
     assert flight.reached_final_energy
-    assert abs(err["dr_f_m"]) < 10.0
-    assert abs(err["dv_f_mps"]) < 0.05
-    assert abs(err["dgamma_f_deg"]) < 0.02
-    assert abs(flight.fuel_kg / 5212.71 - 1) < 0.001  # the off-line optimum's fuel
+    assert abs(err["dr_f_m"]) < 1.0
+    assert abs(err["dv_f_mps"]) < 0.005
+    assert abs(err["dgamma_f_deg"]) < 0.01
+    assert 0 < flight.fuel_kg / reference.fuel_kg - 1 < 2e-4
 
 
 @pytest.mark.slow

@@ -4,7 +4,9 @@ Not a test. The nominal optimum rides alpha's lower bound for about a third of t
 flight; the softplus of eq. (45) holds the N = 10 plan 0.15 to 0.17 deg inside it.
 Each variant below (the default options but for what it names; all but the default
 solve the paper's problem, not anchored; "paper's curvature" is the exact softplus
-Hessian, without ``held_bound_curvature``) is flown (latency 1, 0.3 s cycle):
+Hessian, without ``held_bound_curvature``; "adaptive" is reproduce's
+correction-adaptive, the paper's problem with the in-flight aerodynamic estimate)
+is flown (latency 1, 0.3 s cycle):
 
 1. on the nominal vehicle from the nominal state (gap to the nominal optimum);
 2. on the nine named cases (the paper's five and examples/other_cases.toml), fuel
@@ -37,6 +39,7 @@ VARIANTS = {
     "N = 40": {"anchored": False, "nodes": 40},
     "N = 40, offset 0.17 deg": {"anchored": False, "nodes": 40, "alpha_bound_offset_deg": 0.17},
     "anchored (default)": {},
+    "adaptive": "adaptive",
     "tracking": None,
 }
 

@@ -58,14 +58,15 @@ def fly_dispersed(path, case, update, options, tracking_margin_deg=None):
     ``path``: scenario file or None (the default); ``case``: a case name, or
     "nominal" for the undispersed vehicle; ``update``: fields that replace
     the scenario's first case (a random case), or None; ``options``: changes
-    to the correction guidance's options, or None for the tracking law;
-    ``tracking_margin_deg``: replaces the scenario's ``[tracking]
-    alpha_margin_deg`` if given.
+    to the correction guidance's options, or None for the tracking law, or
+    "adaptive" for the correction with the in-flight aerodynamic estimate
+    (as ``reproduce`` flies it); ``tracking_margin_deg``: replaces the
+    scenario's ``[tracking] alpha_margin_deg`` if given.
     """
     from ascentguide.closedloop import fly
     from ascentguide.guidance.correction import CorrectionGuidance
     from ascentguide.guidance.tracking import TrackingGuidance
-    from ascentguide.reproduce import flight_record
+    from ascentguide.reproduce import flight_record, make_law
 
     scenario = _scenario(path, tracking_margin_deg)
     if update is not None:
@@ -73,12 +74,17 @@ def fly_dispersed(path, case, update, options, tracking_margin_deg=None):
     model = scenario.problem()
     truth = model if case == "nominal" else scenario.problem(case)
     reference, tracked = _references(path, tracking_margin_deg)
+    estimator = None
     if options is None:
         law, flown = TrackingGuidance(model, tracked, scenario.tracking.options()), tracked
+    elif options == "adaptive":
+        (law, estimator), flown = make_law("correction-adaptive", scenario, model, reference), reference
     else:
         options = dataclasses.replace(scenario.guidance.options(), **options)
         law, flown = CorrectionGuidance(model, reference, options), reference
-    flight = fly(truth, model, law, flown.control_at_energy, scenario.guidance.flight_options())
+    flight = fly(
+        truth, model, law, flown.control_at_energy, scenario.guidance.flight_options(), estimator=estimator
+    )
     errors = flight.terminal_errors(truth)
     q_max = float(np.max(flight_record(truth, flight)["q_pa"]))
     within = flight.reached_final_energy and q_max <= Q_LIMIT_PA

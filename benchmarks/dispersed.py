@@ -65,7 +65,6 @@ def fly_dispersed(path, case, update, options, tracking_margin_deg=None):
     """
     from ascentguide.closedloop import fly
     from ascentguide.guidance.correction import CorrectionGuidance
-    from ascentguide.guidance.tracking import TrackingGuidance
     from ascentguide.reproduce import flight_record, make_law
 
     scenario = _scenario(path, tracking_margin_deg)
@@ -76,7 +75,7 @@ def fly_dispersed(path, case, update, options, tracking_margin_deg=None):
     reference, tracked = _references(path, tracking_margin_deg)
     estimator = None
     if options is None:
-        law, flown = TrackingGuidance(model, tracked, scenario.tracking.options()), tracked
+        (law, _), flown = make_law("tracking", scenario, model, tracked), tracked
     elif options == "adaptive":
         (law, estimator), flown = make_law("correction-adaptive", scenario, model, reference), reference
     else:

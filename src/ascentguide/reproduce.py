@@ -223,9 +223,8 @@ def best_hindsight(scenario, case, solution, flown, reference, cache_path, fresh
 
     if cache_path.exists() and not fresh:
         return json.loads(cache_path.read_text())
-    seeds = {"nominal": solution, **flown, "reference": reference}
-    if solution is None:  # the nominal-seeded solve failed
-        del seeds["nominal"]
+    first = {} if solution is None else {"nominal": solution}  # None: the nominal-seeded solve failed
+    seeds = {**first, **flown, "reference": reference}
 
     def solved(seed):
         if seed is solution:

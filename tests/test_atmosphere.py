@@ -4,7 +4,7 @@ import ambiance
 import casadi as ca
 import numpy as np
 
-from ascentguide.atmosphere import atmosphere_function, density_kgpm3
+from ascentguide.model.atmosphere import atmosphere_function, density_kgpm3
 
 
 def test_matches_ambiance_at_60_altitudes():

@@ -2,7 +2,7 @@
 
 import pytest
 
-from ascentguide.bench import format_report, run
+from ascentguide.experiments.bench import format_report, run
 from ascentguide.scenario import load_scenario
 
 

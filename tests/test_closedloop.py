@@ -5,14 +5,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ascentguide.cli import solve_reference
+from ascentguide import assemble
+from ascentguide.assemble import solve_reference
 from ascentguide.closedloop import FlightOptions, Navigation, fly
-from ascentguide.dynamics import energy_of_si, si_from_normalised
+from ascentguide.experiments.flight import flight_record
 from ascentguide.guidance.correction import CorrectionGuidance
 from ascentguide.guidance.estimation import AeroEstimator
 from ascentguide.guidance.tracking import TrackingGuidance
-from ascentguide.plant import Plant
-from ascentguide.reproduce import flight_record
+from ascentguide.model.dynamics import energy_of_si, si_from_normalised
+from ascentguide.model.plant import Plant
 from ascentguide.scenario import load_scenario
 
 
@@ -20,7 +21,7 @@ from ascentguide.scenario import load_scenario
 def setup():
     scenario = load_scenario()
     reference = solve_reference(scenario).trajectory
-    return scenario, scenario.problem(), reference
+    return scenario, assemble.problem(scenario), reference
 
 
 def _initial(reference):
@@ -80,9 +81,9 @@ def test_tracking_reaches_the_target_on_a_nominal_flight(setup):
 def test_correction_guidance_closed_loop_case4(setup):
     # Case 4 (CL -10 %, CD +10 %, +1000 m), one-cycle latency, 0.3 s cycle.
     scenario, nominal, reference = setup
-    truth = scenario.problem("case4")
-    guidance = CorrectionGuidance(nominal, reference, scenario.guidance.options())
-    flight = fly(truth, nominal, guidance, _initial(reference), scenario.guidance.flight_options())
+    truth = assemble.problem(scenario, "case4")
+    guidance = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario))
+    flight = fly(truth, nominal, guidance, _initial(reference), assemble.flight_options(scenario))
     err = flight.terminal_errors(truth)
     assert flight.reached_final_energy
     # The paper's Table 2 worst figures (issue 4); measured -2.8 m, 0.014 m/s, -0.15 deg.
@@ -98,13 +99,13 @@ def test_correction_guidance_closed_loop_case4(setup):
 @pytest.mark.slow
 def test_estimator_learns_the_aerodynamic_bias(setup):
     scenario, nominal, reference = setup
-    truth = scenario.problem("case1")
+    truth = assemble.problem(scenario, "case1")
     # the adaptive law solves the paper's problem (as reproduce flies it)
-    options = dataclasses.replace(scenario.guidance.options(), anchored=False)
+    options = dataclasses.replace(assemble.correction_options(scenario), anchored=False)
     guidance = CorrectionGuidance(nominal, reference, options)
     estimator = AeroEstimator(nominal)
     flight = fly(
-        truth, nominal, guidance, _initial(reference), scenario.guidance.flight_options(), estimator=estimator
+        truth, nominal, guidance, _initial(reference), assemble.flight_options(scenario), estimator=estimator
     )
     # The truth is CL x 0.9, CD x 1.1 (case 1); measured within 1e-6 at the end.
     assert abs(estimator.p[0] - 0.9) < 1e-4 and abs(estimator.p[1] - 1.1) < 1e-4
@@ -135,10 +136,10 @@ def test_zero_latency_case1_lands(setup):
     # Without the terminal health rule this flight lost E_f (eta 0.8 -> 415 over the
     # last 9 s); measured with it: -7.0 m, 0.034 m/s, -0.104 deg.
     scenario, nominal, reference = setup
-    truth = scenario.problem("case1")
-    options = scenario.guidance.flight_options()
+    truth = assemble.problem(scenario, "case1")
+    options = assemble.flight_options(scenario)
     options.latency_cycles = 0
-    guidance = CorrectionGuidance(nominal, reference, scenario.guidance.options())
+    guidance = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario))
     flight = fly(truth, nominal, guidance, _initial(reference), options)
     err = flight.terminal_errors(truth)
     assert flight.reached_final_energy
@@ -187,9 +188,9 @@ def test_anchored_nominal_flight_keeps_most_of_the_offline_optimum(setup):
     scenario, nominal, reference = setup
     loss = {}
     for anchored in (False, True):
-        options = dataclasses.replace(scenario.guidance.options(), anchored=anchored)
+        options = dataclasses.replace(assemble.correction_options(scenario), anchored=anchored)
         law = CorrectionGuidance(nominal, reference, options)
-        flight = fly(nominal, nominal, law, _initial(reference), scenario.guidance.flight_options())
+        flight = fly(nominal, nominal, law, _initial(reference), assemble.flight_options(scenario))
         assert flight.reached_final_energy
         assert abs(flight.terminal_errors(nominal)["dr_f_m"]) < 2.0  # measured 0.004 and 0.10 m
         loss[anchored] = flight.fuel_kg / reference.fuel_kg - 1
@@ -205,18 +206,18 @@ def test_tracking_lands_with_more_lift_only_with_an_alpha_margin():
     # margin costs 16.2 kg nominally (5228.62 against 5212.43 kg).
     from pathlib import Path
 
-    from ascentguide.cli import solve_tracking_reference
+    from ascentguide.assemble import solve_tracking_reference
 
     scenario = load_scenario(Path(__file__).parents[1] / "examples" / "other_cases.toml")
-    nominal, truth = scenario.problem(), scenario.problem("cl+10_cd-10")
+    nominal, truth = assemble.problem(scenario), assemble.problem(scenario, "cl+10_cd-10")
     reference = solve_reference(scenario)
     margined = solve_tracking_reference(scenario, reference).trajectory
     assert margined.control[:, 0].min() > np.radians(1.0 - 1e-3)
     assert 10.0 < margined.fuel_kg - reference.trajectory.fuel_kg < 25.0
     errors = {}
     for name, ref in (("plain", reference.trajectory), ("margin", margined)):
-        law = TrackingGuidance(nominal, ref, scenario.tracking.options())
-        flight = fly(truth, nominal, law, _initial(ref), scenario.guidance.flight_options())
+        law = TrackingGuidance(nominal, ref, assemble.tracking_options(scenario))
+        flight = fly(truth, nominal, law, _initial(ref), assemble.flight_options(scenario))
         assert flight.reached_final_energy
         errors[name] = flight.terminal_errors(truth)
     assert errors["plain"]["dr_f_m"] > 300.0  # the paper's tolerance is 110 m

@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
-from ascentguide import codegen
-from ascentguide.cli import solve_offline
-from ascentguide.dynamics import si_from_normalised
+from ascentguide import assemble
+from ascentguide.assemble import solve_offline
+from ascentguide.guidance import codegen
 from ascentguide.guidance.correction import CorrectionGuidance
+from ascentguide.model.dynamics import si_from_normalised
 from ascentguide.scenario import load_scenario
 
 pytestmark = [
@@ -18,9 +19,9 @@ pytestmark = [
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory):
     scenario = load_scenario()
-    nominal = scenario.problem()
+    nominal = assemble.problem(scenario)
     reference = solve_offline(scenario, "case4").trajectory  # a wrong reference: a real correction
-    guidance = CorrectionGuidance(nominal, reference, scenario.guidance.options())
+    guidance = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario))
     out = tmp_path_factory.mktemp("c")
     files = codegen.generate(out, guidance, si_from_normalised(nominal.vehicle, nominal.x0))
     return scenario, reference, files, out
@@ -42,16 +43,16 @@ def test_compiled_step_drives_the_guidance_like_python(generated):
     # The shared library loaded back into CorrectionGuidance: five cycles at moving
     # states give the same references as the phase-by-phase Python path, to 1e-9.
     scenario, reference, files, _ = generated
-    nominal = scenario.problem()
+    nominal = assemble.problem(scenario)
     library = codegen.compile_shared(files["source"])
-    python = CorrectionGuidance(nominal, reference, scenario.guidance.options())
-    compiled = CorrectionGuidance(nominal, reference, scenario.guidance.options())
+    python = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario))
+    compiled = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario))
     compiled.use_compiled_step(codegen.load_step(library))
     x = si_from_normalised(nominal.vehicle, nominal.x0)
     for k in range(5):
         state = x + np.array([30.0 * k, 3.0 * k, 1e-4 * k, -10.0 * k])
         a, b = python.step(state), compiled.step(state)
         assert b.status.accepted == a.status.accepted
-        scale = np.maximum(np.abs(a.reference.state), 1.0)
-        assert np.max(np.abs(b.reference.state - a.reference.state) / scale) <= 1e-9
+        scale = np.maximum(np.abs(a.plan.state), 1.0)
+        assert np.max(np.abs(b.plan.state - a.plan.state) / scale) <= 1e-9
         assert np.max(np.abs(b.command.control - a.command.control)) <= 1e-9

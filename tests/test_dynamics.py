@@ -3,15 +3,16 @@
 import casadi as ca
 import numpy as np
 
-from ascentguide.constants import TIME_UNIT_S
-from ascentguide.dynamics import (
+from ascentguide import assemble
+from ascentguide.model.constants import TIME_UNIT_S
+from ascentguide.model.dynamics import (
     Dynamics,
     energy,
     normalised_from_si,
     si_from_normalised,
     state_from_si,
 )
-from ascentguide.vehicle import ghv
+from ascentguide.model.vehicle import ghv
 
 
 def _random_states(rng, n):
@@ -88,10 +89,10 @@ def test_dispersion_is_a_parameter_not_a_new_model():
 def test_fast_call_is_bit_identical_and_returns_fresh_arrays():
     # The plant's buffered right-hand side must be the same virtual machine, exactly,
     # and each call must return its own array (the integrator keeps earlier stages).
-    from ascentguide.dynamics import FastCall
+    from ascentguide.model.dynamics import FastCall
     from ascentguide.scenario import load_scenario
 
-    problem = load_scenario().problem("case4")
+    problem = assemble.problem(load_scenario(), "case4")
     slow, fast = problem.dynamics.time_si, FastCall(problem.dynamics.time_si)
     rng = np.random.default_rng(1)
     first = None
@@ -110,10 +111,10 @@ def test_fast_call_is_safe_across_threads():
     # get its own state's derivative (a shared buffer would mix them up).
     from concurrent.futures import ThreadPoolExecutor
 
-    from ascentguide.dynamics import FastCall
+    from ascentguide.model.dynamics import FastCall
     from ascentguide.scenario import load_scenario
 
-    problem = load_scenario().problem()
+    problem = assemble.problem(load_scenario())
     fast, slow = FastCall(problem.dynamics.time_si), problem.dynamics.time_si
     u = np.array([0.05, 1.0])
 

@@ -4,8 +4,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ascentguide.cli_guidance import converge
-from ascentguide.guidance.smoothing import sigmoid, sigmoid_weighted, softplus
+from ascentguide import assemble
+from ascentguide.experiments.converge import converge
+from ascentguide.guidance.correction.smoothed import active_set
+from ascentguide.guidance.correction.smoothing import sigmoid, sigmoid_weighted, softplus
 from ascentguide.scenario import load_scenario
 
 
@@ -18,7 +20,7 @@ def run():
 @pytest.fixture(scope="module")
 def nominal_reference():
     # The off-line nominal optimum, solved once for the tests that start from it.
-    from ascentguide.cli import solve_offline
+    from ascentguide.assemble import solve_offline
 
     return solve_offline(load_scenario()).trajectory
 
@@ -82,12 +84,12 @@ def test_smoothing_functions():
 def test_bad_navigation_input_never_corrupts_the_command(nominal_reference):
     # NaN, wrong shape, or a state past E_f: the step keeps its reference and emits the
     # same bounded, finite command; a good state afterwards is corrected as usual.
-    from ascentguide.dynamics import si_from_normalised
     from ascentguide.guidance.correction import CorrectionGuidance
+    from ascentguide.model.dynamics import si_from_normalised
 
     scenario = load_scenario()
-    nominal = scenario.problem()
-    g = CorrectionGuidance(nominal, nominal_reference, scenario.guidance.options())
+    nominal = assemble.problem(scenario)
+    g = CorrectionGuidance(nominal, nominal_reference, assemble.correction_options(scenario))
     x0 = si_from_normalised(nominal.vehicle, nominal.x0)
     good = g.step(x0)
     for bad in ([np.nan, 1000.0, 0.0, 110_000.0], [1.0, 2.0], [36_000.0, 2100.0, 0.0, 100_000.0]):
@@ -108,35 +110,35 @@ def test_throttle_active_set_puts_the_throttle_on_its_bound_exactly(nominal_refe
     # (The paper's problem, not anchored: anchored, the plan stays on the anchor.)
     import dataclasses
 
-    from ascentguide.dynamics import si_from_normalised
     from ascentguide.guidance.correction import CorrectionGuidance
+    from ascentguide.model.dynamics import si_from_normalised
 
     sc = load_scenario()
-    problem, ref = sc.problem(), nominal_reference
+    problem, ref = assemble.problem(sc), nominal_reference
     x0 = np.asarray(si_from_normalised(problem.vehicle, problem.x0)).ravel()
     throttle = {}
     for bounds in ("smooth", "active-set"):
-        options = dataclasses.replace(sc.guidance.options(), throttle_bounds=bounds, anchored=False)
+        options = dataclasses.replace(assemble.correction_options(sc), throttle_bounds=bounds, anchored=False)
         law = CorrectionGuidance(problem, ref, options)
         for _ in range(3):
             result = law.step(x0)
         assert result.status.accepted
-        throttle[bounds] = result.reference.throttle
+        throttle[bounds] = result.plan.throttle
     assert np.max(np.abs(throttle["active-set"] - 1.0)) < 1e-12
     assert 1e-3 < np.mean(1.0 - throttle["smooth"]) < 5e-3
 
 
 def test_throttle_pin_rule_on_the_bound_at_the_band_edge_or_free(nominal_reference):
-    # The active-set rule at one point (GuidanceOptions: band 5e-3, release 0.1; scaled
+    # The active-set rule at one point (CorrectionOptions: band 5e-3, release 0.1; scaled
     # throttle = throttle): within the band and held by the bound -> onto the bound; within
     # the band but pulled inward by more than the release -> to the band's inner edge;
     # outside the band -> free. Alpha is never pinned.
-    from ascentguide.guidance.correction import CorrectionGuidance
 
     sc = load_scenario()
-    law = CorrectionGuidance(sc.problem(), nominal_reference, sc.guidance.options())
     w_sym = ca.SX.sym("w", 2)
-    pin = law._pin(w_sym, ca.SX.zeros(2), [0.0, 0.0], [1.2, 1.0], controls=(1,))
+    pin = active_set(
+        w_sym, ca.SX.zeros(2), [0.0, 0.0], [1.2, 1.0], assemble.correction_options(sc), controls=(1,)
+    )
 
     def at(throttle, nu):
         mask, dw = pin([0.5, throttle], [0.0, nu])
@@ -150,34 +152,6 @@ def test_throttle_pin_rule_on_the_bound_at_the_band_edge_or_free(nominal_referen
     assert at(0.002, +0.3) == (0.0, 1.0, pytest.approx(-0.002, abs=1e-15))  # lower bound
 
 
-def test_alpha_bound_offset_puts_the_plan_on_alpha_s_bound(nominal_reference):
-    # The nominal optimum starts on alpha's lower bound (0 deg). Eight corrections from
-    # its own initial state: the paper's softplus holds the plan's first alpha
-    # ln(mu/nu)/a inside the bound (measured 0.154 deg, |H_u| 0.23 still);
-    # centred 0.17 deg below the bound it converges (|H_u| 5e-4) at -0.018 deg, which
-    # the command clips to the bound.
-    import dataclasses
-
-    from ascentguide.dynamics import si_from_normalised
-    from ascentguide.guidance.correction import CorrectionGuidance
-
-    sc = load_scenario()
-    problem = sc.problem()
-    x0 = np.asarray(si_from_normalised(problem.vehicle, problem.x0)).ravel()
-    first = {}
-    for offset in (0.0, 0.17):
-        options = dataclasses.replace(sc.guidance.options(), alpha_bound_offset_deg=offset, anchored=False)
-        law = CorrectionGuidance(problem, nominal_reference, options)
-        for _ in range(8):
-            result = law.step(x0)
-            assert result.status.accepted
-        first[offset] = (result.reference.alpha_deg[0], result.status.hu_norm, result.command.alpha_deg[0])
-    alpha, hu, command = first[0.0]
-    assert 0.05 < alpha < 0.25 and hu > 0.1
-    alpha, hu, command = first[0.17]
-    assert abs(alpha) < 0.05 and hu < 1e-2 and command == 0.0
-
-
 def test_held_bound_curvature_outside_a_bound_only(nominal_reference):
     # At a point with alpha 0.29 deg below its bound (scaled -0.05) the softplus of eq. (45)
     # is linear: its curvature mu a s(1 - s) is 1000 * 300 * 3.1e-7 = 0.09. Held, H_ww(alpha)
@@ -189,15 +163,17 @@ def test_held_bound_curvature_outside_a_bound_only(nominal_reference):
     from ascentguide.guidance.correction import CorrectionGuidance
 
     sc = load_scenario()
-    problem = sc.problem()
+    problem = assemble.problem(sc)
     blocks = {}
     for held in (False, True):
-        options = dataclasses.replace(sc.guidance.options(), held_bound_curvature=held, huu_floor=-1e9)
+        options = dataclasses.replace(
+            assemble.correction_options(sc), held_bound_curvature=held, huu_floor=-1e9
+        )
         law = CorrectionGuidance(problem, nominal_reference, options)
-        z, lam = law._ref[1][:, 5], law._ref[3][:, 5]
+        z, lam = law.scaled_plan[1][:, 5], law.scaled_plan[3][:, 5]
         for alpha in (-0.05, 0.3):
             column = law.tpbvp.point(z, [alpha, 0.9], lam, problem.dispersion, np.zeros(6))
-            blocks[held, alpha] = law.tpbvp._unpack(column)
+            blocks[held, alpha] = law.tpbvp.unpack(column)
     hww = 8  # position of H_ww in the point's blocks
     y = 0.05
     s = 1 / (1 + np.exp(-300 * y))
@@ -218,19 +194,19 @@ def test_anchored_guidance_holds_the_offline_optimum_exactly(nominal_reference):
     # the anchor the same step moves the plan by 0.28 (the mesh and the softplus).
     import dataclasses
 
-    from ascentguide.dynamics import si_from_normalised
     from ascentguide.guidance.correction import CorrectionGuidance
+    from ascentguide.model.dynamics import si_from_normalised
 
     sc = load_scenario()
-    problem = sc.problem()
+    problem = assemble.problem(sc)
     x0 = np.asarray(si_from_normalised(problem.vehicle, problem.x0))
     moved = {}
     for anchored in (False, True):
-        options = dataclasses.replace(sc.guidance.options(), anchored=anchored)
+        options = dataclasses.replace(assemble.correction_options(sc), anchored=anchored)
         law = CorrectionGuidance(problem, nominal_reference, options)
-        before = [v.copy() for v in law._ref[1:3]]
+        before = [v.copy() for v in law.scaled_plan[1:3]]
         result = law.step(x0)
-        moved[anchored] = max(float(np.max(np.abs(a - b))) for a, b in zip(law._ref[1:3], before))
+        moved[anchored] = max(float(np.max(np.abs(a - b))) for a, b in zip(law.scaled_plan[1:3], before))
         assert result.status.accepted
     assert moved[True] < 1e-6
     assert moved[False] > 1e-2

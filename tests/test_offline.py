@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from ascentguide.cli import optimize_summary
+from ascentguide import assemble
+from ascentguide.experiments.optimize import optimize_summary
+from ascentguide.model.problem import AscentProblem
 from ascentguide.offline import solve_energy_domain
-from ascentguide.problem import AscentProblem
 from ascentguide.scenario import load_scenario
 
 
@@ -57,12 +58,13 @@ def test_costates_make_the_hamiltonian_stationary_where_alpha_is_free():
     # them, pointwise and independently of any mesh. Measured: max |H_alpha| 0.003
     # (scaled H per scaled alpha) over the off-line grid; with the multipliers'
     # sign (the bug this guards against) it was 0.78.
-    from ascentguide.guidance.correction import COST_SCALE, CorrectionGuidance
-    from ascentguide.problem import U_SCALE, X_OFFSET, X_SCALE
+    from ascentguide.guidance.correction import CorrectionGuidance
+    from ascentguide.guidance.correction.smoothed import COST_SCALE
+    from ascentguide.model.problem import U_SCALE, X_OFFSET, X_SCALE
 
     scenario = load_scenario()
-    ref = solve_energy_domain(scenario.problem(), scenario.optimizer.intervals).trajectory
-    law = CorrectionGuidance(scenario.problem(), ref, scenario.guidance.options())
+    ref = solve_energy_domain(assemble.problem(scenario), scenario.optimizer.intervals).trajectory
+    law = CorrectionGuidance(assemble.problem(scenario), ref, assemble.correction_options(scenario))
     Z, W = ((ref.state - X_OFFSET) / X_SCALE).T, (ref.control / U_SCALE).T
     L = (ref.costate * X_SCALE / COST_SCALE).T
     free = np.degrees(ref.control[:, 0]) > 0.05

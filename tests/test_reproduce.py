@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from ascentguide.reproduce import reproduce
+from ascentguide.experiments.table2 import reproduce
 from ascentguide.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
@@ -31,6 +31,20 @@ def test_correction_guidance_meets_the_papers_table2(result):
         assert abs(r["dgamma_f_deg"]) <= 0.25
         assert r["q_max_pa"] <= 140_700.0  # measured <= 140.05 kPa
         assert r["gap_percent"] < 0.3  # the issue's goal; measured +0.238 to +0.284 %
+
+
+def test_the_papers_law_meets_its_table2_and_is_shown_honestly(result):
+    # The paper's law as published (no anchor, softplus throttle, exact Hessian) flown
+    # beside the others; measured: <= 8.57 m, 0.042 m/s, 0.118 deg, gap +0.43 to +0.49 %,
+    # and more fuel than tracking in cases 1 to 3 (the table shows it).
+    rows = {r["case"]: r for r in _rows(result, "paper")}
+    tracking = {r["case"]: r for r in _rows(result, "tracking")}
+    assert len(rows) == 5
+    for case, r in rows.items():
+        assert r["outcome"] == "pass"
+        assert abs(r["dr_f_m"]) <= 110.0 and abs(r["dv_f_mps"]) <= 0.5 and abs(r["dgamma_f_deg"]) <= 0.25
+        assert 0.3 < r["gap_percent"] < 0.6
+    assert sum(rows[c]["fuel_kg"] > tracking[c]["fuel_kg"] for c in rows) >= 1
 
 
 def test_adaptive_correction_reaches_ten_times_the_papers_accuracy(result):
@@ -95,16 +109,21 @@ def test_files_and_json_schema(result):
 
     table = json.loads((out / "table2.json").read_text(), parse_constant=strict)
     keys = {"case", "guidance", "dr_f_m", "dv_f_mps", "dgamma_f_deg", "fuel_kg", "q_max_pa"}
-    keys |= {"hindsight_fuel_kg", "cycles", "cycle_ms_median"}
-    assert len(table["rows"]) == 15 and all(keys <= set(r) for r in table["rows"])
-    assert (out / "table2.csv").read_text().count("\n") == 16
+    keys |= {"hindsight_fuel_kg", "cycles", "cycle_ms_median", "law", "outcome"}
+    assert len(table["rows"]) == 20 and all(keys <= set(r) for r in table["rows"])
+    assert table["default_law"] == "correction" and table["passed"] is True
+    assert (out / "table2.csv").read_text().count("\n") == 21
     for n in range(4, 9):
         assert len(list(out.glob(f"figure{n}_*.png"))) == 1
     with xr.open_dataset(out / "histories.nc", engine="scipy") as ds:
-        assert ds.sizes["run"] == 15
-        alt = ds["altitude_m"].sel(run="case4/correction").values
+        assert dict(ds.sizes)["case"] == 5 and dict(ds.sizes)["law"] == 4
+        alt = ds["altitude_m"].sel(case="case4", law="correction").values
         assert abs(np.nanmax(alt) - 35_000.0) < 110.0
-        assert ds["q_pa"].attrs["units"] == "Pa"
+        assert ds["q_pa"].attrs["units"] == "Pa" and ds["q_pa"].attrs["long_name"] == "dynamic pressure"
+        assert "time_s" in ds.coords and ds.attrs["Conventions"] == "CF-1.8"
+        assert ds["outcome"].attrs["flag_meanings"].split()[0] == "pass"
+        assert int(ds["outcome"].sel(case="case1", law="paper")) == 0  # pass
+        assert set(np.unique(ds["cycle_accepted"].values)) <= {-1, 0, 1}
 
 
 def test_a_second_run_resumes_from_the_cache(result, tmp_path):
@@ -116,7 +135,7 @@ def test_a_second_run_resumes_from_the_cache(result, tmp_path):
 
 def test_equal_terms_is_nan_for_a_flight_that_missed_the_final_energy():
     # No optimum is solved for a flight that never reached E_f: its landing is not a target.
-    from ascentguide.reproduce import equal_terms
+    from ascentguide.experiments.hindsight import equal_terms
 
     out = equal_terms(load_scenario(), "case1", {"reached_final_energy": False}, ())
     assert np.isnan(out["equal_terms_fuel_kg"]) and np.isnan(out["equal_terms_gap_percent"])
@@ -127,13 +146,15 @@ def test_the_flight_itself_seeds_its_equal_terms_optimum(result):
     # converges, to a lower bound of the flight (measured for case 1's correction flight:
     # 5450.71 kg, 0.07 kg below the optimum from the two optimal seeds), and the table keeps
     # the lowest over all its seeds (these two and every flight of the case).
-    from ascentguide.reproduce import _load_run, equal_terms, flown_seed
+    from ascentguide import assemble
+    from ascentguide.experiments.cache import load_run
+    from ascentguide.experiments.hindsight import equal_terms, flown_seed
 
     first, out = result
     (path,) = (out / "runs").glob("*/case1-correction.json")
-    row, record = _load_run(path)
+    row, record = load_run(path)
     scenario = load_scenario()
-    alone = equal_terms(scenario, "case1", row, (flown_seed(scenario.problem("case1"), record),))
+    alone = equal_terms(scenario, "case1", row, (flown_seed(assemble.problem(scenario, "case1"), record),))
     assert np.isfinite(alone["equal_terms_fuel_kg"])
     assert row["fuel_kg"] >= alone["equal_terms_fuel_kg"] * (1 - 1e-4)
     assert row["equal_terms_fuel_kg"] <= alone["equal_terms_fuel_kg"] + 1e-9
@@ -154,17 +175,17 @@ def test_a_dask_cluster_gives_the_serial_run_to_the_digit(tmp_path):
 
 
 def test_without_a_local_cluster_the_cases_run_in_process(monkeypatch, capsys):
-    # Where no local Dask cluster can start (no sockets, say), _on_dask says so and returns
+    # Where no local Dask cluster can start (no sockets, say), the runner says so and returns
     # None, and reproduce runs the cases itself rather than failing.
     import dask.distributed
 
-    from ascentguide.reproduce import _on_dask
+    from ascentguide.experiments.runner import on_local_cluster
 
     def refuse(**_):
         raise OSError("no sockets here")
 
     monkeypatch.setattr(dask.distributed, "LocalCluster", refuse)
-    assert _on_dask(["case1"], lambda case: case, 2, None, 1) is None
+    assert on_local_cluster(["case1"], lambda case: case, 2) is None
     assert "no sockets here" in capsys.readouterr().err
 
 
@@ -193,16 +214,16 @@ def test_a_failed_nominal_seeded_hindsight_leaves_the_other_seeds(tmp_path, monk
     # A user's case may be too far for IPOPT to reach from the nominal optimum. The case
     # must still be flown and its hindsight found from the flight and the reference
     # (here the nominal-seeded solves are made to fail; tracking, case 1).
-    from ascentguide import cli
+    from ascentguide import assemble
 
-    real = cli.solve_offline
+    real = assemble.solve_offline
 
     def no_nominal_seed(scenario, case=None, nominal=None):
         if case is not None and nominal is not None and nominal.status != "flown":
-            raise cli.SolveError("refused")
+            raise assemble.SolveError("refused")
         return real(scenario, case, nominal)
 
-    monkeypatch.setattr(cli, "solve_offline", no_nominal_seed)
+    monkeypatch.setattr(assemble, "solve_offline", no_nominal_seed)
     scenario = load_scenario()
     scenario = scenario.model_copy(update={"cases": [scenario.case("case1")]})
     out = reproduce(scenario, tmp_path, laws=("tracking",), show_progress=False, workers=1)

@@ -36,9 +36,19 @@ def test_default_scenario_is_the_papers():
             "guidance.nodes: Input should be greater than or equal to 2 (allowed range 2 to 200)",
         ),
         (
-            "alpha_bound_offset_deg = 0.0",
-            "alpha_bound_offset_deg = 2.0",
-            "guidance.alpha_bound_offset_deg: Input should be less than or equal to 1 (allowed range 0 to 1)",
+            'law = "correction"',
+            'law = "fancy"',
+            "guidance.law: Input should be 'paper', 'correction', 'correction-adaptive' or 'tracking'",
+        ),
+        (
+            "q_max_pa = 140000.0",
+            "q_max_pa = nan",
+            "constraints.q_max_pa: Input should be a finite number (allowed range 0 to 1000000.0)",
+        ),
+        (
+            "velocity_mps = 2000.0",
+            "velocity_mps = 500.0",
+            "scenario: target: its energy must be above the initial state's (altitude and speed)",
         ),
         ("q_max_pa = 140000.0", "q_max = 1", "constraints.q_max: Extra inputs are not permitted"),
         (
@@ -100,12 +110,12 @@ def test_a_solve_that_fails_is_one_line_without_traceback(monkeypatch, capsys):
     # IPOPT's failure (here forced) must reach the user as the problem, the mesh and the status.
     from types import SimpleNamespace
 
-    from ascentguide import cli, offline
+    from ascentguide import assemble, cli
 
     def failing(problem, intervals, guess=None):
         return SimpleNamespace(success=False, status="Maximum_Iterations_Exceeded", trajectory=None)
 
-    monkeypatch.setattr(offline, "solve_energy_domain", failing)
+    monkeypatch.setattr(assemble, "solve_energy_domain", failing)
     assert cli.main(["optimize"]) == 3
     assert capsys.readouterr().err == (
         "ascentguide: <default>: the off-line NLP of the nominal problem did not converge"

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from ascentguide.guidance.tpbvp import LinearTPBVP
+from ascentguide import assemble
+from ascentguide.guidance.correction.tpbvp import LinearTPBVP
 
 A_LQ = np.array([[0.0, 1.0], [-0.5, 0.0]])
 B_LQ = np.array([[0.0], [1.0]])
@@ -80,15 +81,17 @@ def test_solution_is_exact_at_machine_precision_for_a_fine_mesh():
 def test_base_merit_reuses_the_linearisation_exactly(scheme):
     # The line search's first evaluation comes from the linearisation's blocks; it must
     # equal the merit function and the AD directional derivative of the cost (to rounding).
-    from ascentguide.cli import solve_offline
-    from ascentguide.guidance.correction import CorrectionGuidance, GuidanceOptions
+    from ascentguide.assemble import solve_offline
+    from ascentguide.guidance.correction import CorrectionGuidance, CorrectionOptions
     from ascentguide.scenario import load_scenario
 
     scenario = load_scenario()
     g = CorrectionGuidance(
-        scenario.problem(), solve_offline(scenario).trajectory, GuidanceOptions(scheme=scheme)
+        assemble.problem(scenario),
+        solve_offline(scenario).trajectory,
+        CorrectionOptions(scheme=scheme, anchored=False),
     )
-    tp, (s, Z, Wp, Lam), p = g.tpbvp, g._ref, g.dispersion
+    tp, (s, Z, Wp, Lam), p = g.tpbvp, g.scaled_plan, g.dispersion
     zc = Z[:, 0] + 0.01
     tilt, shift = tp.no_offsets()
     blocks, _ = tp.linearise(Z, Wp, Lam, p, s, tilt)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from ascentguide.atmosphere import atmosphere_function
-from ascentguide.vehicle import KeshmiriAero, TableAero, WangStengelAero, ghv
+from ascentguide.model.atmosphere import atmosphere_function
+from ascentguide.model.vehicle import KeshmiriAero, TableAero, WangStengelAero, ghv
 
 # (Mach, alpha deg, CL, CD), from the table in shared/reference/ghv-vehicle-model.md
 SAMPLES = [

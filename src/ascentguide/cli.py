@@ -1,236 +1,286 @@
-"""The ``ascentguide`` command line."""
+"""The ``ascentguide`` command line: argument parsing, and nothing else.
+
+Exit status: 0 done; 1 a flight failed its requirements; 2 bad input (a
+scenario field, an output path, an argument); 3 an off-line solve that did
+not converge. Every error is one line on stderr.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+import time
 
-import numpy as np
+from .version import __version__
 
-from .scenario import ScenarioError, default_scenario_text, load_scenario
-
-
-def _scenario_arg(parser):
-    parser.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the paper's)")
+EXIT_FAILED, EXIT_INPUT, EXIT_SOLVE = 1, 2, 3
 
 
-def trajectory_series(problem, trajectory):
-    """Named time histories of a trajectory, for plots and JSON."""
-    q = np.asarray(
-        problem.dynamics.outputs.map(len(trajectory.energy))(
-            trajectory.state.T, trajectory.control.T, problem.dispersion
-        )[0]
-    ).ravel()
-    return {
-        "time_s": trajectory.time_s,
-        "altitude_m": trajectory.altitude_m,
-        "velocity_mps": trajectory.velocity_mps,
-        "flight_path_deg": trajectory.flight_path_deg,
-        "alpha_deg": trajectory.alpha_deg,
-        "throttle": trajectory.throttle,
-        "q_pa": q,
-    }
+def positive_int(text):
+    """An argparse type: an integer of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
 
 
-class SolveError(RuntimeError):
-    """An off-line NLP that did not converge; the message says which problem and IPOPT's status."""
+def law_list(text):
+    """An argparse type: comma-separated law names."""
+    from .assemble import LAWS
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in LAWS]
+    if not names or unknown:
+        raise argparse.ArgumentTypeError(f"laws are {', '.join(LAWS)}; got {text!r}")
+    return tuple(names)
 
 
-def _not_converged(scenario, problem, n, solution):
-    """The error of an off-line NLP that failed: which problem, which mesh, IPOPT's status."""
-    return SolveError(
-        f"{scenario.source}: the off-line NLP of {problem} did not converge"
-        f" on {n} intervals ({solution.status})"
-    )
+def _say(args, *lines):
+    """Print unless --quiet."""
+    if not args.quiet:
+        print(*lines, sep="\n")
 
 
-def solve_offline(scenario, case=None, nominal=None):
-    """The off-line optimum of the nominal problem, or of a case's hindsight problem.
+# -- commands ---------------------------------------------------------------------
+def _cmd_optimize(args, scenario):
+    from .experiments.optimize import optimize_summary
+    from .reporting.figures import plot_trajectory
+    from .reporting.files import write_json
 
-    A hindsight problem is seeded with the nominal optimum: its cold start is
-    fragile (the alpha arcs on the bound), its warm start takes ~20 iterations.
-    Pass ``nominal`` (a solution already computed) to solve several cases
-    without solving the nominal problem again for each. Raises
-    :class:`SolveError` if IPOPT fails.
-    """
-    from .offline import solve_energy_domain
-
-    n = scenario.optimizer.intervals
-    sol = nominal if nominal is not None else solve_energy_domain(scenario.problem(), n)
-    if not sol.success:
-        raise _not_converged(scenario, "the nominal problem", n, sol)
-    if case is not None:
-        nominal_time = sol.solve_time_s
-        sol = solve_energy_domain(scenario.problem(case), n, guess=sol.trajectory)
-        sol.extra["nominal_seed_solve_time_s"] = nominal_time
-        if not sol.success:
-            raise _not_converged(scenario, f"case {case!r}", n, sol)
-    return sol
-
-
-def refine(scenario, seed, case=None):
-    """The nominal problem, or a case's hindsight problem, solved on the reference mesh from ``seed``.
-
-    The reference mesh is ``[optimizer] reference_intervals``. The fuel of
-    the 40-interval optimum is within 0.3 kg of the finer meshes' (nominal:
-    5212.71 kg; 5212.72, 5212.43 and 5212.26 kg on 80, 120 and 160), but its
-    trajectory is not as close: the control's corners where alpha leaves its
-    bound fall inside intervals, and a law that follows the reference follows
-    their error (replayed open loop, the 40-interval optimum misses the target
-    by 10 m and 0.04 deg). Measured: the anchored correction's nominal loss
-    against the reference's fuel is 0.037 % on 40 intervals, 0.012 % on 120.
-    """
-    from .offline import solve_energy_domain
-
-    n = scenario.optimizer.reference_intervals
-    if case is None and n == seed.intervals:
-        return seed
-    sol = solve_energy_domain(scenario.problem(case), n, guess=seed.trajectory)
-    if not sol.success:
-        raise _not_converged(scenario, "the nominal problem" if case is None else f"case {case!r}", n, sol)
-    return sol
-
-
-def solve_reference(scenario, nominal=None):
-    """The reference the guidance laws fly: the nominal optimum on the reference mesh.
-
-    ``nominal``: the nominal optimum on the search mesh, if already solved.
-    """
-    return refine(scenario, nominal if nominal is not None else solve_offline(scenario))
-
-
-def solve_tracking_reference(scenario, reference):
-    """The reference the tracking law follows: ``reference`` re-solved with alpha's margin.
-
-    With ``[tracking] alpha_margin_deg`` > 0 the nominal problem is solved on
-    the reference mesh, warm from ``reference``, with alpha's lower bound
-    raised by the margin; the law's commands may still use the whole range.
-    A tracking law whose reference rides a control bound has no authority in
-    that direction (with cl +10 % the reference's last 23 s on alpha's 0 deg
-    bound leave it 521 m high at E_f; with a 1 deg margin, 33 m).
-    """
-    from .offline import solve_energy_domain
-
-    if scenario.tracking.alpha_margin_deg == 0:
-        return reference
-    n = scenario.optimizer.reference_intervals
-    problem = scenario.problem(constraints=scenario.tracking_constraints())
-    sol = solve_energy_domain(problem, n, guess=reference.trajectory)
-    if not sol.success:
-        margin = scenario.tracking.alpha_margin_deg
-        raise _not_converged(
-            scenario, f"the tracking reference ([tracking] alpha_margin_deg = {margin})", n, sol
-        )
-    return sol
-
-
-def optimize_summary(scenario, case=None):
-    """Solve, cross-check and re-integrate one problem; the ``optimize`` JSON."""
-    from .offline import solve_time_domain
-    from .plant import reintegrate
-
-    problem = scenario.problem(case)
-    sol = solve_offline(scenario, case)
-    cross = solve_time_domain(problem, scenario.optimizer.intervals, guess=sol.trajectory)
-    _, mismatch = reintegrate(problem, sol.trajectory)
-    traj = sol.trajectory
-    series = trajectory_series(problem, traj)
-    summary = {
-        "case": case or "nominal",
-        "fuel_kg": sol.fuel_kg,
-        "final_time_s": sol.final_time_s,
-        "q_max_pa": float(np.max(series["q_pa"])),
-        "final_altitude_m": float(traj.altitude_m[-1]),
-        "final_velocity_mps": float(traj.velocity_mps[-1]),
-        "final_flight_path_deg": float(traj.flight_path_deg[-1]),
-        "solve_time_s": sol.solve_time_s,
-        "iterations": sol.iterations,
-        "status": sol.status,
-        "nodes": 2 * sol.intervals + 1,
-        "intervals": sol.intervals,
-        "time_domain_fuel_kg": cross.fuel_kg,
-        "time_domain_final_time_s": cross.final_time_s,
-        "time_domain_solve_time_s": cross.solve_time_s,
-        "time_domain_status": cross.status,
-        "fuel_difference_percent": 100 * (cross.fuel_kg / sol.fuel_kg - 1),
-        "reintegration_error": mismatch,
-    }
-    return summary, problem, traj, series
-
-
-def _cmd_optimize(args):
-    scenario = load_scenario(args.scenario)
     if args.case:
         scenario.case(args.case)
     summary, problem, _, series = optimize_summary(scenario, args.case)
     r = summary["reintegration_error"]
-    print(
+    _say(
+        args,
         f"{summary['case']}: fuel {summary['fuel_kg']:.2f} kg in {summary['final_time_s']:.2f} s, "
-        f"q_max {summary['q_max_pa'] / 1e3:.3f} kPa "
-        f"({summary['intervals']} intervals, {summary['iterations']} IPOPT iterations, "
-        f"{summary['solve_time_s']:.2f} s)"
-    )
-    print(
+        f"q_max {summary['q_max_pa'] / 1e3:.3f} kPa ({summary['intervals']} intervals, "
+        f"{summary['iterations']} IPOPT iterations, {summary['solve_time_s']:.2f} s)",
         f"  final state: {summary['final_altitude_m']:.1f} m, {summary['final_velocity_mps']:.3f} m/s, "
-        f"{summary['final_flight_path_deg']:.4f} deg"
-    )
-    print(
+        f"{summary['final_flight_path_deg']:.4f} deg",
         f"  time-domain cross-check: {summary['time_domain_fuel_kg']:.2f} kg "
-        f"({summary['fuel_difference_percent']:+.3f} %), {summary['time_domain_solve_time_s']:.2f} s"
-    )
-    print(
+        f"({summary['fuel_difference_percent']:+.3f} %), {summary['time_domain_solve_time_s']:.2f} s",
         f"  re-integration error at E_f: {r['altitude_m']:+.2f} m, {r['velocity_mps']:+.4f} m/s, "
-        f"{r['flight_path_deg']:+.4f} deg"
+        f"{r['flight_path_deg']:+.4f} deg",
     )
     if args.json:
-        from .report import write_json
-
         write_json(args.json, summary)
     if args.plot:
-        from .report import plot_trajectory
-
         plot_trajectory(args.plot, {summary["case"]: series}, problem.q_max_pa)
     return 0
 
 
-def _cmd_scenario(args):
+def _cmd_scenario(args, scenario):
+    from .scenario import default_scenario_text
+
     if args.scenario:
-        load_scenario(args.scenario)  # validate
-        with open(args.scenario) as handle:
+        with open(args.scenario, encoding="utf-8") as handle:
             sys.stdout.write(handle.read())
     else:
         sys.stdout.write(default_scenario_text())
     return 0
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(prog="ascentguide", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+def _cmd_converge(args, scenario):
+    from .experiments.converge import converge
+    from .reporting.files import write_json
 
-    p = sub.add_parser("optimize", help="solve the off-line fuel-optimal problem")
-    _scenario_arg(p)
+    if args.from_case:
+        scenario.case(args.from_case)
+    out = converge(scenario, args.from_case, args.steps, args.scheme, args.law)
+    lines = [
+        f"frozen nominal initial state, law {out['law']}, reference: hindsight optimum of {out['from_case']} "
+        f"({out['start_fuel_kg']:.2f} kg), N = {out['nodes']}, {out['scheme']}",
+        f"{'step':>4} {'penalty':>15} {'at eta*':>15} {'l_k':>9} {'fuel kg':>10} {'|H_u|':>9} "
+        f"{'defect':>9} {'|W|':>9} {'delta p':>10} {'eq30':>7}",
+    ]
+    for r in out["steps"]:
+        lines.append(
+            f"{r['step']:4d} {r['penalty']:15.10f} {r['penalty_common_eta']:15.10f} {r['step_size']:9.3g} "
+            f"{r['fuel_kg']:10.2f} {r['hu_norm']:9.2e} {r['defect_norm']:9.2e} {r['w_norm']:9.2e} "
+            f"{r['delta_p']:10.2e} {r['eq30_ratio']:7.2g}"
+        )
+    fuel = out["final_fuel_kg"]
+    lines += [
+        f"penalty: at the eta in force per step; 'at eta*': every iterate at eta* = {out['common_eta']:.4g}",
+        f"off-line optimum: {out['offline_fuel_kg']:.2f} kg at {out['offline_intervals']} intervals "
+        f"(guidance {100 * (fuel / out['offline_fuel_kg'] - 1):+.3f} %), "
+        f"{out['offline_same_n_fuel_kg']:.2f} kg at N = {out['nodes']} "
+        f"(guidance {100 * (fuel / out['offline_same_n_fuel_kg'] - 1):+.3f} %)",
+    ]
+    _say(args, *lines)
+    if args.json:
+        write_json(args.json, out)
+    return 0
+
+
+def _cmd_reproduce(args, scenario):
+    from .experiments.table2 import LAWS, reproduce
+    from .reporting.files import plain
+    from .reporting.tables import format_table
+
+    if args.latency is not None:
+        scenario.guidance.latency_cycles = args.latency
+    result = reproduce(
+        scenario,
+        args.out,
+        laws=args.laws or LAWS,
+        fresh=args.fresh,
+        show_progress=not (args.json or args.quiet) and sys.stderr.isatty(),
+        workers=args.workers,
+        verbose=args.verbose,
+    )
+    if args.json:
+        print(json.dumps(plain(result), indent=2))
+    else:
+        _say(
+            args,
+            format_table(result),
+            f"\nlatency {scenario.guidance.latency_cycles} cycle(s), cycle {scenario.guidance.cycle_s} s; "
+            f"wrote {args.out}/table2.csv, table2.json, histories.nc, figure4-8 PNGs "
+            f"({result['wall_time_s']:.1f} s)",
+        )
+    return 0 if result["passed"] else EXIT_FAILED
+
+
+def _cmd_bench(args, scenario):
+    from .experiments.bench import format_report, run
+    from .reporting.files import write_json
+
+    def progress(message):
+        if args.verbose or not args.quiet:
+            print(message, file=sys.stderr)
+
+    result = run(scenario, quick=args.quick, with_c=not args.no_c, progress=progress)
+    _say(args, format_report(result))
+    if args.json:
+        write_json(args.json, result)
+    return 0
+
+
+def _cmd_codegen(args, scenario):
+    from . import assemble
+    from .guidance import codegen
+    from .model.dynamics import si_from_normalised
+
+    nominal = assemble.problem(scenario)
+    law, _ = assemble.make_law(
+        assemble.DEFAULT, scenario, nominal, assemble.solve_reference(scenario).trajectory
+    )
+    files = codegen.generate(args.out, law, si_from_normalised(nominal.vehicle, nominal.x0))
+    _say(
+        args,
+        f"wrote {files['source']}, {files['header']}, {files['example']}, example_data.h and Makefile",
+        f"build and run the example: cd {args.out} && make && ./example",
+    )
+    return 0
+
+
+# -- the parser ---------------------------------------------------------------------
+def parser():
+    """The argument parser of every sub-command."""
+    top = argparse.ArgumentParser(
+        prog="ascentguide", description="Optimal ascent guidance of scramjet vehicles."
+    )
+    top.add_argument("--version", action="version", version=f"ascentguide {__version__}")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the paper's)")
+    loud = common.add_mutually_exclusive_group()
+    loud.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    loud.add_argument("-v", "--verbose", action="store_true", help="also print Dask's logs")
+    sub = top.add_subparsers(dest="command", required=True)
+
+    def command(name, run, help_text):
+        p = sub.add_parser(name, parents=[common], help=help_text)
+        p.set_defaults(run=run, dirs=(), files=())
+        return p
+
+    p = command("optimize", _cmd_optimize, "solve the off-line fuel-optimal problem")
     p.add_argument("--case", metavar="NAME", help="solve this case's hindsight problem")
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
-    p.add_argument("--plot", metavar="FILE", help="draw the optimum against time")
-    p.set_defaults(run=_cmd_optimize)
+    p.add_argument("--plot", metavar="FILE", help="draw the optimum against time (.png, .pdf or .svg)")
+    p.set_defaults(files=(("--json", "json", None), ("--plot", "plot", "figure")))
 
-    p = sub.add_parser("scenario", help="print the scenario (default: the paper's)")
-    _scenario_arg(p)
-    p.set_defaults(run=_cmd_scenario)
+    command("scenario", _cmd_scenario, "print the scenario (default: the paper's)")
 
-    from . import cli_guidance
+    p = command("converge", _cmd_converge, "frozen-state convergence of a correction law")
+    p.add_argument(
+        "--from-case", metavar="NAME", help="start from this case's hindsight optimum (default: the 4th)"
+    )
+    p.add_argument(
+        "--steps", type=positive_int, default=20, metavar="K", help="correction steps (default 20)"
+    )
+    p.add_argument("--scheme", choices=("simpson", "hermite-simpson"), default="simpson")
+    p.add_argument("--law", choices=("paper", "correction-adaptive"), default="paper", help="default: paper")
+    p.add_argument("--json", metavar="FILE", help="write the iteration records as JSON")
+    p.set_defaults(files=(("--json", "json", None),))
 
-    cli_guidance.register(sub, _scenario_arg)
+    p = command("reproduce", _cmd_reproduce, "Table 2 and Figures 4-8: every case with every law")
+    p.add_argument("--out", metavar="DIR", default="results", help="output directory (default results/)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON instead of the table")
+    p.add_argument("--laws", type=law_list, metavar="A,B", help="laws to fly (default: all)")
+    p.add_argument("--latency", type=int, choices=(0, 1), help="override the scenario's latency_cycles")
+    p.add_argument("--fresh", action="store_true", help="ignore flights cached in DIR/runs/")
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        metavar="N",
+        help="processes of a local Dask cluster (default: the cores)",
+    )
+    p.set_defaults(dirs=(("--out", "out"),))
 
-    args = parser.parse_args(argv)
+    p = command("bench", _cmd_bench, "cost per guidance cycle: correction (Python, C), IPOPT, tracking")
+    p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
+    p.add_argument(
+        "--quick", action="store_true", help="a tiny run (smoke test): every 40th cycle, N = 5, 10"
+    )
+    p.add_argument("--no-c", action="store_true", help="skip the generated-C step")
+    p.set_defaults(files=(("--json", "json", None),))
+
+    p = command("codegen", _cmd_codegen, "write the correction step as C, with a header and an example")
+    p.add_argument(
+        "--out", metavar="DIR", default="ascentguide_c", help="output directory (default ascentguide_c/)"
+    )
+    p.set_defaults(dirs=(("--out", "out"),))
+    return top
+
+
+def _check_outputs(args):
+    from .reporting.files import FIGURE_SUFFIXES, check_directory, check_file
+
+    for option, name in args.dirs:
+        check_directory(getattr(args, name), option)
+    for option, name, kind in args.files:
+        if getattr(args, name):
+            check_file(getattr(args, name), option, FIGURE_SUFFIXES if kind == "figure" else None)
+
+
+def main(argv=None):
+    """Run the command line; returns the exit status."""
+    args = parser().parse_args(argv)
+    t0 = time.perf_counter()
+    from .assemble import SolveError
+    from .reporting.files import OutputError
+    from .scenario import ScenarioError, load_scenario
+
     try:
-        return args.run(args)
-    except ScenarioError as err:
+        _check_outputs(args)
+        scenario = load_scenario(args.scenario)
+        status = args.run(args, scenario)
+    except (ScenarioError, OutputError) as err:
         print(f"ascentguide: {err}", file=sys.stderr)
-        return 2
+        return EXIT_INPUT
     except SolveError as err:
         print(f"ascentguide: {err}", file=sys.stderr)
-        return 3
+        return EXIT_SOLVE
+    except KeyboardInterrupt:
+        print(f"ascentguide: interrupted after {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+        return 130
+    return status
 
 
 if __name__ == "__main__":

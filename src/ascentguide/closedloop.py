@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .constants import TIME_UNIT_S
-from .dynamics import energy, energy_of_si, normalised_from_si, si_from_normalised
-from .plant import Plant
+from .model.constants import TIME_UNIT_S
+from .model.dynamics import energy, energy_of_si, normalised_from_si, si_from_normalised
+from .model.plant import Plant
 
 
 @dataclass
@@ -150,12 +150,11 @@ def energy_rate(problem, x_si, command, dispersion=None):
     return float(problem.energy_rate(x, command(energy(x)), p)) / TIME_UNIT_S
 
 
-def _degraded(status, eta_watch, options):
-    """A correction step that says the guidance has stopped converging."""
-    if status.get("accepted") is False:
+def _degraded(health, eta_watch, options):
+    """A cycle whose health says the law has stopped converging (NaN weights never compare true)."""
+    if not health.step_accepted:
         return True
-    eta = status.get("eta")
-    return eta is not None and eta_watch is not None and eta > options.eta_growth_limit * eta_watch
+    return eta_watch is not None and health.penalty_weight > options.eta_growth_limit * eta_watch
 
 
 def fly(
@@ -178,9 +177,8 @@ def fly(
     model : AscentProblem
         What the guidance believes (the nominal problem); used to predict
         over the latency.
-    law : object
-        ``law.step(x_si, time_s)`` returns an object with ``command_at(E)`` and
-        ``status`` (a dict, or a dataclass with ``as_dict``).
+    law : GuidanceLaw
+        ``law.step(x_si, time_s)`` returns a :class:`~ascentguide.guidance.base.GuidanceResult`.
     initial_command : callable
         ``u(E)`` flown before the first update takes effect (the off-line reference).
     options : FlightOptions, optional
@@ -189,8 +187,8 @@ def fly(
     x0_si : array_like, optional
         Initial true state; ``truth``'s initial state by default.
     estimator : AeroEstimator, optional
-        Learns the model's aerodynamic scale factors in flight; the law's
-        ``dispersion`` and the latency prediction then use its estimate.
+        Learns the model's aerodynamic scale factors in flight; the law
+        (``set_model_dispersion``) and the latency prediction then use its estimate.
     progress : callable, optional
         Called with the fraction of the energy span flown after each cycle.
     """
@@ -222,7 +220,7 @@ def fly(
                 expected = predict(model, previous[0], o.cycle_s, previous[1], estimator.p)
                 p_estimate = estimator.update(previous[0], nav, o.cycle_s, previous[1], expected)
                 p_model = p_model + estimator.options.model_blend * (p_estimate - p_model)
-                law.dispersion = p_model
+                law.set_model_dispersion(p_model)
             solve_from = nav
             if o.latency_cycles == 1:
                 solve_from = predict(model, nav, o.cycle_s, active, p_model)
@@ -231,7 +229,6 @@ def fly(
             result = law.step(solve_from, t + o.cycle_s * o.latency_cycles)
             dt = time.perf_counter() - w0
             wall["guidance"] += dt
-            status = result.status if isinstance(result.status, dict) else result.status.as_dict()
             cycles.append(
                 {
                     "t_s": t,
@@ -240,18 +237,18 @@ def fly(
                     "wall_ms": 1e3 * dt,
                     "cl_scale": float(p_model[0]),
                     "cd_scale": float(p_model[1]),
-                    **{k: v for k, v in status.items() if np.isscalar(v)},
+                    **result.status.scalars(),
                 }
             )
             pending = result.command_at
-            if time_to_go < o.watch_time_to_go_s and _degraded(status, eta_watch, o):
+            if time_to_go < o.watch_time_to_go_s and _degraded(result.health, eta_watch, o):
                 # Near the end, a rejected step or a penalty weight that blows up says
                 # the plan has left the region where one correction per cycle converges.
                 # Keep the command in force to the end.
                 frozen, pending = True, None
                 cycles[-1]["message"] = "frozen: guidance degraded near the end"
             if time_to_go >= o.watch_time_to_go_s:
-                eta_watch = status.get("eta")
+                eta_watch = result.health.penalty_weight
             if o.latency_cycles == 0 and pending is not None:
                 active, pending = pending, None
         previous = (nav, active) if not frozen else None

@@ -1,8 +1,10 @@
 """Scenario files: TOML, validated with pydantic.
 
-The schema is documented in ``default_scenario.toml`` (``ascentguide
-scenario`` prints it). A wrong field gives :class:`ScenarioError`, whose
-message names the field and its allowed range in one line.
+The schema only: what a scenario may say and its allowed ranges. It is
+documented in ``default_scenario.toml`` (``ascentguide scenario`` prints it);
+:mod:`ascentguide.assemble` turns a scenario into problems and laws. A wrong
+field gives :class:`ScenarioError`, whose message names the field and its
+allowed range in one line.
 """
 
 from __future__ import annotations
@@ -14,8 +16,11 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .problem import AscentProblem
-from .vehicle import KeshmiriAero, PointMassVehicle, TableAero, WangStengelAero
+from .model.dynamics import energy_of_si
+
+#: The guidance laws a scenario may name (built by :mod:`ascentguide.assemble`).
+LAW_NAMES = ("paper", "correction", "correction-adaptive", "tracking")
+DEFAULT_LAW = "correction"
 
 
 class ScenarioError(ValueError):
@@ -23,7 +28,7 @@ class ScenarioError(ValueError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class VehicleSpec(_Strict):
@@ -67,41 +72,24 @@ class OptimizerSpec(_Strict):
 
 
 class GuidanceSpec(_Strict):
+    """The guidance law by name, and what a user tunes of it."""
+
+    law: Literal[LAW_NAMES] = DEFAULT_LAW
     cycle_s: float = Field(0.3, gt=0, le=10)
     latency_cycles: int = Field(1, ge=0, le=1)
     freeze_time_to_go_s: float = Field(3.0, ge=0, le=60)
     nodes: int = Field(10, ge=2, le=200)
     sharpness: float = Field(300.0, gt=0, le=1e6)
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)
-    throttle_bounds: Literal["active-set", "smooth"] = "active-set"
-    held_bound_curvature: bool = True
-    alpha_bound_offset_deg: float = Field(0.0, ge=0, le=1)
-    anchored: bool = True
 
-    def options(self):
-        """The correction guidance's options."""
-        from .guidance.correction import GuidanceOptions
 
-        return GuidanceOptions(
-            nodes=self.nodes,
-            sharpness=self.sharpness,
-            throttle_sharpness=self.throttle_sharpness,
-            throttle_bounds=self.throttle_bounds,
-            held_bound_curvature=self.held_bound_curvature,
-            alpha_bound_offset_deg=self.alpha_bound_offset_deg,
-            anchored=self.anchored,
-            condition_number=False,
-        )
+class RequirementSpec(_Strict):
+    """What a flight must meet to pass: the paper's Table 2 worst figures and the q limit with margin."""
 
-    def flight_options(self):
-        """How the closed loop is flown."""
-        from .closedloop import FlightOptions
-
-        return FlightOptions(
-            cycle_s=self.cycle_s,
-            latency_cycles=self.latency_cycles,
-            freeze_time_to_go_s=self.freeze_time_to_go_s,
-        )
+    dr_f_m: float = Field(110.0, gt=0, le=1e5)
+    dv_f_mps: float = Field(0.5, gt=0, le=1e3)
+    dgamma_f_deg: float = Field(0.25, gt=0, le=30)
+    q_max_pa: float = Field(140_700.0, gt=0, le=1e7)
 
 
 _Weight = Annotated[float, Field(ge=0, le=1e9)]
@@ -115,17 +103,6 @@ class TrackingSpec(_Strict):
     terminal_weights: tuple[_Weight, _Weight] = (1e3, 1e3)
     gain_hold_s: float = Field(5.0, ge=0, le=60)
     alpha_margin_deg: float = Field(0.0, ge=0, le=5)
-
-    def options(self):
-        """The tracking law's options."""
-        from .guidance.tracking import TrackingOptions
-
-        return TrackingOptions(
-            state=self.state_weights,
-            alpha=self.alpha_weight,
-            terminal=self.terminal_weights,
-            gain_hold_s=self.gain_hold_s,
-        )
 
 
 class CaseSpec(_Strict):
@@ -154,6 +131,7 @@ class Scenario(_Strict):
     optimizer: OptimizerSpec = OptimizerSpec()
     guidance: GuidanceSpec = GuidanceSpec()
     tracking: TrackingSpec = TrackingSpec()
+    requirements: RequirementSpec = RequirementSpec()
     cases: list[CaseSpec] = []
     source: str = Field("<default>", exclude=True)
 
@@ -173,6 +151,15 @@ class Scenario(_Strict):
             )
         return self
 
+    @model_validator(mode="after")
+    def _target_above_initial_energy(self):
+        def energy(state):
+            return energy_of_si(state.altitude_m, state.velocity_mps)
+
+        if energy(self.target) <= energy(self.initial):
+            raise ValueError("target: its energy must be above the initial state's (altitude and speed)")
+        return self
+
     def tracking_constraints(self):
         """The constraints of the tracking law's reference: alpha's lower bound raised by its margin."""
         c = self.constraints
@@ -185,48 +172,6 @@ class Scenario(_Strict):
                 return c
         raise ScenarioError(
             f"{self.source}: no case named {name!r}; cases are " + ", ".join(c.name for c in self.cases)
-        )
-
-    def build_vehicle(self):
-        v = self.vehicle
-        if v.aerodynamics == "table":
-            path = Path(v.aero_table_csv)
-            if not path.is_absolute() and self.source != "<default>":
-                path = Path(self.source).parent / path
-            try:
-                aero = TableAero.from_csv(path)
-            except (OSError, ValueError, KeyError) as err:
-                raise ScenarioError(f"{self.source}: vehicle.aero_table_csv: {err}") from None
-        else:
-            aero = {"keshmiri2005": KeshmiriAero, "wang-stengel2000": WangStengelAero}[v.aerodynamics]()
-        return PointMassVehicle(
-            aerodynamics=aero, reference_area_m2=v.reference_area_m2, initial_mass_kg=v.initial_mass_kg
-        )
-
-    def problem(self, case=None, vehicle=None, constraints=None):
-        """The optimal-control problem: nominal, or a case's hindsight problem.
-
-        The hindsight problem knows the case's dispersions and initial-state
-        error exactly. ``constraints``: other than the scenario's (the
-        tracking reference's, say).
-        """
-        c, i = constraints or self.constraints, self.initial
-        case = self.case(case) if isinstance(case, str) else case
-        d = case or CaseSpec(name="nominal")
-        return AscentProblem(
-            vehicle=vehicle or self.build_vehicle(),
-            initial_altitude_m=i.altitude_m + d.d_altitude_m,
-            initial_velocity_mps=i.velocity_mps + d.d_velocity_mps,
-            initial_flight_path_deg=i.flight_path_deg + d.d_flight_path_deg,
-            target_altitude_m=self.target.altitude_m,
-            target_velocity_mps=self.target.velocity_mps,
-            target_flight_path_deg=self.target.flight_path_deg,
-            q_max_pa=c.q_max_pa,
-            alpha_min_deg=c.alpha_min_deg,
-            alpha_max_deg=c.alpha_max_deg,
-            throttle_min=c.throttle_min,
-            throttle_max=c.throttle_max,
-            dispersion=d.dispersion,
         )
 
 
@@ -286,7 +231,9 @@ def load_scenario(path=None):
     if path is None:
         return parse_scenario(default_scenario_text(), "<default>")
     try:
-        text = Path(path).read_text()
+        text = Path(path).read_text(encoding="utf-8")
     except OSError as err:
         raise ScenarioError(f"{path}: cannot read: {err.strerror}") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a text file (a scenario is UTF-8 TOML)") from None
     return parse_scenario(text, str(path))

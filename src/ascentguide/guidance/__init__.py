@@ -1,1 +1,1 @@
-"""Guidance laws: the paper's optimal trajectory correction."""
+"""Guidance laws: the correction guidance, tracking, NLP re-optimisation, estimation, generated C."""

@@ -80,7 +80,7 @@ class AeroEstimator:
         ``predicted`` is the model's state after ``dt_s`` from ``x_before``
         under ``command`` with the current estimate.
         """
-        from ..dynamics import energy_of_si
+        from ..model.dynamics import energy_of_si
 
         u = command(energy_of_si(x_before[0], x_before[1]))
         jac = dt_s * np.asarray(self._sensitivity(x_before, u, self.p))[np.ix_(MEASURED, ESTIMATED)]

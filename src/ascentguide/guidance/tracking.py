@@ -17,33 +17,17 @@ dR/dE (more drag, more time and so more climb per unit energy). The gain
 backwards from ``P(s_f) = Q_f``. Each cycle the law commands
 ``u_ref(E) + [-K y, 0]``, saturated at the bounds.
 
-Weights (:class:`TrackingOptions`): ``Q = diag(70, 0.01)``, ``R = 1`` and a
-terminal weight ``Q_f = diag(1e3, 1e3)``. The law knows nothing of the q
-limit; it respects it by holding the reference's radius at each energy (the
-dynamic pressure is a function of altitude and speed only, so on the
-reference's R(E) it equals the reference's q). The flight-path angle is
-left nearly free along the way: a drag bias means more time, hence more
-climb, per unit energy, so holding R(E) takes a flatter path than the
-reference's, and a law that also holds gamma(E) builds up an error it must
-remove at the end with more alpha than the thrust margin allows (it then
-stalls below E_f). Measured on the five cases (latency 1, cycle 0.3 s):
+Weights (:class:`TrackingOptions`, in the scenario's ``[tracking]``): the
+law knows nothing of the q limit; it respects it by holding the reference's
+radius at each energy (q is a function of altitude and speed only, so on the
+reference's R(E) it equals the reference's q). The flight-path angle is left
+nearly free along the way: a law that also holds gamma(E) under a drag bias
+builds an error it must remove at the end with more alpha than the thrust
+margin allows. The weight study is in ``docs/closed_loop.md``.
 
-=========  ===============  ====================  =====================
-Q_R        q_max (kPa)      worst |dgamma_f|      reaches E_f
-=========  ===============  ====================  =====================
-0.01       144.5 to 152.4   0.13 deg              all
-10         142.0 to 142.5   0.20 deg              yes (cases 1, 3, 5)
-70         140.4 to 140.6   0.25 deg              all
-100        140.3 to 140.4   0.26 deg              yes (cases 1, 3, 5)
-=========  ===============  ====================  =====================
-
-Q_R = 70 is the smallest weight that keeps q within 140.7 kPa in all five cases.
-
-The reference need not be the one the correction flies: where the optimum
-rides alpha's lower bound the law has no authority left to pull the path
-down (with cl +10 % it lands 521 m high), so ``[tracking] alpha_margin_deg``
-gives it the optimum re-solved with alpha kept above its bound
-(:func:`ascentguide.cli.solve_tracking_reference`).
+The reference may be the optimum re-solved with an alpha margin
+(``[tracking] alpha_margin_deg``): where the optimum rides alpha's lower
+bound the law has no authority left to pull the path down.
 """
 
 from __future__ import annotations
@@ -55,10 +39,19 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..constants import EARTH_RADIUS_M
-from ..dynamics import energy, normalised_from_si
-from ..problem import U_SCALE, X_OFFSET, X_SCALE
-from ..trajectory import ScheduleResult, Trajectory
+from ..model.constants import EARTH_RADIUS_M
+from ..model.dynamics import energy, normalised_from_si
+from ..model.problem import U_SCALE, X_OFFSET, X_SCALE
+from .base import GuidanceResult, Status, command_schedule, within_bounds
+
+
+@dataclass
+class TrackingStatus(Status):
+    """One tracking cycle: the tracked errors and the feedback's alpha correction."""
+
+    altitude_error_m: float = 0.0
+    flight_path_error_deg: float = 0.0
+    alpha_correction_deg: float = 0.0
 
 
 @dataclass
@@ -155,19 +148,11 @@ class TrackingGuidance:
         z_err = (x_c - ref.state_at(np.array([energy_c]))[0]) / X_SCALE
         y = z_err[[0, 2]]
         du = -U_SCALE[0] * float(self.gain_at(energy_c) @ y)
-        control = np.clip(ref.control + [du, 0.0], self.problem.u_lower, self.problem.u_upper)
-        command = Trajectory(
-            energy=ref.energy,
-            state=ref.state,
-            control=control,
-            time_s=ref.time_s,
-            mass_ref_kg=ref.mass_ref_kg,
-            midpoints=ref.midpoints,
+        control = within_bounds(ref.control + [du, 0.0], self.problem.u_lower, self.problem.u_upper)
+        status = TrackingStatus(
+            altitude_error_m=float(z_err[0] * X_SCALE[0] * EARTH_RADIUS_M),
+            flight_path_error_deg=float(np.degrees(z_err[2] * X_SCALE[2])),
+            alpha_correction_deg=float(np.degrees(du)),
+            time_s={"total": time.perf_counter() - t0},
         )
-        status = {
-            "altitude_error_m": float(z_err[0] * X_SCALE[0] * EARTH_RADIUS_M),
-            "flight_path_error_deg": float(np.degrees(z_err[2] * X_SCALE[2])),
-            "alpha_correction_deg": float(np.degrees(du)),
-            "time_s": {"total": time.perf_counter() - t0},
-        }
-        return ScheduleResult(command=command, status=status)
+        return GuidanceResult(command=command_schedule(ref, control), status=status)

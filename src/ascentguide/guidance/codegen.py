@@ -12,7 +12,8 @@
 
 The step has no dependency beyond libm. Its inputs and outputs are the
 scaled arrays of :class:`ascentguide.guidance.correction.CorrectionGuidance`
-(column-major): ``Z`` (4 x N+1) scaled states at the nodes, ``Wp`` (2 x 2N+1)
+(column-major, named by :data:`~ascentguide.guidance.correction.STEP_INPUTS`):
+``Z`` (4 x N+1) scaled states at the nodes, ``Wp`` (2 x 2N+1)
 scaled controls at nodes and midpoints, ``Lam`` (4 x N+1) costates,
 ``z_c`` (4) the scaled navigation state, ``p`` (4) the dispersion the model
 assumes, ``s`` (N+1) the node energies, ``eta_prev``, ``tilt`` (6 x 2N+1)
@@ -23,7 +24,7 @@ nodes); and ``Z_new``,
 ``Wp_new``, ``Lam_new`` and ``stats`` = [step, eta, penalty, trial penalty,
 delta p, cost, violation, |defects|, |W|, |z_0 - z_c|, |H_u|]. Re-basing the
 reference onto the new nodes and converting SI to scaled units are a few
-lines each around it (see ``CorrectionGuidance.step``).
+lines each around it (``CorrectionGuidance.step_inputs``).
 """
 
 from __future__ import annotations
@@ -40,24 +41,10 @@ SOURCE = "ascentguide_step.c"
 CFLAGS = ("-O2", "-fPIC")
 
 
-def step_function(guidance):
-    """The guidance's whole correction step as one CasADi function."""
-    o = guidance.options
-    return guidance.tpbvp.step_function(o.armijo, o.backtrack, o.max_backtracks)
-
-
 def _c_array(name, values):
     flat = np.asarray(values, float).ravel(order="F")
     body = ", ".join(repr(float(v)) for v in flat)
     return f"static const casadi_real {name}[{len(flat)}] = {{{body}}};\n"
-
-
-def example_inputs(guidance, navigation_state_si):
-    """The step's inputs after re-basing the guidance's reference at a navigation state."""
-    z_c, energy_c = guidance.scaled_state(navigation_state_si)
-    guidance.rebase(energy_c)
-    s, Z, Wp, Lam = guidance._ref
-    return [Z, Wp, Lam, z_c, guidance.dispersion, s, guidance.eta, *guidance._offsets]
 
 
 EXAMPLE = r"""/* One correction step of ascentguide, from generated C.  Build: make; run: ./example */
@@ -130,13 +117,13 @@ def generate(out_dir, guidance, navigation_state_si):
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    function = step_function(guidance)
+    function = guidance.step_function()
     cg = ca.CodeGenerator(SOURCE, {"with_header": True})
     cg.add(function)
-    if guidance._anchor_offsets is not None:  # the anchored guidance's offsets, from the anchor's samples
-        cg.add(guidance._anchor_offsets)
+    if guidance.anchor is not None:  # the anchored guidance's offsets, from the anchor's samples
+        cg.add(guidance.anchor.offsets_function)
     cg.generate(str(out) + "/")
-    inputs = example_inputs(guidance, navigation_state_si)
+    inputs = list(guidance.step_inputs(navigation_state_si).values())
     names = ("Z", "WP", "LAM", "ZC", "P", "S")
     data = "/* A recorded guidance input (scaled units, column-major). */\n"
     data += "".join(_c_array(n, v) for n, v in zip(names, inputs[:6]))

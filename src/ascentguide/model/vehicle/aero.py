@@ -1,6 +1,6 @@
 """Aerodynamic models: closed-form fits and user tables.
 
-Caveats (see docs/vehicle.md): the Keshmiri fit is published for Mach 4 to 24
+Caveats (``docs/vehicle.md``): the Keshmiri fit is published for Mach 4 to 24
 and alpha 0 to 12 deg; the flight starts near Mach 3.4, so the first seconds
 are an extrapolation. The fit is not valid at negative alpha (CD < 0 below
 about -1.5 deg for M >= 6).
@@ -114,13 +114,24 @@ class TableAero:
 
     @classmethod
     def from_csv(cls, path):
-        """Read a long-format CSV with columns ``mach, alpha_deg, cl, cd``."""
-        with Path(path).open(newline="") as handle:
-            rows = [
-                (float(r["mach"]), float(r["alpha_deg"]), float(r["cl"]), float(r["cd"]))
-                for r in csv.DictReader(handle)
-            ]
+        """Read a long-format CSV with columns ``mach, alpha_deg, cl, cd``; ValueError names what is wrong."""
+        columns = ("mach", "alpha_deg", "cl", "cd")
+        with Path(path).open(newline="", encoding="utf-8") as handle:
+            reader = csv.DictReader(handle)
+            missing = [c for c in columns if c not in (reader.fieldnames or ())]
+            if missing:
+                raise ValueError(
+                    f"{path}: needs the columns {', '.join(columns)}; missing {', '.join(missing)}"
+                )
+            try:
+                rows = [tuple(float(r[c]) for c in columns) for r in reader]
+            except (TypeError, ValueError):
+                raise ValueError(f"{path}: every row needs four numbers ({', '.join(columns)})") from None
+        if not rows:
+            raise ValueError(f"{path}: the table has no rows")
         data = np.array(rows)
+        if not np.all(np.isfinite(data)):
+            raise ValueError(f"{path}: the table holds a value that is not a finite number")
         mach, alpha = np.unique(data[:, 0]), np.unique(data[:, 1])
         if len(data) != mach.size * alpha.size:
             raise ValueError(f"{path}: the table is not a full Mach x alpha grid")

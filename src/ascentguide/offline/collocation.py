@@ -20,17 +20,18 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .constants import EARTH_RADIUS_M, VELOCITY_UNIT_MPS
-from .dynamics import energy, normalised_from_si, si_from_normalised
-from .problem import MIN_ENERGY_RATE, U_SCALE, X_LOWER, X_OFFSET, X_SCALE, X_UPPER
-from .trajectory import Trajectory, interleave, simpson, time_along_energy
+from ..model.constants import EARTH_RADIUS_M, VELOCITY_UNIT_MPS
+from ..model.dynamics import energy, normalised_from_si, si_from_normalised
+from ..model.problem import MIN_ENERGY_RATE, U_SCALE, X_LOWER, X_OFFSET, X_SCALE, X_UPPER
+from ..model.trajectory import Trajectory, interleave, simpson, time_along_energy
 
 DEFAULT_INTERVALS = 40
 COARSE_INTERVALS = 10  # mesh of the cold-start solve that seeds finer meshes
 _FUEL_SCALE = X_SCALE[3]  # cost unit: ~5.5 t of fuel in mu
 
 
-def _ipopt_options(print_level=0, **extra):
+def ipopt_options(print_level=0, **extra):
+    """CasADi options of an IPOPT solve: tight tolerances, ``extra`` as IPOPT option names."""
     opts = {
         "ipopt.print_level": print_level,
         "print_time": False,
@@ -43,7 +44,8 @@ def _ipopt_options(print_level=0, **extra):
     return opts
 
 
-_WARM_START = {"mu_init": 1e-5, "bound_push": 1e-6, "bound_frac": 1e-6}
+#: IPOPT options of a warm start: a small initial barrier keeps the guess's active bounds
+WARM_START_OPTIONS = {"mu_init": 1e-5, "bound_push": 1e-6, "bound_frac": 1e-6}
 
 
 @dataclass
@@ -206,8 +208,8 @@ def solve_energy_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_
     x_init = hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2])
 
     # A warm start keeps its active bounds only with a small initial barrier.
-    warm = {} if guess is None else _WARM_START
-    solver = nlp.solver(_ipopt_options(print_level, **warm))
+    warm = {} if guess is None else WARM_START_OPTIONS
+    solver = nlp.solver(ipopt_options(print_level, **warm))
     t_start = time.perf_counter()
     sol = solver(x0=x_init, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=d_e)
     solve_time = time.perf_counter() - t_start
@@ -330,7 +332,7 @@ def solve_time_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_le
         "time_domain",
         "ipopt",
         {"x": hs.vars, "f": hs.cost, "g": g},
-        _ipopt_options(print_level, **_WARM_START),
+        ipopt_options(print_level, **WARM_START_OPTIONS),
     )
     t_start = time.perf_counter()
     sol = solver(x0=x_init, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)

@@ -1,4 +1,4 @@
-"""NLP guidance: full re-optimisation at every cycle, the baseline of the cost benchmark.
+"""NLP guidance: full re-optimisation at every cycle, the upper reference of on-line optimisation.
 
 The same problem and the same N as the correction guidance, transcribed by
 Hermite-Simpson (:class:`ascentguide.offline.EnergyDomainNLP`, built once)
@@ -9,13 +9,25 @@ previous cycle's primal and dual solution.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..dynamics import energy, normalised_from_si
-from ..offline import _WARM_START, EnergyDomainNLP, _ipopt_options
-from ..problem import U_SCALE, X_OFFSET, X_SCALE
-from ..trajectory import ScheduleResult, Trajectory, interleave
+from ..model.dynamics import energy, normalised_from_si
+from ..model.problem import U_SCALE, X_OFFSET, X_SCALE
+from ..model.trajectory import Trajectory, interleave
+from ..offline import WARM_START_OPTIONS, EnergyDomainNLP, ipopt_options
+from .base import GuidanceResult, Health, Status, within_bounds
+
+
+@dataclass
+class NLPStatus(Status):
+    """One re-optimisation: IPOPT's iterations and success, and the plan's fuel."""
+
+    iterations: int = 0
+    success: bool = False
+    solve_time_s: float = 0.0
+    fuel_kg: float = 0.0
 
 
 class NLPGuidance:
@@ -37,7 +49,7 @@ class NLPGuidance:
         self.problem, self.n = problem, intervals
         self.nlp = EnergyDomainNLP(problem, intervals)
         # capped as a flight NLP guidance would be; a capped solve keeps the previous guess
-        options = _ipopt_options(0, **_WARM_START, warm_start_init_point="yes", max_iter=max_iterations)
+        options = ipopt_options(0, **WARM_START_OPTIONS, warm_start_init_point="yes", max_iter=max_iterations)
         self.solver = self.nlp.solver(options)
         self._guess = reference
         self._duals = None
@@ -63,7 +75,7 @@ class NLPGuidance:
         zn, wn, zm, wm, _ = hs.unpack(sol["x"])
         state = (X_OFFSET[:, None] + X_SCALE[:, None] * interleave(zn, zm)).T
         control = (U_SCALE[:, None] * interleave(wn, wm)).T
-        control = np.clip(control, pr.u_lower, pr.u_upper)
+        control = within_bounds(control, pr.u_lower, pr.u_upper)
         traj = Trajectory(
             energy=grid,
             state=state,
@@ -74,10 +86,13 @@ class NLPGuidance:
         )
         if stats["success"]:
             self._guess, self._duals = traj, (sol["lam_x"], sol["lam_g"])
-        status = {
-            "iterations": int(stats["iter_count"]),
-            "success": bool(stats["success"]),
-            "solve_time_s": elapsed,
-            "fuel_kg": traj.fuel_kg,
-        }
-        return ScheduleResult(command=traj, status=status)
+        status = NLPStatus(
+            iterations=int(stats["iter_count"]),
+            success=bool(stats["success"]),
+            solve_time_s=elapsed,
+            fuel_kg=traj.fuel_kg,
+            time_s={"total": elapsed},
+        )
+        return GuidanceResult(
+            command=traj, status=status, health=Health(step_accepted=status.success), plan=traj
+        )

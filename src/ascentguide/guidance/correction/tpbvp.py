@@ -33,7 +33,8 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import solve_banded
 
-from ..trajectory import simpson
+from ...model.trajectory import simpson
+from .linesearch import Symbolic, backtrack, penalty_weight
 
 SCHEMES = ("simpson", "hermite-simpson")
 
@@ -62,7 +63,7 @@ class LinearTPBVP:
         measure. Without it every control is free (the paper's smoothing).
     curvature : casadi.Function, optional
         ``w -> nw x nw``, added to H_ww before the floor: a curvature the
-        exact Hessian lacks (see :class:`.correction.GuidanceOptions`). Like
+        exact Hessian lacks (see :class:`.options.CorrectionOptions`). Like
         the floor it changes the direction, not the fixed point.
     """
 
@@ -74,7 +75,7 @@ class LinearTPBVP:
         self.nW = W.size1_out(0)
         self.n_points = 2 * nodes + 1
         self.n_unknowns = 2 * self.nz * (nodes + 1) + self.nW
-        self._F, self._G = F, G
+        self.F, self.G = F, G
         zN = ca.SX.sym("zN", self.nz)
         #: z(s_f) -> (W, W_z): the terminal conditions and their Jacobian
         self._terminal = ca.Function("terminal", [zN], [W(zN), ca.jacobian(W(zN), zN)])
@@ -127,7 +128,8 @@ class LinearTPBVP:
         untilted = ca.substitute(ca.vertcat(*[ca.vec(b) for b in light]), tilt, ca.SX.zeros(nz + nw))
         self.point_light = ca.Function("point_light", [z, w, lam, p], [ca.cse(untilted)])
 
-    def _unpack(self, column, shapes=None):
+    def unpack(self, column, shapes=None):
+        """The point function's packed column as its blocks (f, g, their derivatives, ...)."""
         out, k = [], 0
         for r, c in shapes or self._block_shapes:
             out.append(ca.reshape(column[k : k + r * c], r, c))
@@ -199,7 +201,7 @@ class LinearTPBVP:
         blocks = self.first_derivatives(Z, Wp, Lam, p, s)
         Lm = 0.5 * (Lam[:, :-1] + Lam[:, 1:])
         Lall = self._interleave(Lam, Lm)
-        pts = [self._unpack(blocks[:, j], self._light_shapes) for j in range(2 * N + 1)]
+        pts = [self.unpack(blocks[:, j], self._light_shapes) for j in range(2 * N + 1)]
         # the free controls' stationarity residual (pinned ones keep their multiplier)
         tilt_w = ca.horzcat(*[pt[-1] for pt in pts])
         # -H_z at each point, with dw = 0 once tilt_w holds
@@ -240,7 +242,7 @@ class LinearTPBVP:
 
         def at(j, dzj, lamj):
             """dw, the linear part of dz', all of dz', and lambda' at point j."""
-            g, f, gz, gw, fz, fw, hzz, hwz, hww, mask, dw_pin, _ = self._unpack(Bs[:, j])
+            g, f, gz, gw, fz, fw, hzz, hwz, hww, mask, dw_pin, _ = self.unpack(Bs[:, j])
             # free rows: H_ww dw = -(H_w + H_wz dz + F_w^T lambda); pinned rows: dw = dw_pin
             free = ca.diag(1 - mask)
             kkt = free @ hww + ca.diag(mask)
@@ -284,7 +286,7 @@ class LinearTPBVP:
         Z, zc, s = ca.SX.sym("Z", nz, N + 1), ca.SX.sym("zc", nz), ca.SX.sym("s", N + 1)
         dZ, dW = ca.SX.sym("dZ", nz, N + 1), ca.SX.sym("dW", nw, 2 * N + 1)
         shift = ca.SX.sym("shift", nz, N + 1)
-        pts = [self._unpack(Bs[:, j]) for j in range(2 * N + 1)]
+        pts = [self.unpack(Bs[:, j]) for j in range(2 * N + 1)]
         # the terminal cost shift(s_f) . z(s_f) that the transversality shift stands for
         cost, dcost, defects = ca.dot(shift[:, N], Z[:, N]), ca.dot(shift[:, N], dZ[:, N]), []
         for i in range(1, N + 1):
@@ -356,14 +358,13 @@ class LinearTPBVP:
         self.defects = ca.Function("defects", [Z, Wp, p, s], [simpson_defects(Fn_only, Fm_only), Zm_only])
 
     # -- the whole correction step as one function (for code generation) ---
-    def step_function(self, armijo, backtrack, max_backtracks, solver="qr"):
+    def step_function(self, options, solver="qr"):
         """One correction step, linearise to update, as a single CasADi function.
 
-        The same algorithm as :meth:`CorrectionGuidance.step`: eta rule, exact
-        L1 penalty, Armijo backtracking with l = backtrack^m. The line search
-        is a chain of short-circuit conditionals, so trial m is evaluated only
-        if trial m - 1 failed (as the Python loop does); the linear solve is
-        CasADi's sparse QR, which generates C.
+        The same algorithm as :meth:`CorrectionGuidance.step`, the same eta
+        rule and Armijo backtracking (:mod:`.linesearch`, whose symbolic
+        trials short-circuit: trial m is evaluated only if trial m - 1
+        failed); the linear solve is CasADi's sparse QR, which generates C.
 
         Inputs ``(Z, Wp, Lam, z_c, p, s, eta_prev, tilt, shift)``; outputs
         ``(Z_new, Wp_new, Lam_new, stats)`` with ``stats = [step, eta, penalty,
@@ -383,21 +384,17 @@ class LinearTPBVP:
         lam_max = ca.mmax(ca.fabs(lam_new))
         finite = lam_max == lam_max  # false for NaN
         lam_max = ca.if_else(finite, lam_max, 0.0)
-        eta = ca.if_else(eta_prev >= 1.1 * lam_max, eta_prev, 1.5 * lam_max)
-        eta = ca.if_else(ca.logic_and(violation > 1e-14, dcost > 0), ca.fmax(eta, 2 * dcost / violation), eta)
+        eta = penalty_weight(eta_prev, lam_max, violation, dcost, Symbolic)
         penalty = cost + eta * violation
         delta_p = dcost - eta * violation
 
-        def trial(m):
-            step = backtrack**m
+        def trial_penalty(step):
             c_t, d_t, w_t, i_t = self.merit(Z + step * dz, Wp + step * dw, zc, p, s, T, shift)
-            value = c_t + eta * (d_t + w_t + i_t)
-            ok = value <= penalty + armijo * step * delta_p
-            fail = ca.vertcat(0.0, penalty) if m == max_backtracks else trial(m + 1)
-            return ca.if_else(ok, ca.vertcat(step, value), fail, True)
+            return c_t + eta * (d_t + w_t + i_t)
 
         descent = ca.logic_and(delta_p < 0, finite)
-        chosen = ca.if_else(descent, trial(0), ca.vertcat(0.0, penalty), True)
+        searched = backtrack(penalty, delta_p, trial_penalty, options, Symbolic)
+        chosen = ca.if_else(descent, searched, ca.vertcat(0.0, penalty, 0.0), True)
         step = chosen[0]
         hu = ca.if_else(finite, ca.mmax(ca.fabs(blocks[-nw:, :])), ca.inf)
         stats = ca.vertcat(step, eta, penalty, chosen[1], delta_p, cost, violation, defect, w_err, init, hu)
@@ -420,11 +417,5 @@ class LinearTPBVP:
         ab[self.upper + self._rows - self._cols, self._cols] = np.asarray(A.nonzeros())
         try:
             return solve_banded((self.lower, self.upper), ab, np.asarray(b).ravel(), check_finite=False)
-        except np.linalg.LinAlgError:
+        except (np.linalg.LinAlgError, ValueError):
             return np.full(self.n_unknowns, np.nan)
-
-    def unknowns_per_node(self, X):
-        """Split a solution vector into (dz, lambda) per node and omega."""
-        per = 2 * self.nz
-        nodes = X[: per * (self.N + 1)].reshape(self.N + 1, per)
-        return nodes[:, : self.nz].T, nodes[:, self.nz :].T, X[per * (self.N + 1) :]

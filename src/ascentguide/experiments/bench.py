@@ -1,4 +1,4 @@
-"""Cost per guidance cycle, side by side in one run (issue 5).
+"""Cost per guidance cycle, side by side in one run.
 
 :func:`run` replays the navigation states of a closed-loop case-4 flight
 (the states the correction guidance was given, latency included) through:
@@ -19,13 +19,21 @@ how one step's cost grows with N. Every figure is measured in the same run.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import platform
 import tempfile
 import time
 
 import numpy as np
+
+from .. import assemble
+from ..closedloop import fly
+from ..guidance import codegen
+from ..guidance.correction import CorrectionGuidance
+from ..guidance.nlp import NLPGuidance
+from ..guidance.tracking import TrackingGuidance
+from ..model.dynamics import si_from_normalised
+from .flight import fly_case
 
 
 def machine():
@@ -56,27 +64,28 @@ def _summary(ms):
 
 def record_states(scenario, case):
     """The inputs the correction guidance was given over a closed-loop flight of ``case``."""
-    from .closedloop import fly
-    from .guidance.correction import CorrectionGuidance
-
-    nominal = scenario.problem()
+    nominal = assemble.problem(scenario)
     reference = _reference(scenario)
-    law = CorrectionGuidance(nominal, reference, scenario.guidance.options())
-    states, step = [], law.step
-
-    def recording(x, time_s=None):
-        states.append(np.array(x, float))
-        return step(x, time_s)
-
-    law.step = recording
+    law = Recording(CorrectionGuidance(nominal, reference, assemble.correction_options(scenario)))
     fly(
-        scenario.problem(case),
+        assemble.problem(scenario, case),
         nominal,
         law,
         reference.control_at_energy,
-        scenario.guidance.flight_options(),
+        assemble.flight_options(scenario),
     )
-    return np.array(states)
+    return np.array(law.states)
+
+
+class Recording:
+    """A law that records the navigation states it is given, then steps the law it wraps."""
+
+    def __init__(self, law):
+        self.law, self.states = law, []
+
+    def step(self, navigation_state_si, time_s=None):
+        self.states.append(np.array(navigation_state_si, float))
+        return self.law.step(navigation_state_si, time_s)
 
 
 _NOMINAL = {}
@@ -84,18 +93,11 @@ _NOMINAL = {}
 
 def _solved(scenario):
     """``(nominal optimum, reference the laws fly)`` of the scenario, solved once per benchmark run."""
-    from .cli import solve_offline, solve_reference
-
-    key = id(scenario)
+    key = scenario.model_dump_json()
     if key not in _NOMINAL:
-        nominal = solve_offline(scenario)
-        # holding scenario keeps its id unique
-        _NOMINAL[key] = (scenario, nominal, solve_reference(scenario, nominal))
-    return _NOMINAL[key][1:]
-
-
-def _nominal(scenario):
-    return _solved(scenario)[0]
+        nominal = assemble.solve_offline(scenario)
+        _NOMINAL[key] = (nominal, assemble.solve_reference(scenario, nominal))
+    return _NOMINAL[key]
 
 
 def _reference(scenario):
@@ -130,18 +132,15 @@ def _per_cycle_match(make, compiled, states):
     Both start every cycle from (a)'s state, so the figure is the step's own
     agreement, not rounding carried over hundreds of cycles.
     """
-    import copy
-
     law_a, law_b = make(), make()
     law_b.use_compiled_step(compiled)
     worst = 0.0
     for x in states:
-        law_b._ref, law_b.eta = law_a._ref, law_a.eta
-        law_b._reference, law_b._last = law_a._reference, copy.copy(law_a._last)
+        law_b.restore(law_a.snapshot())
         ra, rb = law_a.step(x), law_b.step(x)
         worst = max(
             worst,
-            _relative_difference(rb.reference.state, ra.reference.state),
+            _relative_difference(rb.plan.state, ra.plan.state),
             _relative_difference(rb.command.control, ra.command.control),
         )
     return worst
@@ -149,17 +148,12 @@ def _per_cycle_match(make, compiled, states):
 
 def n_scaling(scenario, nodes=(5, 10, 20, 40, 80), repeats=30):
     """Median step time (Python path) at a frozen state for each N, and the fitted exponent."""
-    from .dynamics import si_from_normalised
-    from .guidance.correction import CorrectionGuidance
-
-    nominal = scenario.problem()
+    nominal = assemble.problem(scenario)
     reference = _reference(scenario)
     x0 = si_from_normalised(nominal.vehicle, nominal.x0)
     rows = []
     for n in nodes:
-        options = scenario.guidance.options()
-        options.nodes = n
-        law = CorrectionGuidance(nominal, reference, options)
+        law = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, nodes=n))
         for _ in range(5):  # converge first: the steady state of a cycle
             law.step(x0)
         ms, results = replay(law, [x0] * repeats)
@@ -191,28 +185,18 @@ def n_scaling(scenario, nodes=(5, 10, 20, 40, 80), repeats=30):
 
 def closed_loop_breakdown(scenario, laws=("correction",)):
     """Where the wall time of closed-loop runs goes, per case: plant, guidance, prediction, recording."""
-    from .cli import solve_offline
-    from .reproduce import run_case
-
     reference = _reference(scenario)
     out = {}
     for case in (c.name for c in scenario.cases):
-        hindsight = solve_offline(scenario, case, nominal=_nominal(scenario)).fuel_kg
         for law in laws:
-            row, _ = run_case(scenario, case, law, reference, hindsight)
-            out[f"{case}/{law}"] = row["wall_time_s"]
+            out[f"{case}/{law}"] = fly_case(scenario, case, law, reference).row["wall_time_s"]
     return out
 
 
 def run(scenario, case="case4", quick=False, with_c=True, progress=print):
     """Run the whole benchmark; returns the JSON-ready figures."""
-    from . import codegen
-    from .guidance.correction import CorrectionGuidance
-    from .guidance.replan import NLPGuidance
-    from .guidance.tracking import TrackingGuidance
-
     t_start = time.perf_counter()
-    nominal, reference = scenario.problem(), _reference(scenario)
+    nominal, reference = assemble.problem(scenario), _reference(scenario)
     progress(f"recording the navigation states of a closed-loop {case} flight")
     states = record_states(scenario, case)
     if quick:
@@ -220,17 +204,18 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
     result = {"machine": machine(), "case": case, "cycles": len(states), "nodes": scenario.guidance.nodes}
 
     def correction():
-        return CorrectionGuidance(nominal, reference, scenario.guidance.options())
+        return CorrectionGuidance(nominal, reference, assemble.correction_options(scenario))
 
     progress(f"(a) correction step, Python and CasADi path, {len(states)} cycles")
     law_a = correction()
     ms_a, res_a = replay(law_a, states)
     result["correction_ms"] = _summary(ms_a)
     result["correction_phases_ms_median"] = _phase_medians(res_a)
-    if scenario.guidance.anchored:  # the anchor's offsets cost a little: the paper's problem beside it
-        options = dataclasses.replace(scenario.guidance.options(), anchored=False)
-        ms_p, _ = replay(CorrectionGuidance(nominal, reference, options), states)
-        result["correction_paper_problem_ms"] = _summary(ms_p)
+    # the anchor's offsets cost a little: the paper's law beside it
+    ms_p, _ = replay(
+        CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, "paper")), states
+    )
+    result["correction_paper_problem_ms"] = _summary(ms_p)
 
     if with_c and codegen.compiler() is not None:
         progress("(b) generating and compiling the C step")
@@ -252,17 +237,17 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
         result["correction_c_in_c_loop_ms"] = float(example["microseconds_per_step"][0]) / 1e3
         result["c_matches_python_per_cycle_max_relative"] = _per_cycle_match(correction, compiled, states)
         result["c_flight_long_drift_max_relative"] = max(
-            _relative_difference(rb.reference.state, ra.reference.state) for ra, rb in zip(res_a, res_b)
+            _relative_difference(rb.plan.state, ra.plan.state) for ra, rb in zip(res_a, res_b)
         )
 
     progress(f"(c) NLP guidance: IPOPT, N = {scenario.guidance.nodes}, warm-started")
     ms_c, res_c = replay(NLPGuidance(nominal, reference, scenario.guidance.nodes), states)
     result["ipopt_ms"] = _summary(ms_c)
-    result["ipopt_success_fraction"] = float(np.mean([r.status["success"] for r in res_c]))
-    result["ipopt_iterations_median"] = float(np.median([r.status["iterations"] for r in res_c]))
+    result["ipopt_success_fraction"] = float(np.mean([r.status.success for r in res_c]))
+    result["ipopt_iterations_median"] = float(np.median([r.status.iterations for r in res_c]))
 
     progress("(d) tracking law")
-    ms_d, _ = replay(TrackingGuidance(nominal, reference), states)
+    ms_d, _ = replay(TrackingGuidance(nominal, reference, assemble.tracking_options(scenario)), states)
     result["tracking_ms"] = _summary(ms_d)
 
     flat = {

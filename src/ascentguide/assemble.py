@@ -1,0 +1,222 @@
+"""From a scenario to what flies: problems, off-line references and guidance laws by name.
+
+The one place where the scenario's fields meet the library's objects, and so
+the one place where the named laws and their defaults are defined.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+from .closedloop import FlightOptions
+from .guidance.correction import PAPER, CorrectionGuidance, CorrectionOptions
+from .guidance.estimation import AeroEstimator
+from .guidance.tracking import TrackingGuidance, TrackingOptions
+from .model.problem import AscentProblem
+from .model.vehicle import KeshmiriAero, PointMassVehicle, TableAero, WangStengelAero
+from .offline import solve_energy_domain
+from .scenario import DEFAULT_LAW, LAW_NAMES, CaseSpec, ScenarioError
+
+
+class SolveError(RuntimeError):
+    """An off-line NLP that did not converge; the message says which problem and IPOPT's status."""
+
+
+@dataclass(frozen=True)
+class LawSpec:
+    """A named guidance law: what it is, and the correction options it changes (None: tracking)."""
+
+    description: str
+    correction: dict | None = None
+    estimator: bool = False
+
+
+#: The named laws. Each row is the whole difference from the project's correction law.
+LAWS = {
+    "paper": LawSpec(
+        "the paper's correction guidance as published: its smoothing of every bound, exact Hessian, "
+        "its own problem on N nodes",
+        correction=PAPER,
+    ),
+    "correction": LawSpec(
+        "the project's correction guidance (default): anchored on the off-line optimum, "
+        "throttle active set, held bound curvature",
+        correction={},
+    ),
+    "correction-adaptive": LawSpec(
+        "the correction guidance, not anchored, with the in-flight estimate of the lift and drag "
+        "scale factors",
+        correction={"anchored": False},
+        estimator=True,
+    ),
+    "tracking": LawSpec("energy-indexed LQR tracking of the off-line nominal optimum"),
+}
+assert tuple(LAWS) == LAW_NAMES, "the scenario schema and the law registry name the same laws"
+DEFAULT = DEFAULT_LAW
+
+
+# -- problems -------------------------------------------------------------------
+def build_vehicle(scenario):
+    """The scenario's vehicle: the GHV with the named aerodynamics, or a user's table."""
+    v = scenario.vehicle
+    if v.aerodynamics == "table":
+        path = Path(v.aero_table_csv)
+        if not path.is_absolute() and scenario.source != "<default>":
+            path = Path(scenario.source).parent / path
+        try:
+            aero = TableAero.from_csv(path)
+        except (OSError, ValueError) as err:
+            raise ScenarioError(f"{scenario.source}: vehicle.aero_table_csv: {err}") from None
+    else:
+        aero = {"keshmiri2005": KeshmiriAero, "wang-stengel2000": WangStengelAero}[v.aerodynamics]()
+    return PointMassVehicle(
+        aerodynamics=aero, reference_area_m2=v.reference_area_m2, initial_mass_kg=v.initial_mass_kg
+    )
+
+
+def problem(scenario, case=None, vehicle=None, constraints=None):
+    """The optimal-control problem: nominal, or a case's hindsight problem.
+
+    The hindsight problem knows the case's dispersions and initial-state
+    error exactly. ``case``: a name or a :class:`CaseSpec`; ``constraints``:
+    other than the scenario's (the tracking reference's, say).
+    """
+    c, i = constraints or scenario.constraints, scenario.initial
+    case = scenario.case(case) if isinstance(case, str) else case
+    d = case or CaseSpec(name="nominal")
+    return AscentProblem(
+        vehicle=vehicle or build_vehicle(scenario),
+        initial_altitude_m=i.altitude_m + d.d_altitude_m,
+        initial_velocity_mps=i.velocity_mps + d.d_velocity_mps,
+        initial_flight_path_deg=i.flight_path_deg + d.d_flight_path_deg,
+        target_altitude_m=scenario.target.altitude_m,
+        target_velocity_mps=scenario.target.velocity_mps,
+        target_flight_path_deg=scenario.target.flight_path_deg,
+        q_max_pa=c.q_max_pa,
+        alpha_min_deg=c.alpha_min_deg,
+        alpha_max_deg=c.alpha_max_deg,
+        throttle_min=c.throttle_min,
+        throttle_max=c.throttle_max,
+        dispersion=d.dispersion,
+    )
+
+
+# -- off-line solves ------------------------------------------------------------
+def _not_converged(scenario, what, n, solution):
+    return SolveError(
+        f"{scenario.source}: the off-line NLP of {what} did not converge on {n} intervals ({solution.status})"
+    )
+
+
+def _label(case):
+    return "the nominal problem" if case is None else f"case {case!r}"
+
+
+def solve_offline(scenario, case=None, nominal=None):
+    """The off-line optimum of the nominal problem, or of a case's hindsight problem.
+
+    A hindsight problem is seeded with the nominal optimum (``nominal``, if
+    already solved): its cold start is fragile (the alpha arcs on the bound).
+    Raises :class:`SolveError` if IPOPT fails.
+    """
+    n = scenario.optimizer.intervals
+    sol = nominal if nominal is not None else solve_energy_domain(problem(scenario), n)
+    if not sol.success:
+        raise _not_converged(scenario, _label(None), n, sol)
+    if case is not None:
+        nominal_time = sol.solve_time_s
+        sol = solve_energy_domain(problem(scenario, case), n, guess=sol.trajectory)
+        sol.extra["nominal_seed_solve_time_s"] = nominal_time
+        if not sol.success:
+            raise _not_converged(scenario, _label(case), n, sol)
+    return sol
+
+
+def refine(scenario, seed, case=None):
+    """The nominal problem, or a case's hindsight problem, solved on the reference mesh from ``seed``.
+
+    The reference mesh is ``[optimizer] reference_intervals``: on the search
+    mesh the corners where alpha leaves its bound fall inside intervals, and
+    a law that follows the reference follows their error.
+    """
+    n = scenario.optimizer.reference_intervals
+    if case is None and n == seed.intervals:
+        return seed
+    sol = solve_energy_domain(problem(scenario, case), n, guess=seed.trajectory)
+    if not sol.success:
+        raise _not_converged(scenario, _label(case), n, sol)
+    return sol
+
+
+def solve_reference(scenario, nominal=None):
+    """The reference the guidance laws fly: the nominal optimum on the reference mesh.
+
+    ``nominal``: the nominal optimum on the search mesh, if already solved.
+    """
+    return refine(scenario, nominal if nominal is not None else solve_offline(scenario))
+
+
+def solve_tracking_reference(scenario, reference):
+    """The reference the tracking law follows: ``reference`` re-solved with alpha's margin.
+
+    With ``[tracking] alpha_margin_deg`` > 0 the nominal problem is solved on
+    the reference mesh, warm from ``reference``, with alpha's lower bound
+    raised by the margin; the law's commands may still use the whole range.
+    """
+    margin = scenario.tracking.alpha_margin_deg
+    if margin == 0:
+        return reference
+    n = scenario.optimizer.reference_intervals
+    sol = solve_energy_domain(
+        problem(scenario, constraints=scenario.tracking_constraints()), n, guess=reference.trajectory
+    )
+    if not sol.success:
+        raise _not_converged(
+            scenario, f"the tracking reference ([tracking] alpha_margin_deg = {margin})", n, sol
+        )
+    return sol
+
+
+# -- laws -------------------------------------------------------------------------
+def flight_options(scenario):
+    """How the closed loop is flown: cycle, latency, terminal freeze."""
+    g = scenario.guidance
+    return FlightOptions(
+        cycle_s=g.cycle_s, latency_cycles=g.latency_cycles, freeze_time_to_go_s=g.freeze_time_to_go_s
+    )
+
+
+def correction_options(scenario, law=DEFAULT, **changes):
+    """The correction options of a named law with the scenario's tuning (``changes``: a study's own)."""
+    spec = LAWS[law]
+    if spec.correction is None:
+        raise ValueError(f"{law!r} is not a correction law")
+    g = scenario.guidance
+    options = CorrectionOptions(nodes=g.nodes, sharpness=g.sharpness, throttle_sharpness=g.throttle_sharpness)
+    return dataclasses.replace(options, **spec.correction, **changes)
+
+
+def tracking_options(scenario):
+    """The tracking law's LQR weights from the scenario's ``[tracking]``."""
+    t = scenario.tracking
+    return TrackingOptions(
+        state=t.state_weights, alpha=t.alpha_weight, terminal=t.terminal_weights, gain_hold_s=t.gain_hold_s
+    )
+
+
+def make_law(name, scenario, model, reference, **changes):
+    """A guidance law by name, and the estimator it flies with (or None).
+
+    ``model``: the problem the law plans with (usually the nominal one);
+    ``reference``: the trajectory it starts from or tracks; ``changes``:
+    correction options a study varies.
+    """
+    if name not in LAWS:
+        raise ValueError(f"unknown guidance law {name!r}; laws are " + ", ".join(LAWS))
+    spec = LAWS[name]
+    if spec.correction is None:
+        return TrackingGuidance(model, reference, tracking_options(scenario)), None
+    law = CorrectionGuidance(model, reference, correction_options(scenario, name, **changes))
+    return law, (AeroEstimator(model) if spec.estimator else None)

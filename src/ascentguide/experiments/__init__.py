@@ -1,0 +1,1 @@
+"""Experiments built on the library: Table 2, hindsight optima, convergence, cost per cycle."""

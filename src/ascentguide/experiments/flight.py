@@ -1,0 +1,140 @@
+"""One closed-loop flight of a scenario's case with a named law: its record, row and outcome."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import assemble
+from ..closedloop import Flight, fly
+from ..model.dynamics import energy_of_si, normalised_from_si
+
+#: What a flight's outcome may be; ``pass`` meets every requirement of the scenario.
+OUTCOMES = ("pass", "lost", "terminal_miss", "q_exceeded")
+
+
+def outcome(row, requirements):
+    """``(outcome, reason)`` of a flight's row against the scenario's ``[requirements]``."""
+    if not row["reached_final_energy"]:
+        return "lost", row.get("failure") or "the final energy was not reached"
+    r = requirements
+    misses = [
+        f"{key} {row[key]:+.4g} beyond {limit:g}"
+        for key, limit in (("dr_f_m", r.dr_f_m), ("dv_f_mps", r.dv_f_mps), ("dgamma_f_deg", r.dgamma_f_deg))
+        if not abs(row[key]) <= limit
+    ]
+    if misses:
+        return "terminal_miss", "; ".join(misses)
+    if not row["q_max_pa"] <= r.q_max_pa:
+        return "q_exceeded", f"q_max {row['q_max_pa'] / 1e3:.2f} kPa above {r.q_max_pa / 1e3:.2f}"
+    return "pass", ""
+
+
+def flight_record(truth, flight):
+    """Time histories (SI) and per-cycle status of a flight, as plain arrays."""
+    x = np.asarray(normalised_from_si(truth.vehicle, flight.x_si.T))
+    n = x.shape[1]
+    q, mach = (
+        np.asarray(v).ravel()
+        for v in truth.dynamics.outputs.map(n)(x, flight.command.T, truth.dispersion)[:2]
+    )
+    cycles = flight.cycles
+    keys = sorted({k for c in cycles for k, v in c.items() if np.isscalar(v) and not isinstance(v, str)})
+    return {
+        "time_s": flight.t_s,
+        "altitude_m": flight.x_si[:, 0],
+        "velocity_mps": flight.x_si[:, 1],
+        "flight_path_deg": np.degrees(flight.x_si[:, 2]),
+        "mass_kg": flight.x_si[:, 3],
+        "alpha_deg": np.degrees(flight.command[:, 0]),
+        "throttle": flight.command[:, 1],
+        "q_pa": q,
+        "mach": mach,
+        "energy": energy_of_si(flight.x_si[:, 0], flight.x_si[:, 1]),
+        "fuel_kg": flight.x_si[0, 3] - flight.x_si[:, 3],
+        "cycles": {k: np.array([c.get(k, np.nan) for c in cycles], float) for k in keys},
+    }
+
+
+def trajectory_series(problem, trajectory):
+    """Named time histories (SI) of an off-line trajectory, for figures and JSON."""
+    q = np.asarray(
+        problem.dynamics.outputs.map(len(trajectory.energy))(
+            trajectory.state.T, trajectory.control.T, problem.dispersion
+        )[0]
+    ).ravel()
+    return {
+        "time_s": trajectory.time_s,
+        "altitude_m": trajectory.altitude_m,
+        "velocity_mps": trajectory.velocity_mps,
+        "flight_path_deg": trajectory.flight_path_deg,
+        "alpha_deg": trajectory.alpha_deg,
+        "throttle": trajectory.throttle,
+        "q_pa": q,
+    }
+
+
+@dataclass
+class CaseFlight:
+    """A flown case: the closed loop's :class:`Flight`, its table row and its time histories."""
+
+    flight: Flight
+    row: dict
+    record: dict
+
+    @property
+    def terminal_errors(self):
+        """Altitude, speed and flight-path errors at E_f (m, m/s, deg)."""
+        return {k: self.row[k] for k in ("dr_f_m", "dv_f_mps", "dgamma_f_deg")}
+
+    @property
+    def outcome(self):
+        return self.row["outcome"]
+
+
+def fly_case(scenario, case, law=assemble.DEFAULT, reference=None, progress=None):
+    """Fly the scenario's ``case`` (a name, or None for the nominal vehicle) with a named law.
+
+    ``reference``: the trajectory the law starts from or tracks (an
+    :class:`~ascentguide.model.trajectory.Trajectory`); by default the
+    scenario's reference (:func:`ascentguide.assemble.solve_reference`), or
+    the tracking reference for the tracking law. Solving it takes a few
+    seconds: pass it to fly several cases.
+    """
+    if reference is None:
+        solution = assemble.solve_reference(scenario)
+        if law == "tracking":
+            solution = assemble.solve_tracking_reference(scenario, solution)
+        reference = solution.trajectory
+    model = assemble.problem(scenario)
+    truth = assemble.problem(scenario, case)
+    guidance, estimator = assemble.make_law(law, scenario, model, reference)
+    options = assemble.flight_options(scenario)
+    flight = fly(
+        truth, model, guidance, reference.control_at_energy, options, estimator=estimator, progress=progress
+    )
+    t0 = time.perf_counter()
+    record = flight_record(truth, flight)
+    recording_s = time.perf_counter() - t0
+    ms = flight.cycle_ms()
+    row = {
+        "case": case or "nominal",
+        "guidance": law,
+        "law": law,
+        **flight.terminal_errors(truth),
+        "fuel_kg": flight.fuel_kg,
+        "q_max_pa": float(np.max(record["q_pa"])),
+        "alpha_min_deg": float(np.min(record["alpha_deg"])),
+        "alpha_max_deg": float(np.max(record["alpha_deg"])),
+        "final_time_s": float(flight.t_s[-1]),
+        "reached_final_energy": flight.reached_final_energy,
+        "failure": flight.failure,
+        "cycles": len(flight.cycles),
+        "cycle_ms_median": float(np.median(ms)) if len(ms) else 0.0,
+        "cycle_ms_max": float(np.max(ms)) if len(ms) else 0.0,
+        "wall_time_s": {**{k: float(v) for k, v in flight.wall_time_s.items()}, "recording": recording_s},
+    }
+    row["outcome"], row["outcome_reason"] = outcome(row, scenario.requirements)
+    return CaseFlight(flight=flight, row=row, record=record)

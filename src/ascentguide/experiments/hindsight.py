@@ -1,0 +1,168 @@
+"""Hindsight optima: the best off-line optimum of a case with its dispersion known, and on a flight's terms.
+
+IPOPT finds local optima, so each is solved from several seeds (the nominal
+optima, the reference, every flight of the case) and the lowest fuel kept.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from .. import assemble
+from ..model.dynamics import normalised_from_si
+from ..model.trajectory import Trajectory
+from ..offline import OptimalSolution
+from ..reporting.files import write_json
+from .flight import trajectory_series
+
+
+def equal_terms(scenario, case, row, seeds):
+    """The hindsight optimum on a flight's own terms, and the flight's gap to it.
+
+    The target becomes the flight's landing and the q limit its q_max (if
+    above the limit): a law that lands looser than asked, or rides above
+    the q limit, is not credited for it. The flight is feasible for this
+    problem, so its fuel is at least this optimum's (up to discretisation).
+    IPOPT finds local optima: it is solved from each of ``seeds`` (off-line
+    solutions, e.g. the case's hindsight optimum and the nominal one, or
+    flights, see :func:`flown_seed`) and the lowest fuel is kept. NaN if
+    the flight missed E_f or no solve converged.
+    """
+    nan = {"equal_terms_fuel_kg": float("nan"), "equal_terms_gap_percent": float("nan")}
+    if not row["reached_final_energy"]:
+        return nan
+    t, c = scenario.target, scenario.constraints
+    target = t.model_copy(
+        update={
+            "altitude_m": t.altitude_m + row["dr_f_m"],
+            "velocity_mps": t.velocity_mps + row["dv_f_mps"],
+            "flight_path_deg": t.flight_path_deg + row["dgamma_f_deg"],
+        }
+    )
+    limits = c.model_copy(update={"q_max_pa": max(c.q_max_pa, row["q_max_pa"])})
+    # Continuation: the q limit first, then the target; both at once from the
+    # hindsight optimum failed to converge for a flight 4.8 % above the q limit.
+    stages = [scenario.model_copy(update={"constraints": limits})] if limits.q_max_pa > c.q_max_pa else []
+    stages.append(scenario.model_copy(update={"target": target, "constraints": limits}))
+
+    def solved(solution):
+        for stage in stages:
+            solution = assemble.solve_offline(stage, case, nominal=solution)
+        return solution
+
+    found = lowest(solved, dict(enumerate(seeds)))
+    if found is None:
+        return nan
+    fuel = found[1].fuel_kg
+    return {"equal_terms_fuel_kg": fuel, "equal_terms_gap_percent": 100 * (row["fuel_kg"] / fuel - 1)}
+
+
+def lowest(solve, seeds):
+    """``(label, solution)`` of the lowest fuel of ``solve(seed)`` over ``seeds`` (label -> seed).
+
+    IPOPT finds local optima; a seed it fails from is skipped. None if it failed from all.
+    """
+    best = None
+    for label, seed in seeds.items():
+        try:
+            found = solve(seed)
+        except RuntimeError:
+            continue
+        if best is None or found.fuel_kg < best[1].fuel_kg:
+            best = (label, found)
+    return best
+
+
+def flown_seed(truth, record):
+    """A flight's own trajectory (normalised, against energy) as a seed of an off-line solve.
+
+    An :class:`~ascentguide.offline.OptimalSolution` whose status is "flown".
+    The flight is feasible for its equal-terms problem, so it is a natural
+    start where the optimal seeds fail.
+    """
+    x_si = np.stack([record["altitude_m"], record["velocity_mps"], np.radians(record["flight_path_deg"])])
+    x = np.asarray(normalised_from_si(truth.vehicle, np.vstack([x_si, record["mass_kg"]]))).T
+    e = np.asarray(record["energy"])
+    rising = np.concatenate([[True], np.diff(e) > 0])  # interpolation wants increasing energy
+    control = np.stack([np.radians(record["alpha_deg"]), record["throttle"]], axis=1)
+    trajectory = Trajectory(
+        energy=e[rising],
+        state=x[rising],
+        control=control[rising],
+        time_s=np.asarray(record["time_s"])[rising],
+        mass_ref_kg=truth.vehicle.initial_mass_kg,
+    )
+    return OptimalSolution(
+        trajectory=trajectory,
+        fuel_kg=trajectory.fuel_kg,
+        final_time_s=float(trajectory.time_s[-1]),
+        solve_time_s=0.0,
+        iterations=0,
+        success=True,
+        status="flown",
+        intervals=0,  # plant samples, not a mesh
+    )
+
+
+def best_hindsight(scenario, case, solution, flown, reference, cache_path, fresh=False):
+    """The lowest hindsight optimum found: from the nominal optima and from every flight of the case.
+
+    ``solution`` is the nominal-seeded optimum (None if that solve failed),
+    ``flown`` the flights as seeds (:func:`flown_seed`) by law, both on the
+    search mesh; the case is also solved on the reference mesh from
+    ``reference`` (the solution the laws fly). The result is cached at
+    ``cache_path`` (None: not cached).
+    """
+    if cache_path is not None and cache_path.exists() and not fresh:
+        return json.loads(cache_path.read_text())
+    first = {} if solution is None else {"nominal": solution}  # None: the nominal-seeded solve failed
+    seeds = {**first, **flown, "reference": reference}
+
+    def solved(seed):
+        if seed is solution:
+            return solution
+        if seed is reference:
+            return assemble.refine(scenario, reference, case)
+        return assemble.solve_offline(scenario, case, nominal=seed)
+
+    found = lowest(solved, seeds)
+    if found is None:
+        raise assemble.SolveError(f"{scenario.source}: no hindsight optimum of case {case!r} from any seed")
+    seed, best = found
+    record = {
+        "series": trajectory_series(assemble.problem(scenario, case), best.trajectory),
+        "fuel_kg": best.fuel_kg,
+        "final_time_s": best.final_time_s,
+        "status": best.status,
+        "seed": seed,
+        "intervals": best.intervals,
+        "nominal_seed_fuel_kg": float("nan") if solution is None else solution.fuel_kg,
+    }
+    if cache_path is not None:
+        write_json(cache_path, record)
+    return record
+
+
+def hindsight_optimum(scenario, case, reference=None, flights=()):
+    """The hindsight optimum of ``case``: its fuel (kg), its time histories (``series``), how it was found.
+
+    ``reference``: the scenario's reference solution, if already solved;
+    ``flights``: :class:`~ascentguide.experiments.flight.CaseFlight` objects
+    of the case whose trajectories seed the search too.
+    """
+    nominal = assemble.solve_offline(scenario)
+    reference = reference or assemble.solve_reference(scenario, nominal)
+    try:
+        solution = assemble.solve_offline(scenario, case, nominal=nominal)
+    except assemble.SolveError:
+        solution = None
+    truth = assemble.problem(scenario, case)
+    flown = {f.row["law"]: flown_seed(truth, f.record) for f in flights}
+    return best_hindsight(scenario, case, solution, flown, reference, None)
+
+
+def gap_percent(fuel_kg, hindsight_fuel_kg):
+    """A flight's fuel above the hindsight optimum, in percent."""
+    return 100 * (fuel_kg / hindsight_fuel_kg - 1)

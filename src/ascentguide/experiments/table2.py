@@ -1,0 +1,181 @@
+"""The paper's Table 2 and Figures 4 to 8: every case, every named law, and the hindsight optimum.
+
+:func:`reproduce` flies every case of a scenario with every law, finds each
+case's hindsight optimum and each flight's optimum on its own terms, and
+writes the table, the histories and the figures. Flights are cached
+(:mod:`.cache`), so an interrupted run resumes.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from functools import partial
+from pathlib import Path
+
+from .. import assemble
+from ..reporting.figures import plot_figures
+from ..reporting.files import write_atomic, write_json
+from ..reporting.netcdf import write_histories
+from ..reporting.tables import table_csv
+from ..scenario import ScenarioError
+from .cache import fingerprint, load_run, save_run
+from .flight import fly_case
+from .hindsight import best_hindsight, equal_terms, flown_seed, gap_percent
+from .runner import on_local_cluster
+
+LAWS = ("paper", "correction", "correction-adaptive", "tracking")
+
+
+def reproduce_case(
+    scenario,
+    case,
+    laws,
+    nominal_solution,
+    reference_solution,
+    runs_dir,
+    fresh,
+    progress=None,
+    tracking_reference=None,
+):
+    """One case: every law's flight, the hindsight optimum and each flight's equal-terms optimum.
+
+    ``tracking_reference``: the trajectory the tracking law follows, if not
+    the reference (``[tracking] alpha_margin_deg``).
+
+    Each flight is cached in ``runs_dir`` as soon as it is flown. ``progress``
+    is called with the number of flights done (a float, within a flight).
+
+    Returns
+    -------
+    rows : list of dict
+    records : dict
+        Time histories by law.
+    hindsight : dict
+    """
+    reference = reference_solution.trajectory
+    try:
+        h = assemble.solve_offline(scenario, case, nominal=nominal_solution)
+    except assemble.SolveError:
+        h = None  # the flights and the reference seed the hindsight below
+    provisional = float("nan") if h is None else h.fuel_kg
+    rows, records, paths = [], {}, []
+    for k, law_name in enumerate(laws):
+        path = runs_dir / f"{case}-{law_name}.json"
+        if path.exists() and not fresh:
+            row, record = load_run(path)
+        else:
+            on_flight = None if progress is None else (lambda fraction, k=k: progress(k + fraction))
+            own = (
+                tracking_reference if law_name == "tracking" and tracking_reference is not None else reference
+            )
+            flown = fly_case(scenario, case, law_name, own, on_flight)
+            row, record = flown.row, flown.record
+            row["hindsight_fuel_kg"] = provisional
+            save_run(path, row, record)  # saved at once; its optimum on equal terms follows
+        if progress is not None:
+            progress(k + 1)
+        rows.append(row)
+        paths.append(path)
+        records[law_name] = record
+    # IPOPT finds local optima; every flight of the case seeds both optima below
+    truth = assemble.problem(scenario, case)
+    flown = {law: flown_seed(truth, records[law]) for law in laws}
+    hindsight = best_hindsight(
+        scenario, case, h, flown, reference_solution, runs_dir / f"{case}-hindsight.json", fresh
+    )
+    seeds = tuple(x for x in (h, nominal_solution, *flown.values()) if x is not None)
+    for path, row, law_name in zip(paths, rows, laws):
+        if "equal_terms_fuel_kg" not in row:
+            row.update(equal_terms(scenario, case, row, seeds))
+            save_run(path, row, records[law_name])
+        row["hindsight_fuel_kg"] = hindsight["fuel_kg"]
+        row["gap_percent"] = gap_percent(row["fuel_kg"], row["hindsight_fuel_kg"])
+    return rows, records, hindsight
+
+
+def reproduce(
+    scenario, out_dir="results", laws=LAWS, fresh=False, show_progress=True, workers=None, verbose=False
+):
+    """Run every case with every law and the hindsight optimum; write Table 2, figures, histories.
+
+    ``workers``: processes of a local Dask cluster, one case each at a time
+    (default: the machine's cores, at most one per case); 1 runs in this
+    process, with a progress bar per flight.
+
+    Returns
+    -------
+    dict
+        ``rows`` (one per case and law, each with its ``outcome``),
+        ``hindsight`` (per case), ``default_law``, ``passed`` (every row
+        passed), the nominal off-line optimum and the wall time.
+    """
+    from tqdm import tqdm
+
+    if not scenario.cases:
+        raise ScenarioError(f"{scenario.source}: no [[cases]] to fly; reproduce needs at least one")
+    unknown = [law for law in laws if law not in assemble.LAWS]
+    if unknown:
+        raise ScenarioError(f"unknown law {unknown[0]!r}; laws are " + ", ".join(assemble.LAWS))
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    runs_dir = out / "runs" / fingerprint(scenario, laws)
+    nominal_solution = assemble.solve_offline(scenario)
+    reference_solution = assemble.solve_reference(scenario, nominal_solution)
+    reference = reference_solution.trajectory
+    tracking_solution = (
+        assemble.solve_tracking_reference(scenario, reference_solution) if "tracking" in laws else None
+    )
+    cases = [c.name for c in scenario.cases]
+    workers = min(len(cases), workers or os.cpu_count() or 1)
+    bar = tqdm(total=len(cases) * len(laws), unit="flight", disable=not show_progress, leave=False)
+    run = partial(
+        reproduce_case,
+        scenario,
+        laws=laws,
+        nominal_solution=nominal_solution,
+        reference_solution=reference_solution,
+        runs_dir=runs_dir,
+        fresh=fresh,
+        tracking_reference=None if tracking_solution is None else tracking_solution.trajectory,
+    )
+    per_case = None
+    if workers > 1:
+        per_case = on_local_cluster(cases, run, workers, lambda _: bar.update(len(laws)), verbose)
+    if per_case is None:
+        per_case = []
+        for n, case in enumerate(cases):
+            bar.set_description(case)
+
+            def progress(flights, n=n):
+                bar.n = n * len(laws) + flights
+                bar.refresh()
+
+            per_case.append(run(case, progress=progress))
+    rows = [row for case_rows, _, _ in per_case for row in case_rows]
+    records = {(case, law): rec for case, (_, recs, _) in zip(cases, per_case) for law, rec in recs.items()}
+    hindsight = {case: h for case, (_, _, h) in zip(cases, per_case)}
+    series = {case: h.pop("series", None) for case, h in hindsight.items()}
+    bar.close()
+    default = scenario.guidance.law if scenario.guidance.law in laws else laws[0]
+    result = {
+        "rows": rows,
+        "hindsight": hindsight,
+        "default_law": default,
+        "passed": all(r["outcome"] == "pass" for r in rows),
+        "nominal_offline_fuel_kg": nominal_solution.fuel_kg,
+        "reference_fuel_kg": reference.fuel_kg,
+        "tracking_reference_fuel_kg": None
+        if tracking_solution is None
+        else tracking_solution.trajectory.fuel_kg,
+        "q_limit_pa": scenario.constraints.q_max_pa,
+        "requirements": scenario.requirements.model_dump(),
+        "latency_cycles": scenario.guidance.latency_cycles,
+        "laws": {k: assemble.LAWS[k].description for k in laws},
+    }
+    write_json(out / "table2.json", result)
+    write_atomic(out / "table2.csv", table_csv(rows))
+    write_histories(out / "histories.nc", records, rows, scenario.model_dump_json())
+    plot_figures(out, records, rows, series, scenario.constraints.q_max_pa, default)
+    result["wall_time_s"] = time.perf_counter() - t_start
+    return result

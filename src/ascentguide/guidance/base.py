@@ -1,0 +1,100 @@
+"""What every guidance law shares: the protocol, the one result type, bounded commands.
+
+A law is an object with ``step(navigation_state_si, time_s) -> GuidanceResult``.
+The closed loop reads only the result: the command schedule u(E), a status
+record for the histories, and the law's :class:`Health`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from ..model.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class Health:
+    """How the law judges its own last cycle.
+
+    ``step_accepted``: False when the law's correction was rejected (a
+    failed line search, a rejected input). ``penalty_weight``: the exact
+    penalty's weight eta of a correction law, NaN for laws without one; a
+    weight that blows up says the plan has stopped converging.
+    """
+
+    step_accepted: bool = True
+    penalty_weight: float = float("nan")
+
+
+@dataclass
+class Status:
+    """Base of the laws' per-cycle status records: named fields, flattened for the histories."""
+
+    time_s: dict = field(default_factory=dict)
+
+    def as_dict(self):
+        return asdict(self)
+
+    def scalars(self):
+        """The record's numeric and text scalars, as the flight histories keep them."""
+        return {k: v for k, v in self.as_dict().items() if np.isscalar(v)}
+
+
+@dataclass
+class GuidanceResult:
+    """The output of one guidance cycle.
+
+    Attributes
+    ----------
+    command : Trajectory
+        The command schedule's nodes, within the control bounds.
+    status : Status
+        What the cycle did (a law's own subclass of :class:`Status`).
+    health : Health
+    plan : Trajectory or None
+        The law's current plan (the correction's updated reference), if it has one.
+    schedule : callable or None
+        u(E) where it is finer than interpolating ``command`` (the anchored correction).
+    """
+
+    command: Trajectory
+    status: Status
+    health: Health = Health()
+    plan: Trajectory | None = None
+    schedule: object = None
+
+    def command_at(self, energy):
+        """The command [alpha rad, throttle] at a normalised energy, within bounds."""
+        if self.schedule is not None:
+            return self.schedule(energy)
+        return self.command.control_at_energy(energy)
+
+
+@runtime_checkable
+class GuidanceLaw(Protocol):
+    """A guidance law: one cycle from the navigation state ``[h m, v m/s, gamma rad, m kg]``."""
+
+    def step(self, navigation_state_si, time_s=None) -> GuidanceResult: ...
+
+
+def within_bounds(u, lower, upper):
+    """Controls clipped to their bounds; a NaN becomes the bounds' middle, so no law emits one."""
+    u = np.minimum(np.maximum(u, lower), upper)  # NaN passes through the clip
+    if np.isnan(u).any():
+        u = np.where(np.isnan(u), 0.5 * (lower + upper), u)
+    return u
+
+
+def command_schedule(reference, control):
+    """A command schedule: ``reference``'s grid with other controls."""
+    return Trajectory(
+        energy=reference.energy,
+        state=reference.state,
+        control=control,
+        time_s=reference.time_s,
+        mass_ref_kg=reference.mass_ref_kg,
+        midpoints=reference.midpoints,
+    )

@@ -1,0 +1,375 @@
+"""The correction guidance's cycle (the paper's Sections 3 to 6.1).
+
+Each call of :meth:`CorrectionGuidance.step` is one guidance cycle:
+
+1. re-base the plan on the remaining interval [Ec_k, E_f], N segments;
+2. linearise the optimality conditions of the smoothed problem about it;
+3. solve the discretised linear TPBVP (eq. 54) once, a banded LU;
+4. backtracking line search on the exact L1 penalty (eqs. 22 to 25);
+5. return the command u(E), the updated plan and a :class:`StepStatus`.
+
+Re-basing: the new nodes are uniform in E on [Ec_k, E_f]; the old plan is
+sampled there by its own interpolant (quadratic through each segment's
+node-midpoint-node values for states and controls, linear for the costate).
+When the grid is unchanged (frozen navigation state) the sampling is the
+identity.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ...model.dynamics import energy, normalised_from_si
+from ...model.problem import U_SCALE, X_OFFSET, X_SCALE
+from ...model.trajectory import Trajectory, interleave, time_along_energy
+from ..base import GuidanceResult, Health, Status, command_schedule, within_bounds
+from .anchor import Anchor, CorrectedSchedule
+from .linesearch import backtrack, penalty_weight
+from .options import CorrectionOptions
+from .smoothed import COST_SCALE, scaled_samples, smoothed_problem
+
+#: names of the compiled step's inputs, in order (see :meth:`CorrectionGuidance.step_inputs`)
+STEP_INPUTS = ("Z", "Wp", "Lam", "z_c", "p", "s", "eta_prev", "tilt", "shift")
+
+
+@dataclass
+class StepStatus(Status):
+    """What one correction cycle did, in the spirit of acados' statistics."""
+
+    step_size: float = 0.0
+    cost: float = 0.0
+    violation: float = 0.0
+    penalty_before: float = 0.0
+    penalty_after: float = 0.0
+    delta_p: float = 0.0
+    eta: float = 0.0
+    eq30_ratio: float = 0.0
+    hu_norm: float = 0.0
+    defect_norm: float = 0.0
+    w_norm: float = 0.0
+    initial_error_norm: float = 0.0
+    fuel_kg: float = 0.0
+    q_max_pa: float = 0.0
+    system_size: int = 0
+    bandwidth: tuple = (0, 0)
+    condition_number: float = float("nan")
+    backtracks: int = 0
+    accepted: bool = False
+    message: str = ""
+
+
+def _message(accepted, finite, delta_p):
+    if accepted:
+        return "ok"
+    if not finite:
+        return "non-finite direction"
+    return "no descent direction" if delta_p >= 0 else "line search failed"
+
+
+class CorrectionGuidance:
+    """Optimal trajectory correction guidance for one problem.
+
+    Parameters
+    ----------
+    problem : AscentProblem
+        The guidance model: nominal vehicle, targets, constraints. Its
+        ``dispersion`` is what the guidance believes, not the truth.
+    reference : Trajectory
+        The first reference, usually the off-line optimum with costates.
+    options : CorrectionOptions, optional
+    """
+
+    def __init__(self, problem, reference, options=None):
+        self.problem = problem
+        self.options = options or CorrectionOptions()
+        self.smoothed = smoothed_problem(problem, self.options)
+        self.tpbvp = self.smoothed.tpbvp
+        self.span = self.smoothed.span
+        #: the dispersion p the guidance model uses (see :meth:`set_model_dispersion`)
+        self.dispersion = np.asarray(problem.dispersion, float).copy()
+        self.eta = 0.0
+        self._plan = None  # (s grid, Z, W at all points, Lambda), scaled
+        self._plan_trajectory = None  # (the _plan it was built from, its Trajectory)
+        self._last = None  # previous cycle, for eq. (30)
+        self._compiled = None  # the core step as one compiled function, if attached
+        self.anchor = (
+            Anchor(self.smoothed, reference, self.dispersion, self.options) if self.options.anchored else None
+        )
+        self._anchor_plan = None  # the anchor sampled on the current grid
+        self._offsets = self.tpbvp.no_offsets()  # (tilt, shift)
+        self._set_plan_from(reference, reference.energy[0])
+
+    # -- the law's public interface -------------------------------------------
+    def set_model_dispersion(self, dispersion):
+        """Plan with another model ``p`` from the next cycle on (an in-flight estimate)."""
+        self.dispersion = np.asarray(dispersion, float).copy()
+
+    def snapshot(self):
+        """The law's state between cycles; :meth:`restore` returns to it (replays, forensics)."""
+        return (self._plan, self._plan_trajectory, self._last, self.eta, self.dispersion.copy())
+
+    def restore(self, snapshot):
+        """Return to a state taken by :meth:`snapshot` (of this law or of one built alike)."""
+        self._plan, self._plan_trajectory, self._last, self.eta, p = snapshot
+        self.set_model_dispersion(p)
+        if self.anchor is not None:
+            self._anchor_plan, *self._offsets = self.anchor.on_grid(self._plan[0], self.dispersion)
+
+    @property
+    def scaled_plan(self):
+        """The plan as the step sees it: ``(s, Z, Wp, Lambda)``, scaled (read it, do not change it)."""
+        return self._plan
+
+    def plan(self):
+        """The current plan as a :class:`Trajectory` (normalised units)."""
+        if self._plan_trajectory is not None and self._plan_trajectory[0] is self._plan:
+            return self._plan_trajectory[1]  # built at the end of the last step, reused to re-base
+        s, Z, Wp, Lam = self._plan
+        if self.options.scheme == "simpson":
+            Zm = 0.5 * (Z[:, :-1] + Z[:, 1:])  # eq. (53)'s midpoint rule, no model call needed
+        else:
+            _, Zm = (np.asarray(v) for v in self.tpbvp.defects(Z, Wp, self.dispersion, s))
+        traj = self._trajectory(s, Z, Zm, Wp, Lam)
+        self._plan_trajectory = (self._plan, traj)
+        return traj
+
+    def step_function(self):
+        """The whole correction step as one CasADi function, inputs :data:`STEP_INPUTS`."""
+        o = self.options
+        return self.tpbvp.step_function(o)
+
+    def step_inputs(self, navigation_state_si):
+        """The step function's inputs at a navigation state (the plan re-based there), by name."""
+        z_c, energy_c = self.scaled_state(navigation_state_si)
+        self.rebase(energy_c)
+        s, Z, Wp, Lam = self._plan
+        values = (Z, Wp, Lam, z_c, self.dispersion, s, self.eta, *self._offsets)
+        return dict(zip(STEP_INPUTS, values))
+
+    def use_compiled_step(self, function):
+        """Run the core of every step through ``function`` (see :mod:`ascentguide.guidance.codegen`).
+
+        ``function`` has the signature of :meth:`step_function`, e.g. the
+        generated C loaded back with ``casadi.external``. None returns to the
+        phase-by-phase CasADi path.
+        """
+        self._compiled = function
+
+    def scaled_state(self, navigation_state_si):
+        """The scaled state ``z_c`` and normalised energy of an SI navigation state."""
+        x_c = np.asarray(normalised_from_si(self.problem.vehicle, np.asarray(navigation_state_si, float)))
+        return (x_c - X_OFFSET) / X_SCALE, float(energy(x_c))
+
+    def rebase(self, energy_c):
+        """Re-sample the plan on the nodes of [energy_c, E_f] (identity if unchanged)."""
+        if not np.array_equal(self._grid(energy_c), self._plan[0]):
+            self._set_plan_from(self.plan(), energy_c)
+
+    # -- one guidance cycle ----------------------------------------------------
+    def step(self, navigation_state_si, time_s=None):
+        """One guidance cycle from the navigation state ``[h m, v m/s, gamma rad, m kg]``.
+
+        ``time_s`` is not used: the guidance is indexed by energy.
+        """
+        times = {}
+        t0 = time.perf_counter()
+        x_si = np.asarray(navigation_state_si, float)
+        if x_si.shape != (4,) or not np.all(np.isfinite(x_si)):
+            return self._hold("rejected: navigation state not four finite numbers", times)
+        z_c, energy_c = self.scaled_state(x_si)
+        if not energy_c < self.problem.ef - 1e-9 * abs(self.problem.ef):
+            return self._hold("rejected: at or past the final energy", times)
+        self.rebase(energy_c)
+        times["rebase"] = time.perf_counter() - t0
+        if self._compiled is None:
+            record, A = self._correct(z_c, times)
+        else:
+            record, A = self._correct_compiled(z_c, times), None
+        plan = self.plan()
+        status = self._status(A, times, z_c, energy_c, plan, **record)
+        self._last = (z_c, plan, energy_c)  # eq. (30) compares the next cycle with this one
+        return self._result(plan, status)
+
+    def _result(self, plan, status):
+        pr = self.problem
+        command = command_schedule(plan, within_bounds(plan.control, pr.u_lower, pr.u_upper))
+        schedule = None
+        if self.anchor is not None:
+            schedule = CorrectedSchedule(self.anchor.trajectory, self._change(), pr.u_lower, pr.u_upper)
+        health = Health(step_accepted=status.accepted, penalty_weight=status.eta)
+        return GuidanceResult(command=command, status=status, health=health, plan=plan, schedule=schedule)
+
+    def _hold(self, message, times):
+        """Keep the plan and its command: the input cannot be corrected from."""
+        plan = self.plan()
+        record = {"eta": self.eta, "accepted": False, "message": message}
+        return self._result(
+            plan, self._status(None, times, self._plan[1][:, 0], plan.energy[0], plan, **record)
+        )
+
+    def _correct(self, z_c, times):
+        """Linearise, assemble, solve and line-search, phase by phase; update the plan."""
+        o, tp, p = self.options, self.tpbvp, self.dispersion
+        s, Z, Wp, Lam = self._plan
+        tilt, shift = self._offsets
+        t0 = time.perf_counter()
+        blocks, _ = tp.linearise(Z, Wp, Lam, p, s, tilt)
+        times["linearise"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        A, b = tp.assemble(blocks, Z, z_c, s, shift)
+        times["assemble"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        X = tp.solve(A, b)
+        dz, lam_new, dw = (np.asarray(v) for v in tp.recover(blocks, Z, z_c, s, shift, X))
+        times["solve"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        cost, defect, w_err, init, dcost = (float(v) for v in tp.base_merit(blocks, Z, z_c, s, shift, dz, dw))
+        violation = defect + w_err + init
+        finite = bool(np.all(np.isfinite(X)))
+        lam_max = float(np.max(np.abs(lam_new))) if finite else 0.0
+        self.eta = eta = penalty_weight(self.eta, lam_max, violation, dcost)
+        penalty = cost + eta * violation
+        delta_p = dcost - eta * violation
+
+        def trial_penalty(step):
+            c_t, d_t, w_t, i_t = (
+                float(v) for v in tp.merit(Z + step * dz, Wp + step * dw, z_c, p, s, tilt, shift)
+            )
+            return c_t + eta * (d_t + w_t + i_t)
+
+        step, trial, backtracks = 0.0, penalty, 0
+        if finite and delta_p < 0:
+            step, trial, backtracks = backtrack(penalty, delta_p, trial_penalty, o)
+        accepted = step > 0
+        if accepted:
+            self._plan = (s, Z + step * dz, Wp + step * dw, Lam + step * (lam_new - Lam))
+        times["line_search"] = time.perf_counter() - t0
+        record = dict(
+            step_size=step,
+            cost=cost,
+            violation=violation,
+            penalty_before=penalty,
+            penalty_after=trial,
+            delta_p=delta_p,
+            eta=eta,
+            defect_norm=defect,
+            w_norm=w_err,
+            initial_error_norm=init,
+            hu_norm=float(np.max(np.abs(np.asarray(blocks)[-tp.nw :, :]))),  # free H_w: the last block
+            backtracks=backtracks,
+            accepted=accepted,
+            message=_message(accepted, finite, delta_p),
+        )
+        return record, A
+
+    def _correct_compiled(self, z_c, times):
+        """The same correction as :meth:`_correct`, in one call of the compiled step."""
+        s, Z, Wp, Lam = self._plan
+        t0 = time.perf_counter()
+        Z_new, W_new, L_new, stats = self._compiled(
+            Z, Wp, Lam, z_c, self.dispersion, s, self.eta, *self._offsets
+        )
+        times["compiled_step"] = time.perf_counter() - t0
+        step, eta, penalty, trial, delta_p, cost, violation, defect, w_err, init, hu = np.asarray(
+            stats
+        ).ravel()
+        self.eta = float(eta)
+        accepted = step > 0
+        if accepted:
+            self._plan = (s, np.asarray(Z_new), np.asarray(W_new), np.asarray(L_new))
+        backtracks = int(round(np.log(step) / np.log(self.options.backtrack))) if accepted else 0
+        return dict(
+            step_size=float(step),
+            cost=float(cost),
+            violation=float(violation),
+            penalty_before=float(penalty),
+            penalty_after=float(trial),
+            delta_p=float(delta_p),
+            eta=float(eta),
+            defect_norm=float(defect),
+            w_norm=float(w_err),
+            initial_error_norm=float(init),
+            hu_norm=float(hu),
+            backtracks=backtracks,
+            accepted=bool(accepted),
+            message=_message(accepted, np.isfinite(hu), delta_p),
+        )
+
+    def _status(self, A, times, z_c, energy_c, plan, **record):
+        """The step's record; ``record`` holds what the correction measured."""
+        o, tp = self.options, self.tpbvp
+        # Eq. (30): the state's departure from the previous plan over one cycle.
+        step, delta_p, eta = (record.get(k, 0.0) for k in ("step_size", "delta_p", "eta"))
+        ratio = 0.0
+        if self._last is not None and step > 0 and delta_p < 0:
+            z_prev, plan_prev, e_prev = self._last
+            drift = plan_prev.state_at(np.array([energy_c, e_prev]))
+            moved = (drift[0] - drift[1]) / X_SCALE
+            ratio = (
+                eta * float(np.sum(np.abs(z_c - z_prev - moved))) / (-delta_p * step * o.convergence_margin)
+            )
+        q_all = np.asarray(self.smoothed.q_nodes(self._plan[1], self.dispersion)).ravel()
+        with_cond = o.condition_number and A is not None
+        cond = float(np.linalg.cond(np.asarray(ca.densify(A)), 1)) if with_cond else float("nan")
+        times["total"] = sum(times.values())
+        return StepStatus(
+            **record,
+            eq30_ratio=ratio,
+            fuel_kg=plan.fuel_kg,
+            q_max_pa=float((1 + q_all.max()) * self.problem.q_max_pa),
+            system_size=tp.n_unknowns,
+            bandwidth=(tp.lower, tp.upper),
+            condition_number=cond,
+            time_s=dict(times),
+        )
+
+    # -- the plan on its grid ------------------------------------------------------
+    def _grid(self, energy_c):
+        return np.linspace(energy_c, self.problem.ef, self.options.nodes + 1) / self.span
+
+    def _set_plan_from(self, trajectory, energy_c):
+        s = self._grid(energy_c)
+        if self.anchor is None:
+            self._plan = (s, *scaled_samples(trajectory, s, self.span))
+            return
+        anchor, tilt, shift = self.anchor.on_grid(s, self.dispersion)
+        plan = anchor
+        if self._plan is not None:  # carry the plan's change of the anchor to the new grid
+            change = scaled_samples(self._change(), s, self.span)
+            plan = tuple(a + d for a, d in zip(anchor, change))
+        self._offsets = (tilt, shift)
+        self._anchor_plan = anchor
+        self._plan = (s, *plan)
+
+    def _change(self):
+        """The plan minus the anchor on the current grid, as a trajectory ``scaled_samples`` reads."""
+        s, *plan = self._plan
+        dZ, dW, dL = (p - a for p, a in zip(plan, self._anchor_plan))
+        return self._trajectory(s, dZ, 0.5 * (dZ[:, :-1] + dZ[:, 1:]), dW, dL, np.zeros(2 * len(s) - 1))
+
+    def _trajectory(self, s, Z, Zm, Wp, Lam, time_s=None):
+        """Scaled node and midpoint arrays on the nodes ``s`` as a :class:`Trajectory`.
+
+        The costate's midpoints are the nodes' average; ``time_s`` defaults to
+        the time along the energy grid under the guidance model.
+        """
+        e_all = np.linspace(s[0], s[-1], 2 * len(s) - 1) * self.span
+        state = (X_OFFSET[:, None] + X_SCALE[:, None] * interleave(Z, Zm)).T
+        control = (U_SCALE[:, None] * Wp).T
+        lam_all = interleave(Lam, 0.5 * (Lam[:, :-1] + Lam[:, 1:]))
+        if time_s is None:
+            time_s = time_along_energy(self.problem, e_all, state, control, self.dispersion)
+        return Trajectory(
+            energy=e_all,
+            state=state,
+            control=control,
+            time_s=time_s,
+            mass_ref_kg=self.problem.vehicle.initial_mass_kg,
+            costate=(lam_all * COST_SCALE / X_SCALE[:, None]).T,
+            midpoints=True,
+        )

@@ -1,0 +1,77 @@
+"""Options of the correction guidance, and the paper's own choices among them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class CorrectionOptions:
+    """Options of the correction guidance; the defaults are the project's law.
+
+    The user tunes ``nodes``, ``sharpness`` and ``throttle_sharpness`` (the
+    scenario's ``[guidance]``). The rest are the algorithm's design: the
+    named laws of :mod:`ascentguide.assemble` set them, and the studies in
+    ``benchmarks/`` vary them.
+
+    Attributes
+    ----------
+    nodes : int
+        N, Simpson segments on the remaining interval (paper: 10).
+    scheme : {"simpson", "hermite-simpson"}
+        Midpoint rule of eq. (53): the paper's linear average, or cubic.
+    sharpness : float
+        a of eqs. (43) to (50), in scaled constraint units, for alpha and q.
+    throttle_sharpness : float
+        a of the throttle bounds: the throttle enters H almost linearly, so
+        it takes a sharper a than alpha does.
+    throttle_bounds : {"active-set", "smooth"}
+        "smooth": the paper's softplus. "active-set" (beyond the paper): a
+        throttle within ``active_set_band`` of a bound is pinned on it while
+        its multiplier holds it there (:mod:`.smoothed`).
+    active_set_band, active_set_release : float
+        The band's width (throttle units) and how far the bound's multiplier
+        must pull inward (scaled H per unit throttle) before a pinned
+        throttle is released.
+    held_bound_curvature : bool
+        Beyond the paper: hold the softplus's peak curvature outside a bound
+        in H_ww, so that a control left outside gets a short Newton step.
+    anchored : bool
+        Beyond the paper: solve each cycle for the change of the off-line
+        optimum, made an exact solution of the N-node problem by a cost tilt
+        and a defect shift (:mod:`.anchor`), and fly the optimum's own u(E)
+        plus that change.
+    control_weight, q_weight : float
+        Penalty weights mu of the control bounds and of the q limit.
+    armijo, backtrack, convergence_margin : float
+        eps1, eps2 and eps3 (< eps1) of eqs. (24) and (30).
+    max_backtracks : int
+        Largest m in l = eps2^m.
+    huu_floor : float
+        Smallest eigenvalue kept in H_uu, so that the control update is a
+        descent direction (the paper assumes H_uu > 0).
+    condition_number : bool
+        Compute the 1-norm condition number of A each step (about 1 ms).
+    """
+
+    nodes: int = 10
+    scheme: str = "simpson"
+    sharpness: float = 300.0
+    throttle_sharpness: float = 3000.0
+    throttle_bounds: str = "active-set"
+    active_set_band: float = 5e-3
+    active_set_release: float = 0.1
+    held_bound_curvature: bool = True
+    anchored: bool = True
+    control_weight: float = 1000.0
+    q_weight: float = 10.0
+    armijo: float = 0.1
+    backtrack: float = 0.5
+    convergence_margin: float = 0.05
+    max_backtracks: int = 12
+    huu_floor: float = 1.0
+    condition_number: bool = False
+
+
+#: The paper's law: its smoothing of every bound, the exact Hessian, its own problem on N nodes.
+PAPER = {"throttle_bounds": "smooth", "held_bound_curvature": False, "anchored": False}

@@ -1,0 +1,1 @@
+"""Writing results: atomic files, tables, NetCDF histories, figures. Imports nothing else of the package."""

@@ -1,0 +1,86 @@
+"""Files: atomic writes with the umask's permissions, JSON, and output paths checked before work."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def replace_atomic(path, write):
+    """Call ``write(tmp_path)``, then move the file onto ``path``: readers see the old file or the new one.
+
+    The file gets the permissions the umask gives a new file (``mkstemp`` alone would give 0600).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_atomic(path, text):
+    """Write text to ``path`` atomically (see :func:`replace_atomic`)."""
+    replace_atomic(path, lambda tmp: Path(tmp).write_text(text))
+
+
+class OutputError(ValueError):
+    """An output path that cannot be written; the message is one line."""
+
+
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def check_directory(path, option):
+    """Fail now, not after the work, if ``path`` cannot be made a writable directory."""
+    path = Path(path)
+    existing = next((p for p in (path, *path.parents) if p.exists()), Path("."))
+    if existing == path and not path.is_dir():
+        raise OutputError(f"{option} {path}: exists and is not a directory")
+    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
+        raise OutputError(f"{option} {path}: cannot write in {existing}")
+
+
+def check_file(path, option, suffixes=None):
+    """Fail now if the file ``path`` cannot be written, or has a suffix other than ``suffixes``."""
+    path = Path(path)
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise OutputError(f"{option} {path}: the file type must be one of {', '.join(suffixes)}")
+    if path.is_dir():
+        raise OutputError(f"{option} {path}: is a directory")
+    check_directory(path.parent, option)
+
+
+def plain(value):
+    """Plain Python values for JSON; a non-finite number becomes null (JSON has no NaN)."""
+    if isinstance(value, (float, np.floating)) and not np.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return plain(value.tolist())
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    return value
+
+
+def write_json(path, data):
+    """Write ``data`` as indented JSON, atomically."""
+    write_atomic(path, json.dumps(plain(data), indent=2) + "\n")

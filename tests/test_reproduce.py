@@ -123,7 +123,9 @@ def test_files_and_json_schema(result):
         assert "time_s" in ds.coords and ds.attrs["Conventions"] == "CF-1.8"
         assert ds["outcome"].attrs["flag_meanings"].split()[0] == "pass"
         assert int(ds["outcome"].sel(case="case1", law="paper")) == 0  # pass
-        assert set(np.unique(ds["cycle_accepted"].values)) <= {-1, 0, 1}
+        accepted = ds["cycle_accepted"]  # stored as int8 flags, -1 (read back as NaN) where absent
+        assert accepted.encoding["dtype"] == np.int8 and accepted.attrs["flag_meanings"] == "rejected accepted"
+        assert set(np.unique(accepted.values[np.isfinite(accepted.values)])) <= {0.0, 1.0}
 
 
 def test_a_second_run_resumes_from_the_cache(result, tmp_path):

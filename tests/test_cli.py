@@ -1,0 +1,165 @@
+"""The command line as a user meets it: exit status, and one-line messages for bad input before any work."""
+
+import os
+import stat
+import subprocess
+import sys
+import time
+
+import pytest
+
+from ascentguide.scenario import default_scenario_text
+
+
+def run(*args, cwd=None):
+    """Run ``ascentguide ARGS``; returns (exit status, stdout, stderr, seconds)."""
+    t0 = time.perf_counter()
+    done = subprocess.run(
+        [sys.executable, "-m", "ascentguide.cli", *args], capture_output=True, text=True, cwd=cwd
+    )
+    return done.returncode, done.stdout, done.stderr, time.perf_counter() - t0
+
+
+def one_line_error(err):
+    lines = err.strip().splitlines()
+    return len(lines) == 1 and "Traceback" not in err and lines[0]
+
+
+def scenario_file(tmp_path, old=None, new=None, name="s.toml"):
+    text = default_scenario_text()
+    if old is not None:
+        assert old in text
+        text = text.replace(old, new, 1)
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_version():
+    from ascentguide import __version__
+
+    status, out, _, _ = run("--version")
+    assert status == 0 and out.strip() == f"ascentguide {__version__}"
+
+
+def test_unwritable_output_paths_fail_at_once(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    cases = [
+        (["reproduce", "--out", str(blocker)], "--out"),
+        (["reproduce", "--out", str(blocker / "sub")], "--out"),
+        (["optimize", "--json", str(blocker / "x.json")], "--json"),
+        (
+            ["optimize", "--plot", str(tmp_path / "figure.xyz")],
+            "the file type must be one of .png, .pdf, .svg",
+        ),
+        (["bench", "--json", str(tmp_path)], "is a directory"),
+        (["codegen", "--out", str(blocker)], "exists and is not a directory"),
+    ]
+    for args, expected in cases:
+        status, _, err, seconds = run(*args)
+        line = one_line_error(err)
+        assert status == 2 and line and expected in line, (args, err)
+        assert seconds < 10  # measured about 1 s: the interpreter's start, no solve
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere")
+def test_a_read_only_directory_is_refused(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(stat.S_IRUSR | stat.S_IXUSR)
+    status, _, err, _ = run("reproduce", "--out", str(ro / "results"))
+    assert status == 2 and "cannot write" in one_line_error(err)
+
+
+@pytest.mark.parametrize(
+    "content, expected",
+    [
+        (b"\x00\x01\x02binary\xff\xfe", "not a text file"),
+        ("altitude = 'h\u00f6he'\n".encode("latin-1"), "not a text file"),
+    ],
+)
+def test_binary_or_non_utf8_scenario(tmp_path, content, expected):
+    path = tmp_path / "bad.toml"
+    path.write_bytes(content)
+    status, _, err, _ = run("optimize", "--scenario", str(path))
+    assert status == 2 and expected in one_line_error(err)
+
+
+@pytest.mark.parametrize(
+    "csv_text, expected",
+    [
+        ("", "needs the columns mach, alpha_deg, cl, cd; missing mach, alpha_deg, cl, cd"),
+        ("mach,alpha_deg,cl,cd\n", "the table has no rows"),
+        ("a,b\n1,2\n", "missing mach, alpha_deg, cl, cd"),
+        ("mach,alpha_deg,cl,cd\n4,0,0.1\n", "every row needs four numbers"),
+    ],
+)
+def test_bad_aero_tables(tmp_path, csv_text, expected):
+    (tmp_path / "aero.csv").write_text(csv_text)
+    path = scenario_file(
+        tmp_path, 'aerodynamics = "keshmiri2005"', 'aerodynamics = "table"\naero_table_csv = "aero.csv"'
+    )
+    status, _, err, _ = run("optimize", "--scenario", str(path))
+    line = one_line_error(err)
+    assert status == 2 and "vehicle.aero_table_csv" in line and expected in line, err
+
+
+def test_bad_values_and_a_scenario_without_cases(tmp_path):
+    nan = scenario_file(tmp_path, "q_max_pa = 140000.0", "q_max_pa = nan", "nan.toml")
+    low = scenario_file(tmp_path, "velocity_mps = 2000.0", "velocity_mps = 500.0", "low.toml")
+    text = default_scenario_text()
+    no_cases = tmp_path / "none.toml"
+    no_cases.write_text(text[: text.index("[[cases]]")])
+    expected = [
+        (nan, ["optimize"], "constraints.q_max_pa: Input should be a finite number"),
+        (low, ["optimize"], "target: its energy must be above the initial state's"),
+        (no_cases, ["reproduce", "--out", str(tmp_path / "r")], "no [[cases]] to fly"),
+    ]
+    for path, command, message in expected:
+        status, _, err, seconds = run(*command, "--scenario", str(path))
+        assert status == 2 and message in one_line_error(err), err
+        assert seconds < 30  # the no-cases check comes before any solve
+
+
+def test_converge_needs_at_least_one_step():
+    status, _, err, _ = run("converge", "--steps", "0")
+    assert status == 2 and "argument --steps: must be an integer >= 1, got '0'" in err
+
+
+def test_results_are_readable_as_the_umask_says(tmp_path):
+    from ascentguide.reporting.files import write_json
+
+    old = os.umask(0o022)
+    try:
+        write_json(tmp_path / "r.json", {"a": 1})
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "r.json").stat().st_mode) == 0o644
+
+
+@pytest.mark.slow
+def test_a_flight_that_fails_its_requirements_fails_reproduce(tmp_path):
+    # Two cases on a local Dask cluster, tracking only, with a 1 m altitude requirement
+    # (tracking lands about 20 m low in both): exit 1, both rows marked, no traceback and no
+    # Dask log on stderr, and the outcome kept in the histories.
+    import xarray as xr
+
+    text = default_scenario_text().replace("dr_f_m = 110.0", "dr_f_m = 1.0")
+    text = text[: text.index("[[cases]]")] + "".join(
+        block
+        for block in ("[[cases]]" + b for b in text.split("[[cases]]")[1:])
+        if '"case1"' in block or '"case4"' in block
+    )
+    path = tmp_path / "tight.toml"
+    path.write_text(text)
+    out = tmp_path / "results"
+    status, stdout, err, _ = run(
+        "reproduce", "--scenario", str(path), "--laws", "tracking", "--workers", "2", "--out", str(out)
+    )
+    assert status == 1, err
+    assert "Traceback" not in err and "distributed" not in err
+    assert stdout.count("FAIL terminal_miss: dr_f_m") == 2
+    assert "0 of 2 flights pass the requirements; 2 FAIL" in stdout
+    with xr.open_dataset(out / "histories.nc", engine="scipy") as ds:
+        assert [int(v) for v in ds["outcome"].sel(law="tracking").values] == [2, 2]  # terminal_miss

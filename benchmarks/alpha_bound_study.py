@@ -2,11 +2,9 @@
 
 Not a test. The nominal optimum rides alpha's lower bound for about a third of the
 flight; the softplus of eq. (45) holds the N = 10 plan 0.15 to 0.17 deg inside it.
-Each variant below (the default options but for what it names; all but the default
-solve the paper's problem, not anchored; "paper's curvature" is the exact softplus
-Hessian, without ``held_bound_curvature``; "adaptive" is reproduce's
-correction-adaptive, the paper's problem with the in-flight aerodynamic estimate)
-is flown (latency 1, 0.3 s cycle):
+Each variant below (a named law with the options the study changes; "paper" is the
+paper's law as published, the others keep the throttle active set and the held bound
+curvature) is flown (latency 1, 0.3 s cycle):
 
 1. on the nominal vehicle from the nominal state (gap to the nominal optimum);
 2. on the nine named cases (the paper's five and examples/other_cases.toml), fuel
@@ -28,26 +26,24 @@ from pathlib import Path
 
 from dispersed import fly_dispersed, random_cases
 
-from ascentguide.report import write_json
+from ascentguide.reporting.files import write_json
 
 OTHER = str(Path(__file__).parents[1] / "examples" / "other_cases.toml")
-VARIANTS = {
-    "paper's curvature": {"anchored": False, "held_bound_curvature": False},
-    "paper's problem": {"anchored": False},
-    "offset 0.17 deg": {"anchored": False, "alpha_bound_offset_deg": 0.17},
-    "N = 20": {"anchored": False, "nodes": 20},
-    "N = 40": {"anchored": False, "nodes": 40},
-    "N = 40, offset 0.17 deg": {"anchored": False, "nodes": 40, "alpha_bound_offset_deg": 0.17},
-    "anchored (default)": {},
-    "adaptive": "adaptive",
-    "tracking": None,
+VARIANTS = {  # name -> (named law, correction options changed by the study)
+    "paper": ("paper", {}),
+    "paper's problem (held curvature, active set)": ("correction", {"anchored": False}),
+    "N = 20": ("correction", {"anchored": False, "nodes": 20}),
+    "N = 40": ("correction", {"anchored": False, "nodes": 40}),
+    "anchored (default)": ("correction", {}),
+    "adaptive": ("correction-adaptive", {}),
+    "tracking": ("tracking", {}),
 }
 
 
 def fly_one(job):
     """One flight: ``(scenario file or None, case name, case update or None, variant, tracking margin)``."""
     path, case, update, variant, margin = job
-    flown = fly_dispersed(path, case, update, VARIANTS[variant], margin)
+    flown = fly_dispersed(path, case, update, *VARIANTS[variant], margin)
     return {"case": case, "variant": variant, **flown}
 
 

@@ -6,13 +6,9 @@ Not a benchmark itself. Imported by ``throttle_bounds_sweep.py`` and
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 
 import numpy as np
-
-TOLERANCES = {"dr_f_m": 110.0, "dv_f_mps": 0.5, "dgamma_f_deg": 0.25}  # the paper's Table 2 worst
-Q_LIMIT_PA = 140_700.0
 
 
 def random_cases(n, seed):
@@ -45,55 +41,44 @@ def _scenario(path, tracking_margin_deg=None):
 @functools.lru_cache(maxsize=4)
 def _references(path, tracking_margin_deg=None):
     """The correction's and the tracking law's references, solved once per scenario and process."""
-    from ascentguide.cli import solve_reference, solve_tracking_reference
+    from ascentguide.assemble import solve_reference, solve_tracking_reference
 
     scenario = _scenario(path, tracking_margin_deg)
     reference = solve_reference(scenario)
     return reference.trajectory, solve_tracking_reference(scenario, reference).trajectory
 
 
-def fly_dispersed(path, case, update, options, tracking_margin_deg=None):
+def fly_dispersed(path, case, update, law, changes=None, tracking_margin_deg=None):
     """One flight and its figures.
 
     ``path``: scenario file or None (the default); ``case``: a case name, or
     "nominal" for the undispersed vehicle; ``update``: fields that replace
-    the scenario's first case (a random case), or None; ``options``: changes
-    to the correction guidance's options, or None for the tracking law, or
-    "adaptive" for the correction with the in-flight aerodynamic estimate
-    (as ``reproduce`` flies it); ``tracking_margin_deg``: replaces the
-    scenario's ``[tracking] alpha_margin_deg`` if given.
+    the scenario's first case (a random case), or None; ``law``: a named
+    law; ``changes``: correction options this study varies;
+    ``tracking_margin_deg``: replaces the scenario's ``[tracking]
+    alpha_margin_deg`` if given.
     """
+    from ascentguide import assemble
     from ascentguide.closedloop import fly
-    from ascentguide.guidance.correction import CorrectionGuidance
-    from ascentguide.reproduce import flight_record, make_law
+    from ascentguide.experiments.flight import flight_record, outcome
 
     scenario = _scenario(path, tracking_margin_deg)
     if update is not None:
         scenario = scenario.model_copy(update={"cases": [scenario.cases[0].model_copy(update=update)]})
-    model = scenario.problem()
-    truth = model if case == "nominal" else scenario.problem(case)
+    model = assemble.problem(scenario)
+    truth = model if case == "nominal" else assemble.problem(scenario, case)
     reference, tracked = _references(path, tracking_margin_deg)
-    estimator = None
-    if options is None:
-        (law, _), flown = make_law("tracking", scenario, model, tracked), tracked
-    elif options == "adaptive":
-        (law, estimator), flown = make_law("correction-adaptive", scenario, model, reference), reference
-    else:
-        options = dataclasses.replace(scenario.guidance.options(), **options)
-        law, flown = CorrectionGuidance(model, reference, options), reference
-    flight = fly(
-        truth, model, law, flown.control_at_energy, scenario.guidance.flight_options(), estimator=estimator
-    )
-    errors = flight.terminal_errors(truth)
-    q_max = float(np.max(flight_record(truth, flight)["q_pa"]))
-    within = flight.reached_final_energy and q_max <= Q_LIMIT_PA
-    within = within and all(abs(errors[k]) <= v for k, v in TOLERANCES.items())
-    return {
+    flown = tracked if law == "tracking" else reference
+    guidance, estimator = assemble.make_law(law, scenario, model, flown, **(changes or {}))
+    options = assemble.flight_options(scenario)
+    flight = fly(truth, model, guidance, flown.control_at_energy, options, estimator=estimator)
+    row = {
         "reached_final_energy": flight.reached_final_energy,
-        **errors,
+        **flight.terminal_errors(truth),
         "fuel_kg": flight.fuel_kg,
         "nominal_optimum_fuel_kg": reference.fuel_kg,
-        "q_max_pa": q_max,
-        "within_paper_tolerances_and_q": bool(within),
+        "q_max_pa": float(np.max(flight_record(truth, flight)["q_pa"])),
         "failed_steps": sum(1 for c in flight.cycles if not c.get("accepted", True)),
     }
+    row["within_paper_tolerances_and_q"] = outcome(row, scenario.requirements)[0] == "pass"
+    return row

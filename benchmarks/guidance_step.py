@@ -13,17 +13,21 @@ import time
 
 import numpy as np
 
-from ascentguide.cli import solve_offline
-from ascentguide.dynamics import si_from_normalised
-from ascentguide.guidance.correction import CorrectionGuidance, GuidanceOptions
+from ascentguide import assemble
+from ascentguide.guidance.correction import CorrectionGuidance
+from ascentguide.model.dynamics import si_from_normalised
 from ascentguide.offline import solve_energy_domain, solve_time_domain
-from ascentguide.report import write_json
+from ascentguide.reporting.files import write_json
 from ascentguide.scenario import load_scenario
 
+# From a wrong reference (another case's optimum) the study flies the paper's problem, not
+# anchored, with the project's throttle active set and held bound curvature.
+STUDIED = {"anchored": False}
 
-def step_phases(nominal, reference, x0, repeats):
+
+def step_phases(scenario, nominal, reference, x0, repeats):
     """Median and p99 per phase of steps at a converged reference (steady state)."""
-    g = CorrectionGuidance(nominal, reference, GuidanceOptions(condition_number=False))
+    g = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, **STUDIED))
     for _ in range(5):
         g.step(x0)
     samples = {}
@@ -39,14 +43,15 @@ def step_phases(nominal, reference, x0, repeats):
     }
 
 
-def sharpness_tradeoff(nominal, reference, x0, offline_fuel):
+def sharpness_tradeoff(scenario, nominal, reference, x0, offline_fuel):
     rows = []
     for a in (100.0, 300.0, 1000.0):
         for a_t in (300.0, 3000.0, 10000.0):
-            g = CorrectionGuidance(nominal, reference, GuidanceOptions(sharpness=a, throttle_sharpness=a_t))
+            options = assemble.correction_options(scenario, sharpness=a, throttle_sharpness=a_t, **STUDIED)
+            g = CorrectionGuidance(nominal, reference, options)
             for _ in range(30):
                 st = g.step(x0).status
-            ref = g.reference()
+            ref = g.plan()
             rows.append(
                 {
                     "sharpness": a,
@@ -72,14 +77,14 @@ def main():
     parser.add_argument("--out", default=default_out)
     args = parser.parse_args()
     scenario = load_scenario()
-    nominal = scenario.problem()
+    nominal = assemble.problem(scenario)
     t0 = time.perf_counter()
     energy = solve_energy_domain(nominal, scenario.optimizer.intervals)
     energy_wall = time.perf_counter() - t0
     t0 = time.perf_counter()
     timed = solve_time_domain(nominal, scenario.optimizer.intervals, guess=energy.trajectory)
     time_wall = time.perf_counter() - t0
-    wrong = solve_offline(scenario, "case4")
+    wrong = assemble.solve_offline(scenario, "case4")
     x0 = si_from_normalised(nominal.vehicle, nominal.x0)
     out = {
         "machine": {
@@ -96,8 +101,8 @@ def main():
             "time_domain_wall_s": time_wall,
             "ratio_time_over_energy": timed.solve_time_s / energy.solve_time_s,
         },
-        "step_n10": step_phases(nominal, wrong.trajectory, x0, args.repeats),
-        "sharpness_tradeoff": sharpness_tradeoff(nominal, wrong.trajectory, x0, energy.fuel_kg),
+        "step_n10": step_phases(scenario, nominal, wrong.trajectory, x0, args.repeats),
+        "sharpness_tradeoff": sharpness_tradeoff(scenario, nominal, wrong.trajectory, x0, energy.fuel_kg),
     }
     write_json(args.out, out)
     print(f"wrote {args.out}")

@@ -10,28 +10,25 @@ smoothing costs (this). Writes benchmarks/results/oracle_gap.json.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from ascentguide.report import write_json
+from ascentguide.reporting.files import write_json
 from ascentguide.scenario import load_scenario
 
 
 def fly_oracle(job):
-    from ascentguide.cli import solve_offline, solve_reference
+    from ascentguide import assemble
     from ascentguide.closedloop import fly
-    from ascentguide.guidance.correction import CorrectionGuidance
 
     case, changes = job
     scenario = load_scenario()
-    truth = scenario.problem(case)
-    nominal = solve_offline(scenario)
-    hindsight = solve_offline(scenario, case, nominal=nominal).fuel_kg
-    reference = solve_reference(scenario, nominal).trajectory
-    options = dataclasses.replace(scenario.guidance.options(), **changes)
-    law = CorrectionGuidance(truth, reference, options)  # the guidance knows the truth
-    flight = fly(truth, truth, law, reference.control_at_energy, scenario.guidance.flight_options())
+    truth = assemble.problem(scenario, case)
+    nominal = assemble.solve_offline(scenario)
+    hindsight = assemble.solve_offline(scenario, case, nominal=nominal).fuel_kg
+    reference = assemble.solve_reference(scenario, nominal).trajectory
+    law, _ = assemble.make_law("correction", scenario, truth, reference, **changes)  # it knows the truth
+    flight = fly(truth, truth, law, reference.control_at_energy, assemble.flight_options(scenario))
     return {
         "case": case,
         **flight.terminal_errors(truth),

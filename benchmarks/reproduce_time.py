@@ -1,6 +1,6 @@
 """Benchmark: wall time of `ascentguide reproduce` on the default scenario, from an empty cache.
 
-Not a test; writes benchmarks/results/reproduce.json (issue 4 asks under 3 minutes on 2 cores).
+Not a test; writes benchmarks/results/reproduce.json.
 
     python benchmarks/reproduce_time.py
 """
@@ -10,9 +10,9 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-from ascentguide.bench import machine
-from ascentguide.report import write_json
-from ascentguide.reproduce import reproduce
+from ascentguide.experiments.bench import machine
+from ascentguide.experiments.table2 import reproduce
+from ascentguide.reporting.files import write_json
 from ascentguide.scenario import load_scenario
 
 

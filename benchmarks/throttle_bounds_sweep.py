@@ -2,7 +2,8 @@
 
 Not a test. Each random case draws CL and CD biases in +-10 %, an initial altitude
 error in +-1000 m, speed in +-30 m/s and flight-path angle in +-1 deg (seeded), and is
-flown with both ``throttle_bounds`` settings, latency 1, everything else default.
+flown with both ``throttle_bounds`` settings by the correction law, not anchored (the paper's
+problem), latency 1, everything else default.
 Writes benchmarks/results/throttle_bounds_sweep.json.
 
     python benchmarks/throttle_bounds_sweep.py [--cases 20] [--seed 7]
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from dispersed import fly_dispersed, random_cases
 
-from ascentguide.report import write_json
+from ascentguide.reporting.files import write_json
 
 MODES = ("smooth", "active-set")
 
@@ -25,7 +26,7 @@ MODES = ("smooth", "active-set")
 def fly_case(job):
     """One flight of the correction guidance; its terminal errors, fuel, q_max and failed steps."""
     case, mode = job
-    row = fly_dispersed(None, case["name"], case, {"throttle_bounds": mode})
+    row = fly_dispersed(None, case["name"], case, "correction", {"anchored": False, "throttle_bounds": mode})
     return {"case": case, "throttle_bounds": mode, **row}
 
 

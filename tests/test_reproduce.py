@@ -40,7 +40,7 @@ def test_the_papers_law_meets_its_table2_and_is_shown_honestly(result):
     rows = {r["case"]: r for r in _rows(result, "paper")}
     tracking = {r["case"]: r for r in _rows(result, "tracking")}
     assert len(rows) == 5
-    for case, r in rows.items():
+    for r in rows.values():
         assert r["outcome"] == "pass"
         assert abs(r["dr_f_m"]) <= 110.0 and abs(r["dv_f_mps"]) <= 0.5 and abs(r["dgamma_f_deg"]) <= 0.25
         assert 0.3 < r["gap_percent"] < 0.6
@@ -124,7 +124,9 @@ def test_files_and_json_schema(result):
         assert ds["outcome"].attrs["flag_meanings"].split()[0] == "pass"
         assert int(ds["outcome"].sel(case="case1", law="paper")) == 0  # pass
         accepted = ds["cycle_accepted"]  # stored as int8 flags, -1 (read back as NaN) where absent
-        assert accepted.encoding["dtype"] == np.int8 and accepted.attrs["flag_meanings"] == "rejected accepted"
+        assert (
+            accepted.encoding["dtype"] == np.int8 and accepted.attrs["flag_meanings"] == "rejected accepted"
+        )
         assert set(np.unique(accepted.values[np.isfinite(accepted.values)])) <= {0.0, 1.0}
 
 

@@ -91,7 +91,12 @@ class CaseFlight:
 
     @property
     def outcome(self):
+        """``pass``, or ``lost``, ``terminal_miss``, ``q_exceeded`` (why: ``row["outcome_reason"]``)."""
         return self.row["outcome"]
+
+    @property
+    def fuel_kg(self):
+        return self.row["fuel_kg"]
 
 
 def fly_case(scenario, case, law=assemble.DEFAULT, reference=None, progress=None):

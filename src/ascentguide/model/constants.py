@@ -1,7 +1,7 @@
 """Physical constants and the paper's normalisation, each with its unit.
 
-The values follow the conventions of ``shared/reference/ghv-vehicle-model.md``
-so that results compare across tools.
+The values are the usual ones of the winged-cone GHV literature (mean Earth
+radius, standard gravity, US76), so that results compare across tools.
 """
 
 import math

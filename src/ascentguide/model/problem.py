@@ -145,9 +145,3 @@ class AscentProblem:
             (x[2] - np.radians(self.target_flight_path_deg)) / X_SCALE[2],
         )
         self.w = ca.Function("W", [x], [w], ["x"], ["W"])
-
-    def with_changes(self, **changes):
-        """A copy of the problem with some fields changed."""
-        fields = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        fields.update(changes)
-        return AscentProblem(**fields)

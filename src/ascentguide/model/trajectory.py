@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -159,19 +159,3 @@ class Trajectory:
     def costate_at(self, energy):
         """Costate at normalised energies (clipped to the grid)."""
         return self._interpolate(self.costate, energy)
-
-    def time_at(self, energy):
-        """Time (s) at normalised energies."""
-        return np.interp(energy, self.energy, self.time_s)
-
-
-@dataclass
-class ScheduleResult:
-    """One guidance cycle's output: a command schedule u(E) and a status record."""
-
-    command: Trajectory
-    status: dict = field(default_factory=dict)
-
-    def command_at(self, energy):
-        """The command [alpha rad, throttle] at a normalised energy."""
-        return self.command.control_at_energy(energy)

@@ -1,0 +1,45 @@
+"""The README's Python example and the examples/ scripts, run as a user runs them."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).parents[1]
+pytestmark = pytest.mark.slow
+
+
+def readme_python_example():
+    """The fenced ``python`` block of the README's "Python API" section."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("## Python API") :]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def test_the_readme_example_flies_a_case_and_prints_its_errors_and_gap(tmp_path):
+    code = readme_python_example()
+    assert len(code.strip().splitlines()) <= 20
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    first, second = done.stdout.strip().splitlines()
+    # Table 2's case-1 row of the default law (README): -7.35 m, 0.036 m/s, -0.100 deg, +0.258 %
+    assert first == "pass {'dr_f_m': -7.346, 'dv_f_mps': 0.036, 'dgamma_f_deg': -0.1}"
+    assert second == "fuel 5464.59 kg, +0.258 % above the hindsight optimum"
+
+
+def test_custom_vehicle_example_lands(tmp_path):
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "custom_vehicle.py")],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    out = done.stdout
+    assert "(Solve_Succeeded)" in out and "reached E_f: True" in out
+    errors = dict(re.findall(r"(d\w+) ([+-][\d.]+)", out.splitlines()[-1]))
+    # the paper's Table 2 tolerances; measured -0.981 m, +0.005 m/s, -0.038 deg
+    assert abs(float(errors["dr_f_m"])) <= 110 and abs(float(errors["dv_f_mps"])) <= 0.5
+    assert abs(float(errors["dgamma_f_deg"])) <= 0.25

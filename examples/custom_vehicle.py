@@ -55,5 +55,6 @@ truth = ag.problem(scenario, "case4", vehicle=vehicle)  # cl -10 %, cd +10 %, 1 
 law, _ = ag.make_law("correction", scenario, nominal, reference.trajectory)
 flight = ag.fly(truth, nominal, law, reference.trajectory.control_at_energy, flight_options(scenario))
 errors = flight.terminal_errors(truth)
-print(f"case4 with the correction law: fuel {flight.fuel_kg:.1f} kg, reached E_f: {flight.reached_final_energy}")
+reached = flight.reached_final_energy
+print(f"case4 with the correction law: fuel {flight.fuel_kg:.1f} kg, reached E_f: {reached}")
 print("terminal errors: " + ", ".join(f"{k} {v:+.3f}" for k, v in errors.items()))

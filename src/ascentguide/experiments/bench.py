@@ -211,7 +211,7 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
     ms_a, res_a = replay(law_a, states)
     result["correction_ms"] = _summary(ms_a)
     result["correction_phases_ms_median"] = _phase_medians(res_a)
-    # the anchor's offsets cost a little: the paper's law beside it
+    # the anchor's offsets cost a little: the paper's law beside it, on the same states
     ms_p, _ = replay(
         CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, "paper")), states
     )
@@ -283,7 +283,7 @@ def format_report(r):
     ]
     out.append(line("(a) correction, Python/CasADi", r["correction_ms"]))
     if "correction_paper_problem_ms" in r:
-        out.append(line("    paper's problem, not anchored", r["correction_paper_problem_ms"]))
+        out.append(line("    the paper's law", r["correction_paper_problem_ms"]))
     if "correction_c_ms" in r:
         out.append(line("(b) correction, generated C call", r["correction_c_ms"]))
         out.append(line("    with the Python wrapper", r["correction_c_with_python_wrapper_ms"]))

@@ -41,8 +41,7 @@ class EstimatorOptions:
         Fraction of the gap between the guidance model and the estimate
         closed per cycle. The estimate settles within a cycle or two; a
         model that jumps by 10 % leaves the reference far from optimal for
-        the one correction step a cycle makes (measured: with a jump the
-        case-3 flight diverges, with 0.3 all five cases converge).
+        the one correction step a cycle makes (``docs/closed_loop.md``).
     """
 
     prior_std: float = 0.2

@@ -224,3 +224,62 @@ def test_tracking_lands_with_more_lift_only_with_an_alpha_margin():
     assert abs(errors["margin"]["dr_f_m"]) < 110.0
     assert abs(errors["margin"]["dv_f_mps"]) < 0.5
     assert abs(errors["margin"]["dgamma_f_deg"]) < 0.25
+
+
+def test_the_plant_stops_a_flight_at_the_ground_and_at_a_structural_q(setup):
+    # Engine off, diving: from 300 m at -30 deg the vehicle reaches the ground in about 0.6 s,
+    # and the event puts the last sample on it; from 16 km at 1600 m/s, q passes 3 x 140 kPa
+    # near 11 km. Either way the arc says why it stopped.
+    from ascentguide.model.plant import Plant
+
+    _, nominal, _ = setup
+    plant = Plant(nominal)
+    arc = plant.propagate([300.0, 1000.0, np.radians(-30.0), 100_000.0], 0.0, 5.0, lambda e: (0.0, 0.0))
+    assert arc.stopped == "hit the ground" and not arc.reached_final_energy
+    assert abs(arc.x_si[0, -1]) < 1e-6 and arc.t_s[-1] < 1.0
+    arc = plant.propagate([16_000.0, 1600.0, np.radians(-30.0), 100_000.0], 0.0, 20.0, lambda e: (0.0, 0.0))
+    assert arc.stopped.startswith("q above 3 q_max")
+    assert plant._q(arc.x_si[:, -1]) == pytest.approx(3 * 140_000.0, rel=1e-6)
+
+
+def test_a_flight_that_stops_gaining_energy_ends_with_a_reason(setup):
+    # A law that shuts the engine off: the energy falls at once, and after 3 s the flight ends
+    # as lost with its reason, long before the 600 s limit.
+    from ascentguide.guidance.base import GuidanceResult, Status, command_schedule
+
+    scenario, nominal, reference = setup
+
+    class EngineOff:
+        def step(self, x, time_s=None):
+            return GuidanceResult(command_schedule(reference, reference.control * [1.0, 0.0]), Status())
+
+    flight = fly(nominal, nominal, EngineOff(), _initial(reference), assemble.flight_options(scenario))
+    assert not flight.reached_final_energy
+    assert flight.failure == "energy stalled for 3.0 s" and flight.t_s[-1] < 5.0
+
+
+def test_a_plant_over_its_call_budget_ends_the_flight_on_record(setup, monkeypatch):
+    from ascentguide.model import plant
+
+    scenario, nominal, reference = setup
+    monkeypatch.setattr(plant, "CALLS_PER_SECOND", 10)
+    monkeypatch.setattr(plant, "MIN_CALLS_PER_ARC", 20)  # fewer than a normal arc needs
+    law, _ = assemble.make_law("tracking", scenario, nominal, reference)
+    flight = fly(nominal, nominal, law, _initial(reference), assemble.flight_options(scenario))
+    assert not flight.reached_final_energy and flight.failure.startswith("plant: over 20 right-hand sides")
+
+
+def test_every_flown_command_is_inside_its_bounds(setup):
+    # The plant flies u(E) clamped to the bounds: the quadratic interpolant of a plan whose
+    # nodes sit on alpha's bound dips below it between them (it reached -0.15 deg with the
+    # paper's law before the clamp).
+    scenario, nominal, reference = setup
+    truth = assemble.problem(scenario, "case2")
+    for name in ("paper", "correction-adaptive"):
+        law, estimator = assemble.make_law(name, scenario, nominal, reference)
+        flight = fly(
+            truth, nominal, law, _initial(reference), assemble.flight_options(scenario), estimator=estimator
+        )
+        assert flight.reached_final_energy
+        assert np.all(np.isfinite(flight.command))
+        assert np.all(flight.command >= nominal.u_lower) and np.all(flight.command <= nominal.u_upper)

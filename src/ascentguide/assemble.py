@@ -86,11 +86,13 @@ def problem(scenario, case=None, vehicle=None, constraints=None):
     c, i = constraints or scenario.constraints, scenario.initial
     case = scenario.case(case) if isinstance(case, str) else case
     d = case or CaseSpec(name="nominal")
+    vehicle = vehicle or build_vehicle(scenario)
     return AscentProblem(
-        vehicle=vehicle or build_vehicle(scenario),
+        vehicle=vehicle,
         initial_altitude_m=i.altitude_m + d.d_altitude_m,
         initial_velocity_mps=i.velocity_mps + d.d_velocity_mps,
         initial_flight_path_deg=i.flight_path_deg + d.d_flight_path_deg,
+        initial_mass_kg=vehicle.initial_mass_kg + d.d_mass_kg,
         target_altitude_m=scenario.target.altitude_m,
         target_velocity_mps=scenario.target.velocity_mps,
         target_flight_path_deg=scenario.target.flight_path_deg,

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .guidance.base import bounded
 from .model.constants import TIME_UNIT_S
 from .model.dynamics import energy, energy_of_si, normalised_from_si, si_from_normalised
 from .model.plant import Plant
@@ -71,6 +72,8 @@ class FlightOptions:
     eta_growth_limit : float
     max_time_s : float
         Give up if E_f is not reached by then.
+    stall_time_s : float
+        Give up if the true energy has not risen for this long.
     """
 
     cycle_s: float = 0.3
@@ -79,6 +82,7 @@ class FlightOptions:
     watch_time_to_go_s: float = 10.0
     eta_growth_limit: float = 10.0
     max_time_s: float = 600.0
+    stall_time_s: float = 3.0
 
     def __post_init__(self):
         if self.latency_cycles not in (0, 1):
@@ -196,62 +200,21 @@ def fly(
     navigation = navigation or Navigation()
     plant = Plant(truth)
     x = np.asarray(si_from_normalised(truth.vehicle, truth.x0) if x0_si is None else x0_si, float)
-    t, active, frozen = 0.0, initial_command, False
+    t, active, frozen = 0.0, bounded(initial_command, model.u_lower, model.u_upper), False
     ts, xs, cycles = [np.array([t])], [x[:, None]], []
     us = [np.asarray(active(energy_of_si(x[0], x[1]))).reshape(1, 2)]
     wall = {"plant": 0.0, "guidance": 0.0, "prediction": 0.0}
     e_span = truth.ef - energy_of_si(x[0], x[1])
-    reached = False
-    p_model = np.asarray(model.dispersion, float)
-    previous = None  # (navigation state, command flown) at the start of the last cycle
-    eta_watch = None  # the correction guidance's eta on entering the watch window
-    failure = ""
+    loop = _Guided(model, law, estimator, o)
+    reached, failure, stalled = False, "", 0
     while t < o.max_time_s:
         e_now = energy_of_si(x[0], x[1])
-        if not frozen:
-            rate = energy_rate(model, x, active, p_model)
-            time_to_go = (truth.ef - e_now) / rate if rate > 0 else np.inf
-            frozen = time_to_go < o.freeze_time_to_go_s
         pending = None
         if not frozen:
-            nav = navigation.measure(x)
-            w0 = time.perf_counter()
-            if estimator is not None and previous is not None:
-                expected = predict(model, previous[0], o.cycle_s, previous[1], estimator.p)
-                p_estimate = estimator.update(previous[0], nav, o.cycle_s, previous[1], expected)
-                p_model = p_model + estimator.options.model_blend * (p_estimate - p_model)
-                law.set_model_dispersion(p_model)
-            solve_from = nav
-            if o.latency_cycles == 1:
-                solve_from = predict(model, nav, o.cycle_s, active, p_model)
-            wall["prediction"] += time.perf_counter() - w0
-            w0 = time.perf_counter()
-            result = law.step(solve_from, t + o.cycle_s * o.latency_cycles)
-            dt = time.perf_counter() - w0
-            wall["guidance"] += dt
-            cycles.append(
-                {
-                    "t_s": t,
-                    "energy": e_now,
-                    "navigation": nav,
-                    "wall_ms": 1e3 * dt,
-                    "cl_scale": float(p_model[0]),
-                    "cd_scale": float(p_model[1]),
-                    **result.status.scalars(),
-                }
-            )
-            pending = result.command_at
-            if time_to_go < o.watch_time_to_go_s and _degraded(result.health, eta_watch, o):
-                # Near the end, a rejected step or a penalty weight that blows up says
-                # the plan has left the region where one correction per cycle converges.
-                # Keep the command in force to the end.
-                frozen, pending = True, None
-                cycles[-1]["message"] = "frozen: guidance degraded near the end"
-            if time_to_go >= o.watch_time_to_go_s:
-                eta_watch = result.health.penalty_weight
+            frozen, pending = loop.cycle(x, t, navigation.measure, active, cycles, wall)
             if o.latency_cycles == 0 and pending is not None:
                 active, pending = pending, None
-        previous = (nav, active) if not frozen else None
+        loop.flown(active, frozen)
         w0 = time.perf_counter()
         try:
             arc = plant.propagate(x, t, o.cycle_s, active)
@@ -266,11 +229,17 @@ def fly(
         e_new = energy_of_si(x[0], x[1])
         if progress is not None:
             progress(min(1.0, 1 - (truth.ef - e_new) / e_span))
-        if arc.reached_final_energy:
-            reached = True
+        if arc.reached_final_energy or arc.stopped:
+            reached, failure = arc.reached_final_energy, arc.stopped
+            break
+        stalled = stalled + 1 if e_new <= e_now else 0
+        if stalled * o.cycle_s >= o.stall_time_s:
+            failure = f"energy stalled for {stalled * o.cycle_s:.1f} s"
             break
         if pending is not None:
             active = pending
+    if not reached and not failure:
+        failure = f"the final energy was not reached in {o.max_time_s:g} s"
     return Flight(
         t_s=np.concatenate(ts),
         x_si=np.concatenate(xs, axis=1).T,
@@ -280,3 +249,62 @@ def fly(
         wall_time_s=wall,
         failure=failure,
     )
+
+
+class _Guided:
+    """The guidance side of one flight: navigation in, estimation, latency prediction, the law, the freeze."""
+
+    def __init__(self, model, law, estimator, options):
+        self.model, self.law, self.estimator, self.o = model, law, estimator, options
+        self.p_model = np.asarray(model.dispersion, float)
+        self.previous = None  # (navigation state, command flown) at the start of the last cycle
+        self.nav = None
+        self.eta_watch = None  # the law's penalty weight on entering the watch window
+
+    def cycle(self, x, t, measure, active, cycles, wall):
+        """One guidance cycle at the true state ``x``; returns ``(frozen, the new command or None)``."""
+        o, model = self.o, self.model
+        e_now = energy_of_si(x[0], x[1])
+        rate = energy_rate(model, x, active, self.p_model)
+        time_to_go = (model.ef - e_now) / rate if rate > 0 else np.inf
+        if time_to_go < o.freeze_time_to_go_s:
+            return True, None
+        self.nav = nav = measure(x)
+        w0 = time.perf_counter()
+        if self.estimator is not None and self.previous is not None:
+            before, flown = self.previous
+            expected = predict(model, before, o.cycle_s, flown, self.estimator.p)
+            p_estimate = self.estimator.update(before, nav, o.cycle_s, flown, expected)
+            self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
+            self.law.set_model_dispersion(self.p_model)
+        solve_from = nav
+        if o.latency_cycles == 1:
+            solve_from = predict(model, nav, o.cycle_s, active, self.p_model)
+        wall["prediction"] += time.perf_counter() - w0
+        w0 = time.perf_counter()
+        result = self.law.step(solve_from, t + o.cycle_s * o.latency_cycles)
+        dt = time.perf_counter() - w0
+        wall["guidance"] += dt
+        cycles.append(
+            {
+                "t_s": t,
+                "energy": e_now,
+                "navigation": nav,
+                "wall_ms": 1e3 * dt,
+                "cl_scale": float(self.p_model[0]),
+                "cd_scale": float(self.p_model[1]),
+                **result.status.scalars(),
+            }
+        )
+        if time_to_go < o.watch_time_to_go_s and _degraded(result.health, self.eta_watch, o):
+            # Near the end, a rejected step or a penalty weight that blows up says the plan
+            # has left the region where one correction per cycle converges: keep the command.
+            cycles[-1]["message"] = "frozen: guidance degraded near the end"
+            return True, None
+        if time_to_go >= o.watch_time_to_go_s:
+            self.eta_watch = result.health.penalty_weight
+        return False, bounded(result.command_at, model.u_lower, model.u_upper)
+
+    def flown(self, active, frozen):
+        """Remember the command flown over this cycle, for the next cycle's estimate."""
+        self.previous = (self.nav, active) if not frozen else None

@@ -114,6 +114,7 @@ class CaseSpec(_Strict):
     d_altitude_m: float = Field(0.0, ge=-5_000, le=5_000)
     d_velocity_mps: float = Field(0.0, ge=-200, le=200)
     d_flight_path_deg: float = Field(0.0, ge=-5, le=5)
+    d_mass_kg: float = Field(0.0, ge=-20_000, le=20_000)
 
     @property
     def dispersion(self):
@@ -121,8 +122,94 @@ class CaseSpec(_Strict):
         return [1 + self.cl_bias, 1 + self.cd_bias, 1 + self.density_bias, 1 + self.thrust_bias]
 
 
+#: The parameters a dispersion envelope may disperse: the fields of a case.
+DISPERSED = ("cl_bias", "cd_bias", "density_bias", "thrust_bias", "d_altitude_m", "d_velocity_mps")
+DISPERSED += ("d_flight_path_deg", "d_mass_kg")
+
+
+class Distribution(_Strict):
+    """One parameter's distribution: uniform on [low, high], or normal clipped at clip_sigma."""
+
+    distribution: Literal["uniform", "normal"]
+    low: float | None = None
+    high: float | None = None
+    mean: float | None = None
+    std: float | None = Field(None, ge=0)
+    clip_sigma: float = Field(3.0, gt=0, le=10)
+
+    @model_validator(mode="after")
+    def _complete(self):
+        if self.distribution == "uniform":
+            if self.low is None or self.high is None or not self.low < self.high:
+                raise ValueError("a uniform distribution needs low < high")
+        elif self.mean is None or self.std is None:
+            raise ValueError("a normal distribution needs mean and std")
+        return self
+
+    @property
+    def support(self):
+        """The smallest and largest value a draw can take."""
+        if self.distribution == "uniform":
+            return self.low, self.high
+        return self.mean - self.clip_sigma * self.std, self.mean + self.clip_sigma * self.std
+
+
+class DispersionSpec(_Strict):
+    """A Monte Carlo campaign's dispersion envelope: a distribution per case parameter (absent: nominal)."""
+
+    cl_bias: Distribution | None = None
+    cd_bias: Distribution | None = None
+    density_bias: Distribution | None = None
+    thrust_bias: Distribution | None = None
+    d_altitude_m: Distribution | None = None
+    d_velocity_mps: Distribution | None = None
+    d_flight_path_deg: Distribution | None = None
+    d_mass_kg: Distribution | None = None
+
+    @model_validator(mode="after")
+    def _inside_the_case_ranges(self):
+        for name in DISPERSED:
+            d = getattr(self, name)
+            if d is None:
+                continue
+            meta = CaseSpec.model_fields[name].metadata
+            lo = next(m.ge for m in meta if getattr(m, "ge", None) is not None)
+            hi = next(m.le for m in meta if getattr(m, "le", None) is not None)
+            a, b = d.support
+            if a < lo or b > hi:
+                raise ValueError(
+                    f"{name}: draws from {a:g} to {b:g} leave the allowed range {lo:g} to {hi:g}"
+                )
+        return self
+
+    def parameters(self):
+        """``{name: Distribution}`` of the dispersed parameters, in a fixed order."""
+        return {n: getattr(self, n) for n in DISPERSED if getattr(self, n) is not None}
+
+
+class NavigationStates(_Strict):
+    altitude_m: float = Field(0.0, ge=-1e4, le=1e4)
+    velocity_mps: float = Field(0.0, ge=-1e3, le=1e3)
+    flight_path_deg: float = Field(0.0, ge=-10, le=10)
+    mass_kg: float = Field(0.0, ge=-1e4, le=1e4)
+
+
+class NavigationNoise(NavigationStates):
+    altitude_m: float = Field(0.0, ge=0, le=1e4)
+    velocity_mps: float = Field(0.0, ge=0, le=1e3)
+    flight_path_deg: float = Field(0.0, ge=0, le=10)
+    mass_kg: float = Field(0.0, ge=0, le=1e4)
+
+
+class NavigationSpec(_Strict):
+    """The navigation errors of a campaign's flights: white noise per cycle and a constant bias."""
+
+    noise_std: NavigationNoise = NavigationNoise()
+    bias: NavigationStates = NavigationStates()
+
+
 class Scenario(_Strict):
-    """A whole scenario: vehicle, boundary conditions, constraints, cases."""
+    """A whole scenario: vehicle, boundary conditions, constraints, cases, a campaign's envelope."""
 
     vehicle: VehicleSpec = VehicleSpec()
     initial: StateSpec
@@ -132,6 +219,8 @@ class Scenario(_Strict):
     guidance: GuidanceSpec = GuidanceSpec()
     tracking: TrackingSpec = TrackingSpec()
     requirements: RequirementSpec = RequirementSpec()
+    dispersions: DispersionSpec = DispersionSpec()
+    navigation: NavigationSpec = NavigationSpec()
     cases: list[CaseSpec] = []
     source: str = Field("<default>", exclude=True)
 

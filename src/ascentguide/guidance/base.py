@@ -88,6 +88,23 @@ def within_bounds(u, lower, upper):
     return u
 
 
+def bounded(schedule, lower, upper):
+    """``schedule`` (u(E)) clamped to the bounds, as the plant flies it; a NaN becomes the bounds' middle.
+
+    Scalar arithmetic: the plant calls it at every right-hand side.
+    """
+    lo0, lo1, hi0, hi1 = float(lower[0]), float(lower[1]), float(upper[0]), float(upper[1])
+    mid0, mid1 = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1)
+
+    def command(energy):
+        a, t = schedule(energy)
+        a = mid0 if a != a else (lo0 if a < lo0 else (hi0 if a > hi0 else a))
+        t = mid1 if t != t else (lo1 if t < lo1 else (hi1 if t > hi1 else t))
+        return np.array((a, t))
+
+    return command
+
+
 def command_schedule(reference, control):
     """A command schedule: ``reference``'s grid with other controls."""
     return Trajectory(

@@ -13,10 +13,18 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .dynamics import energy_of_si, si_from_normalised
+from .atmosphere import atmosphere_function
+from .dynamics import FastCall, energy_of_si, si_from_normalised
 
 RTOL = 1e-10  # relative tolerance of the plant integrator
 ATOL = np.array([1e-6, 1e-8, 1e-11, 1e-6])  # m, m/s, rad, kg
+STRUCTURAL_Q_FACTOR = 3.0  # a flight beyond this many times q_max has broken the vehicle
+CALLS_PER_SECOND = 20_000  # right-hand-side budget per second flown: a stiff, lost flight stops
+MIN_CALLS_PER_ARC = 1_000  # the budget of a short arc (a normal 0.3 s arc takes about 100)
+
+
+class _Budget(Exception):
+    """The right-hand-side budget of one arc is spent."""
 
 
 @dataclass
@@ -26,6 +34,7 @@ class Arc:
     t_s: np.ndarray
     x_si: np.ndarray  # shape (4, n): altitude m, speed m/s, flight-path rad, mass kg
     reached_final_energy: bool
+    stopped: str = ""  # why the plant ended the flight: the ground, a structural q
 
     @property
     def final(self):
@@ -48,6 +57,7 @@ class Plant:
         self.dispersion = np.asarray(problem.dispersion if dispersion is None else dispersion, float)
         self.rtol, self.atol = rtol, atol
         self._rhs = problem.dynamics.time_si_fast
+        self._density = FastCall(atmosphere_function)
         self.final_energy = problem.ef
 
     def energy(self, x_si):
@@ -73,25 +83,54 @@ class Plant:
         def at_final_energy(_t, x):
             return self.energy(x) - self.final_energy
 
-        at_final_energy.terminal = True
-        at_final_energy.direction = 1
-        sol = solve_ivp(
-            f,
-            (t0_s, t0_s + duration_s),
-            np.asarray(x_si, float),
-            method="DOP853",
-            rtol=self.rtol,
-            atol=self.atol,
-            events=at_final_energy,
-        )
+        q_limit = STRUCTURAL_Q_FACTOR * self.problem.q_max_pa
+
+        def on_ground(_t, x):
+            return x[0]
+
+        def structural_q(_t, x):
+            return q_limit - self._q(x)
+
+        for event, direction in ((at_final_energy, 1), (on_ground, -1), (structural_q, -1)):
+            event.terminal, event.direction = True, direction
+        calls = {"n": 0}
+        budget = max(MIN_CALLS_PER_ARC, CALLS_PER_SECOND * duration_s)
+
+        def counted(t, x):
+            calls["n"] += 1
+            if calls["n"] > budget:
+                raise _Budget
+            return f(t, x)
+
+        try:
+            sol = solve_ivp(
+                counted,
+                (t0_s, t0_s + duration_s),
+                np.asarray(x_si, float),
+                method="DOP853",
+                rtol=self.rtol,
+                atol=self.atol,
+                events=(at_final_energy, on_ground, structural_q),
+            )
+        except _Budget:
+            raise RuntimeError(
+                f"plant: over {budget:.0f} right-hand sides in {duration_s:g} s of flight"
+            ) from None
         if sol.status == -1:
             raise RuntimeError(f"plant integration failed: {sol.message}")
-        reached = sol.status == 1
         t, x = sol.t, sol.y
-        if reached:  # replace the last step by the located event
-            t = np.append(t[:-1], sol.t_events[0][0])
-            x = np.column_stack([x[:, :-1], sol.y_events[0][0]])
-        return Arc(t_s=t, x_si=x, reached_final_energy=reached)
+        which = next((i for i, te in enumerate(sol.t_events) if len(te)), None) if sol.status == 1 else None
+        if which is not None:  # replace the last step by the located event
+            t = np.append(t[:-1], sol.t_events[which][0])
+            x = np.column_stack([x[:, :-1], sol.y_events[which][0]])
+        stopped = {1: "hit the ground", 2: f"q above {STRUCTURAL_Q_FACTOR:g} q_max (structural)"}.get(
+            which, ""
+        )
+        return Arc(t_s=t, x_si=x, reached_final_energy=which == 0, stopped=stopped)
+
+    def _q(self, x_si):
+        """Dynamic pressure (Pa) of the true vehicle at an SI state."""
+        return 0.5 * self.dispersion[2] * float(self._density(x_si[0])[0]) * x_si[1] ** 2
 
 
 def reintegrate(problem, trajectory, max_time_factor=1.5):

@@ -58,8 +58,9 @@ def plot_figures(out, records, rows, hindsight, q_max_pa, default_law):
     """Figures 4 to 8: one quantity against time; colour marks the case, line style the law.
 
     ``records`` maps ``(case, law)`` to a flight record; ``hindsight`` maps a
-    case to its hindsight optimum's series (drawn thin, in the case's colour,
-    with dots), or None. A flight that failed its requirements ends in an x.
+    case to its hindsight optimum's series (drawn wide and faint in the
+    case's colour, the band a flight should hug), or None. A flight that
+    failed its requirements ends in an x.
     """
     import matplotlib
 
@@ -79,7 +80,7 @@ def plot_figures(out, records, rows, hindsight, q_max_pa, default_law):
             colour = colours[i % len(colours)]
             series = (hindsight or {}).get(case)
             if series is not None:
-                ax.plot(series["time_s"], np.asarray(series[key]) * scale, ".", color=colour, ms=2, alpha=0.6)
+                ax.plot(series["time_s"], np.asarray(series[key]) * scale, color=colour, lw=5, alpha=0.2)
             for law in laws:
                 r = records[(case, law)]
                 y = np.asarray(r[key]) * scale
@@ -95,8 +96,11 @@ def plot_figures(out, records, rows, hindsight, q_max_pa, default_law):
             Line2D([], [], color=colours[i % len(colours)], lw=2, label=c) for i, c in enumerate(cases)
         ]
         handles += [Line2D([], [], color="k", ls=style[law], label=law) for law in laws]
-        handles.append(Line2D([], [], color="k", ls="", marker=".", label="hindsight optimum"))
-        handles.append(Line2D([], [], color="k", ls="", marker="x", mew=2, label="failed its requirements"))
+        handles.append(Line2D([], [], color="k", lw=5, alpha=0.2, label="hindsight optimum"))
+        if any(v != "pass" for v in outcome.values()):
+            handles.append(
+                Line2D([], [], color="k", ls="", marker="x", mew=2, label="failed its requirements")
+            )
         if key == "q_pa":
             handles.append(Line2D([], [], color="k", lw=1, ls=(0, (5, 2, 1, 2)), label="q limit"))
         ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)

@@ -243,7 +243,7 @@ def test_the_plant_stops_a_flight_at_the_ground_and_at_a_structural_q(setup):
 
 
 def test_a_flight_that_stops_gaining_energy_ends_with_a_reason(setup):
-    # A law that shuts the engine off: the energy falls at once, and after 3 s the flight ends
+    # A law that shuts the engine off: the energy falls at once, and after 10 s the flight ends
     # as lost with its reason, long before the 600 s limit.
     from ascentguide.guidance.base import GuidanceResult, Status, command_schedule
 
@@ -255,7 +255,7 @@ def test_a_flight_that_stops_gaining_energy_ends_with_a_reason(setup):
 
     flight = fly(nominal, nominal, EngineOff(), _initial(reference), assemble.flight_options(scenario))
     assert not flight.reached_final_energy
-    assert flight.failure == "energy stalled for 3.0 s" and flight.t_s[-1] < 5.0
+    assert flight.failure == "energy stalled for 10.0 s" and flight.t_s[-1] < 12.0
 
 
 def test_a_plant_over_its_call_budget_ends_the_flight_on_record(setup, monkeypatch):

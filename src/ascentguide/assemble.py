@@ -208,12 +208,13 @@ def tracking_options(scenario):
     )
 
 
-def make_law(name, scenario, model, reference, **changes):
+def make_law(name, scenario, model, reference, navigation_std=None, **changes):
     """A guidance law by name, and the estimator it flies with (or None).
 
     ``model``: the problem the law plans with (usually the nominal one);
-    ``reference``: the trajectory it starts from or tracks; ``changes``:
-    correction options a study varies.
+    ``reference``: the trajectory it starts from or tracks;
+    ``navigation_std``: the navigation's white-noise standard deviations
+    (SI, for an estimator); ``changes``: correction options a study varies.
     """
     if name not in LAWS:
         raise ValueError(f"unknown guidance law {name!r}; laws are " + ", ".join(LAWS))
@@ -221,4 +222,4 @@ def make_law(name, scenario, model, reference, **changes):
     if spec.correction is None:
         return TrackingGuidance(model, reference, tracking_options(scenario)), None
     law = CorrectionGuidance(model, reference, correction_options(scenario, name, **changes))
-    return law, (AeroEstimator(model) if spec.estimator else None)
+    return law, (AeroEstimator(model, navigation_std=navigation_std) if spec.estimator else None)

@@ -147,6 +147,81 @@ def _cmd_reproduce(args, scenario):
     return 0 if result["passed"] else EXIT_FAILED
 
 
+def format_campaign(summary):
+    """A campaign's summary as a table: outcomes, the success bound, worst and 99 %/90 % figures, fuel."""
+    conf = int(100 * summary["confidence"])
+    head = (
+        f"{'law':<21}{'flown':>6}{'pass':>6}{'lost':>6}{'miss':>6}{'q>':>5}{'bad':>5}{'err':>5}{'excused':>8}"
+        f"{'P(pass) >=':>11}{'worst dr m':>11}{'dv m/s':>8}{'dgam deg':>9}{'q kPa':>8}"
+        f"{'99% dr m':>10}{'dgam deg':>9}{'q kPa':>8}{'fuel med':>10}{'p95':>9}"
+    )
+    lines = [
+        f"{summary['runs']} runs of seed {summary['seed']} ({summary['sampler']}); P(pass): one-sided "
+        f"Clopper-Pearson at {conf} %; 99 %: the order statistic covering 99 % at {conf} % (inf: a lost "
+        "flight among them)",
+        head,
+    ]
+    for law, e in summary["laws"].items():
+        o, w, b = e["outcomes"], e["worst"], e["tolerance_bounds"]
+        lines.append(
+            f"{law:<21}{e['flown']:6d}{o['pass']:6d}{o['lost']:6d}{o['terminal_miss']:6d}{o['q_exceeded']:5d}"
+            f"{o['bad_command']:5d}{o['error']:5d}{e['excused']:8d}"
+            f"{e['success_lower_bound']:11.4f}{w['dr_f_m']:11.1f}"
+            f"{w['dv_f_mps']:8.3f}{w['dgamma_f_deg']:9.3f}{w['q_max_pa'] / 1e3:8.1f}"
+            f"{b['dr_f_m']['bound']:10.1f}{b['dgamma_f_deg']['bound']:9.3f}{b['q_max_pa']['bound'] / 1e3:8.1f}"
+            f"{e['fuel_kg']['median']:10.1f}{e['fuel_kg']['p95']:9.1f}"
+        )
+    z = summary["zero_failure_runs"]
+    lines.append(
+        f"zero-failure rule: {z['0.99']} runs all passing show 99 % at {conf} %, {z['0.999']} show 99.9 %; "
+        f"default law: {summary['default_law']}"
+    )
+    return "\n".join(lines)
+
+
+def _cmd_montecarlo(args, scenario):
+    from .experiments.campaign import replay, run_campaign
+    from .reporting.files import plain
+
+    if args.action == "replay":
+        record, flown = replay(args.dir, args.run_number, args.law)
+        if args.json:
+            print(json.dumps(plain(record), indent=2))
+        else:
+            _say(
+                args,
+                f"run {record['run']} ({record['law']}): {record['outcome']}"
+                + (f" ({record['reason']})" if record["reason"] else ""),
+                "  "
+                + ", ".join(f"{k} {v:+.4g}" for k, v in flown.terminal_errors.items())
+                + f", q_max {record['q_max_pa'] / 1e3:.2f} kPa, fuel {record['fuel_kg']:.2f} kg",
+                f"  wrote {args.dir}/replay/run{record['run']:05d}-{record['law']}.nc and .png",
+            )
+        return 0
+    summary = run_campaign(
+        scenario,
+        args.out,
+        args.runs,
+        args.seed,
+        args.sampler,
+        args.laws,
+        args.hindsight,
+        args.workers,
+        args.scheduler,
+        show_progress=not (args.json or args.quiet) and sys.stderr.isatty(),
+        verbose=args.verbose,
+    )
+    if args.json:
+        print(json.dumps(plain(summary), indent=2))
+    else:
+        _say(
+            args,
+            format_campaign(summary),
+            f"wrote {args.out}/runs.parquet, summary.json and figures ({summary['wall_time_s']:.0f} s)",
+        )
+    return 0
+
+
 def _cmd_bench(args, scenario):
     from .experiments.bench import format_report, run
     from .reporting.files import write_json
@@ -233,6 +308,32 @@ def parser():
     )
     p.set_defaults(dirs=(("--out", "out"),))
 
+    p = command(
+        "montecarlo", _cmd_montecarlo, "a Monte Carlo campaign over the scenario's dispersion envelope"
+    )
+    p.add_argument("--runs", type=positive_int, default=230, metavar="N", help="draws (default 230)")
+    p.add_argument("--seed", type=int, default=1, metavar="S", help="seed of the draws (default 1)")
+    p.add_argument("--sampler", choices=("random", "lhs", "sobol"), default="random")
+    p.add_argument(
+        "--laws", type=law_list, metavar="A,B", help="laws to fly (default: the default law, tracking)"
+    )
+    p.add_argument("--out", metavar="DIR", default="campaign", help="output directory (default campaign/)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers", type=positive_int, metavar="N", help="local Dask workers (default: the cores)"
+    )
+    where.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler, tcp://host:port")
+    p.add_argument("--hindsight", action="store_true", help="also each run's hindsight optimum and gap")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")
+    p.set_defaults(dirs=(("--out", "out"),), action=None)
+    actions = p.add_subparsers(dest="action")
+    r = actions.add_parser("replay", help="re-fly one run of a campaign exactly")
+    r.add_argument("dir", metavar="DIR", help="the campaign's directory")
+    r.add_argument("run_number", type=int, metavar="RUN", help="the run's number")
+    r.add_argument("--law", help="one of the campaign's laws (default: its first)")
+    r.add_argument("--json", action="store_true", help="print the flight's record as JSON")
+    r.set_defaults(dirs=())
+
     p = command("bench", _cmd_bench, "cost per guidance cycle: correction (Python, C), IPOPT, tracking")
     p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     p.add_argument(
@@ -264,6 +365,7 @@ def main(argv=None):
     args = parser().parse_args(argv)
     t0 = time.perf_counter()
     from .assemble import SolveError
+    from .experiments.campaign import CampaignError
     from .reporting.files import OutputError
     from .scenario import ScenarioError, load_scenario
 
@@ -271,7 +373,7 @@ def main(argv=None):
         _check_outputs(args)
         scenario = load_scenario(args.scenario)
         status = args.run(args, scenario)
-    except (ScenarioError, OutputError) as err:
+    except (ScenarioError, OutputError, CampaignError) as err:
         print(f"ascentguide: {err}", file=sys.stderr)
         return EXIT_INPUT
     except SolveError as err:

@@ -82,7 +82,7 @@ class FlightOptions:
     watch_time_to_go_s: float = 10.0
     eta_growth_limit: float = 10.0
     max_time_s: float = 600.0
-    stall_time_s: float = 3.0
+    stall_time_s: float = 10.0
 
     def __post_init__(self):
         if self.latency_cycles not in (0, 1):

@@ -83,6 +83,10 @@ class GuidanceSpec(_Strict):
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)
 
 
+#: What a flight's outcome against the requirements may be; ``pass`` meets them all.
+OUTCOMES = ("pass", "lost", "terminal_miss", "q_exceeded", "bad_command", "error")
+
+
 class RequirementSpec(_Strict):
     """What a flight must meet to pass: the paper's Table 2 worst figures and the q limit with margin."""
 

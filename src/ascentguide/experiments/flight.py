@@ -11,12 +11,20 @@ from .. import assemble
 from ..closedloop import Flight, fly
 from ..model.dynamics import energy_of_si, normalised_from_si
 
-#: What a flight's outcome may be; ``pass`` meets every requirement of the scenario.
-OUTCOMES = ("pass", "lost", "terminal_miss", "q_exceeded")
 
+def outcome(row, requirements, lower=None, upper=None):
+    """``(outcome, reason)`` of a flight's row against the scenario's ``[requirements]``.
 
-def outcome(row, requirements):
-    """``(outcome, reason)`` of a flight's row against the scenario's ``[requirements]``."""
+    With the control bounds ``lower`` and ``upper``, a flown command that is not
+    finite or leaves them (``alpha_min_deg`` and the like in the row) is a
+    ``bad_command``, whatever else happened.
+    """
+    if lower is not None:
+        flown = (row["alpha_min_deg"], row["alpha_max_deg"], row["throttle_min"], row["throttle_max"])
+        low = (np.degrees(lower[0]), np.degrees(lower[0]), lower[1], lower[1])
+        high = (np.degrees(upper[0]), np.degrees(upper[0]), upper[1], upper[1])
+        if not all(lo - 1e-9 <= v <= hi + 1e-9 for v, lo, hi in zip(flown, low, high)):
+            return "bad_command", "a flown command was not finite or left its bounds"
     if not row["reached_final_energy"]:
         return "lost", row.get("failure") or "the final energy was not reached"
     r = requirements
@@ -99,7 +107,7 @@ class CaseFlight:
         return self.row["fuel_kg"]
 
 
-def fly_case(scenario, case, law=assemble.DEFAULT, reference=None, progress=None):
+def fly_case(scenario, case, law=assemble.DEFAULT, reference=None, progress=None, navigation=None):
     """Fly the scenario's ``case`` (a name, or None for the nominal vehicle) with a named law.
 
     ``reference``: the trajectory the law starts from or tracks (an
@@ -133,13 +141,16 @@ def fly_case(scenario, case, law=assemble.DEFAULT, reference=None, progress=None
         "q_max_pa": float(np.max(record["q_pa"])),
         "alpha_min_deg": float(np.min(record["alpha_deg"])),
         "alpha_max_deg": float(np.max(record["alpha_deg"])),
+        "throttle_min": float(np.min(record["throttle"])),
+        "throttle_max": float(np.max(record["throttle"])),
         "final_time_s": float(flight.t_s[-1]),
         "reached_final_energy": flight.reached_final_energy,
         "failure": flight.failure,
         "cycles": len(flight.cycles),
+        "failed_steps": sum(1 for c in flight.cycles if c.get("accepted", True) is False),
         "cycle_ms_median": float(np.median(ms)) if len(ms) else 0.0,
         "cycle_ms_max": float(np.max(ms)) if len(ms) else 0.0,
         "wall_time_s": {**{k: float(v) for k, v in flight.wall_time_s.items()}, "recording": recording_s},
     }
-    row["outcome"], row["outcome_reason"] = outcome(row, scenario.requirements)
+    row["outcome"], row["outcome_reason"] = outcome(row, scenario.requirements, model.u_lower, model.u_upper)
     return CaseFlight(flight=flight, row=row, record=record)

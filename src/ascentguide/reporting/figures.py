@@ -107,3 +107,107 @@ def plot_figures(out, records, rows, hindsight, q_max_pa, default_law):
         fig.tight_layout()
         fig.savefig(Path(out) / name, dpi=120)
         plt.close(fig)
+
+
+OUTCOME_COLOURS = {
+    "pass": "#2ca02c",
+    "terminal_miss": "#ff7f0e",
+    "q_exceeded": "#9467bd",
+    "lost": "#d62728",
+    "bad_command": "#000000",
+    "error": "#7f7f7f",
+}
+
+
+def plot_campaign(out, table, laws, requirements, parameters, default_law):
+    """A campaign's figures in ``out``: terminal errors against the tolerance box, q_max, fuel, failure map.
+
+    ``table`` is the campaign's DataFrame (one row per run and law).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    landed = table[table["outcome"].isin(("pass", "terminal_miss", "q_exceeded"))]
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    for ax, (x, y, box) in zip(
+        axes,
+        (
+            ("dr_f_m", "dgamma_f_deg", (requirements.dr_f_m, requirements.dgamma_f_deg)),
+            ("dr_f_m", "dv_f_mps", (requirements.dr_f_m, requirements.dv_f_mps)),
+        ),
+    ):
+        for i, law in enumerate(laws):
+            mine = landed[landed["law"] == law]
+            ax.plot(mine[x], mine[y], "o", ms=3, alpha=0.6, color=colours[i % len(colours)], label=law)
+        ax.add_patch(plt.Rectangle((-box[0], -box[1]), 2 * box[0], 2 * box[1], fill=False, ec="k", lw=1))
+        ax.set_xlabel(x)
+        ax.set_ylabel(y)
+        ax.grid(alpha=0.3)
+    lost = {law: int((table[table["law"] == law]["outcome"] == "lost").sum()) for law in laws}
+    axes[0].set_title("terminal errors at E_f; box: the requirements", fontsize=9)
+    axes[1].set_title("not shown, lost: " + ", ".join(f"{k} {v}" for k, v in lost.items()), fontsize=9)
+    axes[1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.tight_layout()
+    fig.savefig(out / "terminal_errors.png", dpi=120)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    values = [landed[landed["law"] == law]["q_max_pa"] / 1e3 for law in laws]
+    ax.hist(values, bins=30, label=list(laws), color=colours[: len(laws)], alpha=0.8)
+    ax.axvline(requirements.q_max_pa / 1e3, color="k", lw=1, ls="--", label="requirement")
+    ax.set_xlabel("q_max (kPa)")
+    ax.set_ylabel("flights")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "q_max.png", dpi=120)
+    plt.close(fig)
+
+    key, label = ("gap", "gap to the hindsight optimum (%)") if "gap" in table else ("fuel_kg", "fuel (kg)")
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for i, law in enumerate(laws):
+        v = np.sort(landed[landed["law"] == law][key].to_numpy(float))
+        ax.step(
+            v,
+            np.arange(1, len(v) + 1) / max(1, len(v)),
+            where="post",
+            color=colours[i % len(colours)],
+            label=law,
+        )
+    ax.set_xlabel(label)
+    ax.set_ylabel("fraction of the flights that reached E_f")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "fuel_ecdf.png", dpi=120)
+    plt.close(fig)
+
+    mine = table[table["law"] == default_law]
+    n = len(parameters)
+    if n >= 2:
+        fig, axes = plt.subplots(n - 1, n - 1, figsize=(2.1 * (n - 1), 2.1 * (n - 1)), squeeze=False)
+        for i in range(1, n):
+            for j in range(n - 1):
+                ax = axes[i - 1, j]
+                if j >= i:
+                    ax.axis("off")
+                    continue
+                for outcome, colour in OUTCOME_COLOURS.items():
+                    pick = mine[mine["outcome"] == outcome]
+                    size = 4 if outcome == "pass" else 12
+                    ax.scatter(pick[parameters[j]], pick[parameters[i]], s=size, color=colour, label=outcome)
+                if j == 0:
+                    ax.set_ylabel(parameters[i], fontsize=7)
+                if i == n - 1:
+                    ax.set_xlabel(parameters[j], fontsize=7)
+                ax.tick_params(labelsize=6)
+        handles, labels = axes[n - 2, 0].get_legend_handles_labels()
+        axes[0, n - 2].legend(handles, labels, fontsize=7, loc="upper right", title=f"{default_law}: outcome")
+        fig.tight_layout()
+        fig.savefig(out / "failure_map.png", dpi=110)
+        plt.close(fig)

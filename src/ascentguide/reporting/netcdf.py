@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..scenario import OUTCOMES
+
 #: name -> (units, long name) of the sampled histories
 SERIES = {
     "altitude_m": ("m", "altitude"),
@@ -67,7 +69,7 @@ def write_histories(path, records, rows, scenario_json, title="ascentguide close
         else:
             attrs["units"] = CYCLE_UNITS.get(k, "1")
         data[f"cycle_{k}"] = (cdims, values, attrs)
-    outcomes = ("pass", "lost", "terminal_miss", "q_exceeded")
+    outcomes = OUTCOMES
     code = np.full((len(cases), len(laws)), -1, np.int8)
     for r in rows:
         if (r["case"], r["guidance"]) in records:

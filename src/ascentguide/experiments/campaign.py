@@ -1,0 +1,407 @@
+"""Monte Carlo campaigns: every law over the scenario's dispersion envelope, records that survive anything.
+
+A campaign is ``runs`` draws of seed ``seed`` (:mod:`.sampling`), each flown
+by every law with the same draw and the same navigation noise (common random
+numbers). Each finished (run, law) is written atomically to
+``DIR/records/`` the moment the client learns of it, so a campaign killed
+and started again with the same arguments flies only what is missing. At the
+end ``DIR/runs.parquet`` holds one row per run and law, ``DIR/summary.json``
+the statistics (:func:`summarise`), and ``DIR/*.png`` the figures.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import assemble
+from ..closedloop import Navigation
+from ..reporting.files import write_json
+from ..reporting.statistics import (
+    rank_correlations,
+    success_lower_bound,
+    upper_tolerance_bound,
+    zero_failure_runs,
+)
+from ..scenario import OUTCOMES, CaseSpec, ScenarioError
+from ..version import __version__
+from .flight import fly_case
+from .sampling import SAMPLERS, draw, navigation_seed
+
+#: the columns of ``runs.parquet`` beside the dispersed parameters (``hindsight_*`` and ``gap`` on request)
+RECORD_KEYS = (
+    "run",
+    "law",
+    "outcome",
+    "reason",
+    "dr_f_m",
+    "dv_f_mps",
+    "dgamma_f_deg",
+    "q_max_pa",
+    "fuel_kg",
+    "alpha_min_deg",
+    "alpha_max_deg",
+    "throttle_min",
+    "throttle_max",
+    "cycles",
+    "failed_steps",
+    "wall_s",
+)
+TERMINAL = ("dr_f_m", "dv_f_mps", "dgamma_f_deg")
+COVERAGE, CONFIDENCE = 0.99, 0.9
+
+
+class CampaignError(ValueError):
+    """A campaign directory that does not fit the arguments; the message is one line."""
+
+
+def run_case(scenario, run, parameters):
+    """The case of run ``run``: the drawn parameters as a scenario case."""
+    return CaseSpec(name=f"run{run:05d}", **parameters)
+
+
+def navigation(scenario, seed, run):
+    """Run ``run``'s navigation errors: the scenario's bias and noise, its own noise stream."""
+    nav = scenario.navigation
+    order = ("altitude_m", "velocity_mps", "flight_path_deg", "mass_kg")
+    to_si = np.array([1.0, 1.0, np.pi / 180, 1.0])  # the angle is given in degrees
+    bias = np.array([getattr(nav.bias, k) for k in order]) * to_si
+    noise = np.array([getattr(nav.noise_std, k) for k in order]) * to_si
+    return Navigation(bias=tuple(bias), noise_std=tuple(noise), seed=navigation_seed(seed, run))
+
+
+def fly_run(scenario, run, parameters, law, seed, references):
+    """One (run, law) of a campaign as its record; an exception becomes the outcome ``error``."""
+    t0 = time.perf_counter()
+    case = run_case(scenario, run, parameters)
+    record = {"run": run, "law": law, **parameters}
+    try:
+        single = scenario.model_copy(update={"cases": [case]})
+        flown = fly_case(single, case.name, law, references[law], navigation=navigation(scenario, seed, run))
+    except Exception as exc:  # a failed flight is data, never lost
+        record.update(dict.fromkeys(RECORD_KEYS[4:], float("nan")), outcome="error")
+        record.update(reason=f"{type(exc).__name__}: {exc}", cycles=0, failed_steps=0)
+    else:
+        record = fly_record(run, law, parameters, flown)
+    record["wall_s"] = time.perf_counter() - t0
+    return record
+
+
+def hindsight_run(scenario, run, parameters, nominal, reference):
+    """Run ``run``'s hindsight optimum, from the nominal optimum (search mesh) and the reference (its mesh).
+
+    ``hindsight_feasible`` is False when neither converges: no law can be blamed for such a draw.
+    """
+    case = run_case(scenario, run, parameters)
+    single = scenario.model_copy(update={"cases": [case]})
+    found = []
+    for solve in (
+        lambda: assemble.solve_offline(single, case.name, nominal=nominal),
+        lambda: assemble.refine(single, reference, case.name),
+    ):
+        try:
+            found.append(solve().fuel_kg)
+        except assemble.SolveError:
+            continue
+    fuel = min(found) if found else float("nan")
+    return {"run": run, "law": "hindsight", "hindsight_fuel_kg": fuel, "hindsight_feasible": bool(found)}
+
+
+def _task_name(run, law):
+    return f"run{run:05d}-{law}.json"
+
+
+def _identity(scenario, runs, seed, sampler, laws, hindsight):
+    return {
+        "runs": runs,
+        "seed": seed,
+        "sampler": sampler,
+        "laws": list(laws),
+        "hindsight": hindsight,
+        "scenario": scenario.model_dump(mode="json"),
+        "version": __version__,
+    }
+
+
+def _check_directory(out, identity):
+    """Refuse a directory of another campaign; write this one's identity if new."""
+    path = out / "campaign.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        changed = [k for k in identity if old.get(k) != identity[k] and k != "runs"]
+        if changed:
+            raise CampaignError(
+                f"{out}: holds a campaign of other {', '.join(changed)}; use its arguments or another --out"
+            )
+        if old.get("runs", 0) > identity["runs"] and identity["sampler"] == "lhs":
+            raise CampaignError(
+                f"{out}: a Latin hypercube of {old['runs']} runs cannot be cut to {identity['runs']}"
+            )
+    write_json(path, identity)
+
+
+def run_campaign(
+    scenario,
+    out_dir,
+    runs,
+    seed,
+    sampler="random",
+    laws=None,
+    hindsight=False,
+    workers=None,
+    scheduler=None,
+    show_progress=True,
+    verbose=False,
+):
+    """Fly (or finish) a campaign in ``out_dir``; returns its summary (see :func:`summarise`).
+
+    ``workers``: processes of a local Dask cluster (default: the cores; 1 runs
+    in this process); ``scheduler``: the address of a running Dask scheduler
+    (``tcp://host:port``) to run on instead.
+    """
+    import os
+
+    from tqdm import tqdm
+
+    laws = tuple(laws or (assemble.DEFAULT, "tracking"))
+    if sampler not in SAMPLERS:
+        raise CampaignError(f"--sampler must be one of {', '.join(SAMPLERS)}")
+    if not scenario.dispersions.parameters():
+        raise ScenarioError(f"{scenario.source}: no [dispersions] to draw from")
+    out = Path(out_dir)
+    records = out / "records"
+    identity = _identity(scenario, runs, seed, sampler, laws, hindsight)
+    _check_directory(out, identity)
+    draws = draw(scenario.dispersions, runs, seed, sampler)
+    wanted = [(k, law) for k in range(runs) for law in laws + (("hindsight",) if hindsight else ())]
+    missing = [(k, law) for k, law in wanted if not (records / _task_name(k, law)).exists()]
+    t_start = time.perf_counter()
+    if missing:
+        nominal = assemble.solve_offline(scenario)
+        reference_solution = assemble.solve_reference(scenario, nominal)
+        references = {law: reference_solution.trajectory for law in laws}
+        if "tracking" in laws:
+            references["tracking"] = assemble.solve_tracking_reference(
+                scenario, reference_solution
+            ).trajectory
+        bar = tqdm(
+            total=len(wanted), initial=len(wanted) - len(missing), unit="flight", disable=not show_progress
+        )
+        failures = 0
+
+        def done(record):
+            nonlocal failures
+            write_json(records / _task_name(record["run"], record["law"]), record)
+            failures += record.get("outcome", "pass") != "pass"
+            bar.set_postfix(failures=failures, refresh=False)
+            bar.update(1)
+
+        def task(k, law):
+            if law == "hindsight":
+                return hindsight_run, (scenario, k, draws[k], nominal, reference_solution)
+            return fly_run, (scenario, k, draws[k], law, seed, references)
+
+        jobs = [task(k, law) for k, law in missing]
+        workers = workers or os.cpu_count() or 1
+        if scheduler is None and (workers == 1 or len(jobs) == 1):
+            for function, args in jobs:
+                done(function(*args))
+        else:
+            _on_dask(jobs, done, workers, scheduler, verbose)
+        bar.close()
+    rows = [json.loads((records / _task_name(k, law)).read_text()) for k, law in wanted]
+    table = _table(rows, draws, hindsight)
+    _write_parquet(out / "runs.parquet", table)
+    summary = summarise(table, laws, runs, seed, sampler, list(scenario.dispersions.parameters()))
+    summary["default_law"] = assemble.DEFAULT
+    summary["wall_time_s"] = time.perf_counter() - t_start
+    write_json(out / "summary.json", summary)
+    from ..reporting.figures import plot_campaign
+
+    plot_campaign(out, table, laws, scenario.requirements, list(scenario.dispersions.parameters()), laws[0])
+    return summary
+
+
+def _on_dask(jobs, done, workers, scheduler, verbose):
+    """Run ``jobs`` (function, args) on a Dask cluster, calling ``done`` with each result as it arrives."""
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    if not verbose:
+        for name in ("distributed", "distributed.nanny", "distributed.scheduler", "distributed.worker"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
+    cluster = None
+    if scheduler is None:
+        try:
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.INFO if verbose else logging.CRITICAL,
+            )
+        except (OSError, TimeoutError) as err:
+            print(f"ascentguide: no local Dask cluster ({err}); running in this process", file=sys.stderr)
+            for function, args in jobs:
+                done(function(*args))
+            return
+    client = Client(cluster if cluster is not None else scheduler)
+    try:
+        futures = [client.submit(function, *args, pure=False) for function, args in jobs]
+        for future in as_completed(futures):
+            done(future.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _table(rows, draws, hindsight):
+    """The records as a DataFrame: one row per run and law, the hindsight joined on the run."""
+    import pandas as pd
+
+    flights = pd.DataFrame([r for r in rows if r["law"] != "hindsight"])
+    parameters = list(draws[0]) if draws else []
+    columns = ["run", "law", *parameters, *RECORD_KEYS[2:]]
+    flights = flights[columns]
+    if hindsight:
+        best = pd.DataFrame([r for r in rows if r["law"] == "hindsight"])[
+            ["run", "hindsight_fuel_kg", "hindsight_feasible"]
+        ]
+        flights = flights.merge(best, on="run", how="left")
+        flights["gap"] = 100 * (flights["fuel_kg"] / flights["hindsight_fuel_kg"] - 1)
+    return flights.sort_values(["run", "law"], kind="stable").reset_index(drop=True)
+
+
+def _write_parquet(path, table):
+    from ..reporting.files import replace_atomic
+
+    replace_atomic(path, lambda tmp: table.to_parquet(tmp, index=False))
+
+
+def _quantiles(values):
+    values = np.asarray(values, float)
+    values = values[np.isfinite(values)]
+    if not len(values):
+        return {"median": float("nan"), "p95": float("nan")}
+    return {"median": float(np.median(values)), "p95": float(np.percentile(values, 95))}
+
+
+def summarise(table, laws, runs, seed, sampler, parameters):
+    """The campaign's statistics per law, as the field reports them.
+
+    Per law: counts per outcome, the one-sided Clopper-Pearson lower bound on
+    success at 90 %, the worst terminal errors and q_max, the order-statistic
+    upper bounds that cover 99 % at 90 % (a lost flight counts as infinite),
+    median and P95 fuel (and gap), and the rank correlation of each parameter
+    with failing. Runs whose hindsight problem has no solution are counted
+    apart (``excused``) and left out of the bound.
+    """
+    out = {
+        "runs": runs,
+        "seed": seed,
+        "sampler": sampler,
+        "confidence": CONFIDENCE,
+        "coverage": COVERAGE,
+        "zero_failure_runs": {
+            "0.99": zero_failure_runs(0.99, CONFIDENCE),
+            "0.999": zero_failure_runs(0.999, CONFIDENCE),
+        },
+        "laws": {},
+    }
+    for law in laws:
+        mine = table[table["law"] == law]
+        if "hindsight_feasible" in mine:
+            excused = mine["hindsight_feasible"].eq(False)
+        else:
+            excused = mine["run"].map(lambda _: False).astype(bool)
+        judged = mine[~excused]
+        passed = int((judged["outcome"] == "pass").sum())
+        reached = mine[mine["outcome"].isin(("pass", "terminal_miss", "q_exceeded"))]
+        entry = {
+            "flown": int(len(mine)),
+            "passed": passed,
+            "excused": int(excused.sum()),
+            "outcomes": {o: int((mine["outcome"] == o).sum()) for o in OUTCOMES},
+            "success_lower_bound": success_lower_bound(passed, len(judged), CONFIDENCE),
+            "worst": {k: float(reached[k].abs().max()) if len(reached) else float("nan") for k in TERMINAL}
+            | {"q_max_pa": float(reached["q_max_pa"].max()) if len(reached) else float("nan")},
+            "tolerance_bounds": {},
+            "fuel_kg": _quantiles(reached["fuel_kg"]),
+        }
+        for key in (*TERMINAL, "q_max_pa"):
+            values = np.where(
+                mine["outcome"].isin(("pass", "terminal_miss", "q_exceeded")), mine[key].abs(), np.inf
+            )
+            bound, k = upper_tolerance_bound(values, COVERAGE, CONFIDENCE)
+            entry["tolerance_bounds"][key] = {"bound": bound, "order_statistic": k}
+        if "gap" in mine:
+            entry["gap_percent"] = _quantiles(reached["gap"])
+        failed = (mine["outcome"] != "pass").to_numpy(float)
+        by_class = {"any": failed} | {o: (mine["outcome"] == o).to_numpy(float) for o in OUTCOMES[1:]}
+        entry["drivers"] = {
+            name: rank_correlations({p: mine[p].to_numpy() for p in parameters}, indicator)
+            for name, indicator in by_class.items()
+            if indicator.any() and parameters
+        }
+        out["laws"][law] = entry
+    return out
+
+
+def replay(out_dir, run, law=None, write=True):
+    """Re-fly run ``run`` of the campaign in ``out_dir`` exactly: its record, and its flight.
+
+    ``law``: one of the campaign's laws (default: its first). With ``write``,
+    the flight's histories go to ``DIR/replay/run<k>-<law>.nc`` and its
+    figure to ``DIR/replay/run<k>-<law>.png``.
+    """
+    from ..reporting.figures import plot_trajectory
+    from ..reporting.netcdf import write_histories
+    from ..scenario import Scenario
+
+    out = Path(out_dir)
+    path = out / "campaign.json"
+    if not path.exists():
+        raise CampaignError(f"{out}: no campaign here (no campaign.json)")
+    identity = json.loads(path.read_text())
+    scenario = Scenario.model_validate(identity["scenario"])
+    law = law or identity["laws"][0]
+    if law not in identity["laws"]:
+        raise CampaignError(f"law {law!r} was not flown in {out}; its laws are {', '.join(identity['laws'])}")
+    if not 0 <= run < identity["runs"]:
+        raise CampaignError(f"run {run} is not in {out}: runs are 0 to {identity['runs'] - 1}")
+    parameters = draw(scenario.dispersions, identity["runs"], identity["seed"], identity["sampler"])[run]
+    reference = assemble.solve_reference(scenario)
+    references = {law: reference.trajectory}
+    if law == "tracking":
+        references[law] = assemble.solve_tracking_reference(scenario, reference).trajectory
+    case = run_case(scenario, run, parameters)
+    single = scenario.model_copy(update={"cases": [case]})
+    flown = fly_case(
+        single, case.name, law, references[law], navigation=navigation(scenario, identity["seed"], run)
+    )
+    record = fly_record(run, law, parameters, flown)
+    if write:
+        stem = out / "replay" / f"run{run:05d}-{law}"
+        write_histories(
+            stem.with_suffix(".nc"), {(case.name, law): flown.record}, [flown.row], scenario.model_dump_json()
+        )
+        plot_trajectory(
+            stem.with_suffix(".png"), {f"run {run}, {law}": flown.record}, scenario.constraints.q_max_pa
+        )
+    return record, flown
+
+
+def fly_record(run, law, parameters, flown):
+    """A flown case as a campaign record (the keys of ``runs.parquet``)."""
+    row = flown.row
+    record = {"run": run, "law": law, **parameters}
+    record.update(
+        {k: row[k] for k in RECORD_KEYS[4:-1]}, outcome=row["outcome"], reason=row["outcome_reason"]
+    )
+    record["wall_s"] = sum(row["wall_time_s"].values())
+    return record

@@ -168,7 +168,8 @@ def format_campaign(summary):
             f"{o['bad_command']:5d}{o['error']:5d}{e['excused']:8d}"
             f"{e['success_lower_bound']:11.4f}{w['dr_f_m']:11.1f}"
             f"{w['dv_f_mps']:8.3f}{w['dgamma_f_deg']:9.3f}{w['q_max_pa'] / 1e3:8.1f}"
-            f"{b['dr_f_m']['bound']:10.1f}{b['dgamma_f_deg']['bound']:9.3f}{b['q_max_pa']['bound'] / 1e3:8.1f}"
+            f"{b['dr_f_m']['bound']:10.1f}{b['dgamma_f_deg']['bound']:9.3f}"
+            f"{b['q_max_pa']['bound'] / 1e3:8.1f}"
             f"{e['fuel_kg']['median']:10.1f}{e['fuel_kg']['p95']:9.1f}"
         )
     z = summary["zero_failure_runs"]

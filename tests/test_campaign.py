@@ -1,0 +1,184 @@
+"""Monte Carlo campaigns: exact draws, records that survive a kill, a real Dask scheduler, replay."""
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from ascentguide.experiments.campaign import RECORD_KEYS, replay, run_campaign
+from ascentguide.experiments.sampling import draw, unit_draws
+from ascentguide.scenario import load_scenario, parse_scenario
+
+pytestmark = pytest.mark.slow
+LAWS = ("correction", "tracking")
+RUNS = 3
+
+
+def comparable(table):
+    """A campaign's table without its wall times, sorted: what must agree between two runs of it."""
+    return table.drop(columns=["wall_s"]).sort_values(["run", "law"]).reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def local(tmp_path_factory):
+    out = tmp_path_factory.mktemp("local")
+    summary = run_campaign(load_scenario(), out, RUNS, seed=5, laws=LAWS, workers=1, show_progress=False)
+    return out, summary, pd.read_parquet(out / "runs.parquet")
+
+
+def test_run_k_draws_the_same_whatever_the_campaign():
+    envelope = load_scenario().dispersions
+    for sampler in ("random", "sobol"):
+        ten, three = draw(envelope, 10, 7, sampler), draw(envelope, 3, 7, sampler)
+        assert ten[:3] == three  # a prefix: the same runs, bit for bit
+    assert draw(envelope, 8, 7, "lhs") == draw(envelope, 8, 7, "lhs")
+    # every draw inside its uniform support; LHS puts one point in each of the 8 strata
+    u = unit_draws(8, 7, 7, "lhs")
+    assert sorted(np.floor(u[:, 0] * 8).astype(int)) == list(range(8))
+    for run in draw(envelope, 50, 3, "random"):
+        assert -0.12 <= run["cl_bias"] <= 0.12 and -1200 <= run["d_altitude_m"] <= 1200
+
+
+def test_a_clipped_normal_stays_inside_its_clip():
+    text = "[dispersions]\nd_mass_kg = {distribution = 'normal', mean = 0.0, std = 500.0, clip_sigma = 2}\n"
+    scenario = parse_scenario(
+        "[initial]\naltitude_m = 20000.0\nvelocity_mps = 1000.0\n"
+        "[target]\naltitude_m = 35000.0\nvelocity_mps = 2000.0\n" + text
+    )
+    values = np.array([r["d_mass_kg"] for r in draw(scenario.dispersions, 2000, 1, "random")])
+    assert np.all(np.abs(values) <= 1000.0) and abs(np.mean(values)) < 30.0
+    # a truncated normal at 2 sigma has std 0.880 sigma (scipy.stats.truncnorm(-2, 2).std())
+    assert np.std(values) == pytest.approx(0.880 * 500.0, rel=0.05)
+
+
+def test_records_and_summary(local):
+    out, summary, table = local
+    params = list(load_scenario().dispersions.parameters())
+    assert list(table.columns) == ["run", "law", *params, *RECORD_KEYS[2:]]
+    assert len(table) == RUNS * len(LAWS) and set(table["law"]) == set(LAWS)
+    assert set(table["outcome"]) <= {"pass", "lost", "terminal_miss", "q_exceeded", "bad_command", "error"}
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk["runs"] == RUNS and on_disk["seed"] == 5 and on_disk["default_law"] == "correction"
+    for law in LAWS:
+        entry = on_disk["laws"][law]
+        assert entry["flown"] == RUNS and sum(entry["outcomes"].values()) == RUNS
+        assert 0.0 <= entry["success_lower_bound"] < 1.0
+    assert on_disk["zero_failure_runs"] == {"0.99": 230, "0.999": 2302}
+    for name in ("terminal_errors", "q_max", "fuel_ecdf", "failure_map"):
+        assert (out / f"{name}.png").stat().st_size > 10_000
+
+
+def test_every_law_flies_the_same_draws(local):
+    _, _, table = local
+    params = list(load_scenario().dispersions.parameters())
+    by_law = [table[table["law"] == law][params].to_numpy() for law in LAWS]
+    assert np.array_equal(by_law[0], by_law[1])
+
+
+def test_replay_gives_the_record(local, tmp_path):
+    out, _, table = local
+    for run, law in ((0, "tracking"), (2, "correction")):
+        record, _ = replay(out, run, law)
+        row = table[(table["run"] == run) & (table["law"] == law)].iloc[0]
+        for key in RECORD_KEYS:
+            if key != "wall_s":
+                assert record[key] == row[key] or (record[key] != record[key] and row[key] != row[key]), key
+        assert (out / "replay" / f"run{run:05d}-{law}.png").stat().st_size > 10_000
+    import xarray as xr
+
+    with xr.open_dataset(out / "replay" / "run00000-tracking.nc", engine="scipy") as ds:
+        assert ds.sizes["law"] == 1 and "altitude_m" in ds
+
+
+def test_a_killed_campaign_resumes_without_losing_or_repeating(local, tmp_path):
+    # The CLI in one process, SIGKILLed once two records exist; run again with the same
+    # arguments it flies only what is missing and gives the uninterrupted campaign's table.
+    out = tmp_path / "killed"
+    args = [sys.executable, "-m", "ascentguide.cli", "montecarlo", "--runs", str(RUNS), "--seed", "5"]
+    args += ["--laws", ",".join(LAWS), "--workers", "1", "--out", str(out), "--quiet"]
+    first = subprocess.Popen(args)
+    deadline = time.time() + 300
+    while len(list((out / "records").glob("*.json"))) < 2 and time.time() < deadline:
+        time.sleep(0.2)
+    first.send_signal(signal.SIGKILL)
+    first.wait()
+    done_before = len(list((out / "records").glob("*.json")))
+    assert 2 <= done_before < RUNS * len(LAWS)
+    for path in (out / "records").glob("*.json"):  # every visible record is whole
+        assert json.loads(path.read_text())["law"] in LAWS
+    again = subprocess.run(args, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    resumed = pd.read_parquet(out / "runs.parquet")
+    assert len(resumed) == RUNS * len(LAWS) and not resumed.duplicated(["run", "law"]).any()
+    pd.testing.assert_frame_equal(comparable(resumed), comparable(local[2]))
+
+
+def test_other_arguments_in_the_same_directory_are_refused(local):
+    out, _, _ = local
+    from ascentguide.experiments.campaign import CampaignError
+
+    with pytest.raises(CampaignError, match="seed"):
+        run_campaign(load_scenario(), out, RUNS, seed=6, laws=LAWS, workers=1, show_progress=False)
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_real_scheduler_and_two_workers_give_the_local_records(local, tmp_path):
+    dask = str(Path(sys.executable).parent / "dask")
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    scheduler = subprocess.Popen(
+        [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env,
+    )
+    workers = [
+        subprocess.Popen(
+            [dask, "worker", address, "--nthreads", "1", "--no-dashboard"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            env=env,
+        )
+        for _ in range(2)
+    ]
+    try:
+        from dask.distributed import Client
+
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=120)
+        out = tmp_path / "distributed"
+        run_campaign(load_scenario(), out, RUNS, seed=5, laws=LAWS, scheduler=address, show_progress=False)
+    finally:
+        for p in (*workers, scheduler):
+            p.terminate()
+        for p in (*workers, scheduler):
+            p.wait(timeout=60)
+    pd.testing.assert_frame_equal(comparable(pd.read_parquet(out / "runs.parquet")), comparable(local[2]))
+
+
+def test_hindsight_adds_the_gap(tmp_path):
+    out = tmp_path / "hindsight"
+    summary = run_campaign(
+        load_scenario(), out, 1, seed=5, laws=("tracking",), hindsight=True, workers=1, show_progress=False
+    )
+    table = pd.read_parquet(out / "runs.parquet")
+    assert {"hindsight_fuel_kg", "hindsight_feasible", "gap"} <= set(table.columns)
+    row = table.iloc[0]
+    assert bool(row["hindsight_feasible"]) and row["hindsight_fuel_kg"] > 4000
+    if row["outcome"] in ("pass", "terminal_miss", "q_exceeded"):
+        assert row["gap"] == pytest.approx(100 * (row["fuel_kg"] / row["hindsight_fuel_kg"] - 1))
+    assert "gap_percent" in summary["laws"]["tracking"]

@@ -28,7 +28,7 @@ import numpy as np
 from .guidance.base import bounded
 from .model.constants import TIME_UNIT_S
 from .model.dynamics import energy, energy_of_si, normalised_from_si, si_from_normalised
-from .model.plant import Plant
+from .model.plant import RTOL, Plant
 
 
 @dataclass
@@ -74,6 +74,8 @@ class FlightOptions:
         Give up if E_f is not reached by then.
     stall_time_s : float
         Give up if the true energy has not risen for this long.
+    plant_rtol : float
+        Relative tolerance of the truth plant's integrator.
     """
 
     cycle_s: float = 0.3
@@ -83,6 +85,7 @@ class FlightOptions:
     eta_growth_limit: float = 10.0
     max_time_s: float = 600.0
     stall_time_s: float = 10.0
+    plant_rtol: float = RTOL
 
     def __post_init__(self):
         if self.latency_cycles not in (0, 1):
@@ -198,7 +201,7 @@ def fly(
     """
     o = options or FlightOptions()
     navigation = navigation or Navigation()
-    plant = Plant(truth)
+    plant = Plant(truth, rtol=o.plant_rtol)
     x = np.asarray(si_from_normalised(truth.vehicle, truth.x0) if x0_si is None else x0_si, float)
     t, active, frozen = 0.0, bounded(initial_command, model.u_lower, model.u_upper), False
     ts, xs, cycles = [np.array([t])], [x[:, None]], []

@@ -107,7 +107,9 @@ class CaseFlight:
         return self.row["fuel_kg"]
 
 
-def fly_case(scenario, case, law=assemble.DEFAULT, reference=None, progress=None, navigation=None):
+def fly_case(
+    scenario, case, law=assemble.DEFAULT, reference=None, progress=None, navigation=None, flight_options=None
+):
     """Fly the scenario's ``case`` (a name, or None for the nominal vehicle) with a named law.
 
     ``reference``: the trajectory the law starts from or tracks (an
@@ -124,7 +126,7 @@ def fly_case(scenario, case, law=assemble.DEFAULT, reference=None, progress=None
     model = assemble.problem(scenario)
     truth = assemble.problem(scenario, case)
     guidance, estimator = assemble.make_law(law, scenario, model, reference)
-    options = assemble.flight_options(scenario)
+    options = flight_options or assemble.flight_options(scenario)
     flight = fly(
         truth, model, guidance, reference.control_at_energy, options, estimator=estimator, progress=progress
     )

@@ -18,6 +18,7 @@ LAYERS = {
     "offline": 1,
     "guidance": 2,
     "closedloop": 3,
+    "faults": 3,
     "scenario": 4,
     "reporting": 4,
     "assemble": 5,

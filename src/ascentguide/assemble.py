@@ -208,6 +208,11 @@ def tracking_options(scenario):
     )
 
 
+def safe_law(scenario, model, reference):
+    """The law a correction law hands over to when it keeps failing: tracking of its reference."""
+    return TrackingGuidance(model, reference, tracking_options(scenario))
+
+
 def make_law(name, scenario, model, reference, navigation_std=None, **changes):
     """A guidance law by name, and the estimator it flies with (or None).
 

@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .guidance.base import bounded
+from .faults import Faults, navigation_invalid
+from .guidance.base import CycleStatus, bounded
 from .model.constants import TIME_UNIT_S
 from .model.dynamics import energy, energy_of_si, normalised_from_si, si_from_normalised
 from .model.plant import RTOL, Plant
@@ -76,6 +77,9 @@ class FlightOptions:
         Give up if the true energy has not risen for this long.
     plant_rtol : float
         Relative tolerance of the truth plant's integrator.
+    fallback_after_cycles, recover_after_cycles : int
+        Bad cycles in a row after which the safe law flies, and good cycles of
+        the primary law after which it flies again.
     """
 
     cycle_s: float = 0.3
@@ -86,6 +90,8 @@ class FlightOptions:
     max_time_s: float = 600.0
     stall_time_s: float = 10.0
     plant_rtol: float = RTOL
+    fallback_after_cycles: int = 5
+    recover_after_cycles: int = 3
 
     def __post_init__(self):
         if self.latency_cycles not in (0, 1):
@@ -174,6 +180,8 @@ def fly(
     x0_si=None,
     estimator=None,
     progress=None,
+    faults=(),
+    fallback=None,
 ):
     """Fly one closed-loop ascent.
 
@@ -198,6 +206,12 @@ def fly(
         (``set_model_dispersion``) and the latency prediction then use its estimate.
     progress : callable, optional
         Called with the fraction of the energy span flown after each cycle.
+    faults : sequence, optional
+        Faults to inject (the scenario's ``[[faults]]``, :mod:`ascentguide.faults`).
+    fallback : GuidanceLaw or callable, optional
+        The safe law the loop hands over to after ``fallback_after_cycles`` bad
+        cycles in a row, until the primary law has ``recover_after_cycles``
+        good ones (a callable builds it when first needed).
     """
     o = options or FlightOptions()
     navigation = navigation or Navigation()
@@ -208,13 +222,20 @@ def fly(
     us = [np.asarray(active(energy_of_si(x[0], x[1]))).reshape(1, 2)]
     wall = {"plant": 0.0, "guidance": 0.0, "prediction": 0.0}
     e_span = truth.ef - energy_of_si(x[0], x[1])
-    loop = _Guided(model, law, estimator, o)
+    injected = Faults(faults, o.cycle_s, seed=navigation.seed + 1)
+    base_dispersion = plant.dispersion.copy()
+    loop = _Guided(model, law, estimator, o, injected, fallback)
+
+    def measure(state, time_s):
+        return injected.navigation(time_s, navigation.measure(state), navigation.noise_std)
+
     reached, failure, stalled = False, "", 0
     while t < o.max_time_s:
         e_now = energy_of_si(x[0], x[1])
+        injected.plant(t, plant, base_dispersion)
         pending = None
         if not frozen:
-            frozen, pending = loop.cycle(x, t, navigation.measure, active, cycles, wall)
+            frozen, pending = loop.cycle(x, t, measure, active, cycles, wall)
             if o.latency_cycles == 0 and pending is not None:
                 active, pending = pending, None
         loop.flown(active, frozen)
@@ -255,14 +276,19 @@ def fly(
 
 
 class _Guided:
-    """The guidance side of one flight: navigation in, estimation, latency prediction, the law, the freeze."""
+    """The guidance side of one flight: navigation in and checked, estimation, latency prediction,
+    the law (or the safe law), the freeze."""
 
-    def __init__(self, model, law, estimator, options):
+    def __init__(self, model, law, estimator, options, faults, fallback):
         self.model, self.law, self.estimator, self.o = model, law, estimator, options
+        self.faults, self.fallback = faults, fallback
         self.p_model = np.asarray(model.dispersion, float)
         self.previous = None  # (navigation state, command flown) at the start of the last cycle
         self.nav = None
+        self.good_nav = None  # (time, state) of the last navigation state planned from
         self.eta_watch = None  # the law's penalty weight on entering the watch window
+        self.bad = self.good = 0  # bad and good cycles of the primary law in a row
+        self.in_fallback = False
 
     def cycle(self, x, t, measure, active, cycles, wall):
         """One guidance cycle at the true state ``x``; returns ``(frozen, the new command or None)``."""
@@ -272,7 +298,20 @@ class _Guided:
         time_to_go = (model.ef - e_now) / rate if rate > 0 else np.inf
         if time_to_go < o.freeze_time_to_go_s:
             return True, None
-        self.nav = nav = measure(x)
+        nav = measure(x, t)
+        record = {"t_s": t, "energy": e_now, "navigation": nav, "cl_scale": float(self.p_model[0])}
+        record["cd_scale"] = float(self.p_model[1])
+        cycles.append(record)
+        why = navigation_invalid(
+            nav, None if self.good_nav is None else self.good_nav[1], t - (self.good_nav or (t,))[0]
+        )
+        if why:  # coast on the command in force, on the law's last plan; no estimate from it
+            self.nav = None
+            self._judge(CycleStatus.NAVIGATION_INVALID)
+            record.update(message=f"rejected: {why}", accepted=False, wall_ms=0.0)
+            _mark(record, CycleStatus.NAVIGATION_INVALID)
+            return False, None
+        self.nav, self.good_nav = nav, (t, nav)
         w0 = time.perf_counter()
         if self.estimator is not None and self.previous is not None:
             before, flown = self.previous
@@ -285,29 +324,61 @@ class _Guided:
             solve_from = predict(model, nav, o.cycle_s, active, self.p_model)
         wall["prediction"] += time.perf_counter() - w0
         w0 = time.perf_counter()
-        result = self.law.step(solve_from, t + o.cycle_s * o.latency_cycles)
+        try:
+            self.faults.guidance(t, self.law)
+            result = self.law.step(solve_from, t + o.cycle_s * o.latency_cycles)
+        except Exception as exc:  # a guidance exception is a bad cycle, never a lost flight
+            result, error = None, f"{type(exc).__name__}: {exc}"
         dt = time.perf_counter() - w0
         wall["guidance"] += dt
-        cycles.append(
-            {
-                "t_s": t,
-                "energy": e_now,
-                "navigation": nav,
-                "wall_ms": 1e3 * dt,
-                "cl_scale": float(self.p_model[0]),
-                "cd_scale": float(self.p_model[1]),
-                **result.status.scalars(),
-            }
-        )
+        record["wall_ms"] = 1e3 * dt
+        if result is None:
+            status = CycleStatus.FALLBACK
+            record.update(message=f"exception: {error}", accepted=False)
+        else:
+            record.update(result.status.scalars())
+            status = CycleStatus.OVERRUN if dt > o.cycle_s else result.health.status
+        self._judge(status)
+        if self.in_fallback or result is None:
+            _mark(record, CycleStatus.FALLBACK)
+            if not self.in_fallback:  # nothing handed over yet: keep the command in force
+                return False, None
+            safe = self.fallback.step(solve_from, t + o.cycle_s * o.latency_cycles)
+            return False, bounded(safe.command_at, model.u_lower, model.u_upper)
+        _mark(record, status)
         if time_to_go < o.watch_time_to_go_s and _degraded(result.health, self.eta_watch, o):
             # Near the end, a rejected step or a penalty weight that blows up says the plan
             # has left the region where one correction per cycle converges: keep the command.
-            cycles[-1]["message"] = "frozen: guidance degraded near the end"
+            record["message"] = "frozen: guidance degraded near the end"
             return True, None
         if time_to_go >= o.watch_time_to_go_s:
             self.eta_watch = result.health.penalty_weight
+        if status == CycleStatus.OVERRUN:
+            return False, None  # a late command is not flown
         return False, bounded(result.command_at, model.u_lower, model.u_upper)
+
+    def _judge(self, status):
+        """Count the primary law's bad and good cycles; hand over to the safe law and back."""
+        if status == CycleStatus.OK:
+            self.bad, self.good = 0, self.good + 1
+        else:
+            self.bad, self.good = self.bad + 1, 0
+        if not self.in_fallback and self.bad >= self.o.fallback_after_cycles and self.fallback is not None:
+            if not hasattr(self.fallback, "step"):  # a factory: the safe law is built when first needed
+                self.fallback = self.fallback()
+            self.in_fallback = True
+        elif self.in_fallback and self.good >= self.o.recover_after_cycles:
+            self.in_fallback = False
 
     def flown(self, active, frozen):
         """Remember the command flown over this cycle, for the next cycle's estimate."""
-        self.previous = (self.nav, active) if not frozen else None
+        self.previous = (self.nav, active) if not frozen and self.nav is not None else None
+
+
+#: the cycle statuses in order: a cycle's ``status_code`` is the index of its status
+STATUSES = tuple(CycleStatus)
+
+
+def _mark(record, status):
+    record["status"] = str(status)
+    record["status_code"] = STATUSES.index(status)

@@ -81,6 +81,8 @@ class GuidanceSpec(_Strict):
     nodes: int = Field(10, ge=2, le=200)
     sharpness: float = Field(300.0, gt=0, le=1e6)
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)
+    fallback_after_cycles: int = Field(5, ge=1, le=1000)
+    recover_after_cycles: int = Field(3, ge=1, le=1000)
 
 
 #: What a flight's outcome against the requirements may be; ``pass`` meets them all.
@@ -212,6 +214,35 @@ class NavigationSpec(_Strict):
     bias: NavigationStates = NavigationStates()
 
 
+FAULT_KINDS = (
+    "navigation_dropout",
+    "navigation_spike",
+    "navigation_stale",
+    "navigation_noise_step",
+    "navigation_bias_step",
+    "thrust_loss",
+    "density_shear",
+    "solve_failure",
+    "line_search_failure",
+    "guidance_exception",
+)
+
+
+class FaultSpec(_Strict):
+    """One injected fault: what, from when, for how many cycles, how large (docs/robustness.md)."""
+
+    kind: Literal[FAULT_KINDS]
+    time_s: float = Field(0.0, ge=0, le=600)
+    cycles: int = Field(1, ge=1, le=2000)
+    fraction: float = Field(0.0, ge=0, le=0.9)  # thrust_loss: the thrust lost
+    per_km: float = Field(0.0, ge=-0.05, le=0.05)  # density_shear: density scale change per km from 20 km
+    factor: float = Field(1.0, ge=0, le=100)  # navigation_noise_step: noise multiplied by
+    altitude_m: float = Field(0.0, ge=-1e5, le=1e5)  # navigation_spike and _bias_step: the error
+    velocity_mps: float = Field(0.0, ge=-1e4, le=1e4)
+    flight_path_deg: float = Field(0.0, ge=-90, le=90)
+    mass_kg: float = Field(0.0, ge=-1e5, le=1e5)
+
+
 class Scenario(_Strict):
     """A whole scenario: vehicle, boundary conditions, constraints, cases, a campaign's envelope."""
 
@@ -225,6 +256,7 @@ class Scenario(_Strict):
     requirements: RequirementSpec = RequirementSpec()
     dispersions: DispersionSpec = DispersionSpec()
     navigation: NavigationSpec = NavigationSpec()
+    faults: list[FaultSpec] = []
     cases: list[CaseSpec] = []
     source: str = Field("<default>", exclude=True)
 

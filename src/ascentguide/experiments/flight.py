@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import assemble
-from ..closedloop import Flight, fly
+from ..closedloop import STATUSES, Flight, fly
 from ..model.dynamics import energy_of_si, normalised_from_si
 
 
@@ -116,7 +116,11 @@ def fly_case(
     :class:`~ascentguide.model.trajectory.Trajectory`); by default the
     scenario's reference (:func:`ascentguide.assemble.solve_reference`), or
     the tracking reference for the tracking law. Solving it takes a few
-    seconds: pass it to fly several cases.
+    seconds: pass it to fly several cases. ``navigation``: a
+    :class:`~ascentguide.closedloop.Navigation` (perfect when omitted);
+    ``flight_options``: other :class:`~ascentguide.closedloop.FlightOptions`
+    than the scenario's. The scenario's ``[[faults]]`` are injected; a
+    correction law hands over to the tracking law when it keeps failing.
     """
     if reference is None:
         solution = assemble.solve_reference(scenario)
@@ -125,10 +129,21 @@ def fly_case(
         reference = solution.trajectory
     model = assemble.problem(scenario)
     truth = assemble.problem(scenario, case)
-    guidance, estimator = assemble.make_law(law, scenario, model, reference)
+    noise = None if navigation is None else navigation.noise_std
+    guidance, estimator = assemble.make_law(law, scenario, model, reference, navigation_std=noise)
     options = flight_options or assemble.flight_options(scenario)
+    fallback = None if law == "tracking" else (lambda: assemble.safe_law(scenario, model, reference))
     flight = fly(
-        truth, model, guidance, reference.control_at_energy, options, estimator=estimator, progress=progress
+        truth,
+        model,
+        guidance,
+        reference.control_at_energy,
+        options,
+        navigation=navigation,
+        estimator=estimator,
+        progress=progress,
+        faults=scenario.faults,
+        fallback=fallback,
     )
     t0 = time.perf_counter()
     record = flight_record(truth, flight)
@@ -150,6 +165,7 @@ def fly_case(
         "failure": flight.failure,
         "cycles": len(flight.cycles),
         "failed_steps": sum(1 for c in flight.cycles if c.get("accepted", True) is False),
+        **{f"cycles_{s}": sum(1 for c in flight.cycles if c.get("status") == s) for s in STATUSES},
         "cycle_ms_median": float(np.median(ms)) if len(ms) else 0.0,
         "cycle_ms_max": float(np.max(ms)) if len(ms) else 0.0,
         "wall_time_s": {**{k: float(v) for k, v in flight.wall_time_s.items()}, "recording": recording_s},

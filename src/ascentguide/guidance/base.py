@@ -8,11 +8,25 @@ record for the histories, and the law's :class:`Health`.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from ..model.trajectory import Trajectory
+
+
+class CycleStatus(StrEnum):
+    """How a guidance cycle ended (docs/robustness.md has what the closed loop does on each)."""
+
+    OK = "ok"
+    STEP_REJECTED = "step_rejected"  # no descent direction: the plan is kept
+    LINE_SEARCH_FAILED = "line_search_failed"  # no trial step accepted: the plan is kept
+    SINGULAR_SYSTEM = "singular_system"  # the linear TPBVP could not be solved: the plan is kept
+    NON_FINITE = "non_finite"  # a non-finite linearisation or direction: the plan is kept
+    NAVIGATION_INVALID = "navigation_invalid"  # the input was rejected: the law coasts on its plan
+    OVERRUN = "overrun"  # the step took longer than the cycle: its command is not flown
+    FALLBACK = "fallback"  # the safe law flies (the primary failed, or raised)
 
 
 @dataclass(frozen=True)
@@ -22,11 +36,13 @@ class Health:
     ``step_accepted``: False when the law's correction was rejected (a
     failed line search, a rejected input). ``penalty_weight``: the exact
     penalty's weight eta of a correction law, NaN for laws without one; a
-    weight that blows up says the plan has stopped converging.
+    weight that blows up says the plan has stopped converging. ``status``:
+    the cycle's :class:`CycleStatus`.
     """
 
     step_accepted: bool = True
     penalty_weight: float = float("nan")
+    status: CycleStatus = CycleStatus.OK
 
 
 @dataclass

@@ -17,7 +17,7 @@ from ..model.dynamics import energy, normalised_from_si
 from ..model.problem import U_SCALE, X_OFFSET, X_SCALE
 from ..model.trajectory import Trajectory, interleave
 from ..offline import WARM_START_OPTIONS, EnergyDomainNLP, ipopt_options
-from .base import GuidanceResult, Health, Status, within_bounds
+from .base import CycleStatus, GuidanceResult, Health, Status, within_bounds
 
 
 @dataclass
@@ -94,5 +94,10 @@ class NLPGuidance:
             time_s={"total": elapsed},
         )
         return GuidanceResult(
-            command=traj, status=status, health=Health(step_accepted=status.success), plan=traj
+            command=traj,
+            status=status,
+            health=Health(
+                status.success, status=CycleStatus.OK if status.success else CycleStatus.STEP_REJECTED
+            ),
+            plan=traj,
         )

@@ -58,6 +58,8 @@ class Plant:
         self.rtol, self.atol = rtol, atol
         self._rhs = problem.dynamics.time_si_fast
         self._density = FastCall(atmosphere_function)
+        #: a density bias that changes with altitude: the density scale changes by this per km from 20 km
+        self.density_shear_per_km = 0.0
         self.final_energy = problem.ef
 
     def energy(self, x_si):
@@ -75,9 +77,14 @@ class Plant:
         """
         p = self.dispersion
         rhs = self._rhs
+        shear = self.density_shear_per_km
 
         def f(_t, x):
             u = command(self.energy(x))
+            if shear:
+                sheared = p.copy()
+                sheared[2] = p[2] * (1 + shear * (x[0] - 20_000.0) / 1000.0)
+                return rhs(x, u, sheared)
             return rhs(x, u, p)
 
         def at_final_energy(_t, x):

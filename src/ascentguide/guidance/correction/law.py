@@ -26,7 +26,7 @@ import numpy as np
 from ...model.dynamics import energy, normalised_from_si
 from ...model.problem import U_SCALE, X_OFFSET, X_SCALE
 from ...model.trajectory import Trajectory, interleave, time_along_energy
-from ..base import GuidanceResult, Health, Status, command_schedule, within_bounds
+from ..base import CycleStatus, GuidanceResult, Health, Status, command_schedule, within_bounds
 from .anchor import Anchor, CorrectedSchedule
 from .linesearch import backtrack, penalty_weight
 from .options import CorrectionOptions
@@ -70,6 +70,18 @@ def _message(accepted, finite, delta_p):
     return "no descent direction" if delta_p >= 0 else "line search failed"
 
 
+#: the cycle status of each message of :func:`_message` (a rejected input: navigation_invalid)
+STATUS_OF = {
+    "ok": CycleStatus.OK,
+    "non-finite direction": CycleStatus.NON_FINITE,
+    "singular system": CycleStatus.SINGULAR_SYSTEM,
+    "no descent direction": CycleStatus.STEP_REJECTED,
+    "line search failed": CycleStatus.LINE_SEARCH_FAILED,
+}
+#: faults a test or a campaign may force on the next cycles (:meth:`CorrectionGuidance.inject`)
+FAULTS = ("singular_system", "line_search_failed")
+
+
 class CorrectionGuidance:
     """Optimal trajectory correction guidance for one problem.
 
@@ -101,12 +113,25 @@ class CorrectionGuidance:
         )
         self._anchor_plan = None  # the anchor sampled on the current grid
         self._offsets = self.tpbvp.no_offsets()  # (tilt, shift)
+        self._forced = {}  # fault -> cycles left (fault injection)
         self._set_plan_from(reference, reference.energy[0])
 
     # -- the law's public interface -------------------------------------------
     def set_model_dispersion(self, dispersion):
         """Plan with another model ``p`` from the next cycle on (an in-flight estimate)."""
         self.dispersion = np.asarray(dispersion, float).copy()
+
+    def inject(self, fault, cycles=1):
+        """Force ``fault`` (one of :data:`FAULTS`) on the next ``cycles`` cycles: fault injection."""
+        if fault not in FAULTS:
+            raise ValueError(f"fault must be one of {', '.join(FAULTS)}, got {fault!r}")
+        self._forced[fault] = cycles
+
+    def _forcing(self, fault):
+        left = self._forced.get(fault, 0)
+        if left:
+            self._forced[fault] = left - 1
+        return left > 0
 
     def snapshot(self):
         """The law's state between cycles; :meth:`restore` returns to it (replays, forensics)."""
@@ -200,7 +225,8 @@ class CorrectionGuidance:
         schedule = None
         if self.anchor is not None:
             schedule = CorrectedSchedule(self.anchor.trajectory, self._change(), pr.u_lower, pr.u_upper)
-        health = Health(step_accepted=status.accepted, penalty_weight=status.eta)
+        cycle = STATUS_OF.get(status.message, CycleStatus.NAVIGATION_INVALID)
+        health = Health(step_accepted=status.accepted, penalty_weight=status.eta, status=cycle)
         return GuidanceResult(command=command, status=status, health=health, plan=plan, schedule=schedule)
 
     def _hold(self, message, times):
@@ -224,8 +250,11 @@ class CorrectionGuidance:
         times["assemble"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         X = tp.solve(A, b)
+        if self._forcing("singular_system"):
+            X = np.full_like(X, np.nan)  # what the banded LU gives for a singular matrix
         dz, lam_new, dw = (np.asarray(v) for v in tp.recover(blocks, Z, z_c, s, shift, X))
         times["solve"] = time.perf_counter() - t0
+        singular = not np.all(np.isfinite(X)) and bool(np.all(np.isfinite(np.asarray(blocks))))
 
         t0 = time.perf_counter()
         cost, defect, w_err, init, dcost = (float(v) for v in tp.base_merit(blocks, Z, z_c, s, shift, dz, dw))
@@ -244,7 +273,10 @@ class CorrectionGuidance:
 
         step, trial, backtracks = 0.0, penalty, 0
         if finite and delta_p < 0:
-            step, trial, backtracks = backtrack(penalty, delta_p, trial_penalty, o)
+            if self._forcing("line_search_failed"):
+                step, trial, backtracks = 0.0, penalty, o.max_backtracks
+            else:
+                step, trial, backtracks = backtrack(penalty, delta_p, trial_penalty, o)
         accepted = step > 0
         if accepted:
             self._plan = (s, Z + step * dz, Wp + step * dw, Lam + step * (lam_new - Lam))
@@ -263,7 +295,7 @@ class CorrectionGuidance:
             hu_norm=float(np.max(np.abs(np.asarray(blocks)[-tp.nw :, :]))),  # free H_w: the last block
             backtracks=backtracks,
             accepted=accepted,
-            message=_message(accepted, finite, delta_p),
+            message="singular system" if singular else _message(accepted, finite, delta_p),
         )
         return record, A
 

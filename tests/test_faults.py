@@ -1,0 +1,79 @@
+"""Faults injected into case 1 with the default law: the flight lands or ends with a clear status,
+no command is ever non-finite or outside its bounds, and the cycle statuses say what acted."""
+
+import numpy as np
+import pytest
+
+from ascentguide import assemble
+from ascentguide.experiments.campaign import navigation
+from ascentguide.experiments.flight import fly_case
+from ascentguide.scenario import FaultSpec, load_scenario
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def base():
+    scenario = load_scenario()
+    return scenario, assemble.solve_reference(scenario).trajectory
+
+
+def fly_with(base, noisy=False, **fault):
+    scenario, reference = base
+    scenario = scenario.model_copy(update={"faults": [FaultSpec(**fault)]})
+    nav = navigation(scenario, 1, 0) if noisy else None
+    flown = fly_case(scenario, "case1", "correction", reference, navigation=nav)
+    flight, row = flown.flight, flown.row
+    model = assemble.problem(scenario)
+    assert np.all(np.isfinite(flight.command))
+    assert np.all(flight.command >= model.u_lower) and np.all(flight.command <= model.u_upper)
+    assert row["outcome"] != "bad_command" and row["outcome"] != "error"
+    assert row["outcome"] == "pass" or row["outcome_reason"]  # a clear status either way
+    statuses = [c.get("status") for c in flight.cycles]
+    return row, statuses
+
+
+def test_a_navigation_dropout_is_coasted_through(base):
+    row, statuses = fly_with(base, kind="navigation_dropout", time_s=40.0, cycles=5)
+    assert statuses.count("navigation_invalid") == 5 and row["cycles_navigation_invalid"] == 5
+    assert row["outcome"] == "pass"  # measured: -7.5 m, -0.100 deg (no fault: -7.35 m)
+
+
+def test_a_spike_and_a_stale_state_are_rejected(base):
+    row, statuses = fly_with(base, kind="navigation_spike", time_s=40.0, altitude_m=3000.0)
+    assert statuses.count("navigation_invalid") == 1 and row["outcome"] == "pass"
+    row, statuses = fly_with(base, kind="navigation_stale", time_s=40.0, cycles=4)
+    assert statuses.count("navigation_invalid") == 4 and row["outcome"] == "pass"
+
+
+def test_noise_and_bias_steps_end_with_a_status(base):
+    row, statuses = fly_with(base, noisy=True, kind="navigation_noise_step", time_s=40.0, factor=5.0)
+    assert row["cycles"] > 300
+    row, statuses = fly_with(base, kind="navigation_bias_step", time_s=40.0, altitude_m=100.0)
+    assert "navigation_invalid" not in statuses  # 100 m in one step is within a physical rate
+
+
+def test_a_thrust_loss_and_a_density_shear_end_with_a_status(base):
+    row, _ = fly_with(base, kind="thrust_loss", time_s=60.0, fraction=0.15)
+    assert row["outcome"] in ("pass", "lost", "terminal_miss", "q_exceeded")
+    row, _ = fly_with(base, kind="density_shear", per_km=-0.02)
+    # 2 % denser per km below 20 km, thinner above: measured lost (energy stalled, 2.0 km low),
+    # as the 15 % thrust loss from 60 s is (2.6 km low): the robustness work's targets
+    assert row["outcome"] in ("pass", "lost", "terminal_miss", "q_exceeded")
+
+
+def test_forced_solve_and_line_search_failures_keep_the_plan_then_the_safe_law_flies(base):
+    row, statuses = fly_with(base, kind="solve_failure", time_s=40.0, cycles=3)
+    assert statuses.count("singular_system") == 3 and row["outcome"] == "pass"
+    row, statuses = fly_with(base, kind="line_search_failure", time_s=40.0, cycles=8)
+    # the fifth failed cycle in a row hands over to the tracking law (its cycle and the three
+    # failures left are flown by it, marked fallback), until three good cycles of the primary
+    assert statuses.count("line_search_failed") == 4 and statuses.count("fallback") == 6
+    first = statuses.index("line_search_failed")
+    assert statuses[first : first + 12] == ["line_search_failed"] * 4 + ["fallback"] * 6 + ["ok"] * 2
+    assert row["outcome"] == "pass"
+
+
+def test_a_guidance_exception_is_a_bad_cycle_not_a_lost_flight(base):
+    row, statuses = fly_with(base, kind="guidance_exception", time_s=40.0, cycles=2)
+    assert statuses.count("fallback") == 2 and row["outcome"] == "pass"

@@ -43,3 +43,11 @@ def test_custom_vehicle_example_lands(tmp_path):
     # the paper's Table 2 tolerances; measured -0.981 m, +0.005 m/s, -0.038 deg
     assert abs(float(errors["dr_f_m"])) <= 110 and abs(float(errors["dv_f_mps"])) <= 0.5
     assert abs(float(errors["dgamma_f_deg"])) <= 0.25
+
+
+@pytest.mark.parametrize("name", ["other_cases.toml", "stress.toml"])
+def test_example_scenarios_are_valid(name):
+    from ascentguide.scenario import load_scenario
+
+    scenario = load_scenario(ROOT / "examples" / name)
+    assert scenario.cases

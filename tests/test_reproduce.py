@@ -128,6 +128,8 @@ def test_files_and_json_schema(result):
             accepted.encoding["dtype"] == np.int8 and accepted.attrs["flag_meanings"] == "rejected accepted"
         )
         assert set(np.unique(accepted.values[np.isfinite(accepted.values)])) <= {0.0, 1.0}
+        status = ds["cycle_status_code"]  # every cycle's CycleStatus, as flags
+        assert status.attrs["flag_meanings"].split()[:3] == ["ok", "step_rejected", "line_search_failed"]
 
 
 def test_a_second_run_resumes_from_the_cache(result, tmp_path):

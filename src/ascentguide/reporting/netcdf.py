@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..guidance.base import CycleStatus
 from ..scenario import OUTCOMES
 
 #: name -> (units, long name) of the sampled histories
@@ -21,7 +22,7 @@ SERIES = {
 }
 #: per-cycle status fields whose units are known; the rest are dimensionless
 CYCLE_UNITS = {"t_s": "s", "wall_ms": "ms", "fuel_kg": "kg", "q_max_pa": "Pa"}
-FLAGS = {"accepted": "rejected accepted"}
+FLAGS = {"accepted": "rejected accepted", "status_code": " ".join(CycleStatus)}
 
 
 def _padded(values, n):
@@ -63,9 +64,8 @@ def write_histories(path, records, rows, scenario_json, title="ascentguide close
         attrs = {"long_name": f"guidance status per cycle: {k}"}
         if k in FLAGS:
             values = np.where(np.isnan(values), -1, values).astype(np.int8)
-            attrs.update(
-                flag_values=np.array([0, 1], np.int8), flag_meanings=FLAGS[k], _FillValue=np.int8(-1)
-            )
+            flags = np.arange(len(FLAGS[k].split()), dtype=np.int8)
+            attrs.update(flag_values=flags, flag_meanings=FLAGS[k], _FillValue=np.int8(-1))
         else:
             attrs["units"] = CYCLE_UNITS.get(k, "1")
         data[f"cycle_{k}"] = (cdims, values, attrs)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -380,6 +381,9 @@ def main(argv=None):
     except SolveError as err:
         print(f"ascentguide: {err}", file=sys.stderr)
         return EXIT_SOLVE
+    except BrokenPipeError:  # the reader went away (| head): not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print(f"ascentguide: interrupted after {time.perf_counter() - t0:.0f} s", file=sys.stderr)
         return 130

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from ascentguide.closedloop import STATUSES
 from ascentguide.experiments.campaign import RECORD_KEYS, replay, run_campaign
 from ascentguide.experiments.sampling import draw, unit_draws
 from ascentguide.scenario import load_scenario, parse_scenario
@@ -62,7 +63,9 @@ def test_a_clipped_normal_stays_inside_its_clip():
 def test_records_and_summary(local):
     out, summary, table = local
     params = list(load_scenario().dispersions.parameters())
-    assert list(table.columns) == ["run", "law", *params, *RECORD_KEYS[2:]]
+    statuses = [f"cycles_{s}" for s in STATUSES]
+    assert list(table.columns) == ["run", "law", *params, *RECORD_KEYS[2:], *statuses]
+    assert (table[statuses].sum(axis=1) == table["cycles"]).all()  # every cycle has one status
     assert len(table) == RUNS * len(LAWS) and set(table["law"]) == set(LAWS)
     assert set(table["outcome"]) <= {"pass", "lost", "terminal_miss", "q_exceeded", "bad_command", "error"}
     on_disk = json.loads((out / "summary.json").read_text())

@@ -253,9 +253,18 @@ def test_a_flight_that_stops_gaining_energy_ends_with_a_reason(setup):
         def step(self, x, time_s=None):
             return GuidanceResult(command_schedule(reference, reference.control * [1.0, 0.0]), Status())
 
-    flight = fly(nominal, nominal, EngineOff(), _initial(reference), assemble.flight_options(scenario))
+    options = dataclasses.replace(assemble.flight_options(scenario), recovery_after_s=60.0)  # no recovery
+    flight = fly(nominal, nominal, EngineOff(), _initial(reference), options)
     assert not flight.reached_final_energy
-    assert flight.failure == "energy stalled for 10.0 s" and flight.t_s[-1] < 12.0
+    assert flight.failure.startswith("energy stalled for 10.") and flight.t_s[-1] < 12.0
+    # With the energy recovery (after 3 s without a rise in the navigated energy) the loop flies
+    # alpha on its bound at full throttle from then on. Here, after 3 s engine off, it does not
+    # save the vehicle: measured, it dives through 3 q_max, and the flight says so.
+    flight = fly(nominal, nominal, EngineOff(), _initial(reference), assemble.flight_options(scenario))
+    recovery = [c for c in flight.cycles if c.get("message") == "energy recovery"]
+    assert len(recovery) == 1 and recovery[0]["status"] == "fallback" and 3.0 <= recovery[0]["t_s"] <= 4.0
+    assert np.all(flight.command[flight.t_s > recovery[0]["t_s"] + 0.3] == [0.0, 1.0])
+    assert flight.failure == "q above 3 q_max (structural)"
 
 
 def test_a_plant_over_its_call_budget_ends_the_flight_on_record(setup, monkeypatch):

@@ -80,6 +80,9 @@ class FlightOptions:
     fallback_after_cycles, recover_after_cycles : int
         Bad cycles in a row after which the safe law flies, and good cycles of
         the primary law after which it flies again.
+    recovery_after_s : float
+        If the navigated energy has not risen for this long, fly alpha on its
+        lower bound at full throttle to E_f (the energy recovery).
     """
 
     cycle_s: float = 0.3
@@ -92,6 +95,7 @@ class FlightOptions:
     plant_rtol: float = RTOL
     fallback_after_cycles: int = 5
     recover_after_cycles: int = 3
+    recovery_after_s: float = 3.0
 
     def __post_init__(self):
         if self.latency_cycles not in (0, 1):
@@ -234,7 +238,15 @@ def fly(
         e_now = energy_of_si(x[0], x[1])
         injected.plant(t, plant, base_dispersion)
         pending = None
-        if not frozen:
+        if loop.recovering or loop.stalling(x, t, measure, frozen):
+            # The navigated energy has not risen for recovery_after_s: whatever the plan, fly the
+            # command that gains energy fastest (alpha on its lower bound, full throttle) to E_f.
+            active, frozen = loop.recovery_command(), True
+            if not loop.recovering:
+                loop.recovering = True
+                cycles.append({"t_s": t, "energy": e_now, "wall_ms": 0.0, "message": "energy recovery"})
+                _mark(cycles[-1], CycleStatus.FALLBACK)
+        elif not frozen:
             frozen, pending = loop.cycle(x, t, measure, active, cycles, wall)
             if o.latency_cycles == 0 and pending is not None:
                 active, pending = pending, None
@@ -289,6 +301,33 @@ class _Guided:
         self.eta_watch = None  # the law's penalty weight on entering the watch window
         self.bad = self.good = 0  # bad and good cycles of the primary law in a row
         self.in_fallback = False
+        self.energies = []  # (time, navigated energy) of the last valid navigation states
+        self.recovering = False
+
+    def stalling(self, x, t, measure, frozen):
+        """True when the navigated energy has not risen over the last ``recovery_after_s``.
+
+        The slope of a straight line through the valid navigated energies of
+        that window: noise of a few hundred J/kg does not trigger it. In the
+        frozen end game navigation is read for this alone.
+        """
+        if frozen:
+            nav = measure(x, t)
+            if not navigation_invalid(nav, None, 0.0):
+                self.energies.append((t, energy_of_si(nav[0], nav[1])))
+        window = [
+            (ti, e) for ti, e in self.energies if ti >= t - self.o.recovery_after_s - self.o.cycle_s - 1e-9
+        ]
+        self.energies = window
+        if len(window) < 3 or window[-1][0] - window[0][0] < self.o.recovery_after_s - 1e-9:
+            return False
+        times, values = np.array(window).T
+        return np.polyfit(times - times[0], values, 1)[0] <= 0.0
+
+    def recovery_command(self):
+        """u(E) of the energy recovery: alpha on its lower bound, full throttle."""
+        lower, upper = self.model.u_lower, self.model.u_upper
+        return bounded(lambda e: (lower[0], upper[1]), lower, upper)
 
     def cycle(self, x, t, measure, active, cycles, wall):
         """One guidance cycle at the true state ``x``; returns ``(frozen, the new command or None)``."""
@@ -312,6 +351,7 @@ class _Guided:
             _mark(record, CycleStatus.NAVIGATION_INVALID)
             return False, None
         self.nav, self.good_nav = nav, (t, nav)
+        self.energies.append((t, energy_of_si(nav[0], nav[1])))
         w0 = time.perf_counter()
         if self.estimator is not None and self.previous is not None:
             before, flown = self.previous

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import assemble
-from ..closedloop import Navigation
+from ..closedloop import STATUSES, Navigation
 from ..reporting.files import write_json
 from ..reporting.statistics import (
     rank_correlations,
@@ -86,6 +86,7 @@ def fly_run(scenario, run, parameters, law, seed, references):
     except Exception as exc:  # a failed flight is data, never lost
         record.update(dict.fromkeys(RECORD_KEYS[4:], float("nan")), outcome="error")
         record.update(reason=f"{type(exc).__name__}: {exc}", cycles=0, failed_steps=0)
+        record.update({f"cycles_{s}": 0 for s in STATUSES})
     else:
         record = fly_record(run, law, parameters, flown)
     record["wall_s"] = time.perf_counter() - t0
@@ -266,7 +267,7 @@ def _table(rows, draws, hindsight):
 
     flights = pd.DataFrame([r for r in rows if r["law"] != "hindsight"])
     parameters = list(draws[0]) if draws else []
-    columns = ["run", "law", *parameters, *RECORD_KEYS[2:]]
+    columns = ["run", "law", *parameters, *RECORD_KEYS[2:], *(f"cycles_{s}" for s in STATUSES)]
     flights = flights[columns]
     if hindsight:
         best = pd.DataFrame([r for r in rows if r["law"] == "hindsight"])[
@@ -404,4 +405,5 @@ def fly_record(run, law, parameters, flown):
         {k: row[k] for k in RECORD_KEYS[4:-1]}, outcome=row["outcome"], reason=row["outcome_reason"]
     )
     record["wall_s"] = sum(row["wall_time_s"].values())
+    record.update({f"cycles_{s}": row[f"cycles_{s}"] for s in STATUSES})
     return record

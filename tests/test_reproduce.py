@@ -182,16 +182,16 @@ def test_a_dask_cluster_gives_the_serial_run_to_the_digit(tmp_path):
 
 def test_without_a_local_cluster_the_cases_run_in_process(monkeypatch, capsys):
     # Where no local Dask cluster can start (no sockets, say), the runner says so and returns
-    # None, and reproduce runs the cases itself rather than failing.
+    # False, and reproduce runs the cases itself rather than failing.
     import dask.distributed
 
-    from ascentguide.experiments.runner import on_local_cluster
+    from ascentguide.experiments.runner import run_on_dask
 
     def refuse(**_):
         raise OSError("no sockets here")
 
     monkeypatch.setattr(dask.distributed, "LocalCluster", refuse)
-    assert on_local_cluster(["case1"], lambda case: case, 2) is None
+    assert run_on_dask([(str, ("case1",))], lambda i, r: None, 2) is False
     assert "no sockets here" in capsys.readouterr().err
 
 

@@ -12,8 +12,6 @@ the statistics (:func:`summarise`), and ``DIR/*.png`` the figures.
 from __future__ import annotations
 
 import json
-import logging
-import sys
 import time
 from pathlib import Path
 
@@ -31,6 +29,7 @@ from ..reporting.statistics import (
 from ..scenario import OUTCOMES, CaseSpec, ScenarioError
 from ..version import __version__
 from .flight import fly_case
+from .runner import run_on_dask
 from .sampling import SAMPLERS, draw, navigation_seed
 
 #: the columns of ``runs.parquet`` beside the dispersed parameters (``hindsight_*`` and ``gap`` on request)
@@ -209,11 +208,10 @@ def run_campaign(
 
         jobs = [task(k, law) for k, law in missing]
         workers = workers or os.cpu_count() or 1
-        if scheduler is None and (workers == 1 or len(jobs) == 1):
+        parallel = scheduler is not None or (workers > 1 and len(jobs) > 1)
+        if not (parallel and run_on_dask(jobs, lambda _, record: done(record), workers, scheduler, verbose)):
             for function, args in jobs:
                 done(function(*args))
-        else:
-            _on_dask(jobs, done, workers, scheduler, verbose)
         bar.close()
     rows = [json.loads((records / _task_name(k, law)).read_text()) for k, law in wanted]
     table = _table(rows, draws, hindsight)
@@ -226,39 +224,6 @@ def run_campaign(
 
     plot_campaign(out, table, laws, scenario.requirements, list(scenario.dispersions.parameters()), laws[0])
     return summary
-
-
-def _on_dask(jobs, done, workers, scheduler, verbose):
-    """Run ``jobs`` (function, args) on a Dask cluster, calling ``done`` with each result as it arrives."""
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    if not verbose:
-        for name in ("distributed", "distributed.nanny", "distributed.scheduler", "distributed.worker"):
-            logging.getLogger(name).setLevel(logging.CRITICAL)
-    cluster = None
-    if scheduler is None:
-        try:
-            cluster = LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-                silence_logs=logging.INFO if verbose else logging.CRITICAL,
-            )
-        except (OSError, TimeoutError) as err:
-            print(f"ascentguide: no local Dask cluster ({err}); running in this process", file=sys.stderr)
-            for function, args in jobs:
-                done(function(*args))
-            return
-    client = Client(cluster if cluster is not None else scheduler)
-    try:
-        futures = [client.submit(function, *args, pure=False) for function, args in jobs]
-        for future in as_completed(futures):
-            done(future.result())
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def _table(rows, draws, hindsight):

@@ -1,40 +1,47 @@
-"""Running independent tasks in parallel on a local Dask cluster, or in this process."""
+"""Running independent jobs in parallel on Dask: a local cluster, or a running scheduler."""
 
 from __future__ import annotations
 
 import logging
 import sys
 
+DASK_LOGGERS = ("distributed", "distributed.nanny", "distributed.scheduler", "distributed.worker")
 
-def on_local_cluster(items, run, workers, on_done=None, verbose=False):
-    """``run(item)`` for every item on a local Dask cluster of ``workers`` processes, in item order.
 
-    ``on_done(item)`` is called as each finishes. Returns None if the cluster
-    cannot start (no local sockets, say): the caller runs the items itself.
-    Dask's logs are silenced unless ``verbose``.
+def run_on_dask(jobs, done, workers=2, scheduler=None, verbose=False):
+    """Run ``jobs`` (``(function, args)`` pairs), calling ``done(index, result)`` as each arrives.
+
+    With ``scheduler`` (``tcp://host:port``) on that cluster; else on a local
+    cluster of ``workers`` processes. Returns False, having run nothing, if
+    no local cluster can start (no local sockets, say): the caller runs the
+    jobs itself. Dask's logs are silenced unless ``verbose``; a job's
+    exception is raised here.
     """
     from dask.distributed import Client, LocalCluster, as_completed
 
-    level = logging.INFO if verbose else logging.CRITICAL
     if not verbose:
-        for name in ("distributed", "distributed.nanny", "distributed.scheduler", "distributed.worker"):
+        for name in DASK_LOGGERS:
             logging.getLogger(name).setLevel(logging.CRITICAL)
+    cluster = None
+    if scheduler is None:
+        try:
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.INFO if verbose else logging.CRITICAL,
+            )
+        except (OSError, TimeoutError) as err:
+            print(f"ascentguide: no local Dask cluster ({err}); running in this process", file=sys.stderr)
+            return False
+    client = Client(cluster if cluster is not None else scheduler)
     try:
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=level,
-        )
-    except (OSError, TimeoutError) as err:
-        print(f"ascentguide: no local Dask cluster ({err}); running in this process", file=sys.stderr)
-        return None
-    with cluster, Client(cluster) as client:
-        futures = {client.submit(run, item, pure=False): i for i, item in enumerate(items)}
-        done = {}
+        futures = {client.submit(function, *args, pure=False): i for i, (function, args) in enumerate(jobs)}
         for future in as_completed(futures):
-            done[futures[future]] = future.result()  # a worker's exception is raised here
-            if on_done is not None:
-                on_done(items[futures[future]])
-    return [done[i] for i in range(len(items))]
+            done(futures[future], future.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return True

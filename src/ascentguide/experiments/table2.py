@@ -22,7 +22,7 @@ from ..scenario import ScenarioError
 from .cache import fingerprint, load_run, save_run
 from .flight import fly_case
 from .hindsight import best_hindsight, equal_terms, flown_seed, gap_percent
-from .runner import on_local_cluster
+from .runner import run_on_dask
 
 LAWS = ("paper", "correction", "correction-adaptive", "tracking")
 
@@ -139,9 +139,14 @@ def reproduce(
         fresh=fresh,
         tracking_reference=None if tracking_solution is None else tracking_solution.trajectory,
     )
-    per_case = None
-    if workers > 1:
-        per_case = on_local_cluster(cases, run, workers, lambda _: bar.update(len(laws)), verbose)
+    per_case, results = None, {}
+
+    def done(index, result):
+        results[index] = result
+        bar.update(len(laws))
+
+    if workers > 1 and run_on_dask([(run, (case,)) for case in cases], done, workers, verbose=verbose):
+        per_case = [results[i] for i in range(len(cases))]
     if per_case is None:
         per_case = []
         for n, case in enumerate(cases):

@@ -239,7 +239,7 @@ def test_the_plant_stops_a_flight_at_the_ground_and_at_a_structural_q(setup):
     assert abs(arc.x_si[0, -1]) < 1e-6 and arc.t_s[-1] < 1.0
     arc = plant.propagate([16_000.0, 1600.0, np.radians(-30.0), 100_000.0], 0.0, 20.0, lambda e: (0.0, 0.0))
     assert arc.stopped.startswith("q above 3 q_max")
-    assert plant._q(arc.x_si[:, -1]) == pytest.approx(3 * 140_000.0, rel=1e-6)
+    assert plant.dynamic_pressure_pa(arc.x_si[:, -1]) == pytest.approx(3 * 140_000.0, rel=1e-6)
 
 
 def test_a_flight_that_stops_gaining_energy_ends_with_a_reason(setup):
@@ -292,3 +292,21 @@ def test_every_flown_command_is_inside_its_bounds(setup):
         assert flight.reached_final_energy
         assert np.all(np.isfinite(flight.command))
         assert np.all(flight.command >= nominal.u_lower) and np.all(flight.command <= nominal.u_upper)
+
+
+def test_air_data_corrects_the_models_density_and_holds_the_q_limit(setup):
+    # 5 % denser air (and cl -5 %, cd +5 %): planning with the model's density the default law
+    # rides 147.2 kPa; with a flush air-data q measured to 1 % it corrects the model's density
+    # and stays under the 140.7 kPa requirement (measured 140.59 kPa, +26 kg of fuel).
+    from ascentguide import fly_case
+    from ascentguide.scenario import CaseSpec
+
+    scenario, _, reference = setup
+    case = CaseSpec(name="dense", density_bias=0.05, cl_bias=-0.05, cd_bias=0.05)
+    dense = scenario.model_copy(update={"cases": [case]})
+    blind = fly_case(dense, "dense", "correction", reference, navigation=Navigation(seed=3))
+    seeing = fly_case(
+        dense, "dense", "correction", reference, navigation=Navigation(air_data_q_std=0.01, seed=3)
+    )
+    assert blind.outcome == "q_exceeded" and blind.row["q_max_pa"] > 146_000.0
+    assert seeing.outcome == "pass" and seeing.row["q_max_pa"] <= 140_700.0

@@ -37,11 +37,14 @@ class Navigation:
     """Navigation errors: a constant bias plus white noise on each state.
 
     Order ``[altitude m, speed m/s, flight-path rad, mass kg]``; perfect by default.
+    ``air_data_q_std``: with it, a flush air-data system also measures the
+    dynamic pressure, with this relative white noise (0: no air data).
     """
 
     bias: tuple = (0.0, 0.0, 0.0, 0.0)
     noise_std: tuple = (0.0, 0.0, 0.0, 0.0)
     seed: int = 0
+    air_data_q_std: float = 0.0
 
     def __post_init__(self):
         self._rng = np.random.default_rng(self.seed)
@@ -50,6 +53,10 @@ class Navigation:
         """The state navigation reports for the true state ``x_si``."""
         noise = self._rng.standard_normal(4) * np.asarray(self.noise_std, float)
         return np.asarray(x_si, float) + np.asarray(self.bias, float) + noise
+
+    def measure_q(self, q_pa):
+        """The dynamic pressure the air data reports for the true ``q_pa``."""
+        return q_pa * (1 + self.air_data_q_std * self._rng.standard_normal())
 
 
 @dataclass
@@ -229,6 +236,8 @@ def fly(
     injected = Faults(faults, o.cycle_s, seed=navigation.seed + 1)
     base_dispersion = plant.dispersion.copy()
     loop = _Guided(model, law, estimator, o, injected, fallback)
+    if navigation.air_data_q_std > 0:
+        loop.air_data = lambda state: navigation.measure_q(plant.dynamic_pressure_pa(state))
 
     def measure(state, time_s):
         return injected.navigation(time_s, navigation.measure(state), navigation.noise_std)
@@ -303,6 +312,7 @@ class _Guided:
         self.in_fallback = False
         self.energies = []  # (time, navigated energy) of the last valid navigation states
         self.recovering = False
+        self.air_data = None  # true state -> measured q (Pa), when the vehicle has air data
 
     def stalling(self, x, t, measure, frozen):
         """True when the navigated energy has not risen over the last ``recovery_after_s``.
@@ -359,6 +369,8 @@ class _Guided:
             p_estimate = self.estimator.update(before, nav, o.cycle_s, flown, expected)
             self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
             self.law.set_model_dispersion(self.p_model)
+        if self.air_data is not None:
+            self._density_from_air_data(x, nav)
         solve_from = nav
         if o.latency_cycles == 1:
             solve_from = predict(model, nav, o.cycle_s, active, self.p_model)
@@ -397,6 +409,24 @@ class _Guided:
             return False, None  # a late command is not flown
         return False, bounded(result.command_at, model.u_lower, model.u_upper)
 
+    def _density_from_air_data(self, x, nav):
+        """Correct the model's density scale by the measured q against the model's at the navigated state.
+
+        The ratio is blended in like the estimator's (a fading memory of 1 / blend
+        cycles), so that the air data's noise is averaged and a density that
+        changes with altitude is followed.
+        """
+        q_measured = self.air_data(x)
+        q_model = float(
+            self.model.dynamics.outputs(normalised_from_si(self.model.vehicle, nav), [0, 0], [1, 1, 1, 1])[0]
+        )
+        p = self.p_model.copy()
+        p[2] += AIR_DATA_BLEND * (q_measured / q_model - p[2])
+        self.p_model = p
+        if self.estimator is not None:
+            self.estimator.p[2] = p[2]
+        self.law.set_model_dispersion(p)
+
     def _judge(self, status):
         """Count the primary law's bad and good cycles; hand over to the safe law and back."""
         if status == CycleStatus.OK:
@@ -414,6 +444,8 @@ class _Guided:
         """Remember the command flown over this cycle, for the next cycle's estimate."""
         self.previous = (self.nav, active) if not frozen and self.nav is not None else None
 
+
+AIR_DATA_BLEND = 0.3  # fraction of the gap to the air data's density closed per cycle
 
 #: the cycle statuses in order: a cycle's ``status_code`` is the index of its status
 STATUSES = tuple(CycleStatus)

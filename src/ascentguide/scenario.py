@@ -212,6 +212,7 @@ class NavigationSpec(_Strict):
 
     noise_std: NavigationNoise = NavigationNoise()
     bias: NavigationStates = NavigationStates()
+    air_data_q_std: float = Field(0.0, ge=0, le=0.2)  # flush air data: q's relative noise (0: none)
 
 
 FAULT_KINDS = (

@@ -71,7 +71,12 @@ def navigation(scenario, seed, run):
     to_si = np.array([1.0, 1.0, np.pi / 180, 1.0])  # the angle is given in degrees
     bias = np.array([getattr(nav.bias, k) for k in order]) * to_si
     noise = np.array([getattr(nav.noise_std, k) for k in order]) * to_si
-    return Navigation(bias=tuple(bias), noise_std=tuple(noise), seed=navigation_seed(seed, run))
+    return Navigation(
+        bias=tuple(bias),
+        noise_std=tuple(noise),
+        seed=navigation_seed(seed, run),
+        air_data_q_std=nav.air_data_q_std,
+    )
 
 
 def fly_run(scenario, run, parameters, law, seed, references):

@@ -96,7 +96,7 @@ class Plant:
             return x[0]
 
         def structural_q(_t, x):
-            return q_limit - self._q(x)
+            return q_limit - self.dynamic_pressure_pa(x)
 
         for event, direction in ((at_final_energy, 1), (on_ground, -1), (structural_q, -1)):
             event.terminal, event.direction = True, direction
@@ -135,9 +135,10 @@ class Plant:
         )
         return Arc(t_s=t, x_si=x, reached_final_energy=which == 0, stopped=stopped)
 
-    def _q(self, x_si):
-        """Dynamic pressure (Pa) of the true vehicle at an SI state."""
-        return 0.5 * self.dispersion[2] * float(self._density(x_si[0])[0]) * x_si[1] ** 2
+    def dynamic_pressure_pa(self, x_si):
+        """Dynamic pressure (Pa) of the true vehicle at an SI state, the density shear included."""
+        scale = self.dispersion[2] * (1 + self.density_shear_per_km * (x_si[0] - 20_000.0) / 1000.0)
+        return 0.5 * scale * float(self._density(x_si[0])[0]) * x_si[1] ** 2
 
 
 def reintegrate(problem, trajectory, max_time_factor=1.5):

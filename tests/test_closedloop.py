@@ -310,3 +310,8 @@ def test_air_data_corrects_the_models_density_and_holds_the_q_limit(setup):
     )
     assert blind.outcome == "q_exceeded" and blind.row["q_max_pa"] > 146_000.0
     assert seeing.outcome == "pass" and seeing.row["q_max_pa"] <= 140_700.0
+    # the tracking law cannot replan: the air data only corrects its latency prediction
+    tracked = fly_case(
+        dense, "dense", "tracking", reference, navigation=Navigation(air_data_q_std=0.01, seed=3)
+    )
+    assert tracked.outcome in ("pass", "terminal_miss", "q_exceeded")

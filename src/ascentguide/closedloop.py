@@ -425,7 +425,8 @@ class _Guided:
         self.p_model = p
         if self.estimator is not None:
             self.estimator.p[2] = p[2]
-        self.law.set_model_dispersion(p)
+        if hasattr(self.law, "set_model_dispersion"):  # a law that replans; tracking does not
+            self.law.set_model_dispersion(p)
 
     def _judge(self, status):
         """Count the primary law's bad and good cycles; hand over to the safe law and back."""

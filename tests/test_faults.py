@@ -18,9 +18,10 @@ def base():
     return scenario, assemble.solve_reference(scenario).trajectory
 
 
-def fly_with(base, noisy=False, **fault):
+def fly_with(base, noisy=False, fallback_after_cycles=0, **fault):
     scenario, reference = base
-    scenario = scenario.model_copy(update={"faults": [FaultSpec(**fault)]})
+    guidance = scenario.guidance.model_copy(update={"fallback_after_cycles": fallback_after_cycles})
+    scenario = scenario.model_copy(update={"faults": [FaultSpec(**fault)], "guidance": guidance})
     nav = navigation(scenario, 1, 0) if noisy else None
     flown = fly_case(scenario, "case1", "correction", reference, navigation=nav)
     flight, row = flown.flight, flown.row
@@ -65,7 +66,7 @@ def test_a_thrust_loss_and_a_density_shear_end_with_a_status(base):
 def test_forced_solve_and_line_search_failures_keep_the_plan_then_the_safe_law_flies(base):
     row, statuses = fly_with(base, kind="solve_failure", time_s=40.0, cycles=3)
     assert statuses.count("singular_system") == 3 and row["outcome"] == "pass"
-    row, statuses = fly_with(base, kind="line_search_failure", time_s=40.0, cycles=8)
+    row, statuses = fly_with(base, kind="line_search_failure", time_s=40.0, cycles=8, fallback_after_cycles=5)
     # the fifth failed cycle in a row hands over to the tracking law (its cycle and the three
     # failures left are flown by it, marked fallback), until three good cycles of the primary
     assert statuses.count("line_search_failed") == 4 and statuses.count("fallback") == 6

@@ -183,10 +183,14 @@ def solve_tracking_reference(scenario, reference):
 
 # -- laws -------------------------------------------------------------------------
 def flight_options(scenario):
-    """How the closed loop is flown: cycle, latency, terminal freeze."""
+    """How the closed loop is flown: cycle, latency, terminal freeze, the hand-over to the safe law."""
     g = scenario.guidance
     return FlightOptions(
-        cycle_s=g.cycle_s, latency_cycles=g.latency_cycles, freeze_time_to_go_s=g.freeze_time_to_go_s
+        cycle_s=g.cycle_s,
+        latency_cycles=g.latency_cycles,
+        freeze_time_to_go_s=g.freeze_time_to_go_s,
+        fallback_after_cycles=g.fallback_after_cycles,
+        recover_after_cycles=g.recover_after_cycles,
     )
 
 

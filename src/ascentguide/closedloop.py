@@ -85,8 +85,10 @@ class FlightOptions:
     plant_rtol : float
         Relative tolerance of the truth plant's integrator.
     fallback_after_cycles, recover_after_cycles : int
-        Bad cycles in a row after which the safe law flies, and good cycles of
-        the primary law after which it flies again.
+        Bad cycles in a row after which the safe law flies (0: never; the
+        tracking law made the hard cases of ``examples/`` land worse, see
+        ``docs/robustness.md``), and good cycles of the primary law after which
+        it flies again.
     recovery_after_s : float
         If the navigated energy has not risen for this long, fly alpha on its
         lower bound at full throttle to E_f (the energy recovery).
@@ -100,7 +102,7 @@ class FlightOptions:
     max_time_s: float = 600.0
     stall_time_s: float = 10.0
     plant_rtol: float = RTOL
-    fallback_after_cycles: int = 5
+    fallback_after_cycles: int = 0
     recover_after_cycles: int = 3
     recovery_after_s: float = 3.0
 
@@ -434,7 +436,8 @@ class _Guided:
             self.bad, self.good = 0, self.good + 1
         else:
             self.bad, self.good = self.bad + 1, 0
-        if not self.in_fallback and self.bad >= self.o.fallback_after_cycles and self.fallback is not None:
+        hand_over = self.o.fallback_after_cycles and self.bad >= self.o.fallback_after_cycles
+        if not self.in_fallback and hand_over and self.fallback is not None:
             if not hasattr(self.fallback, "step"):  # a factory: the safe law is built when first needed
                 self.fallback = self.fallback()
             self.in_fallback = True

@@ -81,7 +81,7 @@ class GuidanceSpec(_Strict):
     nodes: int = Field(10, ge=2, le=200)
     sharpness: float = Field(300.0, gt=0, le=1e6)
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)
-    fallback_after_cycles: int = Field(5, ge=1, le=1000)
+    fallback_after_cycles: int = Field(0, ge=0, le=1000)  # 0: never hand over to the safe law
     recover_after_cycles: int = Field(3, ge=1, le=1000)
 
 

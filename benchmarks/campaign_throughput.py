@@ -21,7 +21,6 @@ import numpy as np
 from ascentguide import assemble
 from ascentguide.experiments import campaign
 from ascentguide.experiments.bench import machine
-from ascentguide.experiments.flight import fly_case
 from ascentguide.experiments.sampling import draw
 from ascentguide.reporting.files import write_json
 from ascentguide.scenario import load_scenario
@@ -43,12 +42,7 @@ def main():
         options = dataclasses.replace(assemble.flight_options(scenario), plant_rtol=rtol)
         rows, t0 = [], time.perf_counter()
         for k, parameters in enumerate(draws):
-            case = campaign.run_case(scenario, k, parameters)
-            single = scenario.model_copy(update={"cases": [case]})
-            nav = campaign.navigation(scenario, 1, k)
-            flown = fly_case(
-                single, case.name, assemble.DEFAULT, reference, navigation=nav, flight_options=options
-            )
+            flown = campaign.fly_drawn(scenario, k, parameters, assemble.DEFAULT, 1, reference, options)
             rows.append(flown.row)
         wall = time.perf_counter() - t0
         results[rtol] = {"wall_s": wall, "rows": rows}

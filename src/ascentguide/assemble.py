@@ -181,6 +181,18 @@ def solve_tracking_reference(scenario, reference):
     return sol
 
 
+def law_references(scenario, laws, reference=None):
+    """The trajectory each law flies: the reference, or for the tracking law the tracking reference.
+
+    ``reference``: the scenario's reference solution, if already solved.
+    """
+    reference = reference or solve_reference(scenario)
+    flown = {law: reference.trajectory for law in laws}
+    if "tracking" in laws:
+        flown["tracking"] = solve_tracking_reference(scenario, reference).trajectory
+    return flown
+
+
 # -- laws -------------------------------------------------------------------------
 def flight_options(scenario):
     """How the closed loop is flown: cycle, latency, terminal freeze, the hand-over to the safe law."""

@@ -46,6 +46,16 @@ def _say(args, *lines):
         print(*lines, sep="\n")
 
 
+def _emit(args, data, *lines):
+    """``data`` as JSON with --json, else the human ``lines`` (unless --quiet)."""
+    from .reporting.files import plain
+
+    if args.json:
+        print(json.dumps(plain(data), indent=2))
+    else:
+        _say(args, *lines)
+
+
 # -- commands ---------------------------------------------------------------------
 def _cmd_optimize(args, scenario):
     from .experiments.optimize import optimize_summary
@@ -121,7 +131,6 @@ def _cmd_converge(args, scenario):
 
 def _cmd_reproduce(args, scenario):
     from .experiments.table2 import LAWS, reproduce
-    from .reporting.files import plain
     from .reporting.tables import format_table
 
     if args.latency is not None:
@@ -135,16 +144,14 @@ def _cmd_reproduce(args, scenario):
         workers=args.workers,
         verbose=args.verbose,
     )
-    if args.json:
-        print(json.dumps(plain(result), indent=2))
-    else:
-        _say(
-            args,
-            format_table(result),
-            f"\nlatency {scenario.guidance.latency_cycles} cycle(s), cycle {scenario.guidance.cycle_s} s; "
-            f"wrote {args.out}/table2.csv, table2.json, histories.nc, figure4-8 PNGs "
-            f"({result['wall_time_s']:.1f} s)",
-        )
+    _emit(
+        args,
+        result,
+        format_table(result),
+        f"\nlatency {scenario.guidance.latency_cycles} cycle(s), cycle {scenario.guidance.cycle_s} s; "
+        f"wrote {args.out}/table2.csv, table2.json, histories.nc, figure4-8 PNGs "
+        f"({result['wall_time_s']:.1f} s)",
+    )
     return 0 if result["passed"] else EXIT_FAILED
 
 
@@ -183,22 +190,19 @@ def format_campaign(summary):
 
 def _cmd_montecarlo(args, scenario):
     from .experiments.campaign import replay, run_campaign
-    from .reporting.files import plain
 
     if args.action == "replay":
         record, flown = replay(args.dir, args.run_number, args.law)
-        if args.json:
-            print(json.dumps(plain(record), indent=2))
-        else:
-            _say(
-                args,
-                f"run {record['run']} ({record['law']}): {record['outcome']}"
-                + (f" ({record['reason']})" if record["reason"] else ""),
-                "  "
-                + ", ".join(f"{k} {v:+.4g}" for k, v in flown.terminal_errors.items())
-                + f", q_max {record['q_max_pa'] / 1e3:.2f} kPa, fuel {record['fuel_kg']:.2f} kg",
-                f"  wrote {args.dir}/replay/run{record['run']:05d}-{record['law']}.nc and .png",
-            )
+        _emit(
+            args,
+            record,
+            f"run {record['run']} ({record['law']}): {record['outcome']}"
+            + (f" ({record['reason']})" if record["reason"] else ""),
+            "  "
+            + ", ".join(f"{k} {v:+.4g}" for k, v in flown.terminal_errors.items())
+            + f", q_max {record['q_max_pa'] / 1e3:.2f} kPa, fuel {record['fuel_kg']:.2f} kg",
+            f"  wrote {args.dir}/replay/run{record['run']:05d}-{record['law']}.nc and .png",
+        )
         return 0
     summary = run_campaign(
         scenario,
@@ -213,14 +217,12 @@ def _cmd_montecarlo(args, scenario):
         show_progress=not (args.json or args.quiet) and sys.stderr.isatty(),
         verbose=args.verbose,
     )
-    if args.json:
-        print(json.dumps(plain(summary), indent=2))
-    else:
-        _say(
-            args,
-            format_campaign(summary),
-            f"wrote {args.out}/runs.parquet, summary.json and figures ({summary['wall_time_s']:.0f} s)",
-        )
+    _emit(
+        args,
+        summary,
+        format_campaign(summary),
+        f"wrote {args.out}/runs.parquet, summary.json and figures ({summary['wall_time_s']:.0f} s)",
+    )
     return 0
 
 

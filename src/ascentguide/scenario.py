@@ -87,6 +87,8 @@ class GuidanceSpec(_Strict):
 
 #: What a flight's outcome against the requirements may be; ``pass`` meets them all.
 OUTCOMES = ("pass", "lost", "terminal_miss", "q_exceeded", "bad_command", "error")
+#: the outcomes of a flight that reached E_f: its terminal errors and fuel are its landing's
+REACHED = ("pass", "terminal_miss", "q_exceeded")
 
 
 class RequirementSpec(_Strict):

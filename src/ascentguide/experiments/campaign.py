@@ -26,7 +26,7 @@ from ..reporting.statistics import (
     upper_tolerance_bound,
     zero_failure_runs,
 )
-from ..scenario import OUTCOMES, CaseSpec, ScenarioError
+from ..scenario import OUTCOMES, REACHED, CaseSpec, ScenarioError
 from ..version import __version__
 from .flight import fly_case
 from .runner import run_on_dask
@@ -64,6 +64,19 @@ def run_case(scenario, run, parameters):
     return CaseSpec(name=f"run{run:05d}", **parameters)
 
 
+def run_scenario(scenario, run, parameters):
+    """``(scenario, case name)``: the scenario with run ``run``'s case as its only case."""
+    case = run_case(scenario, run, parameters)
+    return scenario.model_copy(update={"cases": [case]}), case.name
+
+
+def fly_drawn(scenario, run, parameters, law, seed, reference, flight_options=None):
+    """Fly run ``run`` of seed ``seed`` (its draw ``parameters`` and its navigation noise) with ``law``."""
+    single, name = run_scenario(scenario, run, parameters)
+    nav = navigation(scenario, seed, run)
+    return fly_case(single, name, law, reference, navigation=nav, flight_options=flight_options)
+
+
 def navigation(scenario, seed, run):
     """Run ``run``'s navigation errors: the scenario's bias and noise, its own noise stream."""
     nav = scenario.navigation
@@ -82,11 +95,9 @@ def navigation(scenario, seed, run):
 def fly_run(scenario, run, parameters, law, seed, references):
     """One (run, law) of a campaign as its record; an exception becomes the outcome ``error``."""
     t0 = time.perf_counter()
-    case = run_case(scenario, run, parameters)
     record = {"run": run, "law": law, **parameters}
     try:
-        single = scenario.model_copy(update={"cases": [case]})
-        flown = fly_case(single, case.name, law, references[law], navigation=navigation(scenario, seed, run))
+        flown = fly_drawn(scenario, run, parameters, law, seed, references[law])
     except Exception as exc:  # a failed flight is data, never lost
         record.update(dict.fromkeys(RECORD_KEYS[4:], float("nan")), outcome="error")
         record.update(reason=f"{type(exc).__name__}: {exc}", cycles=0, failed_steps=0)
@@ -102,12 +113,11 @@ def hindsight_run(scenario, run, parameters, nominal, reference):
 
     ``hindsight_feasible`` is False when neither converges: no law can be blamed for such a draw.
     """
-    case = run_case(scenario, run, parameters)
-    single = scenario.model_copy(update={"cases": [case]})
+    single, name = run_scenario(scenario, run, parameters)
     found = []
     for solve in (
-        lambda: assemble.solve_offline(single, case.name, nominal=nominal),
-        lambda: assemble.refine(single, reference, case.name),
+        lambda: assemble.solve_offline(single, name, nominal=nominal),
+        lambda: assemble.refine(single, reference, name),
     ):
         try:
             found.append(solve().fuel_kg)
@@ -189,11 +199,7 @@ def run_campaign(
     if missing:
         nominal = assemble.solve_offline(scenario)
         reference_solution = assemble.solve_reference(scenario, nominal)
-        references = {law: reference_solution.trajectory for law in laws}
-        if "tracking" in laws:
-            references["tracking"] = assemble.solve_tracking_reference(
-                scenario, reference_solution
-            ).trajectory
+        references = assemble.law_references(scenario, laws, reference_solution)
         bar = tqdm(
             total=len(wanted), initial=len(wanted) - len(missing), unit="flight", disable=not show_progress
         )
@@ -286,13 +292,13 @@ def summarise(table, laws, runs, seed, sampler, parameters):
     }
     for law in laws:
         mine = table[table["law"] == law]
-        if "hindsight_feasible" in mine:
-            excused = mine["hindsight_feasible"].eq(False)
-        else:
-            excused = mine["run"].map(lambda _: False).astype(bool)
+        # a run whose hindsight problem has no solution is counted apart
+        feasible = "hindsight_feasible" in mine
+        excused = mine["hindsight_feasible"].eq(False).to_numpy() if feasible else np.zeros(len(mine), bool)
         judged = mine[~excused]
         passed = int((judged["outcome"] == "pass").sum())
-        reached = mine[mine["outcome"].isin(("pass", "terminal_miss", "q_exceeded"))]
+        landed = mine["outcome"].isin(REACHED)
+        reached = mine[landed]
         entry = {
             "flown": int(len(mine)),
             "passed": passed,
@@ -305,9 +311,7 @@ def summarise(table, laws, runs, seed, sampler, parameters):
             "fuel_kg": _quantiles(reached["fuel_kg"]),
         }
         for key in (*TERMINAL, "q_max_pa"):
-            values = np.where(
-                mine["outcome"].isin(("pass", "terminal_miss", "q_exceeded")), mine[key].abs(), np.inf
-            )
+            values = np.where(landed, mine[key].abs(), np.inf)
             bound, k = upper_tolerance_bound(values, COVERAGE, CONFIDENCE)
             entry["tolerance_bounds"][key] = {"bound": bound, "order_statistic": k}
         if "gap" in mine:
@@ -346,21 +350,13 @@ def replay(out_dir, run, law=None, write=True):
     if not 0 <= run < identity["runs"]:
         raise CampaignError(f"run {run} is not in {out}: runs are 0 to {identity['runs'] - 1}")
     parameters = draw(scenario.dispersions, identity["runs"], identity["seed"], identity["sampler"])[run]
-    reference = assemble.solve_reference(scenario)
-    references = {law: reference.trajectory}
-    if law == "tracking":
-        references[law] = assemble.solve_tracking_reference(scenario, reference).trajectory
-    case = run_case(scenario, run, parameters)
-    single = scenario.model_copy(update={"cases": [case]})
-    flown = fly_case(
-        single, case.name, law, references[law], navigation=navigation(scenario, identity["seed"], run)
-    )
+    reference = assemble.law_references(scenario, (law,))[law]
+    flown = fly_drawn(scenario, run, parameters, law, identity["seed"], reference)
     record = fly_record(run, law, parameters, flown)
     if write:
         stem = out / "replay" / f"run{run:05d}-{law}"
-        write_histories(
-            stem.with_suffix(".nc"), {(case.name, law): flown.record}, [flown.row], scenario.model_dump_json()
-        )
+        records = {(flown.row["case"], law): flown.record}
+        write_histories(stem.with_suffix(".nc"), records, [flown.row], scenario.model_dump_json())
         plot_trajectory(
             stem.with_suffix(".png"), {f"run {run}, {law}": flown.record}, scenario.constraints.q_max_pa
         )

@@ -119,14 +119,12 @@ def fly_case(
     seconds: pass it to fly several cases. ``navigation``: a
     :class:`~ascentguide.closedloop.Navigation` (perfect when omitted);
     ``flight_options``: other :class:`~ascentguide.closedloop.FlightOptions`
-    than the scenario's. The scenario's ``[[faults]]`` are injected; a
-    correction law hands over to the tracking law when it keeps failing.
+    than the scenario's. The scenario's ``[[faults]]`` are injected; with
+    ``[guidance] fallback_after_cycles`` a correction law hands over to the
+    tracking law when it keeps failing.
     """
     if reference is None:
-        solution = assemble.solve_reference(scenario)
-        if law == "tracking":
-            solution = assemble.solve_tracking_reference(scenario, solution)
-        reference = solution.trajectory
+        reference = assemble.law_references(scenario, (law,))[law]
     model = assemble.problem(scenario)
     truth = assemble.problem(scenario, case)
     noise = None if navigation is None else navigation.noise_std

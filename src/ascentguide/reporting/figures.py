@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..scenario import REACHED
+
 
 def plot_trajectory(path, series, q_max_pa):
     """Altitude, speed, flight-path angle, alpha, throttle and q against time.
@@ -109,6 +111,19 @@ def plot_figures(out, records, rows, hindsight, q_max_pa, default_law):
         plt.close(fig)
 
 
+def _save(fig, ax, path, xlabel, ylabel):
+    """Label, grid and legend one axis, and write the figure."""
+    import matplotlib.pyplot as plt
+
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 OUTCOME_COLOURS = {
     "pass": "#2ca02c",
     "terminal_miss": "#ff7f0e",
@@ -131,7 +146,7 @@ def plot_campaign(out, table, laws, requirements, parameters, default_law):
 
     out = Path(out)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    landed = table[table["outcome"].isin(("pass", "terminal_miss", "q_exceeded"))]
+    landed = table[table["outcome"].isin(REACHED)]
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     for ax, (x, y, box) in zip(
@@ -160,13 +175,7 @@ def plot_campaign(out, table, laws, requirements, parameters, default_law):
     values = [landed[landed["law"] == law]["q_max_pa"] / 1e3 for law in laws]
     ax.hist(values, bins=30, label=list(laws), color=colours[: len(laws)], alpha=0.8)
     ax.axvline(requirements.q_max_pa / 1e3, color="k", lw=1, ls="--", label="requirement")
-    ax.set_xlabel("q_max (kPa)")
-    ax.set_ylabel("flights")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "q_max.png", dpi=120)
-    plt.close(fig)
+    _save(fig, ax, out / "q_max.png", "q_max (kPa)", "flights")
 
     key, label = ("gap", "gap to the hindsight optimum (%)") if "gap" in table else ("fuel_kg", "fuel (kg)")
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
@@ -179,13 +188,7 @@ def plot_campaign(out, table, laws, requirements, parameters, default_law):
             color=colours[i % len(colours)],
             label=law,
         )
-    ax.set_xlabel(label)
-    ax.set_ylabel("fraction of the flights that reached E_f")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "fuel_ecdf.png", dpi=120)
-    plt.close(fig)
+    _save(fig, ax, out / "fuel_ecdf.png", label, "fraction of the flights that reached E_f")
 
     mine = table[table["law"] == default_law]
     n = len(parameters)

@@ -36,7 +36,7 @@ def test_default_scenario_is_the_papers():
             "guidance.nodes: Input should be greater than or equal to 2 (allowed range 2 to 200)",
         ),
         (
-            'law = "correction"',
+            'law = "correction-adaptive"',
             'law = "fancy"',
             "guidance.law: Input should be 'paper', 'correction', 'correction-adaptive' or 'tracking'",
         ),

@@ -31,6 +31,7 @@ class LawSpec:
     description: str
     correction: dict | None = None
     estimator: bool = False
+    end_game: bool = False
 
 
 #: The named laws. Each row is the whole difference from the project's correction law.
@@ -42,14 +43,16 @@ LAWS = {
     ),
     "correction": LawSpec(
         "the project's correction guidance (default): anchored on the off-line optimum, "
-        "throttle active set, held bound curvature",
+        "throttle active set, held bound curvature; the end game's predictor-corrector",
         correction={},
+        end_game=True,
     ),
     "correction-adaptive": LawSpec(
-        "the correction guidance, not anchored, with the in-flight estimate of the lift and drag "
-        "scale factors",
+        "the correction guidance, not anchored, with the in-flight estimate of the lift, drag and "
+        "thrust scale factors; the end game's predictor-corrector",
         correction={"anchored": False},
         estimator=True,
+        end_game=True,
     ),
     "tracking": LawSpec("energy-indexed LQR tracking of the off-line nominal optimum"),
 }
@@ -194,13 +197,14 @@ def law_references(scenario, laws, reference=None):
 
 
 # -- laws -------------------------------------------------------------------------
-def flight_options(scenario):
-    """How the closed loop is flown: cycle, latency, terminal freeze, the hand-over to the safe law."""
+def flight_options(scenario, law=DEFAULT):
+    """How the closed loop flies ``law``: cycle, latency, freeze, end game, hand-over to the safe law."""
     g = scenario.guidance
     return FlightOptions(
         cycle_s=g.cycle_s,
         latency_cycles=g.latency_cycles,
         freeze_time_to_go_s=g.freeze_time_to_go_s,
+        end_game_time_to_go_s=g.end_game_time_to_go_s if LAWS[law].end_game else 0.0,
         fallback_after_cycles=g.fallback_after_cycles,
         recover_after_cycles=g.recover_after_cycles,
     )

@@ -27,6 +27,7 @@ import numpy as np
 
 from .faults import Faults, navigation_invalid
 from .guidance.base import CycleStatus, bounded
+from .guidance.terminal import TerminalGuidance
 from .model.constants import TIME_UNIT_S
 from .model.dynamics import energy, energy_of_si, normalised_from_si, si_from_normalised
 from .model.plant import RTOL, Plant
@@ -91,7 +92,14 @@ class FlightOptions:
         it flies again.
     recovery_after_s : float
         If the navigated energy has not risen for this long, fly alpha on its
-        lower bound at full throttle to E_f (the energy recovery).
+        lower bound at full throttle (the energy recovery), until the end game
+        takes over or E_f.
+    end_game_time_to_go_s : float
+        Within this time to go, the end game's predictor-corrector
+        (:mod:`ascentguide.guidance.terminal`) flies in place of the law (0: never).
+    end_game_freeze_s : float
+        In the end game, the command is frozen below this time to go instead
+        of ``freeze_time_to_go_s``.
     """
 
     cycle_s: float = 0.3
@@ -105,6 +113,8 @@ class FlightOptions:
     fallback_after_cycles: int = 0
     recover_after_cycles: int = 3
     recovery_after_s: float = 3.0
+    end_game_time_to_go_s: float = 0.0
+    end_game_freeze_s: float = 0.6
 
     def __post_init__(self):
         if self.latency_cycles not in (0, 1):
@@ -249,6 +259,9 @@ def fly(
         e_now = energy_of_si(x[0], x[1])
         injected.plant(t, plant, base_dispersion)
         pending = None
+        if loop.recovering and loop.terminal_due(x, active):  # the end game takes over from the recovery
+            loop.recovering, loop.in_end_game, frozen = False, True, False
+            loop.energies = []  # the stall is over: judge the end game's energy afresh
         if loop.recovering or loop.stalling(x, t, measure, frozen):
             # The navigated energy has not risen for recovery_after_s: whatever the plan, fly the
             # command that gains energy fastest (alpha on its lower bound, full throttle) to E_f.
@@ -315,6 +328,8 @@ class _Guided:
         self.energies = []  # (time, navigated energy) of the last valid navigation states
         self.recovering = False
         self.air_data = None  # true state -> measured q (Pa), when the vehicle has air data
+        self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
+        self.in_end_game = False
 
     def stalling(self, x, t, measure, frozen):
         """True when the navigated energy has not risen over the last ``recovery_after_s``.
@@ -336,6 +351,15 @@ class _Guided:
         times, values = np.array(window).T
         return np.polyfit(times - times[0], values, 1)[0] <= 0.0
 
+    def time_to_go(self, x, active):
+        """The model's time to go (s) from the true state ``x`` under the command in force."""
+        rate = energy_rate(self.model, x, active, self.p_model)
+        return (self.model.ef - energy_of_si(x[0], x[1])) / rate if rate > 0 else np.inf
+
+    def terminal_due(self, x, active):
+        """True when the end game has a law and the time to go is within its window."""
+        return self.end_game is not None and self.time_to_go(x, active) < self.o.end_game_time_to_go_s
+
     def recovery_command(self):
         """u(E) of the energy recovery: alpha on its lower bound, full throttle."""
         lower, upper = self.model.u_lower, self.model.u_upper
@@ -345,9 +369,11 @@ class _Guided:
         """One guidance cycle at the true state ``x``; returns ``(frozen, the new command or None)``."""
         o, model = self.o, self.model
         e_now = energy_of_si(x[0], x[1])
-        rate = energy_rate(model, x, active, self.p_model)
-        time_to_go = (model.ef - e_now) / rate if rate > 0 else np.inf
-        if time_to_go < o.freeze_time_to_go_s:
+        time_to_go = self.time_to_go(x, active)
+        if self.end_game is not None and time_to_go < o.end_game_time_to_go_s:
+            self.in_end_game = True
+        freeze = o.end_game_freeze_s if self.in_end_game else o.freeze_time_to_go_s
+        if time_to_go < freeze:
             return True, None
         nav = measure(x, t)
         record = {"t_s": t, "energy": e_now, "navigation": nav, "cl_scale": float(self.p_model[0])}
@@ -377,6 +403,8 @@ class _Guided:
         if o.latency_cycles == 1:
             solve_from = predict(model, nav, o.cycle_s, active, self.p_model)
         wall["prediction"] += time.perf_counter() - w0
+        if self.in_end_game:
+            return False, self._end_game_cycle(solve_from, active, record, wall)
         w0 = time.perf_counter()
         try:
             self.faults.guidance(t, self.law)
@@ -410,6 +438,22 @@ class _Guided:
         if status == CycleStatus.OVERRUN:
             return False, None  # a late command is not flown
         return False, bounded(result.command_at, model.u_lower, model.u_upper)
+
+    def _end_game_cycle(self, solve_from, active, record, wall):
+        """One end-game cycle: the constant controls that land the target (:mod:`.guidance.terminal`)."""
+        w0 = time.perf_counter()
+        self.end_game.set_model_dispersion(self.p_model)
+        u = self.end_game.command(solve_from, active(energy_of_si(solve_from[0], solve_from[1])))
+        dt = time.perf_counter() - w0
+        wall["guidance"] += dt
+        residual = self.end_game.residual * np.asarray(self.end_game.options.scale)
+        record.update(
+            wall_ms=1e3 * dt,
+            accepted=True,
+            message=f"terminal: predicted miss {residual[0]:.1f} m, {np.degrees(residual[1]):.3f} deg",
+        )
+        _mark(record, CycleStatus.OK)
+        return bounded(lambda e: u, self.model.u_lower, self.model.u_upper)
 
     def _density_from_air_data(self, x, nav):
         """Correct the model's density scale by the measured q against the model's at the navigated state.

@@ -20,7 +20,7 @@ from .model.dynamics import energy_of_si
 
 #: The guidance laws a scenario may name (built by :mod:`ascentguide.assemble`).
 LAW_NAMES = ("paper", "correction", "correction-adaptive", "tracking")
-DEFAULT_LAW = "correction"
+DEFAULT_LAW = "correction-adaptive"
 
 
 class ScenarioError(ValueError):
@@ -78,6 +78,7 @@ class GuidanceSpec(_Strict):
     cycle_s: float = Field(0.3, gt=0, le=10)
     latency_cycles: int = Field(1, ge=0, le=1)
     freeze_time_to_go_s: float = Field(3.0, ge=0, le=60)
+    end_game_time_to_go_s: float = Field(10.0, ge=0, le=60)  # the end game of the correction laws
     nodes: int = Field(10, ge=2, le=200)
     sharpness: float = Field(300.0, gt=0, le=1e6)
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)

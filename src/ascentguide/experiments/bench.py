@@ -72,7 +72,7 @@ def record_states(scenario, case):
         nominal,
         law,
         reference.control_at_energy,
-        assemble.flight_options(scenario),
+        assemble.flight_options(scenario, "correction"),
     )
     return np.array(law.states)
 

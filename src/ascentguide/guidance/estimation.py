@@ -1,18 +1,22 @@
-"""On-line estimation of the aerodynamic scale factors, beyond the paper.
+"""On-line estimation of the lift, drag and thrust scale factors, beyond the paper.
 
 The paper's guidance plans with the nominal model, so under an aerodynamic
 bias every plan is wrong by the same amount, and the last seconds (flown
 without updates, see :mod:`ascentguide.closedloop`) carry that error to the
-target. This estimator learns the lift and drag scale factors ``p[0:2]``
-from navigation alone: over each cycle it compares the measured change of
+target. This estimator learns the lift, drag and thrust scale factors
+``p[0]``, ``p[1]``, ``p[3]`` from navigation alone: over each cycle it compares the measured change of
 speed and flight-path angle with the guidance model's prediction from the
 previous navigation state under the command that was flown, and runs a
 Kalman update of ``p`` (constant parameters, linearised measurement).
 
 The sensitivity of the prediction to ``p`` is ``dt * df/dp`` at the start
-of the cycle, from CasADi's Jacobian of the one dynamics model. Thrust and
-density errors are not separated from the aerodynamic ones: the estimate is
-the pair of scale factors that makes the model's accelerations match.
+of the cycle, from CasADi's Jacobian of the one dynamics model. Along the
+path thrust and drag act alike; they separate only as the throttle and the
+flight condition change, so the thrust's prior is narrower (its envelope is
++-5 %, the aerodynamics' +-12 %) and, while they do not separate, the
+estimate is the split that makes the model's accelerations match. The
+density is the air data's (:mod:`ascentguide.closedloop`). Each estimate is
+kept within 0.5 to 1.5.
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ import casadi as ca
 import numpy as np
 
 MEASURED = [1, 2]  # speed and flight-path angle
-ESTIMATED = [0, 1]  # lift and drag scale factors
+AERO = [0, 1]  # lift and drag scale factors
+THRUST = 3  # thrust scale factor
 
 
 @dataclass
@@ -37,6 +42,8 @@ class EstimatorOptions:
     floor_std : tuple
         Measurement-noise floor of the per-cycle (speed m/s, flight path rad)
         residual: the prediction's own error. Navigation noise adds to it.
+    thrust_prior_std : float
+        Standard deviation of the prior on the thrust scale factor (0: not estimated).
     model_blend : float
         Fraction of the gap between the guidance model and the estimate
         closed per cycle. The estimate settles within a cycle or two; a
@@ -47,6 +54,7 @@ class EstimatorOptions:
     prior_std: float = 0.2
     floor_std: tuple = (1e-4, 1e-7)
     model_blend: float = 0.3
+    thrust_prior_std: float = 0.1
 
 
 class AeroEstimator:
@@ -65,7 +73,10 @@ class AeroEstimator:
         self.problem = problem
         self.options = options or EstimatorOptions()
         self.p = np.asarray(problem.dispersion, float).copy()
-        self.cov = np.eye(2) * self.options.prior_std**2
+        self.estimated = AERO + ([THRUST] if self.options.thrust_prior_std > 0 else [])
+        self.cov = np.diag(
+            [self.options.prior_std**2] * 2 + [self.options.thrust_prior_std**2] * (len(self.estimated) - 2)
+        )
         nav = np.zeros(4) if navigation_std is None else np.asarray(navigation_std, float)
         floor = np.asarray(self.options.floor_std, float)
         self.noise = np.diag(floor**2 + 2 * nav[MEASURED] ** 2)
@@ -82,11 +93,13 @@ class AeroEstimator:
         from ..model.dynamics import energy_of_si
 
         u = command(energy_of_si(x_before[0], x_before[1]))
-        jac = dt_s * np.asarray(self._sensitivity(x_before, u, self.p))[np.ix_(MEASURED, ESTIMATED)]
+        jac = dt_s * np.asarray(self._sensitivity(x_before, u, self.p))[np.ix_(MEASURED, self.estimated)]
         residual = (np.asarray(x_after) - np.asarray(predicted))[MEASURED]
         s = jac @ self.cov @ jac.T + self.noise
         gain = self.cov @ jac.T @ np.linalg.inv(s)
-        self.p[ESTIMATED] += gain @ residual
-        self.cov = (np.eye(2) - gain @ jac) @ self.cov
-        self.p[ESTIMATED] = np.clip(self.p[ESTIMATED], 0.5, 1.5)  # a bias beyond 50 % is not aerodynamics
+        self.p[self.estimated] += gain @ residual
+        self.cov = (np.eye(len(self.estimated)) - gain @ jac) @ self.cov
+        self.p[self.estimated] = np.clip(
+            self.p[self.estimated], 0.5, 1.5
+        )  # a bias beyond 50 % is not aerodynamics
         return self.p.copy()

@@ -1,0 +1,133 @@
+"""The end game: a predictor-corrector on constant controls for the last seconds.
+
+Near E_f the correction law's linear TPBVP becomes singular (the controls'
+authority over a radius error falls as the interval squared), and a frozen
+u(E) schedule flown open loop carries every model error to the target; worse,
+a schedule whose throttle buys time (the way a plan with alpha on its lower
+bound brings the flight path down) can stall the true energy, and a schedule
+indexed by energy then never ends (``docs/robustness.md``).
+
+This law replaces both in the last seconds. Each cycle it looks for one
+constant ``(alpha, throttle)`` under which the guidance model, flown from the
+navigated state to E = E_f, lands on the target altitude and flight-path
+angle (at a fixed energy the speed follows the altitude): two equations in
+two unknowns, solved by a projected Newton iteration on the box of the
+control bounds, each residual from an RK4 prediction, the Jacobian by
+finite differences, warm-started from the last cycle. It is the numerical
+predictor-corrector of entry guidance, applied to the end of an ascent.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model.dynamics import energy_of_si
+
+
+@dataclass
+class TerminalOptions:
+    """Settings of the end game.
+
+    Attributes
+    ----------
+    step_s : float
+        RK4 step of the prediction.
+    horizon_s : float
+        Longest prediction: a control that does not reach E_f by then is rejected.
+    scale : tuple
+        Residual scales (m, rad): the requirements' order of magnitude.
+    iterations : int
+        Newton iterations per cycle.
+    """
+
+    step_s: float = 0.25
+    horizon_s: float = 40.0
+    scale: tuple = (100.0, np.radians(0.25))
+    iterations: int = 4
+
+
+class TerminalGuidance:
+    """Constant controls that land the target at E_f, re-solved every cycle.
+
+    Parameters
+    ----------
+    problem : AscentProblem
+        The guidance model (bounds, target, dynamics).
+    options : TerminalOptions, optional
+    """
+
+    def __init__(self, problem, options=None):
+        self.problem = problem
+        self.options = options or TerminalOptions()
+        self.dispersion = np.asarray(problem.dispersion, float).copy()
+        self.lower = np.asarray(problem.u_lower, float)
+        self.upper = np.asarray(problem.u_upper, float)
+        self.u = None  # the last solution, the next cycle's first guess
+        self.residual = np.full(2, np.nan)
+
+    def set_model_dispersion(self, dispersion):
+        """Predict with another model ``p`` (an in-flight estimate)."""
+        self.dispersion = np.asarray(dispersion, float).copy()
+
+    def predict(self, x_si, u):
+        """Scaled altitude and flight-path errors at E_f under a constant ``u``; None short of E_f."""
+        pr, o = self.problem, self.options
+        rhs, p, h = pr.dynamics.time_si_fast, self.dispersion, o.step_s
+
+        def f(x):
+            return rhs(x, u, p)
+
+        x, e = np.asarray(x_si, float), energy_of_si(x_si[0], x_si[1])
+        target = np.array([pr.target_altitude_m, np.radians(pr.target_flight_path_deg)])
+        for _ in range(int(o.horizon_s / h)):
+            k1 = f(x)
+            k2 = f(x + 0.5 * h * k1)
+            k3 = f(x + 0.5 * h * k2)
+            k4 = f(x + h * k3)
+            x_new = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            e_new = energy_of_si(x_new[0], x_new[1])
+            if e_new >= pr.ef:  # the crossing, by linear interpolation in energy
+                w = (pr.ef - e) / (e_new - e)
+                end = (1 - w) * x[[0, 2]] + w * x_new[[0, 2]]
+                return (end - target) / np.asarray(o.scale)
+            if not np.all(np.isfinite(x_new)) or e_new <= e - 1e-12:
+                break
+            x, e = x_new, e_new
+        return None
+
+    def command(self, x_si, first_guess):
+        """``(alpha rad, throttle)`` at the navigated ``x_si``; ``first_guess`` starts the first cycle."""
+        span = self.upper - self.lower
+        u = np.clip(np.asarray(self.u if self.u is not None else first_guess, float), self.lower, self.upper)
+        r = self.predict(x_si, u)
+        if r is None:  # E_f out of reach from the guess: the fastest climb in energy first
+            u = np.array([self.lower[0], self.upper[1]])
+            r = self.predict(x_si, u)
+            if r is None:
+                self.u, self.residual = u, np.full(2, np.inf)
+                return u
+        for _ in range(self.options.iterations):
+            jac = np.empty((2, 2))
+            for j in range(2):
+                d = np.zeros(2)
+                d[j] = 1e-3 * span[j] * (1 if u[j] + 1e-3 * span[j] <= self.upper[j] else -1)
+                rj = self.predict(x_si, u + d)
+                if rj is None:
+                    break
+                jac[:, j] = (rj - r) / d[j]
+            else:
+                step = np.linalg.lstsq(jac, -r, rcond=1e-8)[0]
+                accepted = False
+                for fraction in (1.0, 0.5, 0.25):  # a damped step that lowers the residual
+                    trial = np.clip(u + fraction * step, self.lower, self.upper)
+                    rt = self.predict(x_si, trial)
+                    if rt is not None and rt @ rt < r @ r:
+                        u, r, accepted = trial, rt, True
+                        break
+                if accepted and r @ r > 1e-6:
+                    continue
+            break
+        self.u, self.residual = u, r
+        return u

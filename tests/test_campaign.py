@@ -13,13 +13,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from ascentguide import assemble
 from ascentguide.closedloop import STATUSES
 from ascentguide.experiments.campaign import RECORD_KEYS, replay, run_campaign
 from ascentguide.experiments.sampling import draw, unit_draws
 from ascentguide.scenario import load_scenario, parse_scenario
 
 pytestmark = pytest.mark.slow
-LAWS = ("correction", "tracking")
+LAWS = (assemble.DEFAULT, "tracking")
 RUNS = 3
 
 
@@ -69,7 +70,7 @@ def test_records_and_summary(local):
     assert len(table) == RUNS * len(LAWS) and set(table["law"]) == set(LAWS)
     assert set(table["outcome"]) <= {"pass", "lost", "terminal_miss", "q_exceeded", "bad_command", "error"}
     on_disk = json.loads((out / "summary.json").read_text())
-    assert on_disk["runs"] == RUNS and on_disk["seed"] == 5 and on_disk["default_law"] == "correction"
+    assert on_disk["runs"] == RUNS and on_disk["seed"] == 5 and on_disk["default_law"] == assemble.DEFAULT
     for law in LAWS:
         entry = on_disk["laws"][law]
         assert entry["flown"] == RUNS and sum(entry["outcomes"].values()) == RUNS
@@ -88,7 +89,7 @@ def test_every_law_flies_the_same_draws(local):
 
 def test_replay_gives_the_record(local, tmp_path):
     out, _, table = local
-    for run, law in ((0, "tracking"), (2, "correction")):
+    for run, law in ((0, "tracking"), (2, assemble.DEFAULT)):
         record, _ = replay(out, run, law)
         row = table[(table["run"] == run) & (table["law"] == law)].iloc[0]
         for key in RECORD_KEYS:

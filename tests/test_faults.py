@@ -23,7 +23,7 @@ def fly_with(base, noisy=False, fallback_after_cycles=0, **fault):
     guidance = scenario.guidance.model_copy(update={"fallback_after_cycles": fallback_after_cycles})
     scenario = scenario.model_copy(update={"faults": [FaultSpec(**fault)], "guidance": guidance})
     nav = navigation(scenario, 1, 0) if noisy else None
-    flown = fly_case(scenario, "case1", "correction", reference, navigation=nav)
+    flown = fly_case(scenario, "case1", assemble.DEFAULT, reference, navigation=nav)
     flight, row = flown.flight, flown.row
     model = assemble.problem(scenario)
     assert np.all(np.isfinite(flight.command))

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from ascentguide import assemble
 from ascentguide.experiments.table2 import reproduce
 from ascentguide.scenario import load_scenario
 
@@ -24,13 +25,13 @@ def _rows(result, law):
 def test_correction_guidance_meets_the_papers_table2(result):
     rows = _rows(result, "correction")
     assert len(rows) == 5
-    for r in rows:  # the paper's worst figures; measured (anchored) <= 8.3 m, 0.040 m/s, 0.109 deg
+    for r in rows:  # the paper's worst figures; measured (anchored, end game) <= 2.3 m, 0.011 m/s, 0.108 deg
         assert r["reached_final_energy"]
         assert abs(r["dr_f_m"]) <= 110.0
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
-        assert r["q_max_pa"] <= 140_700.0  # measured <= 140.05 kPa
-        assert r["gap_percent"] < 0.3  # the goal; measured +0.238 to +0.284 %
+        assert r["q_max_pa"] <= 140_700.0  # measured <= 140.04 kPa
+        assert r["gap_percent"] < 0.3  # the goal; measured +0.258 to +0.299 %
 
 
 def test_the_papers_law_meets_its_table2_and_is_shown_honestly(result):
@@ -47,8 +48,9 @@ def test_the_papers_law_meets_its_table2_and_is_shown_honestly(result):
     assert sum(rows[c]["fuel_kg"] > tracking[c]["fuel_kg"] for c in rows) >= 1
 
 
-def test_adaptive_correction_reaches_ten_times_the_papers_accuracy(result):
-    for r in _rows(result, "correction-adaptive"):  # measured <= 0.01 m, 1e-4 m/s, 1e-4 deg
+def test_the_default_law_reaches_ten_times_the_papers_accuracy(result):
+    assert assemble.DEFAULT == "correction-adaptive" and len(_rows(result, assemble.DEFAULT)) == 5
+    for r in _rows(result, assemble.DEFAULT):  # measured <= 0.07 m, 1e-4 m/s, 0.005 deg
         assert abs(r["dr_f_m"]) <= 10.0
         assert abs(r["dv_f_mps"]) <= 0.05
         assert abs(r["dgamma_f_deg"]) <= 0.02
@@ -111,7 +113,7 @@ def test_files_and_json_schema(result):
     keys = {"case", "guidance", "dr_f_m", "dv_f_mps", "dgamma_f_deg", "fuel_kg", "q_max_pa"}
     keys |= {"hindsight_fuel_kg", "cycles", "cycle_ms_median", "law", "outcome"}
     assert len(table["rows"]) == 20 and all(keys <= set(r) for r in table["rows"])
-    assert table["default_law"] == "correction" and table["passed"] is True
+    assert table["default_law"] == assemble.DEFAULT and table["passed"] is True
     assert (out / "table2.csv").read_text().count("\n") == 21
     for n in range(4, 9):
         assert len(list(out.glob(f"figure{n}_*.png"))) == 1

@@ -38,7 +38,7 @@ def test_default_scenario_is_the_papers():
         (
             'law = "correction-adaptive"',
             'law = "fancy"',
-            "guidance.law: Input should be 'paper', 'correction', 'correction-adaptive' or 'tracking'",
+            "guidance.law: Input should be 'paper', 'correction', 'correction-adaptive', 'tracking', 'rti' or 'nlp'",
         ),
         (
             "q_max_pa = 140000.0",

@@ -1,0 +1,112 @@
+"""The end game's predictor-corrector (guidance/terminal.py) and the estimator's thrust factor."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ascentguide import assemble
+from ascentguide.assemble import solve_reference
+from ascentguide.closedloop import fly
+from ascentguide.guidance.estimation import AeroEstimator
+from ascentguide.guidance.terminal import TerminalGuidance
+from ascentguide.model.dynamics import si_from_normalised
+from ascentguide.model.plant import Plant
+from ascentguide.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def setup():
+    scenario = load_scenario()
+    reference = solve_reference(scenario).trajectory
+    return scenario, assemble.problem(scenario), reference
+
+
+def _state_before_the_end(problem, reference, seconds):
+    """The reference's SI state ``seconds`` before E_f."""
+    t = reference.time_s[-1] - seconds
+    x = np.array([np.interp(t, reference.time_s, reference.state[:, i]) for i in range(4)])
+    return si_from_normalised(problem.vehicle, x)
+
+
+def test_predicted_landing_agrees_with_an_explicit_re_integration(setup):
+    # The law's RK4 prediction (0.25 s steps) against the truth plant (DOP853, rtol 1e-10)
+    # flying the same constant command from a state 8 s before E_f, 0.3 deg too shallow: the
+    # two landings agree to 0.5 m and 1e-4 deg, so the law's residual is the landing's. The
+    # reference ends on alpha's lower bound at full throttle, so a perturbed end saturates one
+    # control and the two residuals are met in least squares: here the throttle stays at 1 and
+    # the landing is within half the requirements (110 m, 0.25 deg; measured -1.3 m, -0.073 deg).
+    scenario, nominal, reference = setup
+    law = TerminalGuidance(nominal)
+    x = _state_before_the_end(nominal, reference, 8.0) + [0.0, 0.0, np.radians(-0.3), 0.0]
+    u = law.command(x, reference.control[-1])
+    predicted = law.residual * np.asarray(law.options.scale)
+    arc = Plant(nominal).propagate(x, 0.0, 60.0, lambda e: u)
+    assert arc.reached_final_energy
+    h, _, gamma, _ = arc.final
+    flown = np.array([h - nominal.target_altitude_m, gamma - np.radians(nominal.target_flight_path_deg)])
+    assert abs(flown[0] - predicted[0]) < 0.5 and abs(np.degrees(flown[1] - predicted[1])) < 1e-4
+    assert abs(flown[0]) < 55.0 and abs(np.degrees(flown[1])) < 0.125
+    assert np.all(u >= nominal.u_lower) and np.all(u <= nominal.u_upper)
+
+
+def test_out_of_reach_state_gets_the_fastest_climb_in_energy(setup):
+    # A state from which E_f is not reached in the prediction horizon under any control tried
+    # (the engine's thrust scaled to 1 %): the law commands alpha on its lower bound at full
+    # throttle and says the residual is infinite, never NaN.
+    scenario, nominal, reference = setup
+    law = TerminalGuidance(nominal)
+    law.set_model_dispersion([1.0, 1.0, 1.0, 0.01])
+    u = law.command(_state_before_the_end(nominal, reference, 8.0), reference.control[-1])
+    assert list(u) == [nominal.u_lower[0], nominal.u_upper[1]]
+    assert np.all(np.isinf(law.residual))
+
+
+@pytest.mark.slow
+def test_end_game_lands_a_draw_the_frozen_plan_missed(setup):
+    # Run 18 of seed 2 of the default envelope (cl +1.8 %, cd -5.5 %, thrust +3.2 %, with the
+    # envelope's navigation noise): more energy rate and lift than the model, so the plan rides
+    # alpha's lower bound and buys time with the throttle; the true energy stalls, the energy
+    # recovery flies alpha 0 at full throttle and the path ends too steep. Measured: without
+    # the end game -0.95 deg (terminal_miss); with it 20.1 m, -0.10 deg (pass).
+    from ascentguide.experiments.campaign import fly_drawn
+    from ascentguide.experiments.sampling import draw
+
+    scenario, nominal, reference = setup
+    parameters = draw(scenario.dispersions, 40, 2, "random")[18]
+    outcome = {}
+    for window in (0.0, 10.0):
+        options = dataclasses.replace(assemble.flight_options(scenario), end_game_time_to_go_s=window)
+        flown = fly_drawn(scenario, 18, parameters, "correction-adaptive", 2, reference, options)
+        outcome[window] = (flown.outcome, flown.terminal_errors)
+        commands = flown.flight.command
+        assert np.all(np.isfinite(commands))
+        assert np.all(commands >= nominal.u_lower) and np.all(commands <= nominal.u_upper)
+    assert outcome[0.0][0] == "terminal_miss" and outcome[0.0][1]["dgamma_f_deg"] < -0.5
+    assert outcome[10.0][0] == "pass"
+
+
+@pytest.mark.slow
+def test_estimator_learns_the_thrust_factor_when_the_throttle_moves(setup):
+    # Thrust +5 %, perfect navigation: along the path thrust and drag act alike, but they
+    # depend differently on the flight condition (and thrust has a normal component T sin
+    # alpha), so over the ascent the estimator separates them even at full throttle. Measured:
+    # thrust 1.049999, drag 0.999995, lift 1.0000000 at the end, from the prior 1, 1, 1.
+    scenario, nominal, reference = setup
+    case = scenario.cases[0].model_copy(
+        update={"name": "thrust", "cl_bias": 0.0, "cd_bias": 0.0, "thrust_bias": 0.05, "density_bias": 0.0}
+    )
+    truth = assemble.problem(scenario.model_copy(update={"cases": [case]}), "thrust")
+    law, _ = assemble.make_law("correction-adaptive", scenario, nominal, reference)
+    estimator = AeroEstimator(nominal)
+    fly(
+        truth,
+        nominal,
+        law,
+        reference.control_at_energy,
+        assemble.flight_options(scenario),
+        estimator=estimator,
+    )
+    assert estimator.estimated == [0, 1, 3]
+    assert abs(estimator.p[3] - 1.05) < 1e-3 and abs(estimator.p[1] - 1.0) < 1e-3
+    assert abs(estimator.p[0] - 1.0) < 1e-3

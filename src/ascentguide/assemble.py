@@ -13,6 +13,8 @@ from pathlib import Path
 from .closedloop import FlightOptions
 from .guidance.correction import PAPER, CorrectionGuidance, CorrectionOptions
 from .guidance.estimation import AeroEstimator
+from .guidance.nlp import NLPGuidance
+from .guidance.rti import RTIGuidance, RTIOptions
 from .guidance.tracking import TrackingGuidance, TrackingOptions
 from .model.problem import AscentProblem
 from .model.vehicle import KeshmiriAero, PointMassVehicle, TableAero, WangStengelAero
@@ -32,6 +34,7 @@ class LawSpec:
     correction: dict | None = None
     estimator: bool = False
     end_game: bool = False
+    kind: str = "correction"  # "correction", "tracking", "rti" or "nlp"
 
 
 #: The named laws. Each row is the whole difference from the project's correction law.
@@ -54,7 +57,14 @@ LAWS = {
         estimator=True,
         end_game=True,
     ),
-    "tracking": LawSpec("energy-indexed LQR tracking of the off-line nominal optimum"),
+    "tracking": LawSpec("energy-indexed LQR tracking of the off-line nominal optimum", kind="tracking"),
+    "rti": LawSpec(
+        "real-time-iteration NMPC: one SQP step a cycle (exact Hessian, HPIPM) on a multiple-shooting "
+        "transcription of the same problem and N; the end game's predictor-corrector",
+        kind="rti",
+        end_game=True,
+    ),
+    "nlp": LawSpec("full re-optimisation every cycle: IPOPT on the same problem and N", kind="nlp"),
 }
 assert tuple(LAWS) == LAW_NAMES, "the scenario schema and the law registry name the same laws"
 DEFAULT = DEFAULT_LAW
@@ -244,7 +254,11 @@ def make_law(name, scenario, model, reference, navigation_std=None, **changes):
     if name not in LAWS:
         raise ValueError(f"unknown guidance law {name!r}; laws are " + ", ".join(LAWS))
     spec = LAWS[name]
-    if spec.correction is None:
+    if spec.kind == "tracking":
         return TrackingGuidance(model, reference, tracking_options(scenario)), None
+    if spec.kind == "rti":
+        return RTIGuidance(model, reference, RTIOptions(nodes=scenario.guidance.nodes)), None
+    if spec.kind == "nlp":
+        return NLPGuidance(model, reference, scenario.guidance.nodes), None
     law = CorrectionGuidance(model, reference, correction_options(scenario, name, **changes))
     return law, (AeroEstimator(model, navigation_std=navigation_std) if spec.estimator else None)

@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from .model.dynamics import energy_of_si
 
 #: The guidance laws a scenario may name (built by :mod:`ascentguide.assemble`).
-LAW_NAMES = ("paper", "correction", "correction-adaptive", "tracking")
+LAW_NAMES = ("paper", "correction", "correction-adaptive", "tracking", "rti", "nlp")
 DEFAULT_LAW = "correction-adaptive"
 
 

@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
-SHORT = {"paper": "paper", "correction": "corr", "correction-adaptive": "adapt", "tracking": "track"}
+SHORT = {
+    "paper": "paper",
+    "correction": "corr",
+    "correction-adaptive": "adapt",
+    "tracking": "track",
+    "rti": "rti",
+    "nlp": "nlp",
+}
 
 CSV_KEYS = (
     "case",

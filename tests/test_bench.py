@@ -14,6 +14,8 @@ def test_benchmark_runs_and_reports_every_figure():
         "correction_ms_p99",
         "ipopt_ms_median",
         "ratio_ipopt_over_correction",
+        "rti_ms_median",
+        "ratio_rti_over_correction",
     ):
         assert r[key] > 0
     assert r["machine"]["cores"] >= 1

@@ -78,3 +78,20 @@ def test_forced_solve_and_line_search_failures_keep_the_plan_then_the_safe_law_f
 def test_a_guidance_exception_is_a_bad_cycle_not_a_lost_flight(base):
     row, statuses = fly_with(base, kind="guidance_exception", time_s=40.0, cycles=2)
     assert statuses.count("fallback") == 2 and row["outcome"] == "pass"
+
+
+def test_a_fault_time_drawn_per_flight_is_in_its_range_and_replays():
+    # time_max_s: the time is uniform in [time_s, time_max_s], from the flight's own stream, so
+    # one seed gives one time (a replay) and 200 seeds cover the range (Kolmogorov-Smirnov
+    # against the uniform law, p > 0.01).
+    from scipy import stats
+
+    from ascentguide.faults import Faults
+
+    spec = FaultSpec(kind="thrust_loss", time_s=20.0, time_max_s=100.0, fraction=0.15)
+    times = [Faults([spec], 0.3, seed=s).specs[0].time_s for s in range(200)]
+    assert all(20.0 <= t <= 100.0 for t in times)
+    assert Faults([spec], 0.3, seed=7).specs[0].time_s == Faults([spec], 0.3, seed=7).specs[0].time_s
+    assert stats.kstest(times, stats.uniform(loc=20.0, scale=80.0).cdf).pvalue > 0.01
+    fixed = FaultSpec(kind="thrust_loss", time_s=60.0, fraction=0.15)
+    assert Faults([fixed], 0.3, seed=3).specs[0] is fixed

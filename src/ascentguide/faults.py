@@ -35,10 +35,18 @@ class Faults:
     """The faults of one flight. ``specs``: objects with the fields of the scenario's ``[[faults]]``."""
 
     def __init__(self, specs, cycle_s, seed=0):
-        self.specs, self.cycle_s = list(specs), cycle_s
+        self.cycle_s = cycle_s
         self._rng = np.random.default_rng(seed)
+        self.specs = [self._timed(spec) for spec in specs]
         self._last_reported = None
         self._fired = set()
+
+    def _timed(self, spec):
+        """The fault at its time: drawn uniformly in [time_s, time_max_s] from the flight's own stream."""
+        latest = getattr(spec, "time_max_s", None)
+        if latest is None or latest <= spec.time_s:
+            return spec
+        return spec.model_copy(update={"time_s": float(self._rng.uniform(spec.time_s, latest))})
 
     def _active(self, spec, t):
         return spec.time_s <= t + 1e-9 < spec.time_s + spec.cycles * self.cycle_s

@@ -237,6 +237,7 @@ class FaultSpec(_Strict):
 
     kind: Literal[FAULT_KINDS]
     time_s: float = Field(0.0, ge=0, le=600)
+    time_max_s: float | None = Field(None, ge=0, le=600)  # a time drawn per flight in [time_s, time_max_s]
     cycles: int = Field(1, ge=1, le=2000)
     fraction: float = Field(0.0, ge=0, le=0.9)  # thrust_loss: the thrust lost
     per_km: float = Field(0.0, ge=-0.05, le=0.05)  # density_shear: density scale change per km from 20 km

@@ -10,7 +10,8 @@
     headline figure), with the Python re-basing and output objects around it,
     and in a pure C loop (the generated example program);
 (c) NLP guidance: IPOPT on the same problem and N, warm-started;
-(d) the tracking law.
+(d) the tracking law;
+(e) real-time-iteration NMPC: one SQP step per cycle, HPIPM (:mod:`..guidance.rti`).
 
 It also times the generated step in a pure C loop, splits the wall time of
 closed-loop runs into plant, guidance, prediction and recording, and measures
@@ -31,6 +32,7 @@ from ..closedloop import fly
 from ..guidance import codegen
 from ..guidance.correction import CorrectionGuidance
 from ..guidance.nlp import NLPGuidance
+from ..guidance.rti import RTIGuidance, RTIOptions
 from ..guidance.tracking import TrackingGuidance
 from ..model.dynamics import si_from_normalised
 from .flight import fly_case
@@ -183,6 +185,24 @@ def n_scaling(scenario, nodes=(5, 10, 20, 40, 80), repeats=30):
     }
 
 
+def rti_n_scaling(scenario, nodes=(5, 10, 20, 40), repeats=20):
+    """Median RTI step at the initial state, converged first, for each N, and the fitted exponent."""
+    nominal = assemble.problem(scenario)
+    reference = _reference(scenario)
+    x0 = si_from_normalised(nominal.vehicle, nominal.x0)
+    rows = []
+    for n in nodes:
+        law = RTIGuidance(nominal, reference, RTIOptions(nodes=n))
+        for _ in range(5):
+            law.step(x0)
+        # a converged plan returns before the QP; one moving state keeps every step a full iteration
+        states = [x0 + [0.0, 0.0, 1e-4 * (k % 2), 0.0] for k in range(repeats)]
+        ms, _ = replay(law, states)
+        rows.append({"nodes": n, "step_ms_median": float(np.median(ms))})
+    x, y = np.log([r["nodes"] for r in rows]), np.log([r["step_ms_median"] for r in rows])
+    return {"rows": rows, "exponent": float(np.polyfit(x, y, 1)[0]) if len(rows) > 1 else float("nan")}
+
+
 def closed_loop_breakdown(scenario, laws=("correction",)):
     """Where the wall time of closed-loop runs goes, per case: plant, guidance, prediction, recording."""
     reference = _reference(scenario)
@@ -250,21 +270,30 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
     ms_d, _ = replay(TrackingGuidance(nominal, reference, assemble.tracking_options(scenario)), states)
     result["tracking_ms"] = _summary(ms_d)
 
+    progress(f"(e) RTI: one SQP step, HPIPM, N = {scenario.guidance.nodes}")
+    ms_e, res_e = replay(RTIGuidance(nominal, reference, RTIOptions(nodes=scenario.guidance.nodes)), states)
+    result["rti_ms"] = _summary(ms_e)
+    result["rti_qp_success_fraction"] = float(np.mean([r.status.success for r in res_e]))
+
     flat = {
         "correction_ms_median": result["correction_ms"]["median"],
         "correction_ms_p99": result["correction_ms"]["p99"],
         "ipopt_ms_median": result["ipopt_ms"]["median"],
         "ratio_ipopt_over_correction": result["ipopt_ms"]["median"] / result["correction_ms"]["median"],
+        "rti_ms_median": result["rti_ms"]["median"],
+        "ratio_rti_over_correction": result["rti_ms"]["median"] / result["correction_ms"]["median"],
     }
     if "correction_c_ms" in result:
         flat["correction_c_ms_median"] = result["correction_c_ms"]["median"]
+        flat["correction_c_loop_ms_median"] = result["correction_c_in_c_loop_ms"]
         flat["ratio_ipopt_over_correction_c"] = (
             result["ipopt_ms"]["median"] / result["correction_c_ms"]["median"]
         )
     result.update(flat)
 
-    progress("N scaling of one step (Python path)")
+    progress("N scaling of one step (Python path), correction and RTI")
     result["n_scaling"] = n_scaling(scenario, nodes=(5, 10) if quick else (5, 10, 20, 40, 80))
+    result["rti_n_scaling"] = rti_n_scaling(scenario, nodes=(5, 10) if quick else (5, 10, 20, 40))
     if not quick:
         progress("closed-loop time breakdown per case")
         result["closed_loop_wall_time_s"] = closed_loop_breakdown(scenario)
@@ -301,7 +330,9 @@ def format_report(r):
         f"median {r['ipopt_iterations_median']:.0f} iterations"
     )
     out.append(line("(d) tracking LQR", r["tracking_ms"]))
+    out.append(line("(e) RTI, one SQP step, HPIPM", r["rti_ms"]))
     out.append(f"  ratio (c)/(a) = {r['ratio_ipopt_over_correction']:.1f}")
+    out.append(f"  ratio (e)/(a) = {r['ratio_rti_over_correction']:.1f}")
     if "ratio_ipopt_over_correction_c" in r:
         out.append(f"  ratio (c)/(b) = {r['ratio_ipopt_over_correction_c']:.1f}")
     ph = r["correction_phases_ms_median"]
@@ -312,6 +343,12 @@ def format_report(r):
         + ", ".join(f"N={x['nodes']}: {x['step_ms_median']:.2f} ms" for x in ns["rows"])
         + f"; exponent {ns['exponent']:.2f} (linearise + assemble + solve: "
         f"{ns['exponent_linearise_to_solve']:.2f})"
+    )
+    rs = r["rti_n_scaling"]
+    out.append(
+        "  RTI N scaling: "
+        + ", ".join(f"N={x['nodes']}: {x['step_ms_median']:.2f} ms" for x in rs["rows"])
+        + f"; exponent {rs['exponent']:.2f}"
     )
     for run_name, t in r.get("closed_loop_wall_time_s", {}).items():
         out.append(f"  {run_name}: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))

@@ -259,7 +259,7 @@ def fly(
         e_now = energy_of_si(x[0], x[1])
         injected.plant(t, plant, base_dispersion)
         pending = None
-        if loop.recovering and loop.terminal_due(x, active):  # the end game takes over from the recovery
+        if loop.recovering and loop.terminal_due(x):  # the end game takes over from the recovery
             loop.recovering, loop.in_end_game, frozen = False, True, False
             loop.energies = []  # the stall is over: judge the end game's energy afresh
         if loop.recovering or loop.stalling(x, t, measure, frozen):
@@ -356,9 +356,16 @@ class _Guided:
         rate = energy_rate(self.model, x, active, self.p_model)
         return (self.model.ef - energy_of_si(x[0], x[1])) / rate if rate > 0 else np.inf
 
-    def terminal_due(self, x, active):
-        """True when the end game has a law and the time to go is within its window."""
-        return self.end_game is not None and self.time_to_go(x, active) < self.o.end_game_time_to_go_s
+    def terminal_due(self, x):
+        """True when the end game has a law and the shortest time to go is within its window.
+
+        The shortest: under the energy recovery's command, the fastest climb in
+        energy. A plan that buys time with the throttle would otherwise put the
+        window off while the true energy stalls.
+        """
+        if self.end_game is None:
+            return False
+        return self.time_to_go(x, self.recovery_command()) < self.o.end_game_time_to_go_s
 
     def recovery_command(self):
         """u(E) of the energy recovery: alpha on its lower bound, full throttle."""
@@ -370,7 +377,7 @@ class _Guided:
         o, model = self.o, self.model
         e_now = energy_of_si(x[0], x[1])
         time_to_go = self.time_to_go(x, active)
-        if self.end_game is not None and time_to_go < o.end_game_time_to_go_s:
+        if self.terminal_due(x):
             self.in_end_game = True
         freeze = o.end_game_freeze_s if self.in_end_game else o.freeze_time_to_go_s
         if time_to_go < freeze:

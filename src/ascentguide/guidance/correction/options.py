@@ -52,6 +52,11 @@ class CorrectionOptions:
         descent direction (the paper assumes H_uu > 0).
     condition_number : bool
         Compute the 1-norm condition number of A each step (about 1 ms).
+    energy_rate_floor : bool
+        Beyond the paper: penalise dE/dtau below the off-line NLP's floor, like
+        q. Energy is the independent variable only while it rises: below the
+        floor ``1/Edot`` blows up, the fuel integrand changes sign and a plan
+        can "gain fuel" by cutting the throttle (``docs/robustness.md``).
     """
 
     nodes: int = 10
@@ -71,7 +76,13 @@ class CorrectionOptions:
     max_backtracks: int = 12
     huu_floor: float = 1.0
     condition_number: bool = False
+    energy_rate_floor: bool = True
 
 
 #: The paper's law: its smoothing of every bound, the exact Hessian, its own problem on N nodes.
-PAPER = {"throttle_bounds": "smooth", "held_bound_curvature": False, "anchored": False}
+PAPER = {
+    "throttle_bounds": "smooth",
+    "held_bound_curvature": False,
+    "anchored": False,
+    "energy_rate_floor": False,
+}

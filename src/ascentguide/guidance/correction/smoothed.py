@@ -15,11 +15,12 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ...model.problem import U_SCALE, X_OFFSET, X_SCALE
+from ...model.problem import MIN_ENERGY_RATE, U_SCALE, X_OFFSET, X_SCALE
 from .smoothing import sigmoid_weighted, softplus, softplus_curvature_deficit
 from .tpbvp import LinearTPBVP
 
 COST_SCALE = X_SCALE[3]  # cost unit: the fuel scale, in mu
+ENERGY_RATE_SCALE = 0.04  # dE/dtau near the end at full throttle: the floor's constraint unit
 
 
 @dataclass
@@ -48,6 +49,9 @@ def smoothed_problem(problem, options):
     bounds = sum(softplus(y, aj) for pair in outside for y, aj in pair)
     c_q = problem.c(x, p)
     smooth = fuel + o.control_weight * bounds + o.q_weight * sigmoid_weighted(c_q, o.sharpness)
+    if o.energy_rate_floor:  # the off-line NLP's dE/dtau >= MIN_ENERGY_RATE, smoothed like q
+        c_e = (MIN_ENERGY_RATE - problem.energy_rate(x, u, p)) / ENERGY_RATE_SCALE
+        smooth = smooth + o.control_weight * sigmoid_weighted(c_e, o.sharpness)
     G = ca.Function("G", [z, w, p], [smooth])
     q_ratio = ca.Function("cq", [z, p], [c_q])
     W = ca.Function("W", [z], [problem.w(X_OFFSET + X_SCALE * z)])

@@ -51,3 +51,22 @@ def test_example_scenarios_are_valid(name):
 
     scenario = load_scenario(ROOT / "examples" / name)
     assert scenario.cases
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["q120.toml", "aero15.toml"])
+def test_the_hard_examples_land_every_case_with_the_default_law(name):
+    # examples/q120.toml: the paper's five cases under q_max = 120 kPa; examples/aero15.toml:
+    # lift and drag biases of 15 % in all four directions. Each case flown with the default law
+    # must meet the scenario's requirements (the paper's tolerances and its q limit). Measured
+    # (`ascentguide reproduce --scenario examples/NAME`): docs/robustness.md.
+    from ascentguide import assemble
+    from ascentguide.experiments.flight import fly_case
+    from ascentguide.scenario import load_scenario
+
+    scenario = load_scenario(ROOT / "examples" / name)
+    assert scenario.guidance.law == assemble.DEFAULT
+    reference = assemble.solve_reference(scenario).trajectory
+    for case in scenario.cases:
+        row = fly_case(scenario, case.name, assemble.DEFAULT, reference).row
+        assert row["outcome"] == "pass", (case.name, row["outcome_reason"])

@@ -44,6 +44,10 @@ class EstimatorOptions:
         residual: the prediction's own error. Navigation noise adds to it.
     thrust_prior_std : float
         Standard deviation of the prior on the thrust scale factor (0: not estimated).
+    thrust_drift_std : float
+        Random-walk standard deviation of the thrust scale factor per cycle: the
+        process noise that lets the estimate follow a thrust that changes in
+        flight (an engine losing thrust). The aerodynamic factors are constants.
     model_blend : float
         Fraction of the gap between the guidance model and the estimate
         closed per cycle. The estimate settles within a cycle or two; a
@@ -55,6 +59,7 @@ class EstimatorOptions:
     floor_std: tuple = (1e-4, 1e-7)
     model_blend: float = 0.3
     thrust_prior_std: float = 0.1
+    thrust_drift_std: float = 0.003
 
 
 class AeroEstimator:
@@ -95,11 +100,14 @@ class AeroEstimator:
         u = command(energy_of_si(x_before[0], x_before[1]))
         jac = dt_s * np.asarray(self._sensitivity(x_before, u, self.p))[np.ix_(MEASURED, self.estimated)]
         residual = (np.asarray(x_after) - np.asarray(predicted))[MEASURED]
+        if THRUST in self.estimated:  # the thrust may drift: a random walk between cycles
+            self.cov[-1, -1] += self.options.thrust_drift_std**2
         s = jac @ self.cov @ jac.T + self.noise
         gain = self.cov @ jac.T @ np.linalg.inv(s)
-        self.p[self.estimated] += gain @ residual
+        step = gain @ residual
+        if not (np.all(np.isfinite(step)) and np.all(np.isfinite(gain))):
+            return self.p.copy()  # a non-finite update is dropped: the estimate stays as it was
+        self.p[self.estimated] += step
         self.cov = (np.eye(len(self.estimated)) - gain @ jac) @ self.cov
-        self.p[self.estimated] = np.clip(
-            self.p[self.estimated], 0.5, 1.5
-        )  # a bias beyond 50 % is not aerodynamics
+        self.p[self.estimated] = np.clip(self.p[self.estimated], 0.5, 1.5)  # beyond 50 % is not a bias
         return self.p.copy()

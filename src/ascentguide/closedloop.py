@@ -250,6 +250,7 @@ def fly(
     loop = _Guided(model, law, estimator, o, injected, fallback)
     if navigation.air_data_q_std > 0:
         loop.air_data = lambda state: navigation.measure_q(plant.dynamic_pressure_pa(state))
+        loop.air_data_std = navigation.air_data_q_std
 
     def measure(state, time_s):
         return injected.navigation(time_s, navigation.measure(state), navigation.noise_std)
@@ -328,6 +329,7 @@ class _Guided:
         self.energies = []  # (time, navigated energy) of the last valid navigation states
         self.recovering = False
         self.air_data = None  # true state -> measured q (Pa), when the vehicle has air data
+        self.air_data_std = 0.0  # its relative noise
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
         self.in_end_game = False
 
@@ -479,7 +481,11 @@ class _Guided:
         if self.estimator is not None:
             self.estimator.p[2] = p[2]
         if hasattr(self.law, "set_model_dispersion"):  # a law that replans; tracking does not
-            self.law.set_model_dispersion(p)
+            # plan with the density's upper bound: the estimate's own noise, k standard errors
+            error = self.air_data_std * np.sqrt(AIR_DATA_BLEND / (2 - AIR_DATA_BLEND))
+            planned = p.copy()
+            planned[2] *= 1 + AIR_DATA_MARGIN_SIGMAS * error
+            self.law.set_model_dispersion(planned)
 
     def _judge(self, status):
         """Count the primary law's bad and good cycles; hand over to the safe law and back."""
@@ -501,6 +507,8 @@ class _Guided:
 
 
 AIR_DATA_BLEND = 0.3  # fraction of the gap to the air data's density closed per cycle
+#: the law plans with the density this many standard errors of the air data's estimate above it
+AIR_DATA_MARGIN_SIGMAS = 2.0
 
 #: the cycle statuses in order: a cycle's ``status_code`` is the index of its status
 STATUSES = tuple(CycleStatus)

@@ -25,18 +25,18 @@ def _rows(result, law):
 def test_correction_guidance_meets_the_papers_table2(result):
     rows = _rows(result, "correction")
     assert len(rows) == 5
-    for r in rows:  # the paper's worst figures; measured (anchored, end game) <= 2.3 m, 0.011 m/s, 0.108 deg
+    for r in rows:  # the paper's worst figures; measured (anchored, end game) <= 2.3 m, 0.011 m/s, 0.110 deg
         assert r["reached_final_energy"]
         assert abs(r["dr_f_m"]) <= 110.0
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
         assert r["q_max_pa"] <= 140_700.0  # measured <= 140.04 kPa
-        assert r["gap_percent"] < 0.3  # the goal; measured +0.258 to +0.299 %
+        assert r["gap_percent"] < 0.3  # the goal; measured +0.257 to +0.296 %
 
 
 def test_the_papers_law_meets_its_table2_and_is_shown_honestly(result):
     # The paper's law as published (no anchor, softplus throttle, exact Hessian) flown
-    # beside the others; measured: <= 8.57 m, 0.042 m/s, 0.118 deg, gap +0.43 to +0.49 %,
+    # beside the others; measured: <= 7.92 m, 0.038 m/s, 0.211 deg, gap +0.45 to +0.54 %,
     # and more fuel than tracking in cases 1 to 3 (the table shows it).
     rows = {r["case"]: r for r in _rows(result, "paper")}
     tracking = {r["case"]: r for r in _rows(result, "tracking")}
@@ -50,12 +50,12 @@ def test_the_papers_law_meets_its_table2_and_is_shown_honestly(result):
 
 def test_the_default_law_reaches_ten_times_the_papers_accuracy(result):
     assert assemble.DEFAULT == "correction-adaptive" and len(_rows(result, assemble.DEFAULT)) == 5
-    for r in _rows(result, assemble.DEFAULT):  # measured <= 0.07 m, 1e-4 m/s, 0.005 deg
+    for r in _rows(result, assemble.DEFAULT):  # measured <= 0.07 m, 3e-4 m/s, 0.005 deg
         assert abs(r["dr_f_m"]) <= 10.0
         assert abs(r["dv_f_mps"]) <= 0.05
         assert abs(r["dgamma_f_deg"]) <= 0.02
         assert r["q_max_pa"] <= 140_700.0
-        assert r["gap_percent"] < 0.3  # measured +0.11 to +0.13 %
+        assert r["gap_percent"] < 0.3  # measured +0.116 to +0.127 %
 
 
 def test_tracking_reaches_the_target_within_the_same_tolerances(result):
@@ -67,7 +67,7 @@ def test_tracking_reaches_the_target_within_the_same_tolerances(result):
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
         assert r["q_max_pa"] <= 140_700.0
-        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 9.7 to 28.9 kg more
+        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 9.5 to 28.7 kg more
 
 
 def test_correction_saves_fuel_over_tracking_growing_with_the_altitude_error(result):

@@ -37,7 +37,7 @@ def fly_with(base, noisy=False, fallback_after_cycles=0, **fault):
 def test_a_navigation_dropout_is_coasted_through(base):
     row, statuses = fly_with(base, kind="navigation_dropout", time_s=40.0, cycles=5)
     assert statuses.count("navigation_invalid") == 5 and row["cycles_navigation_invalid"] == 5
-    assert row["outcome"] == "pass"  # measured: -7.5 m, -0.100 deg (no fault: -7.35 m)
+    assert row["outcome"] == "pass"  # measured: 0.1 m, -0.005 deg (no fault: the same)
 
 
 def test_a_spike_and_a_stale_state_are_rejected(base):
@@ -55,12 +55,14 @@ def test_noise_and_bias_steps_end_with_a_status(base):
 
 
 def test_a_thrust_loss_and_a_density_shear_end_with_a_status(base):
+    # 15 % of the thrust lost from 60 s: the estimator's thrust factor is a random walk and
+    # follows it (measured: pass, 0.1 m, 0.000 deg; 4.1 km low without the drift)
     row, _ = fly_with(base, kind="thrust_loss", time_s=60.0, fraction=0.15)
-    assert row["outcome"] in ("pass", "lost", "terminal_miss", "q_exceeded")
+    assert row["outcome"] == "pass"
+    # 2 % denser per km below 20 km, thinner above, no air data: measured terminal_miss, 4.7 km
+    # low (density scales lift, drag and thrust alike; the estimate does not separate it)
     row, _ = fly_with(base, kind="density_shear", per_km=-0.02)
-    # 2 % denser per km below 20 km, thinner above: measured lost (energy stalled, 2.0 km low),
-    # as the 15 % thrust loss from 60 s is (2.6 km low): the robustness work's targets
-    assert row["outcome"] in ("pass", "lost", "terminal_miss", "q_exceeded")
+    assert row["outcome"] in ("pass", "terminal_miss", "q_exceeded") and row["outcome_reason"]
 
 
 def test_forced_solve_and_line_search_failures_keep_the_plan_then_the_safe_law_flies(base):

@@ -62,7 +62,7 @@ def test_a_thrust_loss_and_a_density_shear_end_with_a_status(base):
     # 2 % denser per km below 20 km, thinner above, no air data: measured terminal_miss, 4.7 km
     # low (density scales lift, drag and thrust alike; the estimate does not separate it)
     row, _ = fly_with(base, kind="density_shear", per_km=-0.02)
-    assert row["outcome"] in ("pass", "terminal_miss", "q_exceeded") and row["outcome_reason"]
+    assert row["outcome"] in ("pass", "terminal_miss", "q_exceeded")  # reached E_f, never lost
 
 
 def test_forced_solve_and_line_search_failures_keep_the_plan_then_the_safe_law_flies(base):

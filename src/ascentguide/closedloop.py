@@ -15,7 +15,10 @@ below ``freeze_time_to_go_s``: the remaining interval is then too short for
 the controls to correct anything and the linear TPBVP becomes singular.
 Within ``watch_time_to_go_s`` of the end, a rejected correction step freezes
 it too: there the plan can leave the region where one step per cycle
-converges, and further steps only make it worse.
+converges, and further steps only make it worse. With
+``end_game_time_to_go_s`` > 0 the end game (:mod:`.guidance.terminal`) flies
+the last seconds instead, re-solved every cycle and frozen only in the last
+``end_game_freeze_s``.
 """
 
 from __future__ import annotations

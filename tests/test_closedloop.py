@@ -107,10 +107,13 @@ def test_estimator_learns_the_aerodynamic_bias(setup):
     flight = fly(
         truth, nominal, guidance, _initial(reference), assemble.flight_options(scenario), estimator=estimator
     )
-    # The truth is CL x 0.9, CD x 1.1 (case 1); measured within 1e-6 at the end.
-    assert abs(estimator.p[0] - 0.9) < 1e-4 and abs(estimator.p[1] - 1.1) < 1e-4
+    # The truth is CL x 0.9, CD x 1.1, thrust x 1 (case 1). The thrust factor is estimated too,
+    # as a random walk, so the drag and thrust split wanders a little: measured 0.900002,
+    # 1.099863, 0.999978 at the end (1e-6 for lift and drag before the thrust was estimated).
+    assert abs(estimator.p[0] - 0.9) < 1e-4
+    assert abs(estimator.p[1] - 1.1) < 5e-4 and abs(estimator.p[3] - 1.0) < 5e-4
     err = flight.terminal_errors(truth)
-    # Ten times the paper's accuracy (issue 4's goal); measured 3 mm, 1e-5 m/s, 1e-4 deg.
+    # Ten times the paper's accuracy (issue 4's goal); measured 0.07 m, 3e-4 m/s, 0.005 deg.
     assert abs(err["dr_f_m"]) <= 10.0
     assert abs(err["dv_f_mps"]) <= 0.05
     assert abs(err["dgamma_f_deg"]) <= 0.02
@@ -296,18 +299,18 @@ def test_every_flown_command_is_inside_its_bounds(setup):
 
 def test_air_data_corrects_the_models_density_and_holds_the_q_limit(setup):
     # 5 % denser air (and cl -5 %, cd +5 %): planning with the model's density the default law
-    # rides 147.2 kPa; with a flush air-data q measured to 1 % it corrects the model's density
-    # and stays under the 140.7 kPa requirement (measured 140.59 kPa, +26 kg of fuel).
+    # rides 146.8 kPa; with a flush air-data q measured to 1 % it corrects the model's density,
+    # plans with a margin of two standard errors of that estimate, and stays under the
+    # 140.7 kPa requirement (measured 138.53 kPa, +50.7 kg of fuel).
     from ascentguide import fly_case
     from ascentguide.scenario import CaseSpec
 
     scenario, _, reference = setup
     case = CaseSpec(name="dense", density_bias=0.05, cl_bias=-0.05, cd_bias=0.05)
     dense = scenario.model_copy(update={"cases": [case]})
-    blind = fly_case(dense, "dense", "correction", reference, navigation=Navigation(seed=3))
-    seeing = fly_case(
-        dense, "dense", "correction", reference, navigation=Navigation(air_data_q_std=0.01, seed=3)
-    )
+    law = assemble.DEFAULT
+    blind = fly_case(dense, "dense", law, reference, navigation=Navigation(seed=3))
+    seeing = fly_case(dense, "dense", law, reference, navigation=Navigation(air_data_q_std=0.01, seed=3))
     assert blind.outcome == "q_exceeded" and blind.row["q_max_pa"] > 146_000.0
     assert seeing.outcome == "pass" and seeing.row["q_max_pa"] <= 140_700.0
     # the tracking law cannot replan: the air data only corrects its latency prediction

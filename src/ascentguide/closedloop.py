@@ -32,7 +32,7 @@ from .faults import Faults, navigation_invalid
 from .guidance.base import CycleStatus, bounded
 from .guidance.terminal import TerminalGuidance
 from .model.constants import TIME_UNIT_S
-from .model.dynamics import energy, energy_of_si, normalised_from_si, si_from_normalised
+from .model.dynamics import energy, energy_of_si, normalised_from_si, rk4_step, si_from_normalised
 from .model.plant import RTOL, Plant
 
 
@@ -174,11 +174,7 @@ def predict(problem, x_si, duration_s, command, dispersion=None, steps=3):
 
     x, h = np.asarray(x_si, float), duration_s / steps
     for _ in range(steps):
-        k1 = f(x)
-        k2 = f(x + 0.5 * h * k1)
-        k3 = f(x + 0.5 * h * k2)
-        k4 = f(x + h * k3)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = rk4_step(f, x, h)
     return x
 
 
@@ -382,7 +378,7 @@ class _Guided:
         o, model = self.o, self.model
         e_now = energy_of_si(x[0], x[1])
         time_to_go = self.time_to_go(x, active)
-        if self.terminal_due(x):
+        if not self.in_end_game and self.terminal_due(x):
             self.in_end_game = True
         freeze = o.end_game_freeze_s if self.in_end_game else o.freeze_time_to_go_s
         if time_to_go < freeze:

@@ -74,7 +74,7 @@ def record_states(scenario, case):
         nominal,
         law,
         reference.control_at_energy,
-        assemble.flight_options(scenario, "correction"),
+        assemble.flight_options(scenario),
     )
     return np.array(law.states)
 
@@ -172,16 +172,12 @@ def n_scaling(scenario, nodes=(5, 10, 20, 40, 80), repeats=30):
             }
         )
 
-    def exponent(key):
-        x, y = np.log([r["nodes"] for r in rows]), np.log([r[key] for r in rows])
-        return float(np.polyfit(x, y, 1)[0]) if len(rows) > 1 else float("nan")
-
     # The line search's cost depends on how many trials each N needs at this state,
     # so the one-linear-solve phases are fitted on their own too.
     return {
         "rows": rows,
-        "exponent": exponent("step_ms_median"),
-        "exponent_linearise_to_solve": exponent("linearise_to_solve_ms_median"),
+        "exponent": _exponent(rows, "step_ms_median"),
+        "exponent_linearise_to_solve": _exponent(rows, "linearise_to_solve_ms_median"),
     }
 
 
@@ -199,8 +195,13 @@ def rti_n_scaling(scenario, nodes=(5, 10, 20, 40), repeats=20):
         states = [x0 + [0.0, 0.0, 1e-4 * (k % 2), 0.0] for k in range(repeats)]
         ms, _ = replay(law, states)
         rows.append({"nodes": n, "step_ms_median": float(np.median(ms))})
-    x, y = np.log([r["nodes"] for r in rows]), np.log([r["step_ms_median"] for r in rows])
-    return {"rows": rows, "exponent": float(np.polyfit(x, y, 1)[0]) if len(rows) > 1 else float("nan")}
+    return {"rows": rows, "exponent": _exponent(rows, "step_ms_median")}
+
+
+def _exponent(rows, key):
+    """The fitted exponent of ``key`` against N (log-log), NaN with one row."""
+    x, y = np.log([r["nodes"] for r in rows]), np.log([r[key] for r in rows])
+    return float(np.polyfit(x, y, 1)[0]) if len(rows) > 1 else float("nan")
 
 
 def closed_loop_breakdown(scenario, laws=("correction",)):

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..model.dynamics import energy, normalised_from_si
+from ..model.dynamics import energy, normalised_from_si, rk4_step
 from ..model.problem import MIN_ENERGY_RATE, U_SCALE, X_LOWER, X_OFFSET, X_SCALE, X_UPPER
 from ..model.trajectory import Trajectory
 from .base import CycleStatus, GuidanceResult, Health, Status, within_bounds
@@ -102,13 +102,9 @@ class RTIGuidance:
             [ca.vertcat(d_e * problem.f(x, u, p) / X_SCALE, d_e * problem.g(x, u, p) / _FUEL_SCALE)],
         )
         h = 1.0 / (n * o.substeps)
-        y = ca.vertcat(z, 0)
+        y = ca.vertcat(z, 0)  # the state and the fuel integrated alongside
         for _ in range(o.substeps):
-            k1 = rhs(y[:4], w, d_e)
-            k2 = rhs(y[:4] + h / 2 * k1[:4], w, d_e)
-            k3 = rhs(y[:4] + h / 2 * k2[:4], w, d_e)
-            k4 = rhs(y[:4] + h * k3[:4], w, d_e)
-            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            y = rk4_step(lambda yy: rhs(yy[:4], w, d_e), y, h)
         shoot = ca.Function("shoot", [z, w, d_e], [y[:4], y[4]])
         path = ca.Function("path", [z, w], [ca.vertcat(problem.c(x, p), problem.energy_rate(x, u, p))])
         end = ca.Function("end", [z], [ca.vertcat(problem.c(x, p), problem.w(x))])

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model.dynamics import energy_of_si
+from ..model.dynamics import energy_of_si, rk4_step
 
 
 @dataclass
@@ -82,11 +82,7 @@ class TerminalGuidance:
         x, e = np.asarray(x_si, float), energy_of_si(x_si[0], x_si[1])
         target = np.array([pr.target_altitude_m, np.radians(pr.target_flight_path_deg)])
         for _ in range(int(o.horizon_s / h)):
-            k1 = f(x)
-            k2 = f(x + 0.5 * h * k1)
-            k3 = f(x + 0.5 * h * k2)
-            k4 = f(x + h * k3)
-            x_new = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            x_new = rk4_step(f, x, h)
             e_new = energy_of_si(x_new[0], x_new[1])
             if e_new >= pr.ef:  # the crossing, by linear interpolation in energy
                 w = (pr.ef - e) / (e_new - e)

@@ -168,6 +168,15 @@ def energy_of_si(altitude_m, velocity_mps):
     return (velocity_mps / VELOCITY_UNIT_MPS) ** 2 / 2 - 1 / (1.0 + altitude_m / EARTH_RADIUS_M)
 
 
+def rk4_step(f, x, h):
+    """One classical Runge-Kutta step of ``dx/dt = f(x)``; numeric arrays or CasADi expressions alike."""
+    k1 = f(x)
+    k2 = f(x + 0.5 * h * k1)
+    k3 = f(x + 0.5 * h * k2)
+    k4 = f(x + h * k3)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 class FastCall:
     """A dense CasADi function called through a fixed buffer: about 1 us a call instead of 35.
 

@@ -48,6 +48,7 @@ def test_predicted_landing_agrees_with_an_explicit_re_integration(setup):
     assert abs(flown[0] - predicted[0]) < 0.5 and abs(np.degrees(flown[1] - predicted[1])) < 1e-4
     assert abs(flown[0]) < 55.0 and abs(np.degrees(flown[1])) < 0.125
     assert np.all(u >= nominal.u_lower) and np.all(u <= nominal.u_upper)
+    assert law.lands  # within the residual scales, 100 m and 0.25 deg
 
 
 def test_out_of_reach_state_gets_the_fastest_climb_in_energy(setup):
@@ -60,6 +61,9 @@ def test_out_of_reach_state_gets_the_fastest_climb_in_energy(setup):
     u = law.command(_state_before_the_end(nominal, reference, 8.0), reference.control[-1])
     assert list(u) == [nominal.u_lower[0], nominal.u_upper[1]]
     assert np.all(np.isinf(law.residual))
+    assert not law.lands
+    law.reset()  # a trial that does not land is forgotten: the next one starts from its first guess
+    assert law.u is None and np.all(np.isnan(law.residual))
 
 
 @pytest.mark.slow
@@ -110,3 +114,44 @@ def test_estimator_learns_the_thrust_factor_when_the_throttle_moves(setup):
     assert estimator.estimated == [0, 1, 3]
     assert abs(estimator.p[3] - 1.05) < 1e-3 and abs(estimator.p[1] - 1.0) < 1e-3
     assert abs(estimator.p[0] - 1.0) < 1e-3
+
+
+def _fly_draw(scenario, reference, runs, seed, run, window):
+    """Run ``run`` of a ``runs``-draw campaign of ``seed`` with the end game tried within ``window`` s."""
+    from ascentguide.experiments.campaign import fly_drawn
+    from ascentguide.experiments.sampling import draw
+
+    parameters = draw(scenario.dispersions, runs, seed, "random")[run]
+    options = dataclasses.replace(assemble.flight_options(scenario), end_game_time_to_go_s=window)
+    flown = fly_drawn(scenario, run, parameters, "correction-adaptive", seed, reference, options)
+    commands = flown.flight.command
+    assert np.all(np.isfinite(commands))
+    lower, upper = assemble.problem(scenario).u_lower, assemble.problem(scenario).u_upper
+    assert np.all(commands >= lower) and np.all(commands <= upper)
+    return flown
+
+
+@pytest.mark.slow
+def test_end_game_tried_from_20_s_lands_a_draw_that_10_s_missed(setup):
+    # Run 191 of the 230-run campaign of seed 9 (cl +10 %, density +4 %): more lift than the
+    # nominal model, the optimum (hindsight 4953.2 kg) ends on alpha's lower bound at full
+    # throttle for its last 30 s. Tried only within 10 s the end game finds the path already
+    # bent too far: measured -30.4 m, -0.569 deg (terminal_miss). Tried within 20 s it lands
+    # at 11.8 m, -0.059 deg (pass).
+    scenario, nominal, reference = setup
+    late = _fly_draw(scenario, reference, 230, 9, 191, 10.0)
+    early = _fly_draw(scenario, reference, 230, 9, 191, 20.0)
+    assert late.outcome == "terminal_miss" and late.terminal_errors["dgamma_f_deg"] < -0.5
+    assert early.outcome == "pass" and abs(early.terminal_errors["dgamma_f_deg"]) < 0.125
+
+
+@pytest.mark.slow
+def test_end_game_flies_only_once_its_prediction_lands(setup):
+    # Run 23 of the 2302-run campaign of seed 10. With the end game taking over 30 s before the
+    # end on the time to go alone (the trigger before the landing gate), its constant control
+    # could not land and it dived: measured -14.9 km, 182 kPa. With the gate, the law flies
+    # until a trial lands: measured 4.1 m, -0.016 deg (pass).
+    scenario, nominal, reference = setup
+    flown = _fly_draw(scenario, reference, 2302, 10, 23, 30.0)
+    assert flown.outcome == "pass"
+    assert abs(flown.terminal_errors["dr_f_m"]) < 55.0 and abs(flown.terminal_errors["dgamma_f_deg"]) < 0.125

@@ -18,7 +18,9 @@ it too: there the plan can leave the region where one step per cycle
 converges, and further steps only make it worse. With
 ``end_game_time_to_go_s`` > 0 the end game (:mod:`.guidance.terminal`) flies
 the last seconds instead, re-solved every cycle and frozen only in the last
-``end_game_freeze_s``.
+``end_game_freeze_s``: it takes over within that time to go once its
+prediction lands on the target, and within ``end_game_backstop_s`` of the
+shortest time to go in any case.
 """
 
 from __future__ import annotations
@@ -98,8 +100,16 @@ class FlightOptions:
         lower bound at full throttle (the energy recovery), until the end game
         takes over or E_f.
     end_game_time_to_go_s : float
-        Within this time to go, the end game's predictor-corrector
-        (:mod:`ascentguide.guidance.terminal`) flies in place of the law (0: never).
+        Within this time to go under the command in force, the end game's
+        predictor-corrector (:mod:`ascentguide.guidance.terminal`) is solved
+        every cycle, and it flies in place of the law from the first cycle
+        whose prediction lands within the terminal tolerances (0: never). A
+        constant control over a longer interval cannot land a dispersed
+        vehicle, so until then the law flies.
+    end_game_backstop_s : float
+        Within this shortest time to go (under the energy recovery's command,
+        the fastest climb in energy) the end game flies whatever it predicts:
+        a plan that buys time with the throttle cannot put it off.
     end_game_freeze_s : float
         In the end game, the command is frozen below this time to go instead
         of ``freeze_time_to_go_s``.
@@ -117,6 +127,7 @@ class FlightOptions:
     recover_after_cycles: int = 3
     recovery_after_s: float = 3.0
     end_game_time_to_go_s: float = 0.0
+    end_game_backstop_s: float = 10.0
     end_game_freeze_s: float = 0.6
 
     def __post_init__(self):
@@ -358,15 +369,16 @@ class _Guided:
         return (self.model.ef - energy_of_si(x[0], x[1])) / rate if rate > 0 else np.inf
 
     def terminal_due(self, x):
-        """True when the end game has a law and the shortest time to go is within its window.
+        """True when the end game has a law and the shortest time to go is within its backstop.
 
         The shortest: under the energy recovery's command, the fastest climb in
         energy. A plan that buys time with the throttle would otherwise put the
-        window off while the true energy stalls.
+        end game off while the true energy stalls.
         """
         if self.end_game is None:
             return False
-        return self.time_to_go(x, self.recovery_command()) < self.o.end_game_time_to_go_s
+        backstop = min(self.o.end_game_backstop_s, self.o.end_game_time_to_go_s)
+        return self.time_to_go(x, self.recovery_command()) < backstop
 
     def recovery_command(self):
         """u(E) of the energy recovery: alpha on its lower bound, full throttle."""
@@ -413,6 +425,11 @@ class _Guided:
         wall["prediction"] += time.perf_counter() - w0
         if self.in_end_game:
             return False, self._end_game_cycle(solve_from, active, record, wall)
+        if self.end_game is not None and time_to_go < o.end_game_time_to_go_s:
+            command = self._end_game_cycle(solve_from, active, record, wall, trial=True)
+            if command is not None:  # its prediction lands: it flies from now on
+                self.in_end_game = True
+                return False, command
         w0 = time.perf_counter()
         try:
             self.faults.guidance(t, self.law)
@@ -447,13 +464,20 @@ class _Guided:
             return False, None  # a late command is not flown
         return False, bounded(result.command_at, model.u_lower, model.u_upper)
 
-    def _end_game_cycle(self, solve_from, active, record, wall):
-        """One end-game cycle: the constant controls that land the target (:mod:`.guidance.terminal`)."""
+    def _end_game_cycle(self, solve_from, active, record, wall, trial=False):
+        """One end-game cycle: the constant controls that land the target (:mod:`.guidance.terminal`).
+
+        A ``trial`` that does not land returns None, records nothing, and the
+        next trial starts afresh from the command in force.
+        """
         w0 = time.perf_counter()
         self.end_game.set_model_dispersion(self.p_model)
         u = self.end_game.command(solve_from, active(energy_of_si(solve_from[0], solve_from[1])))
         dt = time.perf_counter() - w0
         wall["guidance"] += dt
+        if trial and not self.end_game.lands:
+            self.end_game.reset()
+            return None
         residual = self.end_game.residual * np.asarray(self.end_game.options.scale)
         record.update(
             wall_ms=1e3 * dt,

@@ -78,7 +78,7 @@ class GuidanceSpec(_Strict):
     cycle_s: float = Field(0.3, gt=0, le=10)
     latency_cycles: int = Field(1, ge=0, le=1)
     freeze_time_to_go_s: float = Field(3.0, ge=0, le=60)
-    end_game_time_to_go_s: float = Field(10.0, ge=0, le=60)  # the end game of the correction laws
+    end_game_time_to_go_s: float = Field(20.0, ge=0, le=60)  # the end game of the correction laws
     nodes: int = Field(10, ge=2, le=200)
     sharpness: float = Field(300.0, gt=0, le=1e6)
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)

@@ -67,6 +67,15 @@ class TerminalGuidance:
         self.u = None  # the last solution, the next cycle's first guess
         self.residual = np.full(2, np.nan)
 
+    @property
+    def lands(self):
+        """True when the last solution's predicted miss is within the residual scales (the tolerances)."""
+        return bool(np.all(np.abs(self.residual) <= 1.0))
+
+    def reset(self):
+        """Forget the last solution: the next :meth:`command` starts from its ``first_guess``."""
+        self.u, self.residual = None, np.full(2, np.nan)
+
     def set_model_dispersion(self, dispersion):
         """Predict with another model ``p`` (an in-flight estimate)."""
         self.dispersion = np.asarray(dispersion, float).copy()

@@ -65,17 +65,36 @@ def geopotential_altitude_m(altitude_m):
     return US76_EARTH_RADIUS_M * altitude_m / (US76_EARTH_RADIUS_M + altitude_m)
 
 
+#: per layer: base altitude, lapse rate, base temperature, base pressure, the
+#: gradient law's exponent g0 / (R L) and the isothermal law's R T_b
+_CONSTANTS = tuple(
+    (h_base, lapse, t_base, p_base)
+    + (G0_MPS2 / (US76_GAS_CONSTANT * lapse) if lapse else 0.0, US76_GAS_CONSTANT * t_base)
+    for h_base, lapse, t_base, p_base in _BASES
+)
+
+
 def temperature_pressure(altitude_m):
-    """Temperature (K) and pressure (Pa) at a geometric altitude (m)."""
+    """Temperature (K) and pressure (Pa) at a geometric altitude (m).
+
+    The layer's constants are selected first and the two laws evaluated
+    once, so a symbolic altitude costs one power and one exponential, and
+    its derivatives go through no untaken layer.
+    """
     h = geopotential_altitude_m(altitude_m)
     # Start from the top layer and select each lower one below its top.
-    temperature, pressure = _layer(h, *_BASES[-1])
-    for (h_base, lapse, t_base, p_base), (h_top, *_) in zip(_BASES[-2::-1], _BASES[:0:-1]):
-        t_layer, p_layer = _layer(h, h_base, lapse, t_base, p_base)
+    h_base, lapse, t_base, p_base, exponent, rt_base = _CONSTANTS[-1]
+    for layer, (h_top, *_) in zip(_CONSTANTS[-2::-1], _BASES[:0:-1]):
         below = h < h_top
-        temperature = ca.if_else(below, t_layer, temperature)
-        pressure = ca.if_else(below, p_layer, pressure)
-    return temperature, pressure
+        h_base, lapse, t_base, p_base, exponent, rt_base = (
+            ca.if_else(below, new, old)
+            for new, old in zip(layer, (h_base, lapse, t_base, p_base, exponent, rt_base))
+        )
+    dh = h - h_base
+    temperature = t_base + lapse * dh
+    gradient = p_base * (t_base / temperature) ** exponent
+    isothermal = p_base * ca.exp(-G0_MPS2 * dh / rt_base)
+    return temperature, ca.if_else(lapse == 0, isothermal, gradient)
 
 
 def density_kgpm3(altitude_m):

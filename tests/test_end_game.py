@@ -155,3 +155,34 @@ def test_end_game_flies_only_once_its_prediction_lands(setup):
     flown = _fly_draw(scenario, reference, 2302, 10, 23, 30.0)
     assert flown.outcome == "pass"
     assert abs(flown.terminal_errors["dr_f_m"]) < 55.0 and abs(flown.terminal_errors["dgamma_f_deg"]) < 0.125
+
+
+@pytest.mark.slow
+def test_innovation_monitor_relearns_a_thrust_step(setup):
+    # Case 1 (cl -10 %, cd +10 %), 15 % of the thrust lost at 60 s, perfect navigation. The
+    # thrust factor's random walk (0.1 % a cycle) alone follows the step too slowly and the
+    # split with drag goes wrong: measured 0.723 at the end (truth 0.85), 5959.6 kg. The
+    # innovation test (3 cycles beyond the 99.9 % chi-square quantile) returns the thrust's
+    # variance to its prior: measured 0.85015, 5575.2 kg; both land.
+    from ascentguide.guidance.estimation import EstimatorOptions
+    from ascentguide.scenario import FaultSpec
+
+    scenario, nominal, reference = setup
+    truth = assemble.problem(scenario, "case1")
+    fault = [FaultSpec(kind="thrust_loss", time_s=60.0, fraction=0.15)]
+    final = {}
+    for cycles in (3, 0):
+        law, _ = assemble.make_law("correction-adaptive", scenario, nominal, reference)
+        estimator = AeroEstimator(nominal, EstimatorOptions(fault_cycles=cycles))
+        flight = fly(
+            truth,
+            nominal,
+            law,
+            reference.control_at_energy,
+            assemble.flight_options(scenario),
+            estimator=estimator,
+            faults=fault,
+        )
+        final[cycles] = (estimator.p[3], flight.fuel_kg)
+    assert abs(final[3][0] - 0.85) < 2e-3 and final[3][1] < 5600.0
+    assert abs(final[0][0] - 0.85) > 0.05 and final[0][1] > 5800.0

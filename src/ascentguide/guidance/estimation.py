@@ -17,6 +17,15 @@ flight condition change, so the thrust's prior is narrower (its envelope is
 estimate is the split that makes the model's accelerations match. The
 density is the air data's (:mod:`ascentguide.closedloop`). Each estimate is
 kept within 0.5 to 1.5.
+
+The thrust may change in flight (an engine losing thrust). Its factor is a
+slow random walk, and an innovation test watches for a step: when the
+normalised innovation squared exceeds its 99.9 % chi-square quantile for
+``fault_cycles`` cycles in a row, the thrust factor's variance goes back to
+its prior, so the estimate follows the step within a few cycles. A fast
+random walk would follow it too, but it also lets the split between thrust
+and drag wander where the two act alike (at full throttle), and a model
+that then jumps once the throttle moves can stall the plan.
 """
 
 from __future__ import annotations
@@ -25,6 +34,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from scipy.stats import chi2
 
 MEASURED = [1, 2]  # speed and flight-path angle
 AERO = [0, 1]  # lift and drag scale factors
@@ -46,8 +56,12 @@ class EstimatorOptions:
         Standard deviation of the prior on the thrust scale factor (0: not estimated).
     thrust_drift_std : float
         Random-walk standard deviation of the thrust scale factor per cycle: the
-        process noise that lets the estimate follow a thrust that changes in
-        flight (an engine losing thrust). The aerodynamic factors are constants.
+        process noise that lets the estimate follow a thrust that drifts in
+        flight. The aerodynamic factors are constants.
+    fault_cycles : int
+        Cycles in a row of an innovation beyond its 99.9 % chi-square quantile
+        after which the thrust factor's variance returns to its prior (a thrust
+        step, a failing engine; 0: never).
     model_blend : float
         Fraction of the gap between the guidance model and the estimate
         closed per cycle. The estimate settles within a cycle or two; a
@@ -59,7 +73,8 @@ class EstimatorOptions:
     floor_std: tuple = (1e-4, 1e-7)
     model_blend: float = 0.3
     thrust_prior_std: float = 0.1
-    thrust_drift_std: float = 0.003
+    thrust_drift_std: float = 0.001
+    fault_cycles: int = 3
 
 
 class AeroEstimator:
@@ -85,6 +100,8 @@ class AeroEstimator:
         nav = np.zeros(4) if navigation_std is None else np.asarray(navigation_std, float)
         floor = np.asarray(self.options.floor_std, float)
         self.noise = np.diag(floor**2 + 2 * nav[MEASURED] ** 2)
+        self.surprised = 0  # cycles in a row with an innovation beyond its 99.9 % quantile
+        self._nis_limit = chi2.ppf(0.999, len(MEASURED))
         x, u, p = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("p", 4)
         rates = problem.dynamics.time_si(x, u, p)
         self._sensitivity = ca.Function("dfdp", [x, u, p], [ca.jacobian(rates, p)])
@@ -103,10 +120,22 @@ class AeroEstimator:
         if THRUST in self.estimated:  # the thrust may drift: a random walk between cycles
             self.cov[-1, -1] += self.options.thrust_drift_std**2
         s = jac @ self.cov @ jac.T + self.noise
-        gain = self.cov @ jac.T @ np.linalg.inv(s)
+        s_inv = np.linalg.inv(s)
+        gain = self.cov @ jac.T @ s_inv
         step = gain @ residual
         if not (np.all(np.isfinite(step)) and np.all(np.isfinite(gain))):
             return self.p.copy()  # a non-finite update is dropped: the estimate stays as it was
+        if THRUST in self.estimated and self.options.fault_cycles:
+            surprised = float(residual @ s_inv @ residual) > self._nis_limit
+            self.surprised = self.surprised + 1 if surprised else 0
+            if self.surprised >= self.options.fault_cycles:  # a step in the thrust: relearn it
+                self.cov[-1, :] = self.cov[:, -1] = 0.0
+                self.cov[-1, -1] = self.options.thrust_prior_std**2
+                self.surprised = 0
+                s = jac @ self.cov @ jac.T + self.noise
+                s_inv = np.linalg.inv(s)
+                gain = self.cov @ jac.T @ s_inv
+                step = gain @ residual
         self.p[self.estimated] += step
         self.cov = (np.eye(len(self.estimated)) - gain @ jac) @ self.cov
         self.p[self.estimated] = np.clip(self.p[self.estimated], 0.5, 1.5)  # beyond 50 % is not a bias

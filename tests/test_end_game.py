@@ -67,27 +67,18 @@ def test_out_of_reach_state_gets_the_fastest_climb_in_energy(setup):
 
 
 @pytest.mark.slow
-def test_end_game_lands_a_draw_the_frozen_plan_missed(setup):
+def test_end_game_takes_over_within_its_window_and_lands(setup):
     # Run 18 of seed 2 of the default envelope (cl +1.8 %, cd -5.5 %, thrust +3.2 %, with the
-    # envelope's navigation noise): more energy rate and lift than the model, so the plan rides
-    # alpha's lower bound and buys time with the throttle; the true energy stalls, the energy
-    # recovery flies alpha 0 at full throttle and the path ends too steep. Measured: without
-    # the end game -0.95 deg (terminal_miss); with it 20.1 m, -0.10 deg (pass).
-    from ascentguide.experiments.campaign import fly_drawn
-    from ascentguide.experiments.sampling import draw
-
+    # envelope's navigation noise). It was the end game's first case: with the thrust walk of
+    # 0.3 % a cycle the plan rode alpha's lower bound, bought time with the throttle, the energy
+    # stalled and the flight missed by -0.95 deg without the end game. With the slower walk and
+    # its step test the plan no longer does, and the draw lands either way. Measured: no end
+    # game 12.8 m, 0.001 deg; within 10 s, it flies from 11.2 s before the end, 15.1 m, -0.006 deg.
     scenario, nominal, reference = setup
-    parameters = draw(scenario.dispersions, 40, 2, "random")[18]
-    outcome = {}
-    for window in (0.0, 10.0):
-        options = dataclasses.replace(assemble.flight_options(scenario), end_game_time_to_go_s=window)
-        flown = fly_drawn(scenario, 18, parameters, "correction-adaptive", 2, reference, options)
-        outcome[window] = (flown.outcome, flown.terminal_errors)
-        commands = flown.flight.command
-        assert np.all(np.isfinite(commands))
-        assert np.all(commands >= nominal.u_lower) and np.all(commands <= nominal.u_upper)
-    assert outcome[0.0][0] == "terminal_miss" and outcome[0.0][1]["dgamma_f_deg"] < -0.5
-    assert outcome[10.0][0] == "pass"
+    none = _fly_draw(scenario, reference, 40, 2, 18, 0.0)
+    late = _fly_draw(scenario, reference, 40, 2, 18, 10.0)
+    assert none.outcome == "pass" and _end_game_lead_s(none) is None
+    assert late.outcome == "pass" and 8.0 < _end_game_lead_s(late) < 14.0
 
 
 @pytest.mark.slow
@@ -131,18 +122,27 @@ def _fly_draw(scenario, reference, runs, seed, run, window):
     return flown
 
 
+def _end_game_lead_s(flown):
+    """How long before the end the end game first flew (s), or None."""
+    cycles = flown.flight.cycles
+    first = next((c["t_s"] for c in cycles if str(c.get("message", "")).startswith("terminal")), None)
+    return None if first is None else float(flown.flight.t_s[-1] - first)
+
+
 @pytest.mark.slow
-def test_end_game_tried_from_20_s_lands_a_draw_that_10_s_missed(setup):
-    # Run 191 of the 230-run campaign of seed 9 (cl +10 %, density +4 %): more lift than the
-    # nominal model, the optimum (hindsight 4953.2 kg) ends on alpha's lower bound at full
-    # throttle for its last 30 s. Tried only within 10 s the end game finds the path already
-    # bent too far: measured -30.4 m, -0.569 deg (terminal_miss). Tried within 20 s it lands
-    # at 11.8 m, -0.059 deg (pass).
+def test_end_game_tried_from_20_s_takes_over_once_it_lands(setup):
+    # Run 191 of the 230-run campaign of seed 9 (cl +10 %, density +4 %): the optimum (hindsight
+    # 4953.2 kg) ends on alpha's lower bound at full throttle for its last 30 s. With the end game
+    # tried only within 10 s this draw missed by -0.569 deg before the estimator's thrust step
+    # test; now it lands either way. Tried within 20 s of time to go under the command in
+    # force, the end game's first landing trial comes 27.5 s before the end (the time to go is
+    # the instantaneous rate's); within 10 s, 10.8 s. Measured: 14.4 m, -0.086 deg and 26.4 m,
+    # -0.043 deg, both pass.
     scenario, nominal, reference = setup
     late = _fly_draw(scenario, reference, 230, 9, 191, 10.0)
     early = _fly_draw(scenario, reference, 230, 9, 191, 20.0)
-    assert late.outcome == "terminal_miss" and late.terminal_errors["dgamma_f_deg"] < -0.5
-    assert early.outcome == "pass" and abs(early.terminal_errors["dgamma_f_deg"]) < 0.125
+    assert late.outcome == "pass" and early.outcome == "pass"
+    assert _end_game_lead_s(late) < 13.0 < 20.0 < _end_game_lead_s(early)
 
 
 @pytest.mark.slow

@@ -48,18 +48,21 @@ def test_a_spike_and_a_stale_state_are_rejected(base):
 
 
 def test_noise_and_bias_steps_end_with_a_status(base):
+    # Measured: terminal_miss, 2.8 km low. A known regression: the estimator's thrust-step test
+    # takes five times the noise it was sized for as a step (docs/robustness.md). Never lost.
     row, statuses = fly_with(base, noisy=True, kind="navigation_noise_step", time_s=40.0, factor=5.0)
-    assert row["cycles"] > 300
+    assert row["cycles"] > 300 and row["outcome"] in ("pass", "terminal_miss", "q_exceeded")
     row, statuses = fly_with(base, kind="navigation_bias_step", time_s=40.0, altitude_m=100.0)
     assert "navigation_invalid" not in statuses  # 100 m in one step is within a physical rate
 
 
 def test_a_thrust_loss_and_a_density_shear_end_with_a_status(base):
-    # 15 % of the thrust lost from 60 s: the estimator's thrust factor is a random walk and
-    # follows it (measured: pass, 0.1 m, 0.000 deg; 4.1 km low without the drift)
+    # 15 % of the thrust lost from 60 s: the estimator's step test returns the thrust factor's
+    # variance to its prior and the estimate relearns it (measured: pass, 0.1 m, 0.000 deg;
+    # 4.1 km low with no thrust estimate)
     row, _ = fly_with(base, kind="thrust_loss", time_s=60.0, fraction=0.15)
     assert row["outcome"] == "pass"
-    # 2 % denser per km below 20 km, thinner above, no air data: measured terminal_miss, 4.7 km
+    # 2 % denser per km below 20 km, thinner above, no air data: measured terminal_miss, 2.3 km
     # low (density scales lift, drag and thrust alike; the estimate does not separate it)
     row, _ = fly_with(base, kind="density_shear", per_km=-0.02)
     assert row["outcome"] in ("pass", "terminal_miss", "q_exceeded")  # reached E_f, never lost

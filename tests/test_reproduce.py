@@ -36,7 +36,7 @@ def test_correction_guidance_meets_the_papers_table2(result):
 
 def test_the_papers_law_meets_its_table2_and_is_shown_honestly(result):
     # The paper's law as published (no anchor, softplus throttle, exact Hessian) flown
-    # beside the others; measured: <= 7.92 m, 0.038 m/s, 0.211 deg, gap +0.45 to +0.54 %,
+    # beside the others; measured: <= 7.68 m, 0.037 m/s, 0.112 deg, gap +0.43 to +0.48 %,
     # and more fuel than tracking in cases 1 to 3 (the table shows it).
     rows = {r["case"]: r for r in _rows(result, "paper")}
     tracking = {r["case"]: r for r in _rows(result, "tracking")}
@@ -50,12 +50,12 @@ def test_the_papers_law_meets_its_table2_and_is_shown_honestly(result):
 
 def test_the_default_law_reaches_ten_times_the_papers_accuracy(result):
     assert assemble.DEFAULT == "correction-adaptive" and len(_rows(result, assemble.DEFAULT)) == 5
-    for r in _rows(result, assemble.DEFAULT):  # measured <= 0.07 m, 3e-4 m/s, 0.005 deg
+    for r in _rows(result, assemble.DEFAULT):  # measured <= 0.06 m, 3e-4 m/s, 0.000 deg
         assert abs(r["dr_f_m"]) <= 10.0
         assert abs(r["dv_f_mps"]) <= 0.05
         assert abs(r["dgamma_f_deg"]) <= 0.02
         assert r["q_max_pa"] <= 140_700.0
-        assert r["gap_percent"] < 0.3  # measured +0.116 to +0.127 %
+        assert r["gap_percent"] < 0.3  # measured +0.126 to +0.142 %
 
 
 def test_tracking_reaches_the_target_within_the_same_tolerances(result):
@@ -67,7 +67,7 @@ def test_tracking_reaches_the_target_within_the_same_tolerances(result):
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
         assert r["q_max_pa"] <= 140_700.0
-        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 9.5 to 28.7 kg more
+        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 9.0 to 28.1 kg more
 
 
 def test_correction_saves_fuel_over_tracking_growing_with_the_altitude_error(result):

@@ -45,7 +45,7 @@ LAWS = {
         correction=PAPER,
     ),
     "correction": LawSpec(
-        "the project's correction guidance (default): anchored on the off-line optimum, "
+        "the project's correction guidance on the nominal model: anchored on the off-line optimum, "
         "throttle active set, held bound curvature; the end game's predictor-corrector",
         correction={},
         end_game=True,
@@ -208,13 +208,23 @@ def law_references(scenario, laws, reference=None):
 
 # -- laws -------------------------------------------------------------------------
 def flight_options(scenario, law=DEFAULT):
-    """How the closed loop flies ``law``: cycle, latency, freeze, end game, hand-over to the safe law."""
-    g = scenario.guidance
+    """How the closed loop flies ``law``: cycle, latency, freeze, end game, hand-over to the safe law.
+
+    A law that estimates its model tries the end game from the scenario's
+    window; one that plans with the nominal model only within the backstop:
+    its end game predicts with the model's error, and flown from 20 s it cost
+    the anchored law fuel and accuracy in Table 2 (``docs/robustness.md``).
+    """
+    g, spec = scenario.guidance, LAWS[law]
+    window = 0.0
+    if spec.end_game:
+        backstop = FlightOptions.end_game_backstop_s
+        window = g.end_game_time_to_go_s if spec.estimator else min(g.end_game_time_to_go_s, backstop)
     return FlightOptions(
         cycle_s=g.cycle_s,
         latency_cycles=g.latency_cycles,
         freeze_time_to_go_s=g.freeze_time_to_go_s,
-        end_game_time_to_go_s=g.end_game_time_to_go_s if LAWS[law].end_game else 0.0,
+        end_game_time_to_go_s=window,
         fallback_after_cycles=g.fallback_after_cycles,
         recover_after_cycles=g.recover_after_cycles,
     )

@@ -28,3 +28,16 @@ def test_casadi_derivative_matches_finite_difference():
         step = 0.5
         fd = (float(atmosphere_function(z + step)[0]) - float(atmosphere_function(z - step)[0])) / (2 * step)
         assert abs(float(drho(z)) / fd - 1) < 1e-6
+
+
+def test_second_derivative_evaluates_one_layer_law():
+    # The layer's constants are selected before the law is evaluated, so the density's second
+    # derivative in altitude, as the guidance's Hessians use it, holds one exponential and the
+    # power of one layer. Counted at commit 2c209e2: 290 instructions, 4 powers, 1 exp; with
+    # every layer's law evaluated and selected after (before it): 505, 20 and 2.
+    h = ca.SX.sym("h")
+    f = ca.Function("d2rho", [h], [ca.hessian(density_kgpm3(h), h)[0]])
+    ops = [f.instruction_id(k) for k in range(f.n_instructions())]
+    assert sum(op in (ca.OP_POW, ca.OP_CONSTPOW) for op in ops) <= 4
+    assert sum(op == ca.OP_EXP for op in ops) == 1
+    assert f.n_instructions() <= 300

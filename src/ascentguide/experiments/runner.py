@@ -29,7 +29,9 @@ def run_on_dask(jobs, done, workers=2, scheduler=None, verbose=False):
                 n_workers=workers,
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=None,
+                # a free port: with None distributed still binds its HTTP server to 8787 and
+                # warns on stderr when another cluster (a second campaign) holds it
+                dashboard_address=":0",
                 silence_logs=logging.INFO if verbose else logging.CRITICAL,
             )
         except (OSError, TimeoutError) as err:

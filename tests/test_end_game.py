@@ -22,6 +22,14 @@ def setup():
     return scenario, assemble.problem(scenario), reference
 
 
+def _fly_estimating(setup, truth, estimator, faults=()):
+    """Fly ``truth`` with the default law and an estimator of one's own (perfect navigation)."""
+    scenario, nominal, reference = setup
+    law, _ = assemble.make_law("correction-adaptive", scenario, nominal, reference)
+    options = assemble.flight_options(scenario)
+    return fly(truth, nominal, law, reference.control_at_energy, options, estimator=estimator, faults=faults)
+
+
 def _state_before_the_end(problem, reference, seconds):
     """The reference's SI state ``seconds`` before E_f."""
     t = reference.time_s[-1] - seconds
@@ -92,16 +100,8 @@ def test_estimator_learns_the_thrust_factor_when_the_throttle_moves(setup):
         update={"name": "thrust", "cl_bias": 0.0, "cd_bias": 0.0, "thrust_bias": 0.05, "density_bias": 0.0}
     )
     truth = assemble.problem(scenario.model_copy(update={"cases": [case]}), "thrust")
-    law, _ = assemble.make_law("correction-adaptive", scenario, nominal, reference)
     estimator = AeroEstimator(nominal)
-    fly(
-        truth,
-        nominal,
-        law,
-        reference.control_at_energy,
-        assemble.flight_options(scenario),
-        estimator=estimator,
-    )
+    _fly_estimating(setup, truth, estimator)
     assert estimator.estimated == [0, 1, 3]
     assert abs(estimator.p[3] - 1.05) < 1e-3 and abs(estimator.p[1] - 1.0) < 1e-3
     assert abs(estimator.p[0] - 1.0) < 1e-3
@@ -117,8 +117,8 @@ def _fly_draw(scenario, reference, runs, seed, run, window):
     flown = fly_drawn(scenario, run, parameters, "correction-adaptive", seed, reference, options)
     commands = flown.flight.command
     assert np.all(np.isfinite(commands))
-    lower, upper = assemble.problem(scenario).u_lower, assemble.problem(scenario).u_upper
-    assert np.all(commands >= lower) and np.all(commands <= upper)
+    model = assemble.problem(scenario)
+    assert np.all(commands >= model.u_lower) and np.all(commands <= model.u_upper)
     return flown
 
 
@@ -172,17 +172,8 @@ def test_innovation_monitor_relearns_a_thrust_step(setup):
     fault = [FaultSpec(kind="thrust_loss", time_s=60.0, fraction=0.15)]
     final = {}
     for cycles in (3, 0):
-        law, _ = assemble.make_law("correction-adaptive", scenario, nominal, reference)
         estimator = AeroEstimator(nominal, EstimatorOptions(fault_cycles=cycles))
-        flight = fly(
-            truth,
-            nominal,
-            law,
-            reference.control_at_energy,
-            assemble.flight_options(scenario),
-            estimator=estimator,
-            faults=fault,
-        )
+        flight = _fly_estimating(setup, truth, estimator, faults=fault)
         final[cycles] = (estimator.p[3], flight.fuel_kg)
     assert abs(final[3][0] - 0.85) < 2e-3 and final[3][1] < 5600.0
     assert abs(final[0][0] - 0.85) > 0.05 and final[0][1] > 5800.0

@@ -56,3 +56,37 @@ def test_compiled_step_drives_the_guidance_like_python(generated):
         scale = np.maximum(np.abs(a.plan.state), 1.0)
         assert np.max(np.abs(b.plan.state - a.plan.state) / scale) <= 1e-9
         assert np.max(np.abs(b.command.control - a.command.control)) <= 1e-9
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    with pytest.MonkeyPatch.context() as mp:
+        path = tmp_path_factory.mktemp("cache")
+        mp.setattr(codegen, "CACHE_DIR", path)
+        yield path
+
+
+@pytest.mark.parametrize("law", ["correction-adaptive", "correction"])
+def test_c_backend_cycle_matches_python(generated, law, cache):
+    # backend "c": the whole cycle (re-basing, step, q, time) in one call of compiled C.
+    # From the same law state at moving states, the plan, command, q and time agree with
+    # the phase-by-phase path to 1e-9 (measured 9e-15 on the 373 states of `bench`); the
+    # re-basing replicates scaled_samples' arithmetic because the active-set throttle is
+    # not continuous one ulp above its bound.
+    scenario, reference, _, _ = generated
+    nominal = assemble.problem(scenario)
+    options = assemble.correction_options(scenario, law)
+    python = CorrectionGuidance(nominal, reference, options)
+    c = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, law, backend="c"))
+    assert len(list(cache.glob("*.so"))) == 1  # both laws have the same cycle: compiled once
+    x = si_from_normalised(nominal.vehicle, nominal.x0)
+    for k in range(8):
+        state = x + np.array([30.0 * k, 3.0 * k, 1e-4 * k, -10.0 * k]) * (k % 3 != 2)  # some repeat
+        c.restore(python.snapshot())
+        a, b = python.step(state), c.step(state)
+        assert "compiled_step" in b.status.time_s
+        assert b.status.accepted == a.status.accepted
+        assert np.max(np.abs(b.plan.state - a.plan.state) / np.maximum(np.abs(a.plan.state), 1.0)) <= 1e-9
+        assert np.max(np.abs(b.command.control - a.command.control)) <= 1e-9
+        assert b.status.q_max_pa == pytest.approx(a.status.q_max_pa, rel=1e-9)
+        assert np.max(np.abs(b.plan.time_s - a.plan.time_s)) <= 1e-6  # s, over a 100 s plan

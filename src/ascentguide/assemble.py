@@ -236,7 +236,9 @@ def correction_options(scenario, law=DEFAULT, **changes):
     if spec.correction is None:
         raise ValueError(f"{law!r} is not a correction law")
     g = scenario.guidance
-    options = CorrectionOptions(nodes=g.nodes, sharpness=g.sharpness, throttle_sharpness=g.throttle_sharpness)
+    options = CorrectionOptions(
+        nodes=g.nodes, sharpness=g.sharpness, throttle_sharpness=g.throttle_sharpness, backend=g.backend
+    )
     return dataclasses.replace(options, **spec.correction, **changes)
 
 

@@ -84,6 +84,7 @@ class GuidanceSpec(_Strict):
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)
     fallback_after_cycles: int = Field(0, ge=0, le=1000)  # 0: never hand over to the safe law
     recover_after_cycles: int = Field(3, ge=1, le=1000)
+    backend: Literal["casadi", "c"] = "casadi"  # the correction laws' cycle: CasADi, or compiled C
 
 
 #: What a flight's outcome against the requirements may be; ``pass`` meets them all.

@@ -29,8 +29,11 @@ lines each around it (``CorrectionGuidance.step_inputs``).
 
 from __future__ import annotations
 
+import hashlib
+import os
 import shutil
 import subprocess
+import tempfile
 from pathlib import Path
 
 import casadi as ca
@@ -155,6 +158,37 @@ def compile_shared(source, flags=CFLAGS):
     library = source.with_suffix(".so")
     subprocess.run([cc, *flags, "-shared", "-o", str(library), str(source), "-lm"], check=True)
     return library
+
+
+#: where :func:`compiled` keeps its libraries (``ASCENTGUIDE_CACHE`` overrides it)
+CACHE_DIR = Path(os.environ.get("ASCENTGUIDE_CACHE", Path.home() / ".cache" / "ascentguide")) / "c"
+_LOADED = {}
+
+
+def compiled(function, cache_dir=None):
+    """``function`` as generated C, compiled once and loaded back (``casadi.external``).
+
+    The library is named by the hash of the function's serialised form, so a
+    changed function is compiled afresh and an unchanged one is loaded from
+    ``cache_dir`` (default :data:`CACHE_DIR`), by any process. It is written
+    atomically: concurrent workers may compile the same function, never read
+    half a library.
+    """
+    key = hashlib.sha256(function.serialize().encode()).hexdigest()[:20]
+    if key in _LOADED:
+        return _LOADED[key]
+    cache = Path(cache_dir or CACHE_DIR)
+    library = cache / f"{function.name()}_{key}.so"
+    if not library.exists():
+        cache.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=cache) as tmp:
+            source = Path(tmp) / f"{function.name()}.c"
+            cg = ca.CodeGenerator(source.name)
+            cg.add(function)
+            cg.generate(tmp + "/")
+            os.replace(compile_shared(source), library)
+    _LOADED[key] = ca.external(function.name(), str(library))
+    return _LOADED[key]
 
 
 def load_step(library):

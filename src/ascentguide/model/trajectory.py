@@ -37,6 +37,11 @@ def simpson(h, start, mid, end):
     return h / 6 * (start + 4 * mid + end)
 
 
+def simpson_first_half(h, start, mid, end):
+    """The integral over a segment's first half of the quadratic through its three points."""
+    return h / 24 * (5 * start + 8 * mid - end)
+
+
 def time_along_energy(problem, grid_e, state, control, dispersion=None):
     """Time (s) along an energy grid with midpoints: Simpson's rule on dtau/dE."""
     p = problem.dispersion if dispersion is None else dispersion
@@ -45,7 +50,7 @@ def time_along_energy(problem, grid_e, state, control, dispersion=None):
     h = grid_e[2] - grid_e[0]
     y0, ym, y1 = y[:-1:2], y[1::2], y[2::2]
     whole = simpson(h, y0, ym, y1)
-    half = h / 24 * (5 * y0 + 8 * ym - y1)  # the quadratic's integral over the first half
+    half = simpson_first_half(h, y0, ym, y1)
     tau = np.zeros_like(grid_e)
     tau[2::2] = np.cumsum(whole)
     tau[1::2] = tau[:-1:2] + half

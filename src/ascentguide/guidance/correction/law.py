@@ -26,8 +26,10 @@ import numpy as np
 from ...model.dynamics import energy, normalised_from_si
 from ...model.problem import U_SCALE, X_OFFSET, X_SCALE
 from ...model.trajectory import Trajectory, interleave, time_along_energy
+from .. import codegen
 from ..base import CycleStatus, GuidanceResult, Health, Status, command_schedule, within_bounds
 from .anchor import Anchor, CorrectedSchedule
+from .compiled import cycle_function
 from .linesearch import backtrack, penalty_weight
 from .options import CorrectionOptions
 from .smoothed import COST_SCALE, scaled_samples, smoothed_problem
@@ -108,6 +110,8 @@ class CorrectionGuidance:
         self._plan_trajectory = None  # (the _plan it was built from, its Trajectory)
         self._last = None  # previous cycle, for eq. (30)
         self._compiled = None  # the core step as one compiled function, if attached
+        self._cycle = None  # the whole cycle as compiled C (backend "c")
+        self._plan_time = None  # (the _plan, its time at every point) when the cycle gave it
         self.anchor = (
             Anchor(self.smoothed, reference, self.dispersion, self.options) if self.options.anchored else None
         )
@@ -115,6 +119,10 @@ class CorrectionGuidance:
         self._offsets = self.tpbvp.no_offsets()  # (tilt, shift)
         self._forced = {}  # fault -> cycles left (fault injection)
         self._set_plan_from(reference, reference.energy[0])
+        if self.options.backend == "c":
+            self._cycle = codegen.compiled(cycle_function(self.smoothed, problem, self.options))
+        elif self.options.backend != "casadi":
+            raise ValueError(f"backend must be 'casadi' or 'c', got {self.options.backend!r}")
 
     # -- the law's public interface -------------------------------------------
     def set_model_dispersion(self, dispersion):
@@ -158,7 +166,8 @@ class CorrectionGuidance:
             Zm = 0.5 * (Z[:, :-1] + Z[:, 1:])  # eq. (53)'s midpoint rule, no model call needed
         else:
             _, Zm = (np.asarray(v) for v in self.tpbvp.defects(Z, Wp, self.dispersion, s))
-        traj = self._trajectory(s, Z, Zm, Wp, Lam)
+        time_s = self._plan_time[1] if self._plan_time and self._plan_time[0] is self._plan else None
+        traj = self._trajectory(s, Z, Zm, Wp, Lam, time_s)
         self._plan_trajectory = (self._plan, traj)
         return traj
 
@@ -208,14 +217,19 @@ class CorrectionGuidance:
         z_c, energy_c = self.scaled_state(x_si)
         if not energy_c < self.problem.ef - 1e-9 * abs(self.problem.ef):
             return self._hold("rejected: at or past the final energy", times)
-        self.rebase(energy_c)
-        times["rebase"] = time.perf_counter() - t0
-        if self._compiled is None:
-            record, A = self._correct(z_c, times)
+        q = None
+        if self._cycle is not None and not any(self._forced.values()):  # C has no fault injection
+            record, q = self._cycle_compiled(z_c, energy_c, times, t0)
+            A = None
         else:
-            record, A = self._correct_compiled(z_c, times), None
+            self.rebase(energy_c)
+            times["rebase"] = time.perf_counter() - t0
+            if self._compiled is None:
+                record, A = self._correct(z_c, times)
+            else:
+                record, A = self._correct_compiled(z_c, times), None
         plan = self.plan()
-        status = self._status(A, times, z_c, energy_c, plan, **record)
+        status = self._status(A, times, z_c, energy_c, plan, q, **record)
         self._last = (z_c, plan, energy_c)  # eq. (30) compares the next cycle with this one
         return self._result(plan, status)
 
@@ -234,7 +248,7 @@ class CorrectionGuidance:
         plan = self.plan()
         record = {"eta": self.eta, "accepted": False, "message": message}
         return self._result(
-            plan, self._status(None, times, self._plan[1][:, 0], plan.energy[0], plan, **record)
+            plan, self._status(None, times, self._plan[1][:, 0], plan.energy[0], plan, None, **record)
         )
 
     def _correct(self, z_c, times):
@@ -307,13 +321,41 @@ class CorrectionGuidance:
             Z, Wp, Lam, z_c, self.dispersion, s, self.eta, *self._offsets
         )
         times["compiled_step"] = time.perf_counter() - t0
+        record = self._record(stats)
+        if record["accepted"]:
+            self._plan = (s, np.asarray(Z_new), np.asarray(W_new), np.asarray(L_new))
+        return record
+
+    def _cycle_compiled(self, z_c, energy_c, times, t0):
+        """The whole cycle in one call of the compiled C (backend "c"); returns its record and q.
+
+        An anchored law re-bases in Python first, on the anchor (the C's
+        re-basing is then the identity).
+        """
+        s_new = self._grid(energy_c)
+        if self.anchor is not None:
+            self.rebase(energy_c)
+        s, Z, Wp, Lam = self._plan
+        moved = 0.0 if np.array_equal(s_new, s) else 1.0
+        n, e = 2 * len(s) - 1, s_new * self.span  # the energies as plan() and scaled_samples() have them
+        grid, points = np.linspace(s[0], s[-1], n) * self.span, np.linspace(e[0], e[-1], n)
+        times["rebase"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        Z, Wp, Lam, stats, q, time_s = self._cycle(
+            Z, Wp, Lam, grid, s_new, points, moved, z_c, self.dispersion, self.eta, *self._offsets
+        )
+        times["compiled_step"] = time.perf_counter() - t0
+        self._plan = (s_new, np.asarray(Z), np.asarray(Wp), np.asarray(Lam))
+        self._plan_time = (self._plan, np.asarray(time_s).ravel())
+        return self._record(stats), np.asarray(q).ravel()
+
+    def _record(self, stats):
+        """A compiled step's ``stats`` as the record of :meth:`_correct`; sets the penalty weight."""
         step, eta, penalty, trial, delta_p, cost, violation, defect, w_err, init, hu = np.asarray(
             stats
         ).ravel()
         self.eta = float(eta)
         accepted = step > 0
-        if accepted:
-            self._plan = (s, np.asarray(Z_new), np.asarray(W_new), np.asarray(L_new))
         backtracks = int(round(np.log(step) / np.log(self.options.backtrack))) if accepted else 0
         return dict(
             step_size=float(step),
@@ -332,8 +374,8 @@ class CorrectionGuidance:
             message=_message(accepted, np.isfinite(hu), delta_p),
         )
 
-    def _status(self, A, times, z_c, energy_c, plan, **record):
-        """The step's record; ``record`` holds what the correction measured."""
+    def _status(self, A, times, z_c, energy_c, plan, q=None, **record):
+        """The step's record; ``record`` holds what the correction measured, ``q`` q/q_max - 1 if known."""
         o, tp = self.options, self.tpbvp
         # Eq. (30): the state's departure from the previous plan over one cycle.
         step, delta_p, eta = (record.get(k, 0.0) for k in ("step_size", "delta_p", "eta"))
@@ -345,7 +387,7 @@ class CorrectionGuidance:
             ratio = (
                 eta * float(np.sum(np.abs(z_c - z_prev - moved))) / (-delta_p * step * o.convergence_margin)
             )
-        q_all = np.asarray(self.smoothed.q_nodes(self._plan[1], self.dispersion)).ravel()
+        q_all = np.asarray(self.smoothed.q_nodes(self._plan[1], self.dispersion)).ravel() if q is None else q
         with_cond = o.condition_number and A is not None
         cond = float(np.linalg.cond(np.asarray(ca.densify(A)), 1)) if with_cond else float("nan")
         times["total"] = sum(times.values())

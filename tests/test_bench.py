@@ -18,6 +18,8 @@ def test_benchmark_runs_and_reports_every_figure():
         "ratio_rti_over_correction",
     ):
         assert r[key] > 0
+    assert r["correction_backend"] == "casadi"  # with_c=False: no compiled cycle
+    assert r["correction_casadi_ms_median"] > 0
     assert r["machine"]["cores"] >= 1
     assert [row["nodes"] for row in r["n_scaling"]["rows"]] == [5, 10]
     assert "(c) NLP guidance" in format_report(r)

@@ -3,12 +3,15 @@
 :func:`run` replays the navigation states of a closed-loop case-4 flight
 (the states the correction guidance was given, latency included) through:
 
-(a) the correction step in the Python and CasADi path;
-(b) the same step from CasADi-generated C, compiled with the system's C
-    compiler, loaded back with ``casadi.external`` (its outputs are checked
-    against (a) at every cycle). Reported three ways: the C call alone (the
-    headline figure), with the Python re-basing and output objects around it,
-    and in a pure C loop (the generated example program);
+(a) the default correction law's cycle as the closed loop calls it, with
+    backend "c" where a C compiler is found (the whole cycle in one call of
+    compiled C, checked against the CasADi path at every cycle), and on the
+    CasADi path beside it;
+(b) the take-away step of ``ascentguide codegen``, compiled with the
+    system's C compiler and loaded back with ``casadi.external``. Reported
+    three ways: the C call alone, with the CasADi path's Python re-basing and
+    output objects around it, and in a pure C loop (the generated example
+    program);
 (c) NLP guidance: IPOPT on the same problem and N, warm-started;
 (d) the tracking law;
 (e) real-time-iteration NMPC: one SQP step per cycle, HPIPM (:mod:`..guidance.rti`).
@@ -128,14 +131,12 @@ def _relative_difference(a, b):
     return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1.0)))
 
 
-def _per_cycle_match(make, compiled, states):
-    """Largest relative difference of (b)'s reference and command from (a)'s, cycle by cycle.
+def _per_cycle_match(law_a, law_b, states):
+    """Largest relative difference of ``law_b``'s plan and command from ``law_a``'s, cycle by cycle.
 
-    Both start every cycle from (a)'s state, so the figure is the step's own
-    agreement, not rounding carried over hundreds of cycles.
+    Both start every cycle from ``law_a``'s state, so the figure is the step's
+    own agreement, not rounding carried over hundreds of cycles.
     """
-    law_a, law_b = make(), make()
-    law_b.use_compiled_step(compiled)
     worst = 0.0
     for x in states:
         law_b.restore(law_a.snapshot())
@@ -224,26 +225,36 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
         states = states[::40]
     result = {"machine": machine(), "case": case, "cycles": len(states), "nodes": scenario.guidance.nodes}
 
-    def correction():
-        return CorrectionGuidance(nominal, reference, assemble.correction_options(scenario))
+    def correction(**changes):
+        return CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, **changes))
 
-    progress(f"(a) correction step, Python and CasADi path, {len(states)} cycles")
-    law_a = correction()
+    backend = "c" if with_c and codegen.compiler() is not None else "casadi"
+    progress(f"(a) correction cycle as the closed loop calls it, backend {backend!r}, {len(states)} cycles")
+    t0 = time.perf_counter()
+    law_a = correction(backend=backend)
+    result["correction_backend"], result["correction_build_s"] = backend, time.perf_counter() - t0
     ms_a, res_a = replay(law_a, states)
     result["correction_ms"] = _summary(ms_a)
     result["correction_phases_ms_median"] = _phase_medians(res_a)
+    progress("(a) the same law on the CasADi path, and the paper's law")
+    ms_v, res_v = replay(correction(), states)
+    result["correction_casadi_ms"] = _summary(ms_v)
+    result["correction_casadi_phases_ms_median"] = _phase_medians(res_v)
     # the anchor's offsets cost a little: the paper's law beside it, on the same states
     ms_p, _ = replay(
         CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, "paper")), states
     )
     result["correction_paper_problem_ms"] = _summary(ms_p)
+    if backend == "c":
+        result["c_backend_matches_casadi_per_cycle_max_relative"] = _per_cycle_match(
+            correction(), correction(backend="c"), states
+        )
 
     if with_c and codegen.compiler() is not None:
-        progress("(b) generating and compiling the C step")
+        progress("(b) generating and compiling the take-away C step")
         with tempfile.TemporaryDirectory() as tmp:
-            law_b = correction()
             t0 = time.perf_counter()
-            files = codegen.generate(tmp, law_b, states[0])
+            files = codegen.generate(tmp, correction(), states[0])
             library = codegen.compile_shared(files["source"])
             result["c_build_s"] = time.perf_counter() - t0
             compiled = codegen.load_step(library)
@@ -252,13 +263,15 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
         law_b.use_compiled_step(compiled)
         ms_b, res_b = replay(law_b, states)
         # The C call itself (one casadi.external call); the Python re-basing and the
-        # output objects around it are the same as in (a) and are reported apart.
+        # output objects around it are the CasADi path's and are reported apart.
         result["correction_c_ms"] = _summary([1e3 * r.status.time_s["compiled_step"] for r in res_b])
         result["correction_c_with_python_wrapper_ms"] = _summary(ms_b)
         result["correction_c_in_c_loop_ms"] = float(example["microseconds_per_step"][0]) / 1e3
-        result["c_matches_python_per_cycle_max_relative"] = _per_cycle_match(correction, compiled, states)
+        law_b = correction()
+        law_b.use_compiled_step(compiled)
+        result["c_matches_python_per_cycle_max_relative"] = _per_cycle_match(correction(), law_b, states)
         result["c_flight_long_drift_max_relative"] = max(
-            _relative_difference(rb.plan.state, ra.plan.state) for ra, rb in zip(res_a, res_b)
+            _relative_difference(rb.plan.state, rv.plan.state) for rv, rb in zip(res_v, res_b)
         )
 
     progress(f"(c) NLP guidance: IPOPT, N = {scenario.guidance.nodes}, warm-started")
@@ -283,6 +296,12 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
         "ratio_ipopt_over_correction": result["ipopt_ms"]["median"] / result["correction_ms"]["median"],
         "rti_ms_median": result["rti_ms"]["median"],
         "ratio_rti_over_correction": result["rti_ms"]["median"] / result["correction_ms"]["median"],
+        "correction_casadi_ms_median": result["correction_casadi_ms"]["median"],
+        "ratio_ipopt_over_correction_casadi": (
+            result["ipopt_ms"]["median"] / result["correction_casadi_ms"]["median"]
+        ),
+        "ratio_rti_over_correction_casadi": result["rti_ms"]["median"]
+        / result["correction_casadi_ms"]["median"],
     }
     if "correction_c_ms" in result:
         flat["correction_c_ms_median"] = result["correction_c_ms"]["median"]
@@ -311,9 +330,14 @@ def format_report(r):
     out = [
         f"cost per guidance cycle, {r['cycles']} cycles of a closed-loop {r['case']} flight, N = {r['nodes']}"
     ]
-    out.append(line("(a) correction, Python/CasADi", r["correction_ms"]))
-    if "correction_paper_problem_ms" in r:
-        out.append(line("    the paper's law", r["correction_paper_problem_ms"]))
+    out.append(line(f"(a) correction, backend {r['correction_backend']!r}", r["correction_ms"]))
+    if "c_backend_matches_casadi_per_cycle_max_relative" in r:
+        out.append(
+            f"      matches the CasADi path per cycle to "
+            f"{r['c_backend_matches_casadi_per_cycle_max_relative']:.1e} relative"
+        )
+    out.append(line("    on the CasADi path", r["correction_casadi_ms"]))
+    out.append(line("    the paper's law, CasADi path", r["correction_paper_problem_ms"]))
     if "correction_c_ms" in r:
         out.append(line("(b) correction, generated C call", r["correction_c_ms"]))
         out.append(line("    with the Python wrapper", r["correction_c_with_python_wrapper_ms"]))
@@ -332,12 +356,22 @@ def format_report(r):
     )
     out.append(line("(d) tracking LQR", r["tracking_ms"]))
     out.append(line("(e) RTI, one SQP step, HPIPM", r["rti_ms"]))
-    out.append(f"  ratio (c)/(a) = {r['ratio_ipopt_over_correction']:.1f}")
-    out.append(f"  ratio (e)/(a) = {r['ratio_rti_over_correction']:.1f}")
+    out.append(
+        f"  ratio (c)/(a) = {r['ratio_ipopt_over_correction']:.1f} "
+        f"(on the CasADi path {r['ratio_ipopt_over_correction_casadi']:.1f})"
+    )
+    out.append(
+        f"  ratio (e)/(a) = {r['ratio_rti_over_correction']:.1f} "
+        f"(on the CasADi path {r['ratio_rti_over_correction_casadi']:.1f})"
+    )
     if "ratio_ipopt_over_correction_c" in r:
         out.append(f"  ratio (c)/(b) = {r['ratio_ipopt_over_correction_c']:.1f}")
-    ph = r["correction_phases_ms_median"]
-    out.append("  (a) by phase, median ms: " + ", ".join(f"{k} {v:.3f}" for k, v in ph.items()))
+    for name, key in (
+        ("(a)", "correction_phases_ms_median"),
+        ("CasADi path", "correction_casadi_phases_ms_median"),
+    ):
+        phases = ", ".join(f"{k} {v:.3f}" for k, v in r[key].items())
+        out.append(f"  {name} by phase, median ms: {phases}")
     ns = r["n_scaling"]
     out.append(
         "  N scaling: "

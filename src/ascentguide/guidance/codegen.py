@@ -39,6 +39,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..model.dynamics import FastCall
+
 STEP_NAME = "correction_step"
 SOURCE = "ascentguide_step.c"
 CFLAGS = ("-O2", "-fPIC")
@@ -168,15 +170,16 @@ _LOADED = {}
 def compiled(function, cache_dir=None):
     """``function`` as generated C, compiled once and loaded back (``casadi.external``).
 
+    Returns it wrapped in a :class:`~ascentguide.model.dynamics.FastCall`: call
+    ``.outputs(...)``, a few us of overhead instead of about 10 per argument.
     The library is named by the hash of the function's serialised form, so a
     changed function is compiled afresh and an unchanged one is loaded from
-    ``cache_dir`` (default :data:`CACHE_DIR`), by any process. It is written
-    atomically: concurrent workers may compile the same function, never read
-    half a library.
+    ``cache_dir`` (default :data:`CACHE_DIR`), by any process. It is written atomically: concurrent
+    workers may compile the same function, never read half a library.
     """
     key = hashlib.sha256(function.serialize().encode()).hexdigest()[:20]
     if key in _LOADED:
-        return _LOADED[key]
+        return FastCall(_LOADED[key])
     cache = Path(cache_dir or CACHE_DIR)
     library = cache / f"{function.name()}_{key}.so"
     if not library.exists():
@@ -188,7 +191,7 @@ def compiled(function, cache_dir=None):
             cg.generate(tmp + "/")
             os.replace(compile_shared(source), library)
     _LOADED[key] = ca.external(function.name(), str(library))
-    return _LOADED[key]
+    return FastCall(_LOADED[key])
 
 
 def load_step(library):

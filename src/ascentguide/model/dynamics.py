@@ -211,6 +211,17 @@ class FastCall:
         state[3]()
         return state[1][0].copy()
 
+    def outputs(self, *args):
+        """Every output as a new array shaped as CasADi's; arguments of any shape (column-major)."""
+        state = getattr(self._local, "state", None) or self._buffers()
+        for buffer, value in zip(state[0], args, strict=True):
+            buffer[:] = np.ravel(value, order="F")
+        state[3]()
+        if state[2].ret():
+            raise RuntimeError(f"{self._function.name()} returned {state[2].ret()}")
+        f = self._function
+        return [r.reshape(f.size_out(i), order="F").copy() for i, r in enumerate(state[1])]
+
 
 class Dynamics:
     """Compiled numeric functions of one vehicle's equations of motion.

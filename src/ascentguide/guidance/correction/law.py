@@ -120,6 +120,8 @@ class CorrectionGuidance:
         self._forced = {}  # fault -> cycles left (fault injection)
         self._set_plan_from(reference, reference.energy[0])
         if self.options.backend == "c":
+            if codegen.compiler() is None:
+                raise ValueError("backend 'c' needs a C compiler (cc, gcc or clang) on PATH; use 'casadi'")
             self._cycle = codegen.compiled(cycle_function(self.smoothed, problem, self.options))
         elif self.options.backend != "casadi":
             raise ValueError(f"backend must be 'casadi' or 'c', got {self.options.backend!r}")
@@ -341,13 +343,13 @@ class CorrectionGuidance:
         grid, points = np.linspace(s[0], s[-1], n) * self.span, np.linspace(e[0], e[-1], n)
         times["rebase"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        Z, Wp, Lam, stats, q, time_s = self._cycle(
+        Z, Wp, Lam, stats, q, time_s = self._cycle.outputs(
             Z, Wp, Lam, grid, s_new, points, moved, z_c, self.dispersion, self.eta, *self._offsets
         )
         times["compiled_step"] = time.perf_counter() - t0
-        self._plan = (s_new, np.asarray(Z), np.asarray(Wp), np.asarray(Lam))
-        self._plan_time = (self._plan, np.asarray(time_s).ravel())
-        return self._record(stats), np.asarray(q).ravel()
+        self._plan = (s_new, Z, Wp, Lam)
+        self._plan_time = (self._plan, time_s.ravel())
+        return self._record(stats), q.ravel()
 
     def _record(self, stats):
         """A compiled step's ``stats`` as the record of :meth:`_correct`; sets the penalty weight."""

@@ -16,6 +16,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from .guidance.codegen import compiler
 from .model.dynamics import energy_of_si
 
 #: The guidance laws a scenario may name (built by :mod:`ascentguide.assemble`).
@@ -85,6 +86,12 @@ class GuidanceSpec(_Strict):
     fallback_after_cycles: int = Field(0, ge=0, le=1000)  # 0: never hand over to the safe law
     recover_after_cycles: int = Field(3, ge=1, le=1000)
     backend: Literal["casadi", "c"] = "casadi"  # the correction laws' cycle: CasADi, or compiled C
+
+    @model_validator(mode="after")
+    def _c_needs_compiler(self):
+        if self.backend == "c" and compiler() is None:
+            raise ValueError("backend = 'c' needs a C compiler (cc, gcc or clang) on PATH; use 'casadi'")
+        return self
 
 
 #: What a flight's outcome against the requirements may be; ``pass`` meets them all.

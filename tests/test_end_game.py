@@ -161,9 +161,9 @@ def test_end_game_flies_only_once_its_prediction_lands(setup):
 def test_innovation_monitor_relearns_a_thrust_step(setup):
     # Case 1 (cl -10 %, cd +10 %), 15 % of the thrust lost at 60 s, perfect navigation. The
     # thrust factor's random walk (0.1 % a cycle) alone follows the step too slowly and the
-    # split with drag goes wrong: measured 0.723 at the end (truth 0.85), 5959.6 kg. The
-    # innovation test (3 cycles beyond the 99.9 % chi-square quantile) returns the thrust's
-    # variance to its prior: measured 0.85015, 5575.2 kg; both land.
+    # split with drag goes wrong: measured 0.7235 at the end (truth 0.85), 5963.8 kg. The
+    # step test (the sum of 20 innovations beyond its chi-square quantile) returns the
+    # thrust's variance to its prior: measured 0.85015, 5575.2 kg; both land.
     from ascentguide.guidance.estimation import EstimatorOptions
     from ascentguide.scenario import FaultSpec
 
@@ -171,9 +171,36 @@ def test_innovation_monitor_relearns_a_thrust_step(setup):
     truth = assemble.problem(scenario, "case1")
     fault = [FaultSpec(kind="thrust_loss", time_s=60.0, fraction=0.15)]
     final = {}
-    for cycles in (3, 0):
-        estimator = AeroEstimator(nominal, EstimatorOptions(fault_cycles=cycles))
+    for window in (20, 0):
+        estimator = AeroEstimator(nominal, EstimatorOptions(fault_window=window))
         flight = _fly_estimating(setup, truth, estimator, faults=fault)
-        final[cycles] = (estimator.p[3], flight.fuel_kg)
-    assert abs(final[3][0] - 0.85) < 2e-3 and final[3][1] < 5600.0
+        final[window] = (estimator.p[3], flight.fuel_kg)
+    assert abs(final[20][0] - 0.85) < 2e-3 and final[20][1] < 5600.0
     assert abs(final[0][0] - 0.85) > 0.05 and final[0][1] > 5800.0
+
+
+@pytest.mark.parametrize("factor", [1.0, 5.0])
+def test_thrust_step_test_ignores_noise_and_finds_a_step(setup, factor):
+    # Innovations as the estimator sees them, n_k - n_(k-1), for the default envelope's
+    # navigation noise (0.1 m/s, 0.01 deg) and five times it, 20 seeds never used to size the
+    # test (its tail, 1e-6 a cycle, was chosen on seeds 0-19 and 100-119). Without a step
+    # the test should fire in about 0.03 of 30,000 cycles for known noise (binomial, 1e-6
+    # a cycle); measured: 0 at both noise levels. A 0.2 m/s a cycle bias (15 % of the
+    # thrust, about) from cycle 1500: measured first fire after 2 to 5 cycles at the
+    # scenario's noise, 11 to 19 at five times it (the test sized on the scenario's noise
+    # alone fired at every few cycles on noise x5: docs/robustness.md).
+    from ascentguide.guidance.estimation import AeroEstimator
+
+    _, nominal, _ = setup
+    std = np.array([10.0, 0.1, np.radians(0.01), 0.0])
+    false_alarms, delays = 0, []
+    for seed in range(1000, 1020):
+        estimator = AeroEstimator(nominal, navigation_std=std)
+        errors = np.random.default_rng(seed).normal(size=(3001, 2)) * factor * std[1:3]
+        innovations = np.diff(errors, axis=0)
+        innovations[1500:, 0] += 0.2
+        fired = [k for k in range(3000) if estimator.thrust_step(innovations[k])]
+        false_alarms += sum(k < 1500 for k in fired)
+        delays.append(min(k for k in fired if k >= 1500) - 1500)
+    assert false_alarms <= 2  # P(>= 3) = 4.5e-6 for independent tests at 1e-6
+    assert max(delays) <= (8 if factor == 1.0 else 40)

@@ -48,10 +48,11 @@ def test_a_spike_and_a_stale_state_are_rejected(base):
 
 
 def test_noise_and_bias_steps_end_with_a_status(base):
-    # Measured: terminal_miss, 2.8 km low. A known regression: the estimator's thrust-step test
-    # takes five times the noise it was sized for as a step (docs/robustness.md). Never lost.
+    # Five times the navigation noise from 40 s: measured pass, 8.4 m, -0.074 deg. The thrust-step
+    # test estimates the noise it sums over (docs/robustness.md); sized on the scenario's noise
+    # alone it fired on noise and this flight ended 2.8 km low (terminal_miss).
     row, statuses = fly_with(base, noisy=True, kind="navigation_noise_step", time_s=40.0, factor=5.0)
-    assert row["cycles"] > 300 and row["outcome"] in ("pass", "terminal_miss", "q_exceeded")
+    assert row["cycles"] > 300 and row["outcome"] == "pass"
     row, statuses = fly_with(base, kind="navigation_bias_step", time_s=40.0, altitude_m=100.0)
     assert "navigation_invalid" not in statuses  # 100 m in one step is within a physical rate
 
@@ -62,7 +63,7 @@ def test_a_thrust_loss_and_a_density_shear_end_with_a_status(base):
     # 4.1 km low with no thrust estimate)
     row, _ = fly_with(base, kind="thrust_loss", time_s=60.0, fraction=0.15)
     assert row["outcome"] == "pass"
-    # 2 % denser per km below 20 km, thinner above, no air data: measured terminal_miss, 2.3 km
+    # 2 % denser per km below 20 km, thinner above, no air data: measured terminal_miss, 1.7 km
     # low (density scales lift, drag and thrust alike; the estimate does not separate it)
     row, _ = fly_with(base, kind="density_shear", per_km=-0.02)
     assert row["outcome"] in ("pass", "terminal_miss", "q_exceeded")  # reached E_f, never lost

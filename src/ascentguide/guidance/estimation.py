@@ -19,17 +19,26 @@ density is the air data's (:mod:`ascentguide.closedloop`). Each estimate is
 kept within 0.5 to 1.5.
 
 The thrust may change in flight (an engine losing thrust). Its factor is a
-slow random walk, and an innovation test watches for a step: when the
-normalised innovation squared exceeds its 99.9 % chi-square quantile for
-``fault_cycles`` cycles in a row, the thrust factor's variance goes back to
-its prior, so the estimate follows the step within a few cycles. A fast
-random walk would follow it too, but it also lets the split between thrust
-and drag wander where the two act alike (at full throttle), and a model
-that then jumps once the throttle moves can stall the plan.
+slow random walk, and a step test watches the innovations: when the sum of
+the last ``fault_window`` of them is beyond its chi-square quantile (tail 1e-6),
+the thrust factor's variance goes back to its prior, so the estimate follows
+the step within a few cycles. A fast random walk would follow it too, but it
+also lets the split between thrust and drag wander where the two act alike
+(at full throttle), and a model that then jumps once the throttle moves can
+stall the plan.
+
+The sum, not each innovation: an innovation is the difference of two
+navigation errors, so white navigation noise telescopes in the sum (its
+variance stays twice the noise's) while a step's bias grows with the window.
+Its variance is the navigation noise's, estimated in flight from the
+differences of successive innovations, in which a bias cancels: a navigation that
+turns noisier than the scenario says is not taken for a step (a test sized
+on the scenario's noise fired on five times that noise at every cycle).
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import casadi as ca
@@ -58,10 +67,17 @@ class EstimatorOptions:
         Random-walk standard deviation of the thrust scale factor per cycle: the
         process noise that lets the estimate follow a thrust that drifts in
         flight. The aerodynamic factors are constants.
-    fault_cycles : int
-        Cycles in a row of an innovation beyond its 99.9 % chi-square quantile
-        after which the thrust factor's variance returns to its prior (a thrust
-        step, a failing engine; 0: never).
+    fault_window : int
+        Cycles of innovations summed by the thrust-step test; beyond its
+        chi-square quantile the thrust factor's variance returns to its prior
+        (a thrust step, a failing engine; 0: never).
+    fault_probability : float
+        The test's false-alarm probability per cycle under white navigation
+        noise of known variance (the quantile's tail).
+    noise_memory : float
+        Weight of the newest cycle in the running mean of the squared
+        differences of successive innovations, the in-flight estimate of the
+        navigation noise (a memory of about 1 / noise_memory cycles).
     model_blend : float
         Fraction of the gap between the guidance model and the estimate
         closed per cycle. The estimate settles within a cycle or two; a
@@ -74,7 +90,9 @@ class EstimatorOptions:
     model_blend: float = 0.3
     thrust_prior_std: float = 0.1
     thrust_drift_std: float = 0.001
-    fault_cycles: int = 3
+    fault_window: int = 20
+    fault_probability: float = 1e-6
+    noise_memory: float = 0.05
 
 
 class AeroEstimator:
@@ -100,8 +118,11 @@ class AeroEstimator:
         nav = np.zeros(4) if navigation_std is None else np.asarray(navigation_std, float)
         floor = np.asarray(self.options.floor_std, float)
         self.noise = np.diag(floor**2 + 2 * nav[MEASURED] ** 2)
-        self.surprised = 0  # cycles in a row with an innovation beyond its 99.9 % quantile
-        self._nis_limit = chi2.ppf(0.999, len(MEASURED))
+        #: the last ``fault_window`` innovations, and the running mean of the squared differences
+        #: of successive ones: 6 sigma^2 for white navigation noise sigma, from the scenario's
+        self.innovations = deque(maxlen=max(self.options.fault_window, 2))
+        self.differences = 3.0 * np.diag(self.noise)
+        self._step_limit = chi2.isf(self.options.fault_probability, len(MEASURED))
         x, u, p = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("p", 4)
         rates = problem.dynamics.time_si(x, u, p)
         self._sensitivity = ca.Function("dfdp", [x, u, p], [ca.jacobian(rates, p)])
@@ -122,18 +143,34 @@ class AeroEstimator:
         s_inv, gain, step = self._kalman(jac, residual)
         if not (np.all(np.isfinite(step)) and np.all(np.isfinite(gain))):
             return self.p.copy()  # a non-finite update is dropped: the estimate stays as it was
-        if THRUST in self.estimated and self.options.fault_cycles:
-            surprised = float(residual @ s_inv @ residual) > self._nis_limit
-            self.surprised = self.surprised + 1 if surprised else 0
-            if self.surprised >= self.options.fault_cycles:  # a step in the thrust: relearn it
-                self.cov[-1, :] = self.cov[:, -1] = 0.0
-                self.cov[-1, -1] = self.options.thrust_prior_std**2
-                self.surprised = 0
-                s_inv, gain, step = self._kalman(jac, residual)
+        if THRUST in self.estimated and self.options.fault_window and self.thrust_step(residual):
+            self.cov[-1, :] = self.cov[:, -1] = 0.0  # a step in the thrust: relearn it
+            self.cov[-1, -1] = self.options.thrust_prior_std**2
+            s_inv, gain, step = self._kalman(jac, residual)
         self.p[self.estimated] += step
         self.cov = (np.eye(len(self.estimated)) - gain @ jac) @ self.cov
         self.p[self.estimated] = np.clip(self.p[self.estimated], 0.5, 1.5)  # beyond 50 % is not a bias
         return self.p.copy()
+
+    def thrust_step(self, residual):
+        """Feed one innovation (speed, flight path) to the step test; True when it fires.
+
+        It fires when the last ``fault_window`` innovations sum beyond their
+        quantile, and then starts a new window.
+        """
+        o, recent = self.options, self.innovations
+        recent.append(residual)
+        if len(recent) >= 2:  # an innovation is n_k - n_(k-1): their difference has 6 sigma^2
+            d = recent[-1] - recent[-2]
+            self.differences += o.noise_memory * (d**2 - self.differences)
+        if len(recent) < o.fault_window:
+            return False
+        # the sum telescopes to two navigation errors, 2 sigma^2; never below the scenario's
+        variance = np.maximum(np.diag(self.noise), self.differences / 3.0)
+        if float(np.sum(np.sum(recent, axis=0) ** 2 / variance)) <= self._step_limit:
+            return False
+        recent.clear()  # the next test waits for a window of innovations after the reset
+        return True
 
     def _kalman(self, jac, residual):
         """The innovation covariance's inverse, the gain and the step under the current covariance."""

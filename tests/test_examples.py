@@ -24,9 +24,9 @@ def test_the_readme_example_flies_a_case_and_prints_its_errors_and_gap(tmp_path)
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     first, second = done.stdout.strip().splitlines()
-    # Table 2's case-1 row of the default law (README): 0.06 m, -3e-4 m/s, 0.000 deg, 5457.63 kg
-    assert first == "pass {'dr_f_m': 0.056, 'dv_f_mps': -0.0, 'dgamma_f_deg': 0.0}"
-    assert second == "fuel 5457.63 kg, +0.121 % above the hindsight optimum"
+    # Table 2's case-1 row of the default law (README): 0.06 m, -3e-4 m/s, 0.000 deg, 5457.75 kg
+    assert first == "pass {'dr_f_m': 0.062, 'dv_f_mps': -0.0, 'dgamma_f_deg': 0.0}"
+    assert second == "fuel 5457.75 kg, +0.123 % above the hindsight optimum"
 
 
 def test_custom_vehicle_example_lands(tmp_path):

@@ -55,7 +55,7 @@ def test_the_default_law_reaches_ten_times_the_papers_accuracy(result):
         assert abs(r["dv_f_mps"]) <= 0.05
         assert abs(r["dgamma_f_deg"]) <= 0.02
         assert r["q_max_pa"] <= 140_700.0
-        assert r["gap_percent"] < 0.3  # measured +0.126 to +0.142 %
+        assert r["gap_percent"] < 0.3  # measured +0.126 to +0.140 %
 
 
 def test_tracking_reaches_the_target_within_the_same_tolerances(result):
@@ -67,7 +67,7 @@ def test_tracking_reaches_the_target_within_the_same_tolerances(result):
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
         assert r["q_max_pa"] <= 140_700.0
-        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 9.0 to 28.1 kg more
+        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 8.9 to 28.3 kg more
 
 
 def test_correction_saves_fuel_over_tracking_growing_with_the_altitude_error(result):

@@ -186,3 +186,23 @@ def test_hindsight_adds_the_gap(tmp_path):
     if row["outcome"] in ("pass", "terminal_miss", "q_exceeded"):
         assert row["gap"] == pytest.approx(100 * (row["fuel_kg"] / row["hindsight_fuel_kg"] - 1))
     assert "gap_percent" in summary["laws"]["tracking"]
+
+
+def test_a_campaign_of_another_version_is_refused_in_one_line(local, tmp_path):
+    # campaign.json from a version whose scenario has a field this one does not know: `replay`
+    # says so in one line (exit 2), not with pydantic's traceback.
+    out, _, _ = local
+    identity = json.loads((out / "campaign.json").read_text())
+    identity["scenario"]["guidance"]["future_option"] = 1
+    identity["version"] = "9.9.9"
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "campaign.json").write_text(json.dumps(identity))
+    done = subprocess.run(
+        [sys.executable, "-m", "ascentguide.cli", "montecarlo", "replay", str(other), "0"],
+        capture_output=True,
+        text=True,
+    )
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
+    assert "written by 9.9.9" in lines[0] and "guidance.future_option" in lines[0]

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError
 
 from .. import assemble
 from ..closedloop import STATUSES, Navigation
@@ -343,7 +344,15 @@ def replay(out_dir, run, law=None, write=True):
     if not path.exists():
         raise CampaignError(f"{out}: no campaign here (no campaign.json)")
     identity = json.loads(path.read_text())
-    scenario = Scenario.model_validate(identity["scenario"])
+    try:
+        scenario = Scenario.model_validate(identity["scenario"])
+    except ValidationError as err:  # written by another version of ascentguide
+        first = err.errors()[0]
+        field = ".".join(str(k) for k in first["loc"])
+        raise CampaignError(
+            f"{out}: its scenario does not load in ascentguide {__version__} (it was written by "
+            f"{identity.get('version', 'an unknown version')}): {field}: {first['msg']}"
+        ) from None
     law = law or identity["laws"][0]
     if law not in identity["laws"]:
         raise CampaignError(f"law {law!r} was not flown in {out}; its laws are {', '.join(identity['laws'])}")

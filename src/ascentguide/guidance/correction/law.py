@@ -13,6 +13,10 @@ sampled there by its own interpolant (quadratic through each segment's
 node-midpoint-node values for states and controls, linear for the costate).
 When the grid is unchanged (frozen navigation state) the sampling is the
 identity.
+
+With ``backend = "c"`` the cycle is one call of compiled C
+(:mod:`.compiled`): the same re-basing and step, CasADi's sparse QR in place
+of the banded LU (a singular matrix then shows as a non-finite direction).
 """
 
 from __future__ import annotations

@@ -140,13 +140,13 @@ class AeroEstimator:
         residual = (np.asarray(x_after) - np.asarray(predicted))[MEASURED]
         if THRUST in self.estimated:  # the thrust may drift: a random walk between cycles
             self.cov[-1, -1] += self.options.thrust_drift_std**2
-        s_inv, gain, step = self._kalman(jac, residual)
+        gain, step = self._kalman(jac, residual)
         if not (np.all(np.isfinite(step)) and np.all(np.isfinite(gain))):
             return self.p.copy()  # a non-finite update is dropped: the estimate stays as it was
         if THRUST in self.estimated and self.options.fault_window and self.thrust_step(residual):
             self.cov[-1, :] = self.cov[:, -1] = 0.0  # a step in the thrust: relearn it
             self.cov[-1, -1] = self.options.thrust_prior_std**2
-            s_inv, gain, step = self._kalman(jac, residual)
+            gain, step = self._kalman(jac, residual)
         self.p[self.estimated] += step
         self.cov = (np.eye(len(self.estimated)) - gain @ jac) @ self.cov
         self.p[self.estimated] = np.clip(self.p[self.estimated], 0.5, 1.5)  # beyond 50 % is not a bias
@@ -173,7 +173,7 @@ class AeroEstimator:
         return True
 
     def _kalman(self, jac, residual):
-        """The innovation covariance's inverse, the gain and the step under the current covariance."""
+        """The Kalman gain and step under the current covariance."""
         s_inv = np.linalg.inv(jac @ self.cov @ jac.T + self.noise)
         gain = self.cov @ jac.T @ s_inv
-        return s_inv, gain, gain @ residual
+        return gain, gain @ residual

@@ -26,9 +26,9 @@ CYCLE_INPUTS = ("Z", "Wp", "Lam", "grid", "s", "points", "moved", "z_c", "p", "e
 CYCLE_OUTPUTS = ("Z_new", "Wp_new", "Lam_new", "stats", "q_ratio", "time_s")
 
 
-def _column(values, like):
-    """A constant column repeated over the columns of ``like`` (CasADi does not broadcast)."""
-    return ca.repmat(ca.DM(values), 1, like.shape[1])
+def _column(values, columns):
+    """A constant column repeated ``columns`` times (CasADi does not broadcast)."""
+    return ca.repmat(ca.DM(values), 1, columns)
 
 
 def _midpoints(nodes):
@@ -82,8 +82,8 @@ def rebase_function(nz, nw, nodes, span):
     N = nodes
     Z, Wp, Lam = ca.SX.sym("Z", nz, N + 1), ca.SX.sym("Wp", nw, 2 * N + 1), ca.SX.sym("Lam", nz, N + 1)
     grid, s, points = ca.SX.sym("grid", 2 * N + 1), ca.SX.sym("s", N + 1), ca.SX.sym("points", 2 * N + 1)
-    all_z, all_w = ca.SX(nz, 2 * N + 1), ca.SX(nw, 2 * N + 1)
-    x_scale, x_offset, u_scale = _column(X_SCALE, all_z), _column(X_OFFSET, all_z), _column(U_SCALE, all_w)
+    n = 2 * N + 1
+    x_scale, x_offset, u_scale = _column(X_SCALE, n), _column(X_OFFSET, n), _column(U_SCALE, n)
     state = x_offset + x_scale * _interleave(Z, _midpoints(Z))
     costate = _interleave(Lam, _midpoints(Lam)) * COST_SCALE / x_scale
     e = s * span
@@ -100,8 +100,9 @@ def time_function(problem, span, nodes):
     Z, Wp, p = ca.SX.sym("Z", 4, N + 1), ca.SX.sym("Wp", 2, 2 * N + 1), ca.SX.sym("p", 4)
     s = ca.SX.sym("s", 2)  # the first and last node
     state = _interleave(Z, _midpoints(Z))
-    state = _column(X_OFFSET, state) + _column(X_SCALE, state) * state
-    y = 1.0 / ca.vec(problem.energy_rate.map(2 * N + 1)(state, _column(U_SCALE, Wp) * Wp, p))
+    n = 2 * N + 1
+    state = _column(X_OFFSET, n) + _column(X_SCALE, n) * state
+    y = 1.0 / ca.vec(problem.energy_rate.map(n)(state, _column(U_SCALE, n) * Wp, p))
     h = (s[1] - s[0]) * span / N
     tau = [0.0]
     for k in range(N):

@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -15,7 +16,7 @@ import pytest
 
 from ascentguide import assemble
 from ascentguide.closedloop import STATUSES
-from ascentguide.experiments.campaign import RECORD_KEYS, replay, run_campaign
+from ascentguide.experiments.campaign import RECORD_KEYS, platform_differences, replay, run_campaign
 from ascentguide.experiments.sampling import draw, unit_draws
 from ascentguide.scenario import load_scenario, parse_scenario
 
@@ -206,3 +207,26 @@ def test_a_campaign_of_another_version_is_refused_in_one_line(local, tmp_path):
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2 and len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
     assert "written by 9.9.9" in lines[0] and "guidance.future_option" in lines[0]
+
+
+def test_the_platform_is_recorded_and_a_replay_elsewhere_is_told(local, tmp_path):
+    # The same draw flown on an Intel Xeon with AVX-512 and on an AMD EPYC without it gave
+    # case 1 fuel 5457.75 and 5457.52 kg (docs/montecarlo.md): a replay must say where it differs.
+    out, _, _ = local
+    identity = json.loads((out / "campaign.json").read_text())
+    assert platform_differences(out) == {}
+    assert set(identity["platform"]) >= {"numpy", "casadi", "cpu", "avx512f"}
+    other = tmp_path / "other"
+    shutil.copytree(out, other)
+    elsewhere = {**identity["platform"], "cpu": "Another CPU", "numpy": "1.0"}
+    (other / "campaign.json").write_text(json.dumps({**identity, "platform": elsewhere}))
+    here = identity["platform"]
+    assert platform_differences(other) == {
+        "cpu": ("Another CPU", here["cpu"]),
+        "numpy": ("1.0", here["numpy"]),
+    }
+    # resuming it here (nothing left to fly) keeps where it was started and lists this platform once
+    for _ in range(2):
+        run_campaign(load_scenario(), other, RUNS, seed=5, laws=LAWS, workers=1, show_progress=False)
+    resumed = json.loads((other / "campaign.json").read_text())
+    assert resumed["platform"] == elsewhere and resumed["resumed_on"] == [here]

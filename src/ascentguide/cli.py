@@ -189,10 +189,18 @@ def format_campaign(summary):
 
 
 def _cmd_montecarlo(args, scenario):
-    from .experiments.campaign import replay, run_campaign
+    from .experiments.campaign import platform_differences, replay, run_campaign
 
     if args.action == "replay":
         record, flown = replay(args.dir, args.run_number, args.law)
+        differs = platform_differences(args.dir)
+        if differs:  # the record may differ in its last bits, or more (docs/montecarlo.md)
+            print(
+                "note: flown on another platform ("
+                + ", ".join(f"{k} {was} here {now}" for k, (was, now) in differs.items())
+                + "): the replay may not match the campaign's record",
+                file=sys.stderr,
+            )
         _emit(
             args,
             record,

@@ -28,7 +28,7 @@ from ..reporting.statistics import (
     zero_failure_runs,
 )
 from ..scenario import OUTCOMES, REACHED, CaseSpec, ScenarioError
-from ..version import __version__
+from ..version import __version__, platform_fingerprint
 from .flight import fly_case
 from .runner import run_on_dask
 from .sampling import SAMPLERS, draw, navigation_seed
@@ -141,15 +141,20 @@ def _identity(scenario, runs, seed, sampler, laws, hindsight):
         "hindsight": hindsight,
         "scenario": scenario.model_dump(mode="json"),
         "version": __version__,
+        "platform": platform_fingerprint(),
     }
 
 
 def _check_directory(out, identity):
-    """Refuse a directory of another campaign; write this one's identity if new."""
+    """Refuse a directory of another campaign; write this one's identity if new.
+
+    A campaign may be resumed on another platform: the first one stays its
+    ``platform``, and the others are listed under ``resumed_on``.
+    """
     path = out / "campaign.json"
     if path.exists():
         old = json.loads(path.read_text())
-        changed = [k for k in identity if old.get(k) != identity[k] and k != "runs"]
+        changed = [k for k in identity if old.get(k) != identity[k] and k not in ("runs", "platform")]
         if changed:
             raise CampaignError(
                 f"{out}: holds a campaign of other {', '.join(changed)}; use its arguments or another --out"
@@ -158,6 +163,13 @@ def _check_directory(out, identity):
             raise CampaignError(
                 f"{out}: a Latin hypercube of {old['runs']} runs cannot be cut to {identity['runs']}"
             )
+        here, first = identity["platform"], old.get("platform", identity["platform"])
+        others = old.get("resumed_on", [])
+        identity = {**identity, "platform": first}
+        if here != first and here not in others:
+            others = [*others, here]
+        if others:
+            identity["resumed_on"] = others
     write_json(path, identity)
 
 
@@ -370,6 +382,20 @@ def replay(out_dir, run, law=None, write=True):
             stem.with_suffix(".png"), {f"run {run}, {law}": flown.record}, scenario.constraints.q_max_pa
         )
     return record, flown
+
+
+def platform_differences(out_dir):
+    """The fields of this platform that differ from the one that flew the campaign in ``out_dir``.
+
+    A run re-flown where any differs may not reproduce its record to the bit
+    (:func:`ascentguide.version.platform_fingerprint`). Empty for a campaign
+    written before platforms were recorded.
+    """
+    identity = json.loads((Path(out_dir) / "campaign.json").read_text())
+    flown_on, here = identity.get("platform"), platform_fingerprint()
+    if flown_on is None:
+        return {}
+    return {k: (flown_on.get(k), v) for k, v in here.items() if flown_on.get(k) != v}
 
 
 def fly_record(run, law, parameters, flown):

@@ -136,3 +136,46 @@ def test_pinned_control_gives_the_lq_solution_with_that_input():
     assert np.max(np.abs(dw[0] - w1_exact)) < 1e-8
     assert np.max(np.abs(dw[1] - c)) < 1e-14
     assert np.max(np.abs(dz.T - y[::2, :2])) < 1e-8
+
+
+@pytest.mark.parametrize("scheme", ["simpson", "hermite-simpson"])
+def test_the_static_pivot_lu_of_the_c_step_solves_like_lapack(scheme):
+    # The C step's banded LU with pivots fixed in advance (LinearTPBVP.linear_solve) against
+    # LAPACK's gbsv with partial pivoting, on the vehicle's eq. (54) about the off-line optimum
+    # for navigation errors up to 10 % of the scaled state, and on the LQ problem's exact answer.
+    # Measured: 2.3e-14 (vehicle) and 4.3e-16 (LQ); over the 1082 cycles of closed-loop flights
+    # (cases 1, 4, 5, the default law) at most 9.4e-13 relative.
+    from ascentguide.assemble import solve_offline
+    from ascentguide.guidance.correction import CorrectionGuidance, CorrectionOptions
+    from ascentguide.scenario import load_scenario
+
+    g = CorrectionGuidance(
+        assemble.problem(load_scenario()),
+        solve_offline(load_scenario()).trajectory,
+        CorrectionOptions(scheme=scheme, anchored=False),
+    )
+    tp, (s, Z, Wp, Lam), p = g.tpbvp, g.scaled_plan, g.dispersion
+    tilt, shift = tp.no_offsets()
+    blocks, _ = tp.linearise(Z, Wp, Lam, p, s, tilt)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        A, b = tp.assemble(blocks, Z, Z[:, 0] + 0.1 * rng.standard_normal(4), s, shift)
+        X = tp.solve(A, b)
+        assert np.max(np.abs(np.asarray(tp.linear_solve(A, b)).ravel() - X)) <= 1e-11 * np.max(np.abs(X))
+    F, G, W = _lq_functions()
+    lq = LinearTPBVP(F, G, W, 16, scheme)
+    z, wp, lam = np.zeros((2, 17)), np.zeros((1, 33)), np.zeros((2, 17))
+    tilt, shift = lq.no_offsets()
+    blocks, _ = lq.linearise(z, wp, lam, [], np.linspace(0, 1, 17), tilt)
+    A, b = lq.assemble(blocks, z, Z0, np.linspace(0, 1, 17), shift)
+    X = lq.solve(A, b)
+    assert np.max(np.abs(np.asarray(lq.linear_solve(A, b)).ravel() - X)) <= 1e-12 * np.max(np.abs(X))
+
+
+def test_a_structurally_zero_pivot_is_refused():
+    from ascentguide.guidance.correction.tpbvp import static_pivot_solve
+
+    with pytest.raises(ValueError, match="pivot 0"):
+        static_pivot_solve(ca.Sparsity.triplet(2, 2, [0, 1], [1, 0]), [0, 1])  # [[0, x], [x, 0]]
+    solve = static_pivot_solve(ca.Sparsity.triplet(2, 2, [0, 1], [1, 0]), [1, 0])  # rows swapped
+    assert np.allclose(np.asarray(solve(ca.DM([[0, 2.0], [4.0, 0]]), [2.0, 8.0])).ravel(), [2.0, 1.0])

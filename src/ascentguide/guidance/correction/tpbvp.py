@@ -119,14 +119,16 @@ class LinearTPBVP:
         self._block_shapes = [(b.size1(), b.size2()) for b in blocks]
         # Common subexpressions (the atmosphere, the aerodynamic polynomials) are
         # shared by f, g and their derivatives: eliminating them halves the cost.
-        packed = ca.cse(ca.vertcat(*[ca.vec(b) for b in blocks]))
+        # Dense, structural zeros included: every consumer takes the blocks dense, and a sparse
+        # output would be scattered into a cleared dense copy at each use (15 % of the C step).
+        packed = ca.densify(ca.cse(ca.vertcat(*[ca.vec(b) for b in blocks])))
         self.point = ca.Function("point", [z, w, lam, p, tilt], [packed])
         self.n_block = packed.numel()
         # First derivatives only, for the offsets: f, g_z, f_z, mask, dw_pin, free H_w, untilted
         light = [f, ca.gradient(g, z), ca.jacobian(f, z), mask, dw_pin, (1 - mask) * Hw]
         self._light_shapes = [(b.size1(), b.size2()) for b in light]
         untilted = ca.substitute(ca.vertcat(*[ca.vec(b) for b in light]), tilt, ca.SX.zeros(nz + nw))
-        self.point_light = ca.Function("point_light", [z, w, lam, p], [ca.cse(untilted)])
+        self.point_light = ca.Function("point_light", [z, w, lam, p], [ca.densify(ca.cse(untilted))])
 
     def unpack(self, column, shapes=None):
         """The point function's packed column as its blocks (f, g, their derivatives, ...)."""
@@ -184,6 +186,26 @@ class LinearTPBVP:
         self._rows, self._cols = np.array(rows), np.array(cols)
         self.lower = int(np.max(self._rows - self._cols))
         self.upper = int(np.max(self._cols - self._rows))
+        #: (A, B) -> X by the banded LU with static pivots (:func:`static_pivot_solve`), for C
+        self.linear_solve = static_pivot_solve(sp, self._pivot_rows())
+
+    def _pivot_rows(self):
+        """The rows of eq. (54) in pivot order: each unknown's pivot is a row near the identity in it.
+
+        ``dz_0`` the initial condition; ``lambda_{i-1}`` segment i's costate
+        rows and ``dz_i`` its state rows (each ``-I`` and ``I`` plus O(h));
+        ``lambda_N`` the transversality rows; ``omega`` the terminal
+        conditions, whose pivot is their Schur complement (the terminal
+        controllability), once the rest is eliminated. Eliminating in this
+        order sweeps the segments like a Riccati recursion.
+        """
+        nz, per, N = self.nz, 2 * self.nz, self.N
+        order = list(range(nz))
+        for i in range(N):
+            first = nz + per * i  # segment i + 1: its nz state rows, then its nz costate rows
+            order += list(range(first + nz, first + per)) + list(range(first, first + nz))
+        last = nz + per * N
+        return order + list(range(last + self.nW, last + self.nW + nz)) + list(range(last, last + self.nW))
 
     def _build_offsets(self, Z, Wp, Lam, p, s):
         """The tilt and shift that make a given trajectory an exact solution.
@@ -358,13 +380,15 @@ class LinearTPBVP:
         self.defects = ca.Function("defects", [Z, Wp, p, s], [simpson_defects(Fn_only, Fm_only), Zm_only])
 
     # -- the whole correction step as one function (for code generation) ---
-    def step_function(self, options, solver="qr"):
+    def step_function(self, options, solver="lu"):
         """One correction step, linearise to update, as a single CasADi function.
 
         The same algorithm as :meth:`CorrectionGuidance.step`, the same eta
         rule and Armijo backtracking (:mod:`.linesearch`, whose symbolic
         trials short-circuit: trial m is evaluated only if trial m - 1
-        failed); the linear solve is CasADi's sparse QR, which generates C.
+        failed). The linear solve: ``"lu"``, the banded LU with static pivots
+        (:attr:`linear_solve`, straight-line C), or a CasADi linear solver
+        plugin that generates C, such as ``"qr"`` (its sparse QR).
 
         Inputs ``(Z, Wp, Lam, z_c, p, s, eta_prev, tilt, shift)``; outputs
         ``(Z_new, Wp_new, Lam_new, stats)`` with ``stats = [step, eta, penalty,
@@ -377,7 +401,7 @@ class LinearTPBVP:
         T, shift = ca.MX.sym("tilt", nz + nw, 2 * N + 1), ca.MX.sym("shift", nz, N + 1)
         blocks, _ = self.linearise(Z, Wp, Lam, p, s, T)
         A, b = self.assemble(blocks, Z, zc, s, shift)
-        X = ca.solve(A, b, solver)
+        X = self.linear_solve(A, b) if solver == "lu" else ca.solve(A, b, solver)
         dz, lam_new, dw = self.recover(blocks, Z, zc, s, shift, X)
         cost, defect, w_err, init, dcost = self.base_merit(blocks, Z, zc, s, shift, dz, dw)
         violation = defect + w_err + init
@@ -419,3 +443,43 @@ class LinearTPBVP:
             return solve_banded((self.lower, self.upper), ab, np.asarray(b).ravel(), check_finite=False)
         except (np.linalg.LinAlgError, ValueError):
             return np.full(self.n_unknowns, np.nan)
+
+
+def static_pivot_solve(sparsity, order):
+    """``(A, b) -> x`` for a sparse ``A`` by Gaussian elimination with pivots fixed in advance.
+
+    Row ``order[k]`` is the pivot of unknown k. The elimination is unrolled
+    over ``A``'s sparsity, fill-in included, into one SX function: no
+    pivoting, no index arithmetic, so its generated C is straight-line
+    code. Stable only where each pivot dominates its column once the
+    earlier ones are eliminated, as :meth:`LinearTPBVP._pivot_rows`
+    arranges; a zero pivot gives inf or NaN, which the step treats as a
+    singular system.
+    """
+    n = sparsity.size1()
+    A, b = ca.SX.sym("A", sparsity), ca.SX.sym("b", n)
+    position = {row: k for k, row in enumerate(order)}
+    rows = [{} for _ in range(n)]  # rows[k]: column -> entry of the k-th pivot row
+    for k, (r, c) in enumerate(zip(*sparsity.get_triplet())):
+        rows[position[r]][c] = A.nz[k]
+    rhs = [b[r] for r in order]
+    below = [{i for i in range(k + 1, n) if k in rows[i]} for k in range(n)]
+    for k in range(n):
+        if k not in rows[k]:
+            raise ValueError(f"pivot {k} (row {order[k]}) is structurally zero")
+        inverse = 1 / rows[k][k]
+        upper = [(j, v) for j, v in rows[k].items() if j > k]
+        for i in sorted(below[k]):
+            factor = rows[i].pop(k) * inverse
+            for j, v in upper:
+                if j in rows[i]:
+                    rows[i][j] = rows[i][j] - factor * v
+                else:
+                    rows[i][j] = -factor * v
+                    if j < i:
+                        below[j].add(i)
+            rhs[i] = rhs[i] - factor * rhs[k]
+    x = [None] * n
+    for k in range(n - 1, -1, -1):
+        x[k] = (rhs[k] - sum((v * x[j] for j, v in rows[k].items() if j > k), ca.SX(0))) / rows[k][k]
+    return ca.Function("static_pivot_solve", [A, b], [ca.vertcat(*x)])

@@ -39,22 +39,25 @@ def _state_before_the_end(problem, reference, seconds):
 
 def test_predicted_landing_agrees_with_an_explicit_re_integration(setup):
     # The law's RK4 prediction (0.25 s steps) against the truth plant (DOP853, rtol 1e-10)
-    # flying the same constant command from a state 8 s before E_f, 0.3 deg too shallow: the
-    # two landings agree to 0.5 m and 1e-4 deg, so the law's residual is the landing's. The
-    # reference ends on alpha's lower bound at full throttle, so a perturbed end saturates one
-    # control and the two residuals are met in least squares: here the throttle stays at 1 and
-    # the landing is within half the requirements (110 m, 0.25 deg; measured -1.3 m, -0.073 deg).
+    # flying the same schedule (alpha linear in energy, constant throttle) from a state 8 s
+    # before E_f, 0.3 deg too shallow: the two landings agree to 0.5 m and 1e-4 deg (measured
+    # 0.015 m, 8e-7 deg), so the law's residual is the landing's. The reference ends on alpha's
+    # lower bound at full throttle: here the throttle stays at 1, 8 s leave alpha too little
+    # authority over the flight path (SciPy's least_squares on the same three parameters finds
+    # -0.072 deg at best, a constant alpha), and the landing is within half the requirements
+    # (110 m, 0.25 deg; measured -0.81 m, -0.093 deg after the cycle's 4 Newton iterations).
     scenario, nominal, reference = setup
     law = TerminalGuidance(nominal)
     x = _state_before_the_end(nominal, reference, 8.0) + [0.0, 0.0, np.radians(-0.3), 0.0]
-    u = law.command(x, reference.control[-1])
+    schedule = law.command(x, reference.control[-1])
     predicted = law.residual * np.asarray(law.options.scale)
-    arc = Plant(nominal).propagate(x, 0.0, 60.0, lambda e: u)
+    arc = Plant(nominal).propagate(x, 0.0, 60.0, schedule)
     assert arc.reached_final_energy
     h, _, gamma, _ = arc.final
     flown = np.array([h - nominal.target_altitude_m, gamma - np.radians(nominal.target_flight_path_deg)])
     assert abs(flown[0] - predicted[0]) < 0.5 and abs(np.degrees(flown[1] - predicted[1])) < 1e-4
     assert abs(flown[0]) < 55.0 and abs(np.degrees(flown[1])) < 0.125
+    u = np.array([schedule(e) for e in np.linspace(law.e0, nominal.ef, 50)])
     assert np.all(u >= nominal.u_lower) and np.all(u <= nominal.u_upper)
     assert law.lands  # within the residual scales, 100 m and 0.25 deg
 
@@ -66,8 +69,9 @@ def test_out_of_reach_state_gets_the_fastest_climb_in_energy(setup):
     scenario, nominal, reference = setup
     law = TerminalGuidance(nominal)
     law.set_model_dispersion([1.0, 1.0, 1.0, 0.01])
-    u = law.command(_state_before_the_end(nominal, reference, 8.0), reference.control[-1])
-    assert list(u) == [nominal.u_lower[0], nominal.u_upper[1]]
+    schedule = law.command(_state_before_the_end(nominal, reference, 8.0), reference.control[-1])
+    assert list(law.u) == [nominal.u_lower[0], nominal.u_lower[0], nominal.u_upper[1]]
+    assert list(schedule(nominal.ef)) == [nominal.u_lower[0], nominal.u_upper[1]]
     assert np.all(np.isinf(law.residual))
     assert not law.lands
     law.reset()  # a trial that does not land is forgotten: the next one starts from its first guess

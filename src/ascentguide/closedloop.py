@@ -472,7 +472,7 @@ class _Guided:
         """
         w0 = time.perf_counter()
         self.end_game.set_model_dispersion(self.p_model)
-        u = self.end_game.command(solve_from, active(energy_of_si(solve_from[0], solve_from[1])))
+        schedule = self.end_game.command(solve_from, active(energy_of_si(solve_from[0], solve_from[1])))
         dt = time.perf_counter() - w0
         wall["guidance"] += dt
         if trial and not self.end_game.lands:
@@ -485,7 +485,7 @@ class _Guided:
             message=f"terminal: predicted miss {residual[0]:.1f} m, {np.degrees(residual[1]):.3f} deg",
         )
         _mark(record, CycleStatus.OK)
-        return bounded(lambda e: u, self.model.u_lower, self.model.u_upper)
+        return bounded(schedule, self.model.u_lower, self.model.u_upper)
 
     def _density_from_air_data(self, x, nav):
         """Correct the model's density scale by the measured q against the model's at the navigated state.

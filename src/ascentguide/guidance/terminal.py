@@ -7,14 +7,20 @@ a schedule whose throttle buys time (the way a plan with alpha on its lower
 bound brings the flight path down) can stall the true energy, and a schedule
 indexed by energy then never ends (``docs/robustness.md``).
 
-This law replaces both in the last seconds. Each cycle it looks for one
-constant ``(alpha, throttle)`` under which the guidance model, flown from the
-navigated state to E = E_f, lands on the target altitude and flight-path
-angle (at a fixed energy the speed follows the altitude): two equations in
-two unknowns, solved by a projected Newton iteration on the box of the
-control bounds, each residual from an RK4 prediction, the Jacobian by
-finite differences, warm-started from the last cycle. It is the numerical
-predictor-corrector of entry guidance, applied to the end of an ascent.
+This law replaces both in the last seconds. Each cycle it looks for a
+schedule, alpha linear in energy from now to E_f and a constant throttle,
+under which the guidance model, flown from the navigated state to E = E_f,
+lands on the target altitude and flight-path angle (at a fixed energy the
+speed follows the altitude): two equations in three unknowns, solved by a
+projected minimum-norm Newton iteration on the control bounds, each
+residual from an RK4 prediction, the Jacobian by finite differences,
+warm-started from the last cycle. It is the numerical predictor-corrector
+of entry guidance, applied to the end of an ascent.
+
+Why alpha's slope: the fuel optimum ends at full throttle with alpha near
+its lower bound, so the throttle has no authority left, and one constant
+alpha cannot land both the altitude and the flight path. It landed such
+draws in least squares at the edge of the tolerances (``docs/robustness.md``).
 """
 
 from __future__ import annotations
@@ -64,7 +70,8 @@ class TerminalGuidance:
         self.dispersion = np.asarray(problem.dispersion, float).copy()
         self.lower = np.asarray(problem.u_lower, float)
         self.upper = np.asarray(problem.u_upper, float)
-        self.u = None  # the last solution, the next cycle's first guess
+        self.u = None  # the last solution (alpha now, alpha at E_f, throttle), the next first guess
+        self.e0 = None  # the energy the last solution starts from
         self.residual = np.full(2, np.nan)
 
     @property
@@ -74,19 +81,44 @@ class TerminalGuidance:
 
     def reset(self):
         """Forget the last solution: the next :meth:`command` starts from its ``first_guess``."""
-        self.u, self.residual = None, np.full(2, np.nan)
+        self.u, self.e0, self.residual = None, None, np.full(2, np.nan)
+
+    def schedule(self, theta, e0):
+        """``u(E)`` of the parameters ``theta`` = (alpha at ``e0``, alpha at E_f, throttle)."""
+        alpha_lo, alpha_hi = self.lower[0], self.upper[0]
+        a0, a1, throttle = (float(v) for v in theta)
+        span = self.problem.ef - e0
+
+        def u(e):
+            alpha = a0 + (a1 - a0) * min(max((e - e0) / span, 0.0), 1.0)
+            return np.array([min(max(alpha, alpha_lo), alpha_hi), throttle])
+
+        return u
+
+    def _project(self, theta):
+        lo, hi = self.lower[[0, 0, 1]], self.upper[[0, 0, 1]]
+        return np.clip(theta, lo, hi)
 
     def set_model_dispersion(self, dispersion):
         """Predict with another model ``p`` (an in-flight estimate)."""
         self.dispersion = np.asarray(dispersion, float).copy()
 
-    def predict(self, x_si, u):
-        """Scaled altitude and flight-path errors at E_f under a constant ``u``; None short of E_f."""
+    def predict(self, x_si, command):
+        """Scaled altitude and flight-path errors at E_f under ``command``: ``u(E)`` or a constant ``u``.
+
+        None short of E_f.
+        """
         pr, o = self.problem, self.options
         rhs, p, h = pr.dynamics.time_si_fast, self.dispersion, o.step_s
+        if callable(command):
 
-        def f(x):
-            return rhs(x, u, p)
+            def f(x):
+                return rhs(x, command(energy_of_si(x[0], x[1])), p)
+
+        else:
+
+            def f(x):
+                return rhs(x, command, p)
 
         x, e = np.asarray(x_si, float), energy_of_si(x_si[0], x_si[1])
         target = np.array([pr.target_altitude_m, np.radians(pr.target_flight_path_deg)])
@@ -103,36 +135,49 @@ class TerminalGuidance:
         return None
 
     def command(self, x_si, first_guess):
-        """``(alpha rad, throttle)`` at the navigated ``x_si``; ``first_guess`` starts the first cycle."""
-        span = self.upper - self.lower
-        u = np.clip(np.asarray(self.u if self.u is not None else first_guess, float), self.lower, self.upper)
-        r = self.predict(x_si, u)
+        """``u(E)`` from the navigated ``x_si``; ``first_guess`` (alpha rad, throttle) starts the first cycle.
+
+        The solution's parameters stay in :attr:`u` (alpha now, alpha at E_f,
+        throttle), its predicted miss in :attr:`residual`.
+        """
+        e0 = energy_of_si(x_si[0], x_si[1])
+        if self.u is None:
+            guess = np.clip(np.asarray(first_guess, float), self.lower, self.upper)
+            theta = np.array([guess[0], guess[0], guess[1]])
+        else:  # the last schedule, re-based on this energy
+            theta = self.u.copy()
+            theta[0] = self.schedule(self.u, self.e0)(e0)[0]
+        theta = self._project(theta)
+        self.e0 = e0
+        r = self.predict(x_si, self.schedule(theta, e0))
         if r is None:  # E_f out of reach from the guess: the fastest climb in energy first
-            u = np.array([self.lower[0], self.upper[1]])
-            r = self.predict(x_si, u)
+            theta = np.array([self.lower[0], self.lower[0], self.upper[1]])
+            r = self.predict(x_si, self.schedule(theta, e0))
             if r is None:
-                self.u, self.residual = u, np.full(2, np.inf)
-                return u
+                self.u, self.residual = theta, np.full(2, np.inf)
+                return self.schedule(theta, e0)
+        span = (self.upper - self.lower)[[0, 0, 1]]
         for _ in range(self.options.iterations):
-            jac = np.empty((2, 2))
-            for j in range(2):
-                d = np.zeros(2)
-                d[j] = 1e-3 * span[j] * (1 if u[j] + 1e-3 * span[j] <= self.upper[j] else -1)
-                rj = self.predict(x_si, u + d)
+            jac = np.empty((2, 3))
+            for j in range(3):
+                d = np.zeros(3)
+                d[j] = 1e-3 * span[j] * (1 if theta[j] + 1e-3 * span[j] <= self.upper[[0, 0, 1]][j] else -1)
+                rj = self.predict(x_si, self.schedule(theta + d, e0))
                 if rj is None:
                     break
                 jac[:, j] = (rj - r) / d[j]
             else:
-                step = np.linalg.lstsq(jac, -r, rcond=1e-8)[0]
+                # the minimum-norm step in units of each control's range
+                step = span * np.linalg.lstsq(jac * span, -r, rcond=1e-8)[0]
                 accepted = False
                 for fraction in (1.0, 0.5, 0.25):  # a damped step that lowers the residual
-                    trial = np.clip(u + fraction * step, self.lower, self.upper)
-                    rt = self.predict(x_si, trial)
+                    trial = self._project(theta + fraction * step)
+                    rt = self.predict(x_si, self.schedule(trial, e0))
                     if rt is not None and rt @ rt < r @ r:
-                        u, r, accepted = trial, rt, True
+                        theta, r, accepted = trial, rt, True
                         break
                 if accepted and r @ r > 1e-6:
                     continue
             break
-        self.u, self.residual = u, r
-        return u
+        self.u, self.residual = theta, r
+        return self.schedule(theta, e0)

@@ -84,8 +84,8 @@ def test_end_game_takes_over_within_its_window_and_lands(setup):
     # envelope's navigation noise). It was the end game's first case: with the thrust walk of
     # 0.3 % a cycle the plan rode alpha's lower bound, bought time with the throttle, the energy
     # stalled and the flight missed by -0.95 deg without the end game. With the slower walk and
-    # its step test the plan no longer does, and the draw lands either way. Measured: no end
-    # game 12.8 m, 0.001 deg; within 10 s, it flies from 11.2 s before the end, 15.1 m, -0.006 deg.
+    # its step test the plan no longer does, and the draw lands either way. Measured (AMD EPYC): no
+    # end game 10.7 m, -0.009 deg; within 10 s, it flies from 11.2 s before the end, 12.2 m, -0.009 deg.
     scenario, nominal, reference = setup
     none = _fly_draw(scenario, reference, 40, 2, 18, 0.0)
     late = _fly_draw(scenario, reference, 40, 2, 18, 10.0)
@@ -140,8 +140,8 @@ def test_end_game_tried_from_20_s_takes_over_once_it_lands(setup):
     # tried only within 10 s this draw missed by -0.569 deg before the estimator's thrust step
     # test; now it lands either way. Tried within 20 s of time to go under the command in
     # force, the end game's first landing trial comes 27.5 s before the end (the time to go is
-    # the instantaneous rate's); within 10 s, 10.8 s. Measured: 14.4 m, -0.086 deg and 26.4 m,
-    # -0.043 deg, both pass.
+    # the instantaneous rate's); within 10 s, 10.6 s. Measured (AMD EPYC, alpha's slope in the end
+    # game): 7.7 m, -0.042 deg and 2.2 m, -0.032 deg (from 29.6 s), both pass.
     scenario, nominal, reference = setup
     late = _fly_draw(scenario, reference, 230, 9, 191, 10.0)
     early = _fly_draw(scenario, reference, 230, 9, 191, 20.0)
@@ -154,7 +154,7 @@ def test_end_game_flies_only_once_its_prediction_lands(setup):
     # Run 23 of the 2302-run campaign of seed 10. With the end game taking over 30 s before the
     # end on the time to go alone (the trigger before the landing gate), its constant control
     # could not land and it dived: measured -14.9 km, 182 kPa. With the gate, the law flies
-    # until a trial lands: measured 4.1 m, -0.016 deg (pass).
+    # until a trial lands: measured 8.0 m, -0.002 deg (pass; AMD EPYC, alpha's slope in the end game).
     scenario, nominal, reference = setup
     flown = _fly_draw(scenario, reference, 2302, 10, 23, 30.0)
     assert flown.outcome == "pass"

@@ -139,9 +139,9 @@ def test_end_game_tried_from_20_s_takes_over_once_it_lands(setup):
     # 4953.2 kg) ends on alpha's lower bound at full throttle for its last 30 s. With the end game
     # tried only within 10 s this draw missed by -0.569 deg before the estimator's thrust step
     # test; now it lands either way. Tried within 20 s of time to go under the command in
-    # force, the end game's first landing trial comes 27.5 s before the end (the time to go is
+    # force, the end game's first landing trial comes 29.6 s before the end (the time to go is
     # the instantaneous rate's); within 10 s, 10.6 s. Measured (AMD EPYC, alpha's slope in the end
-    # game): 7.7 m, -0.042 deg and 2.2 m, -0.032 deg (from 29.6 s), both pass.
+    # game): 7.7 m, -0.042 deg and 2.2 m, -0.032 deg, both pass.
     scenario, nominal, reference = setup
     late = _fly_draw(scenario, reference, 230, 9, 191, 10.0)
     early = _fly_draw(scenario, reference, 230, 9, 191, 20.0)

@@ -25,19 +25,20 @@ def _rows(result, law):
 def test_correction_guidance_meets_the_papers_table2(result):
     rows = _rows(result, "correction")
     assert len(rows) == 5
-    for r in rows:  # the paper's worst figures; measured (anchored, end game) <= 2.3 m, 0.011 m/s, 0.110 deg
+    for r in rows:  # the paper's worst figures; measured (anchored, end game) <= 2.5 m, 0.012 m/s, 0.110 deg
         assert r["reached_final_energy"]
         assert abs(r["dr_f_m"]) <= 110.0
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
         assert r["q_max_pa"] <= 140_700.0  # measured <= 140.04 kPa
-        assert r["gap_percent"] < 0.3  # the goal; measured +0.257 to +0.296 %
+        assert r["gap_percent"] < 0.3  # the goal; measured +0.257 to +0.297 %
 
 
 def test_the_papers_law_meets_its_table2_and_is_shown_honestly(result):
     # The paper's law as published (no anchor, softplus throttle, exact Hessian) flown
-    # beside the others; measured: <= 7.68 m, 0.037 m/s, 0.112 deg, gap +0.43 to +0.48 %,
-    # and more fuel than tracking in cases 1 to 3 (the table shows it).
+    # beside the others; measured on an AMD EPYC: <= 7.44 m, 0.036 m/s, 0.153 deg, gap +0.436 to
+    # +0.545 % (on an Intel Xeon <= 7.68 m, 0.112 deg, +0.43 to +0.48 %: its last bits grow), and
+    # more fuel than tracking in cases 1 to 3 (the table shows it).
     rows = {r["case"]: r for r in _rows(result, "paper")}
     tracking = {r["case"]: r for r in _rows(result, "tracking")}
     assert len(rows) == 5
@@ -55,7 +56,7 @@ def test_the_default_law_reaches_ten_times_the_papers_accuracy(result):
         assert abs(r["dv_f_mps"]) <= 0.05
         assert abs(r["dgamma_f_deg"]) <= 0.02
         assert r["q_max_pa"] <= 140_700.0
-        assert r["gap_percent"] < 0.3  # measured +0.126 to +0.140 %
+        assert r["gap_percent"] < 0.3  # measured +0.148 to +0.159 % (AMD EPYC)
 
 
 def test_tracking_reaches_the_target_within_the_same_tolerances(result):
@@ -67,7 +68,7 @@ def test_tracking_reaches_the_target_within_the_same_tolerances(result):
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
         assert r["q_max_pa"] <= 140_700.0
-        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 8.9 to 28.3 kg more
+        assert r["fuel_kg"] > adaptive[case]["fuel_kg"]  # measured 8.0 to 27.2 kg more
 
 
 def test_correction_saves_fuel_over_tracking_growing_with_the_altitude_error(result):

@@ -3,8 +3,8 @@
 :func:`generate` writes, from the one symbolic model:
 
 * ``ascentguide_step.c`` and ``ascentguide_step.h``: CasADi-generated C of
-  the whole correction step (linearise, assemble, sparse QR solve, line
-  search, update), the function ``correction_step`` with CasADi's calling
+  the whole correction step (linearise, assemble, banded LU with static
+  pivots, line search, update), the function ``correction_step`` with CasADi's calling
   convention (``arg``, ``res``, integer and real work vectors);
 * ``example.c`` and ``example_data.h``: a program that calls one step on a
   recorded guidance input, prints the outputs and times repeated calls;

@@ -15,8 +15,9 @@ When the grid is unchanged (frozen navigation state) the sampling is the
 identity.
 
 With ``backend = "c"`` the cycle is one call of compiled C
-(:mod:`.compiled`): the same re-basing and step, CasADi's sparse QR in place
-of the banded LU (a singular matrix then shows as a non-finite direction).
+(:mod:`.compiled`): the same re-basing and step, the banded LU with static
+pivots in place of LAPACK's with partial pivoting (a singular matrix then
+shows as a non-finite direction).
 """
 
 from __future__ import annotations

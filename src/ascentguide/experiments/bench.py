@@ -38,27 +38,19 @@ from ..guidance.nlp import NLPGuidance
 from ..guidance.rti import RTIGuidance, RTIOptions
 from ..guidance.tracking import TrackingGuidance
 from ..model.dynamics import si_from_normalised
+from ..version import platform_fingerprint
 from .flight import fly_case
 
 
 def machine():
-    """What the figures were measured on."""
-    import casadi
-
-    cpu = platform.processor()
-    try:
-        with open("/proc/cpuinfo") as handle:
-            cpu = next(
-                (line.split(":", 1)[1].strip() for line in handle if line.startswith("model name")), cpu
-            )
-    except OSError:
-        pass
+    """What the figures were measured on (the campaign's platform fingerprint, with the cores)."""
+    here = platform_fingerprint()
     return {
-        "cpu": cpu,
+        "cpu": here["cpu"],
         "cores": os.cpu_count(),
         "platform": platform.platform(),
-        "python": platform.python_version(),
-        "casadi": casadi.__version__,
+        "python": here["python"],
+        "casadi": here["casadi"],
     }
 
 

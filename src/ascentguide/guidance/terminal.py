@@ -70,6 +70,8 @@ class TerminalGuidance:
         self.dispersion = np.asarray(problem.dispersion, float).copy()
         self.lower = np.asarray(problem.u_lower, float)
         self.upper = np.asarray(problem.u_upper, float)
+        #: bounds of the parameters (alpha now, alpha at E_f, throttle)
+        self._theta_lower, self._theta_upper = self.lower[[0, 0, 1]], self.upper[[0, 0, 1]]
         self.u = None  # the last solution (alpha now, alpha at E_f, throttle), the next first guess
         self.e0 = None  # the energy the last solution starts from
         self.residual = np.full(2, np.nan)
@@ -96,29 +98,19 @@ class TerminalGuidance:
         return u
 
     def _project(self, theta):
-        lo, hi = self.lower[[0, 0, 1]], self.upper[[0, 0, 1]]
-        return np.clip(theta, lo, hi)
+        return np.clip(theta, self._theta_lower, self._theta_upper)
 
     def set_model_dispersion(self, dispersion):
         """Predict with another model ``p`` (an in-flight estimate)."""
         self.dispersion = np.asarray(dispersion, float).copy()
 
     def predict(self, x_si, command):
-        """Scaled altitude and flight-path errors at E_f under ``command``: ``u(E)`` or a constant ``u``.
-
-        None short of E_f.
-        """
+        """Scaled altitude and flight-path errors at E_f flying ``command(E)``; None short of E_f."""
         pr, o = self.problem, self.options
         rhs, p, h = pr.dynamics.time_si_fast, self.dispersion, o.step_s
-        if callable(command):
 
-            def f(x):
-                return rhs(x, command(energy_of_si(x[0], x[1])), p)
-
-        else:
-
-            def f(x):
-                return rhs(x, command, p)
+        def f(x):
+            return rhs(x, command(energy_of_si(x[0], x[1])), p)
 
         x, e = np.asarray(x_si, float), energy_of_si(x_si[0], x_si[1])
         target = np.array([pr.target_altitude_m, np.radians(pr.target_flight_path_deg)])
@@ -149,20 +141,24 @@ class TerminalGuidance:
             theta[0] = self.schedule(self.u, self.e0)(e0)[0]
         theta = self._project(theta)
         self.e0 = e0
-        r = self.predict(x_si, self.schedule(theta, e0))
+
+        def miss(parameters):
+            return self.predict(x_si, self.schedule(parameters, e0))
+
+        r = miss(theta)
         if r is None:  # E_f out of reach from the guess: the fastest climb in energy first
             theta = np.array([self.lower[0], self.lower[0], self.upper[1]])
-            r = self.predict(x_si, self.schedule(theta, e0))
+            r = miss(theta)
             if r is None:
                 self.u, self.residual = theta, np.full(2, np.inf)
                 return self.schedule(theta, e0)
-        span = (self.upper - self.lower)[[0, 0, 1]]
+        span = self._theta_upper - self._theta_lower
         for _ in range(self.options.iterations):
             jac = np.empty((2, 3))
             for j in range(3):
                 d = np.zeros(3)
-                d[j] = 1e-3 * span[j] * (1 if theta[j] + 1e-3 * span[j] <= self.upper[[0, 0, 1]][j] else -1)
-                rj = self.predict(x_si, self.schedule(theta + d, e0))
+                d[j] = 1e-3 * span[j] * (1 if theta[j] + 1e-3 * span[j] <= self._theta_upper[j] else -1)
+                rj = miss(theta + d)
                 if rj is None:
                     break
                 jac[:, j] = (rj - r) / d[j]
@@ -172,7 +168,7 @@ class TerminalGuidance:
                 accepted = False
                 for fraction in (1.0, 0.5, 0.25):  # a damped step that lowers the residual
                     trial = self._project(theta + fraction * step)
-                    rt = self.predict(x_si, self.schedule(trial, e0))
+                    rt = miss(trial)
                     if rt is not None and rt @ rt < r @ r:
                         theta, r, accepted = trial, rt, True
                         break

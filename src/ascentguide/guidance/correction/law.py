@@ -35,7 +35,7 @@ from .. import codegen
 from ..base import CycleStatus, GuidanceResult, Health, Status, command_schedule, within_bounds
 from .anchor import Anchor, CorrectedSchedule
 from .compiled import cycle_function
-from .linesearch import backtrack, penalty_weight
+from .linesearch import backtrack, peak_filter, penalty_weight
 from .options import CorrectionOptions
 from .smoothed import COST_SCALE, scaled_samples, smoothed_problem
 
@@ -292,12 +292,15 @@ class CorrectionGuidance:
             )
             return c_t + eta * (d_t + w_t + i_t)
 
+        admissible = None
+        if tp.peak is not None:
+            admissible = peak_filter(float(tp.peak(Z, p)), lambda step: float(tp.peak(Z + step * dz, p)))
         step, trial, backtracks = 0.0, penalty, 0
         if finite and delta_p < 0:
             if self._forcing("line_search_failed"):
                 step, trial, backtracks = 0.0, penalty, o.max_backtracks
             else:
-                step, trial, backtracks = backtrack(penalty, delta_p, trial_penalty, o)
+                step, trial, backtracks = backtrack(penalty, delta_p, trial_penalty, o, admissible=admissible)
         accepted = step > 0
         if accepted:
             self._plan = (s, Z + step * dz, Wp + step * dw, Lam + step * (lam_new - Lam))

@@ -61,18 +61,22 @@ def penalty_weight(eta_prev, lam_max, violation, dcost, ops=Numeric):
     return ops.where(needs_more, ops.fmax(eta, 2.0 * dcost / ops.fmax(violation, VIOLATION_FLOOR)), eta)
 
 
-def backtrack(penalty, delta_p, trial_penalty, options, ops=Numeric):
+def backtrack(penalty, delta_p, trial_penalty, options, ops=Numeric, admissible=None):
     """Armijo backtracking (eqs. 24 and 25): the first ``l = backtrack^m``, m = 0, 1, ...
 
-    that gives ``trial_penalty(l) <= penalty + armijo l delta_p``. Returns
-    ``(l, the trial's penalty, m)``, or ``(0, penalty, max_backtracks)`` if
-    no trial up to ``max_backtracks`` does.
+    that gives ``trial_penalty(l) <= penalty + armijo l delta_p`` and, if
+    given, ``admissible(l)`` (a filter on the trial plan, beyond the paper:
+    see :class:`.options.CorrectionOptions`). Returns ``(l, the trial's
+    penalty, m)``, or ``(0, penalty, max_backtracks)`` if no trial up to
+    ``max_backtracks`` does.
     """
 
     def attempt(m):
         step = options.backtrack**m
         value = trial_penalty(step)
         ok = ops.logic_and(ops.isfinite(value), value <= penalty + options.armijo * step * delta_p)
+        if admissible is not None:
+            ok = ops.logic_and(ok, admissible(step))
         if m == options.max_backtracks:
             fail = lambda: (0.0, penalty, m)  # noqa: E731
         else:
@@ -80,3 +84,17 @@ def backtrack(penalty, delta_p, trial_penalty, options, ops=Numeric):
         return ops.select(ok, lambda: (step, value, m), fail)
 
     return attempt(0)
+
+
+def peak_filter(peak_now, trial_peak, ops=Numeric):
+    """The filter ``step -> admissible`` of a path constraint's peak, for :func:`backtrack`.
+
+    ``peak_now`` is the plan's largest constraint ratio (``q / q_max - 1``
+    at its nodes), ``trial_peak(step)`` the trial plan's. A trial may not
+    lift the peak above the limit (ratio 0), nor above the peak now where
+    that is higher: the penalty holds the constraint only inside its cost,
+    so an Armijo step can lower the penalty while lifting the plan through
+    the limit.
+    """
+    limit = ops.fmax(peak_now, 0.0)
+    return lambda step: trial_peak(step) <= limit

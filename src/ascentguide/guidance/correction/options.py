@@ -64,6 +64,13 @@ class CorrectionOptions:
         q. Energy is the independent variable only while it rises: below the
         floor ``1/Edot`` blows up, the fuel integrand changes sign and a plan
         can "gain fuel" by cutting the throttle (``docs/robustness.md``).
+    q_filter : bool
+        Beyond the paper: the line search also rejects a trial whose plan
+        lifts its q peak (at the nodes) above q_max, or above the current
+        plan's peak where that is higher (:func:`.linesearch.peak_filter`).
+        The penalty holds q only inside its cost, and an accepted step that
+        lifts the plan through the limit is how the envelope's q overshoots
+        begin (``docs/robustness.md``).
     """
 
     nodes: int = 10
@@ -84,6 +91,7 @@ class CorrectionOptions:
     huu_floor: float = 1.0
     condition_number: bool = False
     energy_rate_floor: bool = True
+    q_filter: bool = True
     backend: str = "casadi"
 
 
@@ -93,4 +101,5 @@ PAPER = {
     "held_bound_curvature": False,
     "anchored": False,
     "energy_rate_floor": False,
+    "q_filter": False,
 }

@@ -64,8 +64,13 @@ def smoothed_problem(problem, options):
     if o.held_bound_curvature:
         held = [sum(softplus_curvature_deficit(y, aj) for y, aj in pair) for pair in outside]
         curvature = ca.Function("held", [w], [o.control_weight * ca.diag(ca.vertcat(*held))])
-    tpbvp = LinearTPBVP(F, G, W, o.nodes, o.scheme, o.huu_floor, pin, curvature)
-    return SmoothedProblem(tpbvp, q_ratio, q_ratio.map(o.nodes + 1), float(w_lo[0]), span)
+    q_nodes = q_ratio.map(o.nodes + 1)
+    peak = None
+    if o.q_filter:
+        Z = ca.SX.sym("Z", 4, o.nodes + 1)
+        peak = ca.Function("q_peak", [Z, p], [ca.mmax(q_nodes(Z, p))])
+    tpbvp = LinearTPBVP(F, G, W, o.nodes, o.scheme, o.huu_floor, pin, curvature, peak)
+    return SmoothedProblem(tpbvp, q_ratio, q_nodes, float(w_lo[0]), span)
 
 
 def active_set(w, bound_gradient, lo, hi, options, controls):

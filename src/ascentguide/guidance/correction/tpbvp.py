@@ -34,7 +34,7 @@ import numpy as np
 from scipy.linalg import solve_banded
 
 from ...model.trajectory import simpson
-from .linesearch import Symbolic, backtrack, penalty_weight
+from .linesearch import Symbolic, backtrack, peak_filter, penalty_weight
 
 SCHEMES = ("simpson", "hermite-simpson")
 
@@ -65,9 +65,12 @@ class LinearTPBVP:
         ``w -> nw x nw``, added to H_ww before the floor: a curvature the
         exact Hessian lacks (see :class:`.options.CorrectionOptions`). Like
         the floor it changes the direction, not the fixed point.
+    peak : casadi.Function, optional
+        ``(Z at the nodes, p) -> the largest path-constraint ratio``: given,
+        the line search filters its trials on it (:func:`.linesearch.peak_filter`).
     """
 
-    def __init__(self, F, G, W, nodes, scheme="simpson", huu_floor=1e-3, pin=None, curvature=None):
+    def __init__(self, F, G, W, nodes, scheme="simpson", huu_floor=1e-3, pin=None, curvature=None, peak=None):
         if scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
         self.N, self.scheme = nodes, scheme
@@ -75,7 +78,7 @@ class LinearTPBVP:
         self.nW = W.size1_out(0)
         self.n_points = 2 * nodes + 1
         self.n_unknowns = 2 * self.nz * (nodes + 1) + self.nW
-        self.F, self.G = F, G
+        self.F, self.G, self.peak = F, G, peak
         zN = ca.SX.sym("zN", self.nz)
         #: z(s_f) -> (W, W_z): the terminal conditions and their Jacobian
         self._terminal = ca.Function("terminal", [zN], [W(zN), ca.jacobian(W(zN), zN)])
@@ -416,8 +419,11 @@ class LinearTPBVP:
             c_t, d_t, w_t, i_t = self.merit(Z + step * dz, Wp + step * dw, zc, p, s, T, shift)
             return c_t + eta * (d_t + w_t + i_t)
 
+        admissible = None
+        if self.peak is not None:
+            admissible = peak_filter(self.peak(Z, p), lambda step: self.peak(Z + step * dz, p), Symbolic)
         descent = ca.logic_and(delta_p < 0, finite)
-        searched = backtrack(penalty, delta_p, trial_penalty, options, Symbolic)
+        searched = backtrack(penalty, delta_p, trial_penalty, options, Symbolic, admissible)
         chosen = ca.if_else(descent, searched, ca.vertcat(0.0, penalty, 0.0), True)
         step = chosen[0]
         hu = ca.if_else(finite, ca.mmax(ca.fabs(blocks[-nw:, :])), ca.inf)

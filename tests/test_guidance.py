@@ -219,19 +219,18 @@ def test_anchored_guidance_holds_the_offline_optimum_exactly(nominal_reference):
 @pytest.mark.parametrize("peak_now, expected", [(-0.01, (0.25, 0.5625, 2)), (0.02, (0.0, 1.0, 12))])
 def test_the_q_filter_cuts_the_step_where_the_plan_would_cross_the_limit(peak_now, expected):
     # Closed form: penalty (1 - l)^2, Armijo accepts l = 1; the trial's q ratio is
-    # peak_now + 0.04 l. Below the limit, l <= (0 - peak_now) / 0.04 = 0.25 is admissible
+    # peak_now + 0.04 l, the margin 0.002. Below it, l <= (0.002 - peak_now) / 0.04 = 0.3 is admissible
     # (l = 0.5^2); above it, no step that lifts the peak further is (l = 0 after 12 halvings).
     # The numeric and the symbolic (compiled) rules must agree.
     from ascentguide.guidance.correction import CorrectionOptions
     from ascentguide.guidance.correction.linesearch import Symbolic, backtrack, peak_filter
 
     o = CorrectionOptions()
-    numeric = backtrack(
-        1.0, -2.0, lambda l: (1 - l) ** 2, o, admissible=peak_filter(peak_now, lambda l: peak_now + 0.04 * l)
-    )
+    admissible = peak_filter(peak_now, lambda l: peak_now + 0.04 * l, 0.002)
+    numeric = backtrack(1.0, -2.0, lambda l: (1 - l) ** 2, o, admissible=admissible)
     assert numeric == pytest.approx(expected, abs=1e-15)
     x = ca.SX.sym("x")  # x = 1: the same problem, as the compiled step sees it
-    admissible = peak_filter(peak_now * x, lambda l: peak_now * x + 0.04 * l, Symbolic)
+    admissible = peak_filter(peak_now * x, lambda l: peak_now * x + 0.04 * l, 0.002 * x, Symbolic)
     found = backtrack(x, -2.0 * x, lambda l: (x - l) ** 2, o, Symbolic, admissible)
     symbolic = ca.Function("search", [x], [found])(1.0)
     np.testing.assert_allclose(np.asarray(symbolic).ravel(), expected, atol=1e-15)

@@ -294,7 +294,9 @@ class CorrectionGuidance:
 
         admissible = None
         if tp.peak is not None:
-            admissible = peak_filter(float(tp.peak(Z, p)), lambda step: float(tp.peak(Z + step * dz, p)))
+            admissible = peak_filter(
+                float(tp.peak(Z, p)), lambda l: float(tp.peak(Z + l * dz, p)), 1.0 / o.sharpness
+            )
         step, trial, backtracks = 0.0, penalty, 0
         if finite and delta_p < 0:
             if self._forcing("line_search_failed"):

@@ -86,15 +86,16 @@ def backtrack(penalty, delta_p, trial_penalty, options, ops=Numeric, admissible=
     return attempt(0)
 
 
-def peak_filter(peak_now, trial_peak, ops=Numeric):
+def peak_filter(peak_now, trial_peak, margin, ops=Numeric):
     """The filter ``step -> admissible`` of a path constraint's peak, for :func:`backtrack`.
 
     ``peak_now`` is the plan's largest constraint ratio (``q / q_max - 1``
     at its nodes), ``trial_peak(step)`` the trial plan's. A trial may not
-    lift the peak above the limit (ratio 0), nor above the peak now where
-    that is higher: the penalty holds the constraint only inside its cost,
-    so an Armijo step can lower the penalty while lifting the plan through
-    the limit.
+    lift the peak above ``margin``, nor above the peak now where that is
+    higher: the penalty holds the constraint only inside its cost, so an
+    Armijo step can lower the penalty while lifting the plan through the
+    limit. ``margin`` is the smoothing's width (1 / sharpness), within which
+    the smoothed optimum itself may lie.
     """
-    limit = ops.fmax(peak_now, 0.0)
+    limit = ops.fmax(peak_now, margin)
     return lambda step: trial_peak(step) <= limit

@@ -66,8 +66,9 @@ class CorrectionOptions:
         can "gain fuel" by cutting the throttle (``docs/robustness.md``).
     q_filter : bool
         Beyond the paper: the line search also rejects a trial whose plan
-        lifts its q peak (at the nodes) above q_max, or above the current
-        plan's peak where that is higher (:func:`.linesearch.peak_filter`).
+        lifts its q peak (at the nodes) above q_max by more than the
+        smoothing's width (1 / sharpness: 0.33 %, 140.47 kPa), or above the
+        current plan's peak where that is higher (:func:`.linesearch.peak_filter`).
         The penalty holds q only inside its cost, and an accepted step that
         lifts the plan through the limit is how the envelope's q overshoots
         begin (``docs/robustness.md``).

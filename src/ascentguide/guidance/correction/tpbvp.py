@@ -421,7 +421,8 @@ class LinearTPBVP:
 
         admissible = None
         if self.peak is not None:
-            admissible = peak_filter(self.peak(Z, p), lambda step: self.peak(Z + step * dz, p), Symbolic)
+            margin = 1.0 / options.sharpness
+            admissible = peak_filter(self.peak(Z, p), lambda l: self.peak(Z + l * dz, p), margin, Symbolic)
         descent = ca.logic_and(delta_p < 0, finite)
         searched = backtrack(penalty, delta_p, trial_penalty, options, Symbolic, admissible)
         chosen = ca.if_else(descent, searched, ca.vertcat(0.0, penalty, 0.0), True)

@@ -56,7 +56,7 @@ def test_the_default_law_reaches_ten_times_the_papers_accuracy(result):
         assert abs(r["dv_f_mps"]) <= 0.05
         assert abs(r["dgamma_f_deg"]) <= 0.02
         assert r["q_max_pa"] <= 140_700.0
-        assert r["gap_percent"] < 0.3  # measured +0.148 to +0.159 % (AMD EPYC)
+        assert r["gap_percent"] < 0.3  # measured +0.147 to +0.165 % (AMD EPYC)
 
 
 def test_tracking_reaches_the_target_within_the_same_tolerances(result):

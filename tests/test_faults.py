@@ -48,7 +48,7 @@ def test_a_spike_and_a_stale_state_are_rejected(base):
 
 
 def test_noise_and_bias_steps_end_with_a_status(base):
-    # Five times the navigation noise from 40 s: measured pass, 15.7 m, -0.114 deg (AMD EPYC; 8.4 m,
+    # Five times the navigation noise from 40 s: measured pass, 9.4 m, -0.097 deg (AMD EPYC; 8.4 m,
     # -0.074 deg on an Intel Xeon with the end game before, benchmarks/faults_table.py). The thrust-step
     # test estimates the noise it sums over (docs/robustness.md); sized on the scenario's noise
     # alone it fired on noise and this flight ended 2.8 km low (terminal_miss).

@@ -64,7 +64,7 @@ def test_a_thrust_loss_and_a_density_shear_end_with_a_status(base):
     # 4.1 km low with no thrust estimate)
     row, _ = fly_with(base, kind="thrust_loss", time_s=60.0, fraction=0.15)
     assert row["outcome"] == "pass"
-    # 2 % denser per km below 20 km, thinner above, no air data: measured terminal_miss, 1.7 km
+    # 2 % denser per km below 20 km, thinner above, no air data: measured terminal_miss, 4.4 km
     # low (density scales lift, drag and thrust alike; the estimate does not separate it)
     row, _ = fly_with(base, kind="density_shear", per_km=-0.02)
     assert row["outcome"] in ("pass", "terminal_miss", "q_exceeded")  # reached E_f, never lost

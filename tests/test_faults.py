@@ -102,3 +102,23 @@ def test_a_fault_time_drawn_per_flight_is_in_its_range_and_replays():
     assert stats.kstest(times, stats.uniform(loc=20.0, scale=80.0).cdf).pvalue > 0.01
     fixed = FaultSpec(kind="thrust_loss", time_s=60.0, fraction=0.15)
     assert Faults([fixed], 0.3, seed=3).specs[0] is fixed
+
+
+def test_a_sheared_flights_recorded_q_is_the_plants():
+    # The recorded q is the true vehicle's: with a density shear it must equal the plant's own
+    # q at each flown state (it ignored the shear before, so +0.3 %/km read about 2 % low at 27 km).
+    from ascentguide.closedloop import Flight
+    from ascentguide.experiments.flight import flight_record
+    from ascentguide.model.plant import Plant
+
+    truth = assemble.problem(load_scenario(), "case1")
+    plant = Plant(truth)
+    plant.density_shear_per_km = 0.003
+    x_si = np.array([[20_000.0, 1000.0, 0.0, 110_000.0], [27_000.0, 1500.0, 0.05, 108_000.0]])
+    flight = Flight(t_s=np.array([0.0, 30.0]), x_si=x_si, command=np.array([[0.05, 1.0], [0.04, 1.0]]))
+    flight.density_shear_per_km = plant.density_shear_per_km
+    q = flight_record(truth, flight)["q_pa"]
+    np.testing.assert_allclose(q, [plant.dynamic_pressure_pa(x) for x in x_si], rtol=1e-12)
+    assert q[1] / flight_record(truth, Flight(flight.t_s, x_si, flight.command))["q_pa"][1] == pytest.approx(
+        1.021, abs=1e-12
+    )  # 1 + 0.003 (27 - 20): the shear's factor at 27 km

@@ -143,6 +143,8 @@ class Flight:
     ``cycles`` has one dict per guidance cycle: time, energy, navigation
     state and the law's status. ``failure`` says why a flight stopped short
     of E_f, if the plant could not go on (a vehicle lost far off its path).
+    ``density_shear_per_km``: the plant's density shear (a fault), which the
+    true vehicle's q includes.
     """
 
     t_s: np.ndarray
@@ -152,6 +154,7 @@ class Flight:
     reached_final_energy: bool = False
     wall_time_s: dict = field(default_factory=dict)
     failure: str = ""
+    density_shear_per_km: float = 0.0
 
     @property
     def final(self):
@@ -319,6 +322,7 @@ def fly(
         reached_final_energy=reached,
         wall_time_s=wall,
         failure=failure,
+        density_shear_per_km=plant.density_shear_per_km,
     )
 
 

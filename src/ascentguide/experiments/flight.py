@@ -10,6 +10,7 @@ import numpy as np
 from .. import assemble
 from ..closedloop import STATUSES, Flight, fly
 from ..model.dynamics import energy_of_si, normalised_from_si
+from ..model.plant import shear_factor
 
 
 def outcome(row, requirements, lower=None, upper=None):
@@ -41,13 +42,18 @@ def outcome(row, requirements, lower=None, upper=None):
 
 
 def flight_record(truth, flight):
-    """Time histories (SI) and per-cycle status of a flight, as plain arrays."""
+    """Time histories (SI) and per-cycle status of a flight, as plain arrays.
+
+    q is the true vehicle's, as the plant flew it: a density shear included.
+    """
     x = np.asarray(normalised_from_si(truth.vehicle, flight.x_si.T))
     n = x.shape[1]
     q, mach = (
         np.asarray(v).ravel()
         for v in truth.dynamics.outputs.map(n)(x, flight.command.T, truth.dispersion)[:2]
     )
+    if flight.density_shear_per_km:
+        q = q * shear_factor(flight.x_si[:, 0], flight.density_shear_per_km)
     cycles = flight.cycles
     keys = sorted({k for c in cycles for k, v in c.items() if np.isscalar(v) and not isinstance(v, str)})
     return {

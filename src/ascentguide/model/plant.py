@@ -21,6 +21,12 @@ ATOL = np.array([1e-6, 1e-8, 1e-11, 1e-6])  # m, m/s, rad, kg
 STRUCTURAL_Q_FACTOR = 3.0  # a flight beyond this many times q_max has broken the vehicle
 CALLS_PER_SECOND = 20_000  # right-hand-side budget per second flown: a stiff, lost flight stops
 MIN_CALLS_PER_ARC = 1_000  # the budget of a short arc (a normal 0.3 s arc takes about 100)
+SHEAR_BASE_ALTITUDE_M = 20_000.0  # where a density shear leaves the density scale unchanged
+
+
+def shear_factor(altitude_m, per_km):
+    """The factor a density shear of ``per_km`` puts on the density scale at ``altitude_m``."""
+    return 1.0 + per_km * (altitude_m - SHEAR_BASE_ALTITUDE_M) / 1000.0
 
 
 class _Budget(Exception):
@@ -83,7 +89,7 @@ class Plant:
             u = command(self.energy(x))
             if shear:
                 sheared = p.copy()
-                sheared[2] = p[2] * (1 + shear * (x[0] - 20_000.0) / 1000.0)
+                sheared[2] = p[2] * shear_factor(x[0], shear)
                 return rhs(x, u, sheared)
             return rhs(x, u, p)
 
@@ -137,7 +143,7 @@ class Plant:
 
     def dynamic_pressure_pa(self, x_si):
         """Dynamic pressure (Pa) of the true vehicle at an SI state, the density shear included."""
-        scale = self.dispersion[2] * (1 + self.density_shear_per_km * (x_si[0] - 20_000.0) / 1000.0)
+        scale = self.dispersion[2] * shear_factor(x_si[0], self.density_shear_per_km)
         return 0.5 * scale * float(self._density(x_si[0])[0]) * x_si[1] ** 2
 
 

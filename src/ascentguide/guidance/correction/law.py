@@ -292,16 +292,16 @@ class CorrectionGuidance:
             )
             return c_t + eta * (d_t + w_t + i_t)
 
-        admissible = None
-        if tp.peak is not None:
-            admissible = peak_filter(
-                float(tp.peak(Z, p)), lambda l: float(tp.peak(Z + l * dz, p)), 1.0 / o.sharpness
-            )
         step, trial, backtracks = 0.0, penalty, 0
         if finite and delta_p < 0:
             if self._forcing("line_search_failed"):
                 step, trial, backtracks = 0.0, penalty, o.max_backtracks
             else:
+                admissible = None
+                if tp.peak is not None:
+                    peak_now = float(tp.peak(Z, p))
+                    trial_peak = lambda l: float(tp.peak(Z + l * dz, p))  # noqa: E731
+                    admissible = peak_filter(peak_now, trial_peak, tp.peak_margin)
                 step, trial, backtracks = backtrack(penalty, delta_p, trial_penalty, o, admissible=admissible)
         accepted = step > 0
         if accepted:

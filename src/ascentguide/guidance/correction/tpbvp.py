@@ -68,9 +68,23 @@ class LinearTPBVP:
     peak : casadi.Function, optional
         ``(Z at the nodes, p) -> the largest path-constraint ratio``: given,
         the line search filters its trials on it (:func:`.linesearch.peak_filter`).
+    peak_margin : float
+        The ratio up to which the filter lets a trial lift the peak.
     """
 
-    def __init__(self, F, G, W, nodes, scheme="simpson", huu_floor=1e-3, pin=None, curvature=None, peak=None):
+    def __init__(
+        self,
+        F,
+        G,
+        W,
+        nodes,
+        scheme="simpson",
+        huu_floor=1e-3,
+        pin=None,
+        curvature=None,
+        peak=None,
+        peak_margin=0.0,
+    ):
         if scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
         self.N, self.scheme = nodes, scheme
@@ -78,7 +92,7 @@ class LinearTPBVP:
         self.nW = W.size1_out(0)
         self.n_points = 2 * nodes + 1
         self.n_unknowns = 2 * self.nz * (nodes + 1) + self.nW
-        self.F, self.G, self.peak = F, G, peak
+        self.F, self.G, self.peak, self.peak_margin = F, G, peak, peak_margin
         zN = ca.SX.sym("zN", self.nz)
         #: z(s_f) -> (W, W_z): the terminal conditions and their Jacobian
         self._terminal = ca.Function("terminal", [zN], [W(zN), ca.jacobian(W(zN), zN)])
@@ -421,8 +435,8 @@ class LinearTPBVP:
 
         admissible = None
         if self.peak is not None:
-            margin = 1.0 / options.sharpness
-            admissible = peak_filter(self.peak(Z, p), lambda l: self.peak(Z + l * dz, p), margin, Symbolic)
+            peak_now, margin = self.peak(Z, p), self.peak_margin
+            admissible = peak_filter(peak_now, lambda l: self.peak(Z + l * dz, p), margin, Symbolic)
         descent = ca.logic_and(delta_p < 0, finite)
         searched = backtrack(penalty, delta_p, trial_penalty, options, Symbolic, admissible)
         chosen = ca.if_else(descent, searched, ca.vertcat(0.0, penalty, 0.0), True)

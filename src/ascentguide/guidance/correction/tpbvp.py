@@ -428,18 +428,9 @@ class LinearTPBVP:
         eta = penalty_weight(eta_prev, lam_max, violation, dcost, Symbolic)
         penalty = cost + eta * violation
         delta_p = dcost - eta * violation
-
-        def trial_penalty(step):
-            c_t, d_t, w_t, i_t = self.merit(Z + step * dz, Wp + step * dw, zc, p, s, T, shift)
-            return c_t + eta * (d_t + w_t + i_t)
-
-        admissible = None
-        if self.peak is not None:
-            peak_now, margin = self.peak(Z, p), self.peak_margin
-            admissible = peak_filter(peak_now, lambda l: self.peak(Z + l * dz, p), margin, Symbolic)
         descent = ca.logic_and(delta_p < 0, finite)
-        searched = backtrack(penalty, delta_p, trial_penalty, options, Symbolic, admissible)
-        chosen = ca.if_else(descent, searched, ca.vertcat(0.0, penalty, 0.0), True)
+        search = self._line_search_function(options)
+        chosen = search(Z, Wp, dz, dw, zc, p, s, T, shift, eta, penalty, delta_p, descent)
         step = chosen[0]
         hu = ca.if_else(finite, ca.mmax(ca.fabs(blocks[-nw:, :])), ca.inf)
         stats = ca.vertcat(step, eta, penalty, chosen[1], delta_p, cost, violation, defect, w_err, init, hu)
@@ -450,6 +441,37 @@ class LinearTPBVP:
             ["Z", "Wp", "Lam", "z_c", "p", "s", "eta_prev", "tilt", "shift"],
             ["Z_new", "Wp_new", "Lam_new", "stats"],
         )
+
+    def _line_search_function(self, options):
+        """The step's line search as a function of its own inputs (the direction among them).
+
+        CasADi's short-circuiting ``if_else`` builds each branch as a function
+        of the free symbols it depends on. Written inline in the step, those
+        are the step's inputs, so every branch taken would linearise, assemble
+        and solve again (three times a step, measured); here they are the
+        direction and the penalty's terms, so a branch evaluates only its
+        trial. Returns ``[step, trial penalty, backtracks]``; ``[0, penalty,
+        0]`` without descent.
+        """
+        N, nz, nw = self.N, self.nz, self.nw
+        Z, dz = ca.MX.sym("Z", nz, N + 1), ca.MX.sym("dZ", nz, N + 1)
+        Wp, dw = ca.MX.sym("Wp", nw, 2 * N + 1), ca.MX.sym("dW", nw, 2 * N + 1)
+        zc, p, s = ca.MX.sym("zc", nz), ca.MX.sym("p", self.np_), ca.MX.sym("s", N + 1)
+        T, shift = ca.MX.sym("tilt", nz + nw, 2 * N + 1), ca.MX.sym("shift", nz, N + 1)
+        eta, penalty, delta_p, descent = (ca.MX.sym(n) for n in ("eta", "penalty", "delta_p", "descent"))
+
+        def trial_penalty(step):
+            c_t, d_t, w_t, i_t = self.merit(Z + step * dz, Wp + step * dw, zc, p, s, T, shift)
+            return c_t + eta * (d_t + w_t + i_t)
+
+        admissible = None
+        if self.peak is not None:
+            peak_now, margin = self.peak(Z, p), self.peak_margin
+            admissible = peak_filter(peak_now, lambda l: self.peak(Z + l * dz, p), margin, Symbolic)
+        searched = backtrack(penalty, delta_p, trial_penalty, options, Symbolic, admissible)
+        chosen = ca.if_else(descent, searched, ca.vertcat(0.0, penalty, 0.0), True)
+        inputs = [Z, Wp, dz, dw, zc, p, s, T, shift, eta, penalty, delta_p, descent]
+        return ca.Function("line_search", inputs, [chosen])
 
     # -- numeric helpers ---------------------------------------------------
     def no_offsets(self):

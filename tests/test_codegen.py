@@ -31,7 +31,7 @@ def test_example_program_matches_python(generated):
     # The example compiled with cc, run as its own process: same outputs as the CasADi
     # function it was generated from (measured: identical to the last bit).
     _, _, files, out = generated
-    printed = codegen.build_example(out)
+    printed = codegen.build_example(out, files["kernels"])
     Z, Wp, Lam, stats = (np.asarray(v) for v in files["function"](*files["inputs"]))
     assert printed["stats"][0] > 0  # the step was taken
     for key, want in (("Z_new", Z), ("Wp_new", Wp), ("Lam_new", Lam), ("stats", stats)):
@@ -44,7 +44,7 @@ def test_compiled_step_drives_the_guidance_like_python(generated):
     # states give the same references as the phase-by-phase Python path, to 1e-9.
     scenario, reference, files, _ = generated
     nominal = assemble.problem(scenario)
-    library = codegen.compile_shared(files["source"])
+    library = codegen.compile_shared(files["source"], extra=files["kernels"])
     python = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario))
     compiled = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario))
     compiled.use_compiled_step(codegen.load_step(library))
@@ -78,7 +78,7 @@ def test_c_backend_cycle_matches_python(generated, law, cache):
     options = assemble.correction_options(scenario, law)
     python = CorrectionGuidance(nominal, reference, options)
     c = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, law, backend="c"))
-    assert len(list(cache.glob("*.so"))) == 1  # both laws have the same cycle: compiled once
+    assert len(list(cache.glob("correction_cycle_*.so"))) == 1  # both laws have the same cycle: compiled once
     x = si_from_normalised(nominal.vehicle, nominal.x0)
     for k in range(8):
         state = x + np.array([30.0 * k, 3.0 * k, 1e-4 * k, -10.0 * k]) * (k % 3 != 2)  # some repeat

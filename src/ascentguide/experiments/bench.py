@@ -247,10 +247,10 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             files = codegen.generate(tmp, correction(), states[0])
-            library = codegen.compile_shared(files["source"])
+            library = codegen.compile_shared(files["source"], extra=files["kernels"])
             result["c_build_s"] = time.perf_counter() - t0
             compiled = codegen.load_step(library)
-            example = codegen.build_example(tmp)
+            example = codegen.build_example(tmp, files["kernels"])
         law_b = correction()
         law_b.use_compiled_step(compiled)
         ms_b, res_b = replay(law_b, states)

@@ -40,10 +40,12 @@ import casadi as ca
 import numpy as np
 
 from ..model.dynamics import FastCall
+from .simd import lanes_source
 
 STEP_NAME = "correction_step"
 SOURCE = "ascentguide_step.c"
-CFLAGS = ("-O2", "-fPIC")
+#: no contraction into fused multiply-adds: the C must round like CasADi's virtual machine
+CFLAGS = ("-O2", "-ffp-contract=off")
 
 
 def _c_array(name, values):
@@ -102,23 +104,24 @@ int main(void) {
 }
 """
 
-MAKEFILE = """CFLAGS ?= -O2
-example: example.c ascentguide_step.c ascentguide_step.h example_data.h
-\t$(CC) $(CFLAGS) -o example example.c ascentguide_step.c -lm
-libascentguide_step.so: ascentguide_step.c
-\t$(CC) $(CFLAGS) -fPIC -shared -o $@ $< -lm
+MAKEFILE = """CFLAGS ?= -O2 -ffp-contract=off
+SOURCES = ascentguide_step.c {kernels}
+example: example.c $(SOURCES) ascentguide_step.h example_data.h
+\t$(CC) $(CFLAGS) -o example example.c $(SOURCES) -lm
+libascentguide_step.so: $(SOURCES)
+\t$(CC) $(CFLAGS) -fPIC -shared -o $@ $(SOURCES) -lm
 clean:
 \trm -f example libascentguide_step.so
 """
 
 
 def generate(out_dir, guidance, navigation_state_si):
-    """Write the C step, its header, an example program and a Makefile into ``out_dir``.
+    """Write the C step, its header and kernels, an example program and a Makefile into ``out_dir``.
 
     Returns
     -------
     dict
-        Paths written, and ``inputs``: the example's inputs as arrays.
+        Paths written (``source``, ``kernels``, ...), and ``inputs``: the example's inputs as arrays.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -128,6 +131,10 @@ def generate(out_dir, guidance, navigation_state_si):
     if guidance.anchor is not None:  # the anchored guidance's offsets, from the anchor's samples
         cg.add(guidance.anchor.offsets_function)
     cg.generate(str(out) + "/")
+    kernels = []
+    for name, text in kernels_of(function).items():
+        kernels.append(out / f"{name}.c")
+        kernels[-1].write_text(text)
     inputs = list(guidance.step_inputs(navigation_state_si).values())
     names = ("Z", "WP", "LAM", "ZC", "P", "S")
     data = "/* A recorded guidance input (scaled units, column-major). */\n"
@@ -136,9 +143,10 @@ def generate(out_dir, guidance, navigation_state_si):
     data += "".join(_c_array(n, v) for n, v in zip(("TILT", "SHIFT"), inputs[7:]))
     (out / "example_data.h").write_text(data)
     (out / "example.c").write_text(EXAMPLE)
-    (out / "Makefile").write_text(MAKEFILE)
+    (out / "Makefile").write_text(MAKEFILE.format(kernels=" ".join(k.name for k in kernels)))
     return {
         "source": out / SOURCE,
+        "kernels": kernels,
         "header": out / "ascentguide_step.h",
         "example": out / "example.c",
         "inputs": inputs,
@@ -151,20 +159,63 @@ def compiler():
     return shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 
 
-def compile_shared(source, flags=CFLAGS):
-    """Compile generated C into a shared library next to it; returns its path."""
+def compile_shared(source, flags=CFLAGS, extra=()):
+    """Compile generated C (and the ``extra`` sources) into a shared library next to it; returns its path."""
     cc = compiler()
     if cc is None:
         raise RuntimeError("no C compiler (cc, gcc or clang) on PATH")
     source = Path(source)
     library = source.with_suffix(".so")
-    subprocess.run([cc, *flags, "-shared", "-o", str(library), str(source), "-lm"], check=True)
+    sources = [str(source), *map(str, extra)]
+    subprocess.run([cc, *flags, "-fPIC", "-shared", "-o", str(library), *sources, "-lm"], check=True)
     return library
 
 
 #: where :func:`compiled` keeps its libraries (``ASCENTGUIDE_CACHE`` overrides it)
 CACHE_DIR = Path(os.environ.get("ASCENTGUIDE_CACHE", Path.home() / ".cache" / "ascentguide")) / "c"
 _LOADED = {}
+#: C sources of the vectorised kernels of :func:`lanes_map`, by function name
+_KERNELS = {}
+
+
+def _key(text):
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def _cached(name, build, cache_dir=None):
+    """``cache/name``, made by ``build(path)`` once, atomically, if it is not there yet."""
+    cache = Path(cache_dir or CACHE_DIR)
+    target = cache / name
+    if not target.exists():
+        cache.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=cache) as tmp:
+            os.replace(build(Path(tmp)), target)
+    return target
+
+
+def lanes_map(function, n, shared=(), cache_dir=None):
+    """``function.map(n)`` as vectorised C (:mod:`.simd`), compiled once and loaded (``casadi.external``).
+
+    Bit-identical to CasADi's map. Used in an MX function, it is linked into
+    that function's generated C by :func:`compiled` and written beside it by
+    :func:`generate`. Needs a C compiler.
+    """
+    probe = lanes_source(function, "kernel", n, shared)
+    name = f"{function.name()}_lanes_{_key(probe)}"
+    source = lanes_source(function, name, n, shared)
+    _KERNELS[name] = source
+
+    def build(tmp):
+        (tmp / f"{name}.c").write_text(source)
+        return compile_shared(tmp / f"{name}.c")
+
+    return ca.external(name, str(_cached(f"{name}.so", build, cache_dir)))
+
+
+def kernels_of(function):
+    """The :func:`lanes_map` kernels that ``function`` calls: ``{name: C source}``."""
+    called = function.find_functions() if function.is_a("MXFunction") else []
+    return {f.name(): _KERNELS[f.name()] for f in called if f.name() in _KERNELS}
 
 
 def compiled(function, cache_dir=None):
@@ -175,21 +226,24 @@ def compiled(function, cache_dir=None):
     The library is named by the hash of the function's serialised form, so a
     changed function is compiled afresh and an unchanged one is loaded from
     ``cache_dir`` (default :data:`CACHE_DIR`), by any process. It is written atomically: concurrent
-    workers may compile the same function, never read half a library.
+    workers may compile the same function, never read half a library. The
+    :func:`lanes_map` kernels it calls are compiled into it.
     """
-    key = hashlib.sha256(function.serialize().encode()).hexdigest()[:20]
+    key = _key(function.serialize())
     if key in _LOADED:
         return FastCall(_LOADED[key])
-    cache = Path(cache_dir or CACHE_DIR)
-    library = cache / f"{function.name()}_{key}.so"
-    if not library.exists():
-        cache.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=cache) as tmp:
-            source = Path(tmp) / f"{function.name()}.c"
-            cg = ca.CodeGenerator(source.name)
-            cg.add(function)
-            cg.generate(tmp + "/")
-            os.replace(compile_shared(source), library)
+
+    def build(tmp):
+        cg = ca.CodeGenerator(f"{function.name()}.c")
+        cg.add(function)
+        cg.generate(str(tmp) + "/")
+        extra = []
+        for name, text in kernels_of(function).items():
+            (tmp / f"{name}.c").write_text(text)
+            extra.append(tmp / f"{name}.c")
+        return compile_shared(tmp / f"{function.name()}.c", extra=extra)
+
+    library = _cached(f"{function.name()}_{key}.so", build, cache_dir)
     _LOADED[key] = ca.external(function.name(), str(library))
     return FastCall(_LOADED[key])
 
@@ -199,16 +253,15 @@ def load_step(library):
     return ca.external(STEP_NAME, str(library))
 
 
-def build_example(out_dir):
-    """Compile and run the example; returns its parsed output."""
+def build_example(out_dir, kernels=()):
+    """Compile and run the example, with the ``kernels`` of :func:`generate`; returns its parsed output."""
     cc = compiler()
     if cc is None:
         raise RuntimeError("no C compiler (cc, gcc or clang) on PATH")
     out = Path(out_dir)
     exe = out / "example"
-    subprocess.run(
-        [cc, "-O2", "-o", str(exe), str(out / "example.c"), str(out / SOURCE), "-lm"], check=True, cwd=out
-    )
+    sources = [str(out / "example.c"), str(out / SOURCE), *map(str, kernels)]
+    subprocess.run([cc, *CFLAGS, "-o", str(exe), *sources, "-lm"], check=True, cwd=out)
     text = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
     parsed = {}
     for line in text.splitlines():

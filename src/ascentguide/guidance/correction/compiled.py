@@ -20,6 +20,7 @@ import casadi as ca
 from ...model.problem import U_SCALE, X_OFFSET, X_SCALE
 from ...model.trajectory import TIME_UNIT_S, simpson, simpson_first_half
 from .smoothed import COST_SCALE
+from .tpbvp import plain_map
 
 #: names of the cycle function's inputs and outputs
 CYCLE_INPUTS = ("Z", "Wp", "Lam", "grid", "s", "points", "moved", "z_c", "p", "eta_prev", "tilt", "shift")
@@ -111,14 +112,16 @@ def time_function(problem, span, nodes):
     return ca.Function("plan_time", [Z, Wp, p, s], [ca.horzcat(*tau) * TIME_UNIT_S])
 
 
-def cycle_function(smoothed, problem, options):
+def cycle_function(smoothed, problem, options, mapper=plain_map):
     """The whole cycle as one CasADi function: inputs :data:`CYCLE_INPUTS`, outputs :data:`CYCLE_OUTPUTS`.
+
+    ``mapper`` maps the step's pointwise functions (:meth:`.tpbvp.LinearTPBVP.step_function`).
 
     ``Z_new``, ``Wp_new``, ``Lam_new`` are the updated plan, or the re-based
     one if the step was rejected; ``stats`` as the step function's.
     """
     tp, N = smoothed.tpbvp, options.nodes
-    step = tp.step_function(options)
+    step = tp.step_function(options, mapper=mapper)
     rebase = rebase_function(tp.nz, tp.nw, N, smoothed.span)
     plan_time = time_function(problem, smoothed.span, N)
     Z, Wp = ca.MX.sym("Z", tp.nz, N + 1), ca.MX.sym("Wp", tp.nw, 2 * N + 1)

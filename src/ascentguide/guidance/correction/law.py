@@ -38,6 +38,7 @@ from .compiled import cycle_function
 from .linesearch import backtrack, peak_filter, penalty_weight
 from .options import CorrectionOptions
 from .smoothed import COST_SCALE, scaled_samples, smoothed_problem
+from .tpbvp import plain_map
 
 #: names of the compiled step's inputs, in order (see :meth:`CorrectionGuidance.step_inputs`)
 STEP_INPUTS = ("Z", "Wp", "Lam", "z_c", "p", "s", "eta_prev", "tilt", "shift")
@@ -127,7 +128,8 @@ class CorrectionGuidance:
         if self.options.backend == "c":
             if codegen.compiler() is None:
                 raise ValueError("backend 'c' needs a C compiler (cc, gcc or clang) on PATH; use 'casadi'")
-            self._cycle = codegen.compiled(cycle_function(self.smoothed, problem, self.options))
+            cycle = cycle_function(self.smoothed, problem, self.options, codegen.lanes_map)
+            self._cycle = codegen.compiled(cycle)
         elif self.options.backend != "casadi":
             raise ValueError(f"backend must be 'casadi' or 'c', got {self.options.backend!r}")
 
@@ -178,10 +180,16 @@ class CorrectionGuidance:
         self._plan_trajectory = (self._plan, traj)
         return traj
 
-    def step_function(self):
-        """The whole correction step as one CasADi function, inputs :data:`STEP_INPUTS`."""
-        o = self.options
-        return self.tpbvp.step_function(o)
+    def step_function(self, vectorised=None):
+        """The whole correction step as one CasADi function, inputs :data:`STEP_INPUTS`.
+
+        ``vectorised``: its pointwise functions as the vectorised C kernels of
+        :func:`~ascentguide.guidance.codegen.lanes_map` (bit-identical to
+        CasADi's map); by default wherever a C compiler is found.
+        """
+        if vectorised is None:
+            vectorised = codegen.compiler() is not None
+        return self.tpbvp.step_function(self.options, mapper=codegen.lanes_map if vectorised else plain_map)
 
     def step_inputs(self, navigation_state_si):
         """The step function's inputs at a navigation state (the plan re-based there), by name."""

@@ -39,6 +39,15 @@ from .linesearch import Symbolic, backtrack, peak_filter, penalty_weight
 SCHEMES = ("simpson", "hermite-simpson")
 
 
+def plain_map(function, n, shared=()):
+    """CasADi's own ``function.map(n)``; inputs in ``shared`` may be given once (one column).
+
+    The default of the ``mapper`` arguments below; :func:`ascentguide.guidance.codegen.lanes_map`
+    is the vectorised C alternative for compiled steps.
+    """
+    return function.map(n)
+
+
 class LinearTPBVP:
     """Compiled functions of the discretised linear TPBVP for one N and scheme.
 
@@ -147,6 +156,21 @@ class LinearTPBVP:
         untilted = ca.substitute(ca.vertcat(*[ca.vec(b) for b in light]), tilt, ca.SX.zeros(nz + nw))
         self.point_light = ca.Function("point_light", [z, w, lam, p], [ca.densify(ca.cse(untilted))])
 
+    def _linearise_function(self, mapper):
+        """``linearise``, the point function mapped over the points by ``mapper`` (:func:`plain_map`)."""
+        N, nz, nw = self.N, self.nz, self.nw
+        Z, Wp, Lam = ca.MX.sym("Z", nz, N + 1), ca.MX.sym("Wp", nw, 2 * N + 1), ca.MX.sym("Lam", nz, N + 1)
+        p, s, T = ca.MX.sym("p", self.np_), ca.MX.sym("s", N + 1), ca.MX.sym("tilt", nz + nw, 2 * N + 1)
+        Zall, Lall, Zm = self._all_points(Z, Wp, Lam, p, s)
+        blocks = mapper(self.point, 2 * N + 1, (3,))(Zall, Wp, Lall, p, T)
+        return ca.Function("linearise", [Z, Wp, Lam, p, s, T], [blocks, Zm])
+
+    def _all_points(self, Z, Wp, Lam, p, s):
+        """States and costates at the nodes and midpoints, interleaved; and the midpoint states."""
+        Zm = self._midpoints(Z, self.F.map(self.N + 1)(Z, Wp[:, ::2], p), s[1:] - s[:-1])
+        Lm = 0.5 * (Lam[:, :-1] + Lam[:, 1:])
+        return self._interleave(Z, Zm), self._interleave(Lam, Lm), Zm
+
     def unpack(self, column, shapes=None):
         """The point function's packed column as its blocks (f, g, their derivatives, ...)."""
         out, k = [], 0
@@ -170,15 +194,9 @@ class LinearTPBVP:
         Lam = ca.MX.sym("Lam", nz, N + 1)
         p = ca.MX.sym("p", self.np_)
         s = ca.MX.sym("s", N + 1)
-        T = ca.MX.sym("tilt", nz + nw, 2 * N + 1)
-        h = s[1:] - s[:-1]
-        Fn = F.map(N + 1)(Z, Wp[:, ::2], p)
-        Zm = self._midpoints(Z, Fn, h)
-        Lm = 0.5 * (Lam[:, :-1] + Lam[:, 1:])
-        Zall, Lall = self._interleave(Z, Zm), self._interleave(Lam, Lm)
-        blocks = self.point.map(2 * N + 1)(Zall, Wp, Lall, p, T)
         #: (Z, W at all points, Lambda, p, s, tilt) -> derivative blocks at all points
-        self.linearise = ca.Function("linearise", [Z, Wp, Lam, p, s, T], [blocks, Zm])
+        self.linearise = self._linearise_function(plain_map)
+        Zall, Lall, _ = self._all_points(Z, Wp, Lam, p, s)
         #: (Z, W, Lambda, p, s) -> f, g_z, f_z, mask, dw_pin, free H_w at all points, untilted
         self.first_derivatives = ca.Function(
             "first_derivatives",
@@ -362,33 +380,24 @@ class LinearTPBVP:
         tilt = ca.SX.sym("tilt", nz + nw)
         # f and g share the atmosphere and the aerodynamics: one function, CSE'd
         g = G(z, w, pp) - ca.dot(tilt, ca.vertcat(z, w))
-        FG = ca.Function("FG", [z, w, pp, tilt], [ca.cse(ca.vertcat(F(z, w, pp), g))])
-        Z = ca.MX.sym("Z", nz, N + 1)
-        Wp = ca.MX.sym("Wp", nw, 2 * N + 1)
+        self._fg = ca.Function("FG", [z, w, pp, tilt], [ca.cse(ca.vertcat(F(z, w, pp), g))])
+        self._W = W
+        Z, Wp = ca.MX.sym("Z", nz, N + 1), ca.MX.sym("Wp", nw, 2 * N + 1)
         zc, p, s = ca.MX.sym("zc", nz), ca.MX.sym("p", self.np_), ca.MX.sym("s", N + 1)
         T, shift = ca.MX.sym("tilt", nz + nw, 2 * N + 1), ca.MX.sym("shift", nz, N + 1)
         h = s[1:] - s[:-1]
-        FGn = FG.map(N + 1)(Z, Wp[:, ::2], p, T[:, ::2])
-        Fn, Gn = FGn[:nz, :], FGn[nz:, :]
-        Zm = self._midpoints(Z, Fn, h)
-        FGm = FG.map(N)(Zm, Wp[:, 1::2], p, T[:, 1::2])
-        Fm, Gm = FGm[:nz, :], FGm[nz:, :]
+        cost, *l1 = self._merit_terms(Z, Wp, zc, p, s, T, shift, plain_map)
+        #: (Z, W, z_c, p, s, tilt, shift) -> (cost, |defects|_1, |W|_1, |z_0 - z_c|_1)
+        self.merit = ca.Function("merit", [Z, Wp, zc, p, s, T, shift], [cost, *l1])
+        y = ca.vertcat(ca.vec(Z), ca.vec(Wp))
+        d = ca.MX.sym("d", y.numel())
+        #: directional derivative of the cost along d = [vec dZ; vec dW]
+        self.cost_derivative = ca.Function("dcost", [Z, Wp, p, s, T, shift, d], [ca.jtimes(cost, y, d)])
         hr = ca.repmat(h.T, nz, 1)
 
         def simpson_defects(Fn, Fm):  # per segment
             return Z[:, 1:] - Z[:, :-1] - simpson(hr, Fn[:, :-1], Fm, Fn[:, 1:])
 
-        defects = simpson_defects(Fn, Fm) - shift[:, :N]
-        cost = ca.sum2(simpson(h.T, Gn[:, :-1], Gm, Gn[:, 1:])) + ca.dot(shift[:, N], Z[:, N])
-        w_end = W(Z[:, N])
-        init = Z[:, 0] - zc
-        y = ca.vertcat(ca.vec(Z), ca.vec(Wp))
-        d = ca.MX.sym("d", y.numel())
-        l1 = ca.sum1(ca.fabs(ca.vec(defects))), ca.sum1(ca.fabs(w_end)), ca.sum1(ca.fabs(init))
-        #: (Z, W, z_c, p, s, tilt, shift) -> (cost, |defects|_1, |W|_1, |z_0 - z_c|_1)
-        self.merit = ca.Function("merit", [Z, Wp, zc, p, s, T, shift], [cost, *l1])
-        #: directional derivative of the cost along d = [vec dZ; vec dW]
-        self.cost_derivative = ca.Function("dcost", [Z, Wp, p, s, T, shift, d], [ca.jtimes(cost, y, d)])
         # the same defects from F alone, unshifted, with the midpoint states
         Fn_only = F.map(N + 1)(Z, Wp[:, ::2], p)
         Zm_only = self._midpoints(Z, Fn_only, h)
@@ -396,8 +405,36 @@ class LinearTPBVP:
         #: defects per segment (unshifted) and the midpoint states
         self.defects = ca.Function("defects", [Z, Wp, p, s], [simpson_defects(Fn_only, Fm_only), Zm_only])
 
+    def _merit_function(self, mapper):
+        """``merit`` with f and g mapped over the points by ``mapper`` (see :func:`plain_map`)."""
+        N, nz, nw = self.N, self.nz, self.nw
+        Z, Wp = ca.MX.sym("Z", nz, N + 1), ca.MX.sym("Wp", nw, 2 * N + 1)
+        zc, p, s = ca.MX.sym("zc", nz), ca.MX.sym("p", self.np_), ca.MX.sym("s", N + 1)
+        T, shift = ca.MX.sym("tilt", nz + nw, 2 * N + 1), ca.MX.sym("shift", nz, N + 1)
+        terms = self._merit_terms(Z, Wp, zc, p, s, T, shift, mapper)
+        return ca.Function("merit", [Z, Wp, zc, p, s, T, shift], list(terms))
+
+    def _merit_terms(self, Z, Wp, zc, p, s, T, shift, mapper):
+        """The merit's cost and L1 norms as expressions of its inputs."""
+        N, nz = self.N, self.nz
+        h = s[1:] - s[:-1]
+        FGn = mapper(self._fg, N + 1, (2,))(Z, Wp[:, ::2], p, T[:, ::2])
+        Fn, Gn = FGn[:nz, :], FGn[nz:, :]
+        Zm = self._midpoints(Z, Fn, h)
+        FGm = mapper(self._fg, N, (2,))(Zm, Wp[:, 1::2], p, T[:, 1::2])
+        Fm, Gm = FGm[:nz, :], FGm[nz:, :]
+        hr = ca.repmat(h.T, nz, 1)
+        defects = Z[:, 1:] - Z[:, :-1] - simpson(hr, Fn[:, :-1], Fm, Fn[:, 1:]) - shift[:, :N]
+        cost = ca.sum2(simpson(h.T, Gn[:, :-1], Gm, Gn[:, 1:])) + ca.dot(shift[:, N], Z[:, N])
+        l1 = (
+            ca.sum1(ca.fabs(ca.vec(defects))),
+            ca.sum1(ca.fabs(self._W(Z[:, N]))),
+            ca.sum1(ca.fabs(Z[:, 0] - zc)),
+        )
+        return (cost, *l1)
+
     # -- the whole correction step as one function (for code generation) ---
-    def step_function(self, options, solver="lu"):
+    def step_function(self, options, solver="lu", mapper=plain_map):
         """One correction step, linearise to update, as a single CasADi function.
 
         The same algorithm as :meth:`CorrectionGuidance.step`, the same eta
@@ -405,7 +442,9 @@ class LinearTPBVP:
         trials short-circuit: trial m is evaluated only if trial m - 1
         failed). The linear solve: ``"lu"``, the banded LU with static pivots
         (:attr:`linear_solve`, straight-line C), or a CasADi linear solver
-        plugin that generates C, such as ``"qr"`` (its sparse QR).
+        plugin that generates C, such as ``"qr"`` (its sparse QR). ``mapper``
+        maps the pointwise functions over the points (:func:`plain_map`, or
+        the vectorised C of :func:`ascentguide.guidance.codegen.lanes_map`).
 
         Inputs ``(Z, Wp, Lam, z_c, p, s, eta_prev, tilt, shift)``; outputs
         ``(Z_new, Wp_new, Lam_new, stats)`` with ``stats = [step, eta, penalty,
@@ -416,7 +455,8 @@ class LinearTPBVP:
         Lam, zc = ca.MX.sym("Lam", nz, N + 1), ca.MX.sym("zc", nz)
         p, s, eta_prev = ca.MX.sym("p", self.np_), ca.MX.sym("s", N + 1), ca.MX.sym("eta_prev")
         T, shift = ca.MX.sym("tilt", nz + nw, 2 * N + 1), ca.MX.sym("shift", nz, N + 1)
-        blocks, _ = self.linearise(Z, Wp, Lam, p, s, T)
+        linearise = self.linearise if mapper is plain_map else self._linearise_function(mapper)
+        blocks, _ = linearise(Z, Wp, Lam, p, s, T)
         A, b = self.assemble(blocks, Z, zc, s, shift)
         X = self.linear_solve(A, b) if solver == "lu" else ca.solve(A, b, solver)
         dz, lam_new, dw = self.recover(blocks, Z, zc, s, shift, X)
@@ -429,7 +469,8 @@ class LinearTPBVP:
         penalty = cost + eta * violation
         delta_p = dcost - eta * violation
         descent = ca.logic_and(delta_p < 0, finite)
-        search = self._line_search_function(options)
+        merit = self.merit if mapper is plain_map else self._merit_function(mapper)
+        search = self._line_search_function(options, merit)
         chosen = search(Z, Wp, dz, dw, zc, p, s, T, shift, eta, penalty, delta_p, descent)
         step = chosen[0]
         hu = ca.if_else(finite, ca.mmax(ca.fabs(blocks[-nw:, :])), ca.inf)
@@ -442,7 +483,7 @@ class LinearTPBVP:
             ["Z_new", "Wp_new", "Lam_new", "stats"],
         )
 
-    def _line_search_function(self, options):
+    def _line_search_function(self, options, merit):
         """The step's line search as a function of its own inputs (the direction among them).
 
         CasADi's short-circuiting ``if_else`` builds each branch as a function
@@ -461,7 +502,7 @@ class LinearTPBVP:
         eta, penalty, delta_p, descent = (ca.MX.sym(n) for n in ("eta", "penalty", "delta_p", "descent"))
 
         def trial_penalty(step):
-            c_t, d_t, w_t, i_t = self.merit(Z + step * dz, Wp + step * dw, zc, p, s, T, shift)
+            c_t, d_t, w_t, i_t = merit(Z + step * dz, Wp + step * dw, zc, p, s, T, shift)
             return c_t + eta * (d_t + w_t + i_t)
 
         admissible = None

@@ -1,0 +1,76 @@
+"""The vectorised C map (guidance.simd, codegen.lanes_map) against CasADi's own map."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ascentguide.guidance import codegen
+
+pytestmark = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on PATH")
+
+
+def every_operation():
+    """An SX function using each operation the kernel writes, on a shared and a mapped input."""
+    x, y = ca.SX.sym("x", 3), ca.SX.sym("y", 2)
+    a, b, c = x[0], x[1], x[2]
+    out = [
+        a + b - c * y[0] / y[1],
+        -a,
+        a**2,
+        2 * b,
+        1 / c,
+        ca.if_else(a < b, c, 0.0),
+        ca.if_else(a <= y[0], 1.0, 2.0),
+        ca.logic_and(a == b, c != 0),
+        ca.logic_or(a > 1, ca.logic_not(b)),
+        ca.exp(a),
+        ca.log(ca.fabs(b) + 1),
+        ca.log1p(ca.fabs(c)),
+        ca.expm1(a),
+        ca.sqrt(ca.fabs(a)),
+        ca.sin(a) * ca.cos(b) + ca.tan(c / 10),
+        ca.tanh(b) + ca.atan(c),
+        ca.sign(a - b),
+        ca.fabs(b) ** y[0],
+        ca.fabs(a) ** 2.5,
+        ca.fmax(a, b) + ca.fmin(b, c),
+        ca.atan2(a, b) + ca.hypot(b, c),
+    ]
+    return ca.Function("every", [x, y], [ca.vertcat(*out), a * y[1]])
+
+
+def test_lanes_map_is_bit_identical_to_casadis_map(tmp_path):
+    # Each lane runs the scalar code's operations in the same order and libm's own functions,
+    # so the results agree to the bit (0.0 difference) with CasADi's virtual machine,
+    # including NaN and inf where the inputs make them; n = 7 leaves a part-filled vector.
+    f = every_operation()
+    n = 7
+    kernel = codegen.lanes_map(f, n, shared=(1,), cache_dir=tmp_path)
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(3, n))
+    x[:, 2] = [1.0, 1.0, 0.0]  # equal entries: the comparisons' edge
+    x[1, 3] = 0.0  # log1p, division and logic at zero
+    x[0, 4] = np.nan
+    y = np.array([[1.5], [-0.5]])
+    want = [np.asarray(v) for v in f.map(n)(x, y)]
+    got = [np.asarray(v) for v in kernel(x, y)]
+    for w, g in zip(want, got):
+        assert w.shape == g.shape
+        assert np.array_equal(w, g, equal_nan=True)
+    assert np.isnan(want[0][:, 4]).any()  # the NaN went through
+
+
+def test_a_step_with_kernels_links_them_into_its_library(tmp_path):
+    # codegen.compiled finds the kernels an MX function calls and compiles them into its
+    # library; the loaded function equals the virtual machine's evaluation to the bit.
+    f = every_operation()
+    kernel = codegen.lanes_map(f, 5, shared=(1,), cache_dir=tmp_path)
+    X, y = ca.MX.sym("X", 3, 5), ca.MX.sym("y", 2)
+    outer = ca.Function("outer_with_kernel", [X, y], [2 * kernel(X, y)[0] + 1])
+    assert list(codegen.kernels_of(outer)) == [kernel.name()]
+    library = codegen.compiled(outer, cache_dir=tmp_path)
+    x = np.random.default_rng(4).normal(size=(3, 5))
+    yv = np.array([0.3, 0.7])
+    (got,) = library.outputs(x, yv)
+    want = np.asarray(outer(x, yv))
+    assert np.array_equal(np.asarray(got).reshape(want.shape, order="F"), want)

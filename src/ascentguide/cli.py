@@ -261,7 +261,8 @@ def _cmd_codegen(args, scenario):
     files = codegen.generate(args.out, law, si_from_normalised(nominal.vehicle, nominal.x0))
     _say(
         args,
-        f"wrote {files['source']}, {files['header']}, {files['example']}, example_data.h and Makefile",
+        f"wrote {files['source']}, {files['header']}, {len(files['kernels'])} vectorised kernels, "
+        f"{files['example']}, example_data.h and Makefile",
         f"build and run the example: cd {args.out} && make && ./example",
     )
     return 0

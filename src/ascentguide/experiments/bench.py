@@ -258,7 +258,10 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
         # output objects around it are the CasADi path's and are reported apart.
         result["correction_c_ms"] = _summary([1e3 * r.status.time_s["compiled_step"] for r in res_b])
         result["correction_c_with_python_wrapper_ms"] = _summary(ms_b)
-        result["correction_c_in_c_loop_ms"] = float(example["microseconds_per_step"][0]) / 1e3
+        result["correction_c_in_c_loop_ms"] = {
+            key: float(example[f"microseconds_per_step{suffix}"][0]) / 1e3
+            for key, suffix in (("median", "_median"), ("mean", ""), ("min", "_min"))
+        }
         law_b = correction()
         law_b.use_compiled_step(compiled)
         result["c_matches_python_per_cycle_max_relative"] = _per_cycle_match(correction(), law_b, states)
@@ -297,7 +300,7 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
     }
     if "correction_c_ms" in result:
         flat["correction_c_ms_median"] = result["correction_c_ms"]["median"]
-        flat["correction_c_loop_ms_median"] = result["correction_c_in_c_loop_ms"]
+        flat["correction_c_loop_ms_median"] = result["correction_c_in_c_loop_ms"]["median"]
         flat["ratio_ipopt_over_correction_c"] = (
             result["ipopt_ms"]["median"] / result["correction_c_ms"]["median"]
         )
@@ -334,7 +337,8 @@ def format_report(r):
         out.append(line("(b) correction, generated C call", r["correction_c_ms"]))
         out.append(line("    with the Python wrapper", r["correction_c_with_python_wrapper_ms"]))
         out.append(
-            f"      in a pure C loop: {1e3 * r['correction_c_in_c_loop_ms']:.1f} us per step; "
+            f"      in a pure C loop: {1e3 * r['correction_c_in_c_loop_ms']['median']:.1f} us per step "
+            f"(median of 2000 calls; min {1e3 * r['correction_c_in_c_loop_ms']['min']:.1f}); "
             f"matches (a) per cycle to {r['c_matches_python_per_cycle_max_relative']:.1e} relative"
         )
         out.append(

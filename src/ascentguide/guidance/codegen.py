@@ -56,9 +56,15 @@ def _c_array(name, values):
 
 EXAMPLE = r"""/* One correction step of ascentguide, from generated C.  Build: make; run: ./example */
 #include <stdio.h>
+#include <stdlib.h>
 #include <time.h>
 #include "ascentguide_step.h"
 #include "example_data.h"
+
+static int by_value(const void *a, const void *b) {
+  double x = *(const double *)a, y = *(const double *)b;
+  return (x > y) - (x < y);
+}
 
 int main(void) {
   static const casadi_real eta_prev[1] = {ETA_PREV};
@@ -88,18 +94,25 @@ int main(void) {
   for (unsigned i = 0; i < sizeof wp_new / sizeof wp_new[0]; ++i) printf(" %.17g", wp_new[i]);
   printf("\nLam_new");
   for (unsigned i = 0; i < sizeof lam_new / sizeof lam_new[0]; ++i) printf(" %.17g", lam_new[i]);
-  const int repeats = 2000;
-  struct timespec t0, t1;
-  clock_gettime(CLOCK_MONOTONIC, &t0);
-  for (int k = 0; k < repeats; ++k) {
+  /* Each call timed on its own: the median is robust to the other work of a shared machine. */
+  enum { REPEATS = 2000 };
+  static double us[REPEATS];
+  double total = 0;
+  for (int k = 0; k < REPEATS; ++k) {
+    struct timespec t0, t1;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
     arg[0] = Z; arg[1] = WP; arg[2] = LAM; arg[3] = ZC; arg[4] = P; arg[5] = S; arg[6] = eta_prev;
     arg[7] = TILT; arg[8] = SHIFT;
     res[0] = z_new; res[1] = wp_new; res[2] = lam_new; res[3] = stats;
     correction_step(arg, res, iw, w, 0);
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    us[k] = ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / 1e3;
+    total += us[k];
   }
-  clock_gettime(CLOCK_MONOTONIC, &t1);
-  double us = ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / 1e3 / repeats;
-  printf("\nmicroseconds_per_step %.3f\n", us);
+  qsort(us, REPEATS, sizeof us[0], by_value);
+  printf("\nmicroseconds_per_step %.3f\n", total / REPEATS);
+  printf("microseconds_per_step_median %.3f\n", us[REPEATS / 2]);
+  printf("microseconds_per_step_min %.3f\n", us[0]);
   return 0;
 }
 """

@@ -83,9 +83,15 @@ typedef long long ag_m __attribute__((vector_size({width})));
 """
 
 _INTERFACE = """
+/* CasADi passes no array for an input of zeros or an output it does not want */
+static const casadi_real {name}_zeros[{most_in}];
 int {name}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {{
-  int k0;
-  for (k0 = 0; k0 < {n}; k0 += {lanes}) {name}_block(arg, res, k0);
+  const casadi_real* in[{n_in}];
+  casadi_real* out[{n_out}];
+  int i, k0;
+  for (i = 0; i < {n_in}; ++i) in[i] = arg[i] ? arg[i] : {name}_zeros;
+  for (i = 0; i < {n_out}; ++i) out[i] = res[i] ? res[i] : w;
+  for (k0 = 0; k0 < {n}; k0 += {lanes}) {name}_block(in, out, k0);
   return 0;
 }}
 int {name}_checkout(void) {{ return 0; }}
@@ -105,7 +111,7 @@ int {name}_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casad
   if (sz_arg) *sz_arg = {n_in};
   if (sz_res) *sz_res = {n_out};
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = {most_out};
   return 0;
 }}
 """
@@ -139,11 +145,10 @@ def lanes_source(function, name, n, shared=()):
             line = f"w[{o[0]}] = (ag_v){{0}} + {function.instruction_constant(i)!r};"
         elif op == ca.OP_INPUT:
             stride = 0 if a[0] in shared else function.nnz_in(a[0])
-            value = f"arg[{a[0]}][{a[1]} + {stride} * k[j]]"
-            line = each + f"w[{o[0]}][j] = arg[{a[0]}] ? {value} : 0;"  # CasADi: no array, zeros
+            line = each + f"w[{o[0]}][j] = arg[{a[0]}][{a[1]} + {stride} * k[j]];"
         elif op == ca.OP_OUTPUT:
             at = f"res[{o[0]}][{o[1]} + {function.nnz_out(o[0])} * (k0 + j)]"
-            line = each + f"if (res[{o[0]}] && k0 + j < {n}) {at} = w[{a[0]}][j];"  # no array: not wanted
+            line = each + f"if (k0 + j < {n}) {at} = w[{a[0]}][j];"
         elif op in _ARITHMETIC:
             line = f"w[{o[0]}] = {_ARITHMETIC[op].format(*v)};"
         elif op in _LOGIC:
@@ -171,6 +176,8 @@ def lanes_source(function, name, n, shared=()):
         name=name,
         n=n,
         lanes=LANES,
+        most_in=max(r * c for r, c in shapes_in),
+        most_out=max(r * c for r, c in shapes_out),
         n_in=function.n_in(),
         n_out=function.n_out(),
         sparsity="\n".join(sparsity),

@@ -65,11 +65,8 @@ def smoothed_problem(problem, options):
         held = [sum(softplus_curvature_deficit(y, aj) for y, aj in pair) for pair in outside]
         curvature = ca.Function("held", [w], [o.control_weight * ca.diag(ca.vertcat(*held))])
     q_nodes = q_ratio.map(o.nodes + 1)
-    peak = None
-    if o.q_filter:  # the filter's margin is the smoothing's width, 1 / sharpness
-        Z = ca.SX.sym("Z", z.numel(), o.nodes + 1)
-        peak = ca.Function("q_peak", [Z, p], [ca.mmax(q_nodes(Z, p))])
-    tpbvp = LinearTPBVP(F, G, W, o.nodes, o.scheme, o.huu_floor, pin, curvature, peak, 1.0 / o.sharpness)
+    filtered = q_ratio if o.q_filter else None  # the filter's margin is the smoothing's width
+    tpbvp = LinearTPBVP(F, G, W, o.nodes, o.scheme, o.huu_floor, pin, curvature, filtered, 1.0 / o.sharpness)
     return SmoothedProblem(tpbvp, q_ratio, q_nodes, float(w_lo[0]), span)
 
 

@@ -74,9 +74,10 @@ class LinearTPBVP:
         ``w -> nw x nw``, added to H_ww before the floor: a curvature the
         exact Hessian lacks (see :class:`.options.CorrectionOptions`). Like
         the floor it changes the direction, not the fixed point.
-    peak : casadi.Function, optional
-        ``(Z at the nodes, p) -> the largest path-constraint ratio``: given,
-        the line search filters its trials on it (:func:`.linesearch.peak_filter`).
+    path_ratio : casadi.Function, optional
+        ``(z, p) -> a path constraint's ratio`` at one point (``q / q_max - 1``):
+        given, the line search filters its trials on its largest value at the
+        nodes, :attr:`peak` (:func:`.linesearch.peak_filter`).
     peak_margin : float
         The ratio up to which the filter lets a trial lift the peak.
     """
@@ -91,7 +92,7 @@ class LinearTPBVP:
         huu_floor=1e-3,
         pin=None,
         curvature=None,
-        peak=None,
+        path_ratio=None,
         peak_margin=0.0,
     ):
         if scheme not in SCHEMES:
@@ -101,7 +102,9 @@ class LinearTPBVP:
         self.nW = W.size1_out(0)
         self.n_points = 2 * nodes + 1
         self.n_unknowns = 2 * self.nz * (nodes + 1) + self.nW
-        self.F, self.G, self.peak, self.peak_margin = F, G, peak, peak_margin
+        self.F, self.G, self.path_ratio, self.peak_margin = F, G, path_ratio, peak_margin
+        #: (Z, p) -> the largest path-constraint ratio at the nodes, or None
+        self.peak = None if path_ratio is None else self._peak_function(plain_map)
         zN = ca.SX.sym("zN", self.nz)
         #: z(s_f) -> (W, W_z): the terminal conditions and their Jacobian
         self._terminal = ca.Function("terminal", [zN], [W(zN), ca.jacobian(W(zN), zN)])
@@ -164,6 +167,12 @@ class LinearTPBVP:
         Zall, Lall, Zm = self._all_points(Z, Wp, Lam, p, s)
         blocks = mapper(self.point, 2 * N + 1, (3,))(Zall, Wp, Lall, p, T)
         return ca.Function("linearise", [Z, Wp, Lam, p, s, T], [blocks, Zm])
+
+    def _peak_function(self, mapper):
+        """``peak``, the path ratio mapped over the nodes by ``mapper`` (:func:`plain_map`)."""
+        Z, p = ca.MX.sym("Z", self.nz, self.N + 1), ca.MX.sym("p", self.np_)
+        ratios = mapper(self.path_ratio, self.N + 1, (1,))(Z, p)
+        return ca.Function("q_peak", [Z, p], [ca.mmax(ratios)])
 
     def _all_points(self, Z, Wp, Lam, p, s):
         """States and costates at the nodes and midpoints, interleaved; and the midpoint states."""
@@ -469,8 +478,12 @@ class LinearTPBVP:
         penalty = cost + eta * violation
         delta_p = dcost - eta * violation
         descent = ca.logic_and(delta_p < 0, finite)
-        merit = self.merit if mapper is plain_map else self._merit_function(mapper)
-        search = self._line_search_function(options, merit)
+        if mapper is plain_map:
+            merit, peak = self.merit, self.peak
+        else:
+            merit = self._merit_function(mapper)
+            peak = None if self.peak is None else self._peak_function(mapper)
+        search = self._line_search_function(options, merit, peak)
         chosen = search(Z, Wp, dz, dw, zc, p, s, T, shift, eta, penalty, delta_p, descent)
         step = chosen[0]
         hu = ca.if_else(finite, ca.mmax(ca.fabs(blocks[-nw:, :])), ca.inf)
@@ -483,7 +496,7 @@ class LinearTPBVP:
             ["Z_new", "Wp_new", "Lam_new", "stats"],
         )
 
-    def _line_search_function(self, options, merit):
+    def _line_search_function(self, options, merit, peak):
         """The step's line search as a function of its own inputs (the direction among them).
 
         CasADi's short-circuiting ``if_else`` builds each branch as a function
@@ -506,9 +519,8 @@ class LinearTPBVP:
             return c_t + eta * (d_t + w_t + i_t)
 
         admissible = None
-        if self.peak is not None:
-            peak_now, margin = self.peak(Z, p), self.peak_margin
-            admissible = peak_filter(peak_now, lambda l: self.peak(Z + l * dz, p), margin, Symbolic)
+        if peak is not None:
+            admissible = peak_filter(peak(Z, p), lambda l: peak(Z + l * dz, p), self.peak_margin, Symbolic)
         searched = backtrack(penalty, delta_p, trial_penalty, options, Symbolic, admissible)
         chosen = ca.if_else(descent, searched, ca.vertcat(0.0, penalty, 0.0), True)
         inputs = [Z, Wp, dz, dw, zc, p, s, T, shift, eta, penalty, delta_p, descent]

@@ -45,7 +45,7 @@ from .simd import lanes_source
 STEP_NAME = "correction_step"
 SOURCE = "ascentguide_step.c"
 #: no contraction into fused multiply-adds: the C must round like CasADi's virtual machine
-CFLAGS = ("-O2", "-ffp-contract=off")
+CFLAGS = ("-O3", "-ffp-contract=off")
 
 
 def _c_array(name, values):
@@ -117,7 +117,7 @@ int main(void) {
 }
 """
 
-MAKEFILE = """CFLAGS ?= -O2 -ffp-contract=off
+MAKEFILE = """CFLAGS ?= -O3 -ffp-contract=off
 SOURCES = ascentguide_step.c {kernels}
 example: example.c $(SOURCES) ascentguide_step.h example_data.h
 \t$(CC) $(CFLAGS) -o example example.c $(SOURCES) -lm

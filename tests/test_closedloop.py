@@ -318,3 +318,36 @@ def test_air_data_corrects_the_models_density_and_holds_the_q_limit(setup):
         dense, "dense", "tracking", reference, navigation=Navigation(air_data_q_std=0.01, seed=3)
     )
     assert tracked.outcome in ("pass", "terminal_miss", "q_exceeded")
+
+
+def test_an_overrun_is_judged_by_the_steps_processor_time_not_the_wall_clock(setup):
+    # A cycle is late when its step uses more processor time than the 0.3 s cycle. A step that
+    # waits 0.5 s (a loaded machine's other work, here a sleep) is not late; one that computes
+    # for 0.35 s is, once, and its command is not flown. Both measured on the thread's clock.
+    import time
+
+    scenario, nominal, reference = setup
+    options = dataclasses.replace(assemble.flight_options(scenario), max_time_s=3.0)
+
+    class Slow:
+        def __init__(self, pause):
+            self.law, _ = assemble.make_law("tracking", scenario, nominal, reference)
+            self.pause, self.calls = pause, 0
+
+        def step(self, x, time_s=None):
+            self.calls += 1
+            if self.calls == 3:
+                self.pause()
+            return self.law.step(x, time_s)
+
+    def spin(seconds=0.35):
+        end = time.thread_time() + seconds
+        while time.thread_time() < end:
+            pass
+
+    waited = fly(nominal, nominal, Slow(lambda: time.sleep(0.5)), _initial(reference), options)
+    computed = fly(nominal, nominal, Slow(spin), _initial(reference), options)
+    assert [c["status"] for c in waited.cycles].count("overrun") == 0
+    assert max(c["wall_ms"] for c in waited.cycles) >= 500.0
+    late = [c for c in computed.cycles if c["status"] == "overrun"]
+    assert len(late) == 1 and late[0]["cpu_ms"] >= 350.0

@@ -434,21 +434,23 @@ class _Guided:
             if command is not None:  # its prediction lands: it flies from now on
                 self.in_end_game = True
                 return False, command
-        w0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.thread_time()
         try:
             self.faults.guidance(t, self.law)
             result = self.law.step(solve_from, t + o.cycle_s * o.latency_cycles)
         except Exception as exc:  # a guidance exception is a bad cycle, never a lost flight
             result, error = None, f"{type(exc).__name__}: {exc}"
-        dt = time.perf_counter() - w0
+        dt, busy = time.perf_counter() - w0, time.thread_time() - c0
         wall["guidance"] += dt
-        record["wall_ms"] = 1e3 * dt
+        record["wall_ms"], record["cpu_ms"] = 1e3 * dt, 1e3 * busy
         if result is None:
             status = CycleStatus.FALLBACK
             record.update(message=f"exception: {error}", accepted=False)
         else:
             record.update(result.status.scalars())
-            status = CycleStatus.OVERRUN if dt > o.cycle_s else result.health.status
+            # Late is judged by the step's own processor time: the wall clock of a simulation
+            # also counts the other work of a shared machine, which made campaigns unrepeatable.
+            status = CycleStatus.OVERRUN if busy > o.cycle_s else result.health.status
         self._judge(status)
         if self.in_fallback or result is None:
             _mark(record, CycleStatus.FALLBACK)

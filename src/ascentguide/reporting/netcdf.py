@@ -21,7 +21,7 @@ SERIES = {
     "fuel_kg": ("kg", "fuel burnt"),
 }
 #: per-cycle status fields whose units are known; the rest are dimensionless
-CYCLE_UNITS = {"t_s": "s", "wall_ms": "ms", "fuel_kg": "kg", "q_max_pa": "Pa"}
+CYCLE_UNITS = {"t_s": "s", "wall_ms": "ms", "cpu_ms": "ms", "fuel_kg": "kg", "q_max_pa": "Pa"}
 FLAGS = {"accepted": "rejected accepted", "status_code": " ".join(CycleStatus)}
 
 

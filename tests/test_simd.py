@@ -74,3 +74,14 @@ def test_a_step_with_kernels_links_them_into_its_library(tmp_path):
     (got,) = library.outputs(x, yv)
     want = np.asarray(outer(x, yv))
     assert np.array_equal(np.asarray(got).reshape(want.shape, order="F"), want)
+
+
+def test_a_sparse_function_is_refused():
+    # The kernel indexes each input and output as a dense column: a sparse pattern would be
+    # read wrongly, so it is refused in one line rather than miscompiled.
+    from ascentguide.guidance.simd import lanes_source
+
+    x = ca.SX.sym("x", 2)
+    sparse = ca.Function("sparse", [x], [ca.diag(x)])  # a 2 x 2 output with 2 nonzeros
+    with pytest.raises(ValueError, match="dense inputs and outputs"):
+        lanes_source(sparse, "k", 3)

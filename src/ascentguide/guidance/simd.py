@@ -131,6 +131,10 @@ def lanes_source(function, name, n, shared=()):
     """
     if not function.is_a("SXFunction"):
         raise TypeError(f"lanes_source needs an SX function, got {function.class_name()}")
+    patterns = [function.sparsity_in(i) for i in range(function.n_in())]
+    patterns += [function.sparsity_out(i) for i in range(function.n_out())]
+    if not all(sp.is_dense() for sp in patterns):
+        raise ValueError(f"lanes_source needs dense inputs and outputs; {function.name()} has sparse ones")
     lines = [
         f"AG_CLONES static void {name}_block(const casadi_real** arg, casadi_real** res, int k0) {{",
         f"  ag_v w[{function.sz_w()}];",

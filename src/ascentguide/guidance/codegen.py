@@ -144,10 +144,7 @@ def generate(out_dir, guidance, navigation_state_si):
     if guidance.anchor is not None:  # the anchored guidance's offsets, from the anchor's samples
         cg.add(guidance.anchor.offsets_function)
     cg.generate(str(out) + "/")
-    kernels = []
-    for name, text in kernels_of(function).items():
-        kernels.append(out / f"{name}.c")
-        kernels[-1].write_text(text)
+    kernels = write_kernels(kernels_of(function), out)
     inputs = list(guidance.step_inputs(navigation_state_si).values())
     names = ("Z", "WP", "LAM", "ZC", "P", "S")
     data = "/* A recorded guidance input (scaled units, column-major). */\n"
@@ -189,6 +186,8 @@ CACHE_DIR = Path(os.environ.get("ASCENTGUIDE_CACHE", Path.home() / ".cache" / "a
 _LOADED = {}
 #: C sources of the vectorised kernels of :func:`lanes_map`, by function name
 _KERNELS = {}
+#: the kernels loaded in this process, by the hash of (function, n, shared)
+_LANES = {}
 
 
 def _key(text):
@@ -213,22 +212,35 @@ def lanes_map(function, n, shared=(), cache_dir=None):
     that function's generated C by :func:`compiled` and written beside it by
     :func:`generate`. Needs a C compiler.
     """
-    probe = lanes_source(function, "kernel", n, shared)
-    name = f"{function.name()}_lanes_{_key(probe)}"
-    source = lanes_source(function, name, n, shared)
-    _KERNELS[name] = source
+    memo = _key(function.serialize() + repr((n, tuple(shared), str(cache_dir))))
+    if memo in _LANES:
+        return _LANES[memo]
+    # Named by the hash of its own source, so that a changed emitter is compiled afresh.
+    unnamed = lanes_source(function, "ag_kernel", n, shared)
+    name = f"{function.name()}_lanes_{_key(unnamed)}"
+    _KERNELS[name] = unnamed.replace("ag_kernel", name)
 
     def build(tmp):
-        (tmp / f"{name}.c").write_text(source)
-        return compile_shared(tmp / f"{name}.c")
+        (source,) = write_kernels({name: _KERNELS[name]}, tmp)
+        return compile_shared(source)
 
-    return ca.external(name, str(_cached(f"{name}.so", build, cache_dir)))
+    _LANES[memo] = ca.external(name, str(_cached(f"{name}.so", build, cache_dir)))
+    return _LANES[memo]
 
 
 def kernels_of(function):
     """The :func:`lanes_map` kernels that ``function`` calls: ``{name: C source}``."""
     called = function.find_functions() if function.is_a("MXFunction") else []
     return {f.name(): _KERNELS[f.name()] for f in called if f.name() in _KERNELS}
+
+
+def write_kernels(kernels, directory):
+    """Write ``{name: C source}`` as ``directory/name.c``; returns the paths."""
+    paths = []
+    for name, text in kernels.items():
+        paths.append(Path(directory) / f"{name}.c")
+        paths[-1].write_text(text)
+    return paths
 
 
 def compiled(function, cache_dir=None):
@@ -250,10 +262,7 @@ def compiled(function, cache_dir=None):
         cg = ca.CodeGenerator(f"{function.name()}.c")
         cg.add(function)
         cg.generate(str(tmp) + "/")
-        extra = []
-        for name, text in kernels_of(function).items():
-            (tmp / f"{name}.c").write_text(text)
-            extra.append(tmp / f"{name}.c")
+        extra = write_kernels(kernels_of(function), tmp)
         return compile_shared(tmp / f"{function.name()}.c", extra=extra)
 
     library = _cached(f"{function.name()}_{key}.so", build, cache_dir)

@@ -39,19 +39,23 @@ def every_operation():
     return ca.Function("every", [x, y], [ca.vertcat(*out), a * y[1]])
 
 
-def test_lanes_map_is_bit_identical_to_casadis_map(tmp_path):
-    # Each lane runs the scalar code's operations in the same order and libm's own functions,
-    # so the results agree to the bit (0.0 difference) with CasADi's virtual machine,
-    # including NaN and inf where the inputs make them; n = 7 leaves a part-filled vector.
-    f = every_operation()
-    n = 7
-    kernel = codegen.lanes_map(f, n, shared=(1,), cache_dir=tmp_path)
+def edge_inputs(n=7):
+    """Random points with the comparisons' edges, zeros and a NaN among them."""
     rng = np.random.default_rng(3)
     x = rng.normal(size=(3, n))
     x[:, 2] = [1.0, 1.0, 0.0]  # equal entries: the comparisons' edge
     x[1, 3] = 0.0  # log1p, division and logic at zero
     x[0, 4] = np.nan
-    y = np.array([[1.5], [-0.5]])
+    return x, np.array([[1.5], [-0.5]])
+
+
+def test_the_exact_kernel_is_bit_identical_to_casadis_map(tmp_path):
+    # Each lane runs the scalar code's operations in the same order and libm's own functions,
+    # so the results agree to the bit (0.0 difference) with CasADi's virtual machine,
+    # including NaN and inf where the inputs make them; n = 7 leaves a part-filled vector.
+    f, n = every_operation(), 7
+    kernel = codegen.lanes_map(f, n, shared=(1,), cache_dir=tmp_path, exact=True)
+    x, y = edge_inputs(n)
     want = [np.asarray(v) for v in f.map(n)(x, y)]
     got = [np.asarray(v) for v in kernel(x, y)]
     for w, g in zip(want, got):
@@ -60,11 +64,35 @@ def test_lanes_map_is_bit_identical_to_casadis_map(tmp_path):
     assert np.isnan(want[0][:, 4]).any()  # the NaN went through
 
 
+#: rows of every_operation that call a libm function libmvec serves (exp ... atan2, hypot)
+VECTOR_LIBM_ROWS = {9, 10, 11, 12, 14, 15, 17, 18, 20}
+
+
+def test_the_vector_libm_kernel_is_within_libmvecs_ulps_of_casadis_map(tmp_path):
+    # The default kernel calls glibc's libmvec where it can (x86-64, AVX2, glibc >= 2.35):
+    # each of its functions is within 4 ulp of libm's (glibc manual, "Errors in Math
+    # Functions"); a row here calls at most two, so at most 8 ulp (measured: 3). Everything
+    # else, sqrt and fabs included, stays bit-identical, and NaN lands where libm puts it.
+    f, n = every_operation(), 7
+    kernel = codegen.lanes_map(f, n, shared=(1,), cache_dir=tmp_path)
+    x, y = edge_inputs(n)
+    want = [np.asarray(v) for v in f.map(n)(x, y)]
+    got = [np.asarray(v) for v in kernel(x, y)]
+    assert np.array_equal(want[1], got[1], equal_nan=True)
+    for row, (w, g) in enumerate(zip(want[0], got[0])):
+        assert np.array_equal(np.isnan(w), np.isnan(g))
+        if row not in VECTOR_LIBM_ROWS:
+            assert np.array_equal(w, g, equal_nan=True), row
+        finite = np.isfinite(w)
+        ulps = np.abs(w[finite] - g[finite]) / np.spacing(np.abs(w[finite]))
+        assert ulps.max(initial=0.0) <= 8.0, row
+
+
 def test_a_step_with_kernels_links_them_into_its_library(tmp_path):
     # codegen.compiled finds the kernels an MX function calls and compiles them into its
     # library; the loaded function equals the virtual machine's evaluation to the bit.
     f = every_operation()
-    kernel = codegen.lanes_map(f, 5, shared=(1,), cache_dir=tmp_path)
+    kernel = codegen.lanes_map(f, 5, shared=(1,), cache_dir=tmp_path, exact=True)
     X, y = ca.MX.sym("X", 3, 5), ca.MX.sym("y", 2)
     outer = ca.Function("outer_with_kernel", [X, y], [2 * kernel(X, y)[0] + 1])
     assert list(codegen.kernels_of(outer)) == [kernel.name()]

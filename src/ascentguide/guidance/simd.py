@@ -187,9 +187,12 @@ def _body(function, n, shared, signature, whole=None):
         v = [f"w[{x}]" for x in a]
         if op == ca.OP_CONST:
             line = f"w[{o[0]}] = (ag_v){{0}} + {function.instruction_constant(i)!r};"
-        elif op == ca.OP_INPUT:
-            stride = 0 if a[0] in shared else function.nnz_in(a[0])
-            line = each + f"w[{o[0]}][j] = arg[{a[0]}][{a[1]} + {stride} * k[j]];"
+        elif op == ca.OP_INPUT and a[0] in shared:
+            line = f"w[{o[0]}] = (ag_v){{0}} + arg[{a[0]}][{a[1]}];"
+        elif op == ca.OP_INPUT:  # built in registers: lane-wise stores then a vector load would stall
+            stride = function.nnz_in(a[0])
+            lanes = ", ".join(f"arg[{a[0]}][{a[1]} + {stride} * k[{j}]]" for j in range(LANES))
+            line = f"w[{o[0]}] = (ag_v){{{lanes}}};"
         elif op == ca.OP_OUTPUT:
             at = f"res[{o[0]}][{o[1]} + {function.nnz_out(o[0])} * (k0 + j)]"
             line = each + f"if (k0 + j < {n}) {at} = w[{a[0]}][j];"

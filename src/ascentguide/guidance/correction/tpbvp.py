@@ -213,19 +213,20 @@ class LinearTPBVP:
             [self.point_light.map(2 * N + 1)(Zall, Wp, Lall, p)],
         )
 
+        #: (blocks at a segment's start, midpoint and end, Z at its ends, h, shift) -> its rows of eq. (54)
+        self.segment, segment_sparsity = self._segment_function()
+        self._pattern, self._sources = self._system_pattern(segment_sparsity)
+        #: (blocks, Z, z_c, s, shift) -> (A, B) of eq. (54), A sparse
+        self.assemble = self._assemble_function(plain_map)
         B_sym = ca.SX.sym("blocks", self.n_block, 2 * N + 1)
         Zs, zc, ss = ca.SX.sym("Z", nz, N + 1), ca.SX.sym("zc", nz), ca.SX.sym("s", N + 1)
-        shift = ca.SX.sym("shift", nz, N + 1)
         X = ca.SX.sym("X", self.n_unknowns)
-        r, dz_n, lam_n, dw_all = self._residual(B_sym, Zs, zc, ss, X, shift)
-        A = ca.jacobian(r, X)
-        b = -ca.substitute(r, X, ca.DM.zeros(X.shape))
-        #: (blocks, Z, z_c, s, shift) -> (A, B) of eq. (54), A sparse
-        self.assemble = ca.Function("assemble", [B_sym, Zs, zc, ss, shift], [A, b])
         #: (blocks, Z, z_c, s, shift, X) -> dz at nodes, lambda at nodes, dw at all points
-        self.recover = ca.Function("recover", [B_sym, Zs, zc, ss, shift, X], [dz_n, lam_n, dw_all])
+        shift = ca.SX.sym("shift", nz, N + 1)
+        recovered = list(self._recover(B_sym, ss, X))
+        self.recover = ca.Function("recover", [B_sym, Zs, zc, ss, shift, X], recovered)
         self._build_offsets(Z, Wp, Lam, p, s)
-        sp = A.sparsity()
+        sp = self._pattern
         rows, cols = sp.get_triplet()
         self._rows, self._cols = np.array(rows), np.array(cols)
         self.lower = int(np.max(self._rows - self._cols))
@@ -299,47 +300,117 @@ class LinearTPBVP:
                 cols.append(mids[:, i])
         return ca.horzcat(*cols)
 
-    def _residual(self, Bs, Z, zc, s, X, shift):
-        N, nz = self.N, self.nz
-        per = 2 * nz
+    def _point_rows(self, Bj, dzj, lamj):
+        """dw, the linear part of dz', all of dz', and lambda' at a point with blocks ``Bj``."""
+        g, f, gz, gw, fz, fw, hzz, hwz, hww, mask, dw_pin, _ = self.unpack(Bj)
+        # free rows: H_ww dw = -(H_w + H_wz dz + F_w^T lambda); pinned rows: dw = dw_pin
+        free = ca.diag(1 - mask)
+        kkt = free @ hww + ca.diag(mask)
+        dw = ca.solve(kkt, mask * dw_pin - free @ (gw + ca.mtimes(hwz, dzj) + ca.mtimes(fw.T, lamj)))
+        ydz = ca.mtimes(fz, dzj) + ca.mtimes(fw, dw)
+        ylam = -gz - ca.mtimes(hzz, dzj) - ca.mtimes(hwz.T, dw) - ca.mtimes(fz.T, lamj)
+        return dw, ydz, f + ydz, ylam
+
+    def _midpoint_rows(self, Bm, h, start, end):
+        """``_point_rows`` at a segment's midpoint, where (dz, lambda) is the scheme's interpolant."""
+        (dz0, lam0, ydz0, yl0), (dz1, lam1, ydz1, yl1) = start, end
+        dzm, lamm = 0.5 * (dz0 + dz1), 0.5 * (lam0 + lam1)
+        if self.scheme == "hermite-simpson":
+            dzm = dzm + h / 8 * (ydz0 - ydz1)
+            lamm = lamm + h / 8 * (yl0 - yl1)
+        return self._point_rows(Bm, dzm, lamm)
+
+    def _segment_function(self):
+        """One segment's 2 nz rows of eq. (54): ``(B_0, B_m, B_1, z_0, z_1, h, shift) -> (A_i, B_i)``.
+
+        ``B_0``, ``B_m``, ``B_1``: the point blocks at its start, midpoint and end.
+
+        ``A_i`` (dense, 2 nz x 4 nz) multiplies the segment's end unknowns
+        ``[dz_0, lambda_0, dz_1, lambda_1]``: the state defect, then the
+        costate defect, by the Simpson rule. Segments share no rows, so
+        ``A`` is these blocks side by side; mapped over the segments, they
+        vectorise like the point function. Also returns ``A_i``'s structural
+        sparsity.
+        """
+        nz, nb = self.nz, self.n_block
+        B0, Bm, B1 = (ca.SX.sym(name, nb) for name in ("B0", "Bm", "B1"))
+        Z0, Z1, h, shift = ca.SX.sym("Z0", nz), ca.SX.sym("Z1", nz), ca.SX.sym("h"), ca.SX.sym("shift", nz)
+        X = ca.SX.sym("X", 4 * nz)
+        dz0, lam0, dz1, lam1 = ca.vertsplit(X, [0, nz, 2 * nz, 3 * nz, 4 * nz])
+        _, ydz0, yz0, yl0 = self._point_rows(B0, dz0, lam0)
+        _, ydz1, yz1, yl1 = self._point_rows(B1, dz1, lam1)
+        _, _, yzm, ylm = self._midpoint_rows(Bm, h, (dz0, lam0, ydz0, yl0), (dz1, lam1, ydz1, yl1))
+        r = ca.vertcat(
+            dz1 - dz0 + Z1 - Z0 - simpson(h, yz0, yzm, yz1) - shift,
+            lam1 - lam0 - simpson(h, yl0, ylm, yl1),
+        )
+        A_i, B_i = ca.jacobian(r, X), -ca.substitute(r, X, ca.DM.zeros(X.shape))
+        segment = ca.Function("segment", [B0, Bm, B1, Z0, Z1, h, shift], [ca.densify(A_i), B_i])
+        return segment, A_i.sparsity()
+
+    def _system_pattern(self, segment_sparsity):
+        """``A``'s sparsity, and for each of its nonzeros the entry of :meth:`_assemble_function`'s values.
+
+        The values are the segments' dense blocks (column-major, segment by
+        segment), then ``W_z`` and ``-W_z`` (dense), then the constant 1. Rows: ``dz_0``
+        (the initial condition, identity), the segments, the terminal
+        conditions ``W_z dz_N``, and ``lambda_N - W_z^T omega`` (transversality).
+        """
+        N, nz, nW, per = self.N, self.nz, self.nW, 2 * self.nz
+        rows, cols, src = [], [], []
+        seg_rows, seg_cols = segment_sparsity.get_triplet()
+        size = 2 * nz * 4 * nz
+        for i in range(N):
+            rows += [nz + per * i + r for r in seg_rows]
+            cols += [per * i + c for c in seg_cols]
+            src += [size * i + c * 2 * nz + r for r, c in zip(seg_rows, seg_cols)]
+        jac_rows, jac_cols = self._terminal.sparsity_out(1).get_triplet()
+        terminal, transversality, one = nz + per * N, nz + per * N + nW, size * N + 2 * nW * nz
+        rows += [terminal + a for a in jac_rows] + [transversality + c for c in jac_cols]
+        cols += [per * N + c for c in jac_cols] + [per * (N + 1) + a for a in jac_rows]
+        for copy in (size * N, size * N + nW * nz):  # W_z, then -W_z (transposed)
+            src += [copy + c * nW + a for a, c in zip(jac_rows, jac_cols)]
+        identity = list(range(nz)) + [transversality + k for k in range(nz)]
+        rows += identity
+        cols += list(range(nz)) + [per * N + nz + k for k in range(nz)]
+        src += [one] * (2 * nz)
+        n = self.n_unknowns
+        order = np.lexsort((rows, cols))  # compressed columns: by column, then row
+        pattern = ca.Sparsity.triplet(n, n, list(np.array(rows)[order]), list(np.array(cols)[order]))
+        if pattern.nnz() != len(rows):
+            raise RuntimeError("eq. (54): two entries of A fall on one position")
+        return pattern, np.array(src)[order]
+
+    def _assemble_function(self, mapper):
+        """``assemble``, the segment rows mapped over the segments by ``mapper`` (:func:`plain_map`)."""
+        N, nz, nb = self.N, self.nz, self.n_block
+        Bs, Z, zc = ca.MX.sym("blocks", nb, 2 * N + 1), ca.MX.sym("Z", nz, N + 1), ca.MX.sym("zc", nz)
+        s, shift = ca.MX.sym("s", N + 1), ca.MX.sym("shift", nz, N + 1)
+        h = (s[1:] - s[:-1]).T
+        A_seg, B_seg = mapper(self.segment, N)(
+            Bs[:, 0 : 2 * N - 1 : 2], Bs[:, 1 : 2 * N : 2], Bs[:, 2::2], Z[:, :-1], Z[:, 1:], h, shift[:, :-1]
+        )
+        w_val, w_jac = self._terminal(Z[:, N])
+        w_jac = ca.vec(ca.densify(w_jac))
+        values = ca.vertcat(ca.vec(A_seg), w_jac, -w_jac, 1.0)
+        A = ca.sparsity_cast(values[list(self._sources)], self._pattern)
+        b = ca.vertcat(zc - Z[:, 0], ca.vec(B_seg), -w_val, shift[:, N])
+        return ca.Function("assemble", [Bs, Z, zc, s, shift], [A, b])
+
+    def _recover(self, Bs, s, X):
+        """dz and lambda at the nodes, and dw at every point, from the solution ``X`` of eq. (54)."""
+        N, nz, per = self.N, self.nz, 2 * self.nz
         dz = [X[per * i : per * i + nz] for i in range(N + 1)]
         lam = [X[per * i + nz : per * (i + 1)] for i in range(N + 1)]
-        omega = X[per * (N + 1) :]
-
-        def at(j, dzj, lamj):
-            """dw, the linear part of dz', all of dz', and lambda' at point j."""
-            g, f, gz, gw, fz, fw, hzz, hwz, hww, mask, dw_pin, _ = self.unpack(Bs[:, j])
-            # free rows: H_ww dw = -(H_w + H_wz dz + F_w^T lambda); pinned rows: dw = dw_pin
-            free = ca.diag(1 - mask)
-            kkt = free @ hww + ca.diag(mask)
-            dw = ca.solve(kkt, mask * dw_pin - free @ (gw + ca.mtimes(hwz, dzj) + ca.mtimes(fw.T, lamj)))
-            ydz = ca.mtimes(fz, dzj) + ca.mtimes(fw, dw)
-            ylam = -gz - ca.mtimes(hzz, dzj) - ca.mtimes(hwz.T, dw) - ca.mtimes(fz.T, lamj)
-            return dw, ydz, f + ydz, ylam
-
-        res = [dz[0] - (zc - Z[:, 0])]
+        node = [self._point_rows(Bs[:, 2 * i], dz[i], lam[i]) for i in range(N + 1)]
         dw_all = []
-        node = [at(2 * i, dz[i], lam[i]) for i in range(N + 1)]
         for i in range(1, N + 1):
-            hi = s[i] - s[i - 1]
-            dw0, ydz0, yz0, yl0 = node[i - 1]
-            dw1, ydz1, yz1, yl1 = node[i]
-            dzm = 0.5 * (dz[i - 1] + dz[i])
-            lamm = 0.5 * (lam[i - 1] + lam[i])
-            if self.scheme == "hermite-simpson":
-                dzm = dzm + hi / 8 * (ydz0 - ydz1)
-                lamm = lamm + hi / 8 * (yl0 - yl1)
-            dwm, _, yzm, ylm = at(2 * i - 1, dzm, lamm)
-            res.append(
-                dz[i] - dz[i - 1] + Z[:, i] - Z[:, i - 1] - simpson(hi, yz0, yzm, yz1) - shift[:, i - 1]
-            )
-            res.append(lam[i] - lam[i - 1] - simpson(hi, yl0, ylm, yl1))
-            dw_all += [dw0, dwm]
+            start = (dz[i - 1], lam[i - 1], node[i - 1][1], node[i - 1][3])
+            end = (dz[i], lam[i], node[i][1], node[i][3])
+            dwm = self._midpoint_rows(Bs[:, 2 * i - 1], s[i] - s[i - 1], start, end)[0]
+            dw_all += [node[i - 1][0], dwm]
         dw_all.append(node[N][0])
-        w_val, w_jac = self._terminal(Z[:, N])
-        res.append(ca.mtimes(w_jac, dz[N]) + w_val)
-        res.append(lam[N] - ca.mtimes(w_jac.T, omega) - shift[:, N])
-        return ca.vertcat(*res), ca.horzcat(*dz), ca.horzcat(*lam), ca.horzcat(*dw_all)
+        return ca.horzcat(*dz), ca.horzcat(*lam), ca.horzcat(*dw_all)
 
     def _build_base_merit(self, W):
         """Merit terms at the reference and the cost's derivative along (dz, dw), from the blocks.
@@ -466,7 +537,8 @@ class LinearTPBVP:
         T, shift = ca.MX.sym("tilt", nz + nw, 2 * N + 1), ca.MX.sym("shift", nz, N + 1)
         linearise = self.linearise if mapper is plain_map else self._linearise_function(mapper)
         blocks, _ = linearise(Z, Wp, Lam, p, s, T)
-        A, b = self.assemble(blocks, Z, zc, s, shift)
+        assemble = self.assemble if mapper is plain_map else self._assemble_function(mapper)
+        A, b = assemble(blocks, Z, zc, s, shift)
         X = self.linear_solve(A, b) if solver == "lu" else ca.solve(A, b, solver)
         dz, lam_new, dw = self.recover(blocks, Z, zc, s, shift, X)
         cost, defect, w_err, init, dcost = self.base_merit(blocks, Z, zc, s, shift, dz, dw)

@@ -104,6 +104,26 @@ def test_a_step_with_kernels_links_them_into_its_library(tmp_path):
     assert np.array_equal(np.asarray(got).reshape(want.shape, order="F"), want)
 
 
+def test_a_windowed_input_is_read_in_place_like_slices_of_it(tmp_path):
+    # windows={0: stride}: point k reads the nnz_in values starting at stride * k of one column,
+    # overlapping its neighbours (a segment reads its start, midpoint and end blocks). Both
+    # mappers must equal CasADi's map of the slices taken by hand, to the bit.
+    from ascentguide.guidance.correction.tpbvp import plain_map
+
+    x, y = ca.SX.sym("x", 3), ca.SX.sym("y")
+    f = ca.Function("window", [x, y], [ca.vertcat(x[0] * x[2] - y, ca.exp(x[1]))])
+    n, stride = 5, 2
+    column = np.random.default_rng(5).normal(size=3 + stride * (n - 1))
+    yv = np.arange(n, dtype=float)
+    slices = np.stack([column[stride * k : stride * k + 3] for k in range(n)], axis=1)
+    want = np.asarray(f.map(n)(slices, yv[None, :]))
+    for mapped in (
+        plain_map(f, n, windows={0: stride}),
+        codegen.lanes_map(f, n, windows={0: stride}, cache_dir=tmp_path, exact=True),
+    ):
+        assert np.array_equal(np.asarray(mapped(column, yv[None, :])), want)
+
+
 def test_a_sparse_function_is_refused():
     # The kernel indexes each input and output as a dense column: a sparse pattern would be
     # read wrongly, so it is refused in one line rather than miscompiled.

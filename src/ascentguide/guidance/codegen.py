@@ -205,20 +205,25 @@ def _cached(name, build, cache_dir=None):
     return target
 
 
-def lanes_map(function, n, shared=(), cache_dir=None, exact=False):
+def lanes_map(function, n, shared=(), windows=None, cache_dir=None, exact=False):
     """``function.map(n)`` as vectorised C (:mod:`.simd`), compiled once and loaded (``casadi.external``).
 
     Equal to CasADi's map to rounding where glibc's vector libm serves it
     (x86-64, AVX2, glibc >= 2.35), and to the bit elsewhere or when
-    ``exact``. Used in an MX function, it is linked into that function's
-    generated C by :func:`compiled` and written beside it by
-    :func:`generate`. Needs a C compiler.
+    ``exact``. ``windows``: inputs read in overlapping windows, as in
+    :func:`~ascentguide.guidance.correction.tpbvp.plain_map`. Used in an
+    MX function, it is linked into that function's generated C by
+    :func:`compiled` and written beside it by :func:`generate`. Needs a C
+    compiler.
     """
-    memo = _key(function.serialize() + repr((n, tuple(shared), str(cache_dir), exact)))
+    windows = dict(windows or {})
+    memo = _key(
+        function.serialize() + repr((n, tuple(shared), sorted(windows.items()), str(cache_dir), exact))
+    )
     if memo in _LANES:
         return _LANES[memo]
     # Named by the hash of its own source, so that a changed emitter is compiled afresh.
-    unnamed = lanes_source(function, "ag_kernel", n, shared, exact)
+    unnamed = lanes_source(function, "ag_kernel", n, shared, exact, windows)
     name = f"{function.name()}_lanes_{_key(unnamed)}"
     _KERNELS[name] = unnamed.replace("ag_kernel", name)
 

@@ -168,9 +168,10 @@ def _dense_sparsity(rows, cols):
     return [rows, cols, *range(0, rows * cols + 1, rows), *(list(range(rows)) * cols)]
 
 
-def _body(function, n, shared, signature, whole=None):
+def _body(function, n, strides, signature, whole=None):
     """The block function: one vector of points through ``function``'s instructions.
 
+    ``strides[i]``: how far apart input i's points lie (0: shared).
     Operations in ``whole`` (templates on ``{0}``, ``{1}``) take whole
     vectors; the other functions of :data:`_PER_LANE` are called lane by lane.
     """
@@ -187,11 +188,10 @@ def _body(function, n, shared, signature, whole=None):
         v = [f"w[{x}]" for x in a]
         if op == ca.OP_CONST:
             line = f"w[{o[0]}] = (ag_v){{0}} + {function.instruction_constant(i)!r};"
-        elif op == ca.OP_INPUT and a[0] in shared:
+        elif op == ca.OP_INPUT and strides[a[0]] == 0:
             line = f"w[{o[0]}] = (ag_v){{0}} + arg[{a[0]}][{a[1]}];"
         elif op == ca.OP_INPUT:  # built in registers: lane-wise stores then a vector load would stall
-            stride = function.nnz_in(a[0])
-            lanes = ", ".join(f"arg[{a[0]}][{a[1]} + {stride} * k[{j}]]" for j in range(LANES))
+            lanes = ", ".join(f"arg[{a[0]}][{a[1]} + {strides[a[0]]} * k[{j}]]" for j in range(LANES))
             line = f"w[{o[0]}] = (ag_v){{{lanes}}};"
         elif op == ca.OP_OUTPUT:
             at = f"res[{o[0]}][{o[1]} + {function.nnz_out(o[0])} * (k0 + j)]"
@@ -212,27 +212,36 @@ def _body(function, n, shared, signature, whole=None):
     return lines + ["}"]
 
 
-def lanes_source(function, name, n, shared=(), exact=False):
+def lanes_source(function, name, n, shared=(), exact=False, windows=None):
     """C source of ``function.map(n)`` (inputs in ``shared`` given once, not per point), named ``name``.
 
     ``function`` is an SX function of dense inputs and outputs. The result
     has CasADi's external interface: inputs ``nnz_in(i) x n`` (``x 1`` where
-    shared), outputs ``nnz_out(i) x n``. ``exact`` leaves out the
+    shared; one column of ``nnz_in(i) + stride (n - 1)`` for an input with
+    a stride in ``windows``, whose point k starts at ``stride * k``, read in
+    place), outputs ``nnz_out(i) x n``. ``exact`` leaves out the
     vector-libm body, so that the kernel is bit-identical to CasADi's map
     on every machine.
     """
+    windows = windows or {}
     if not function.is_a("SXFunction"):
         raise TypeError(f"lanes_source needs an SX function, got {function.class_name()}")
     patterns = [function.sparsity_in(i) for i in range(function.n_in())]
     patterns += [function.sparsity_out(i) for i in range(function.n_out())]
     if not all(sp.is_dense() for sp in patterns):
         raise ValueError(f"lanes_source needs dense inputs and outputs; {function.name()} has sparse ones")
-    lines = _body(function, n, shared, f"AG_CLONES static void {name}_block")
+    strides = [0 if i in shared else windows.get(i, function.nnz_in(i)) for i in range(function.n_in())]
+    lines = _body(function, n, strides, f"AG_CLONES static void {name}_block")
     if not exact:
         lines += ["#ifdef AG_LIBMVEC"]
-        lines += _body(function, n, shared, f"AG_AVX2 static void {name}_block_libmvec", _VECTOR_LIBM)
+        lines += _body(function, n, strides, f"AG_AVX2 static void {name}_block_libmvec", _VECTOR_LIBM)
         lines += ["#endif"]
-    shapes_in = [(function.nnz_in(i), 1 if i in shared else n) for i in range(function.n_in())]
+    shapes_in = [
+        (function.nnz_in(i) + windows[i] * (n - 1), 1)
+        if i in windows
+        else (function.nnz_in(i), 1 if i in shared else n)
+        for i in range(function.n_in())
+    ]
     shapes_out = [(function.nnz_out(i), n) for i in range(function.n_out())]
     sparsity, cases = [], {"in": [], "out": []}
     for kind, shapes in (("in", shapes_in), ("out", shapes_out)):

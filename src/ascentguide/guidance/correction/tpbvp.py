@@ -39,13 +39,30 @@ from .linesearch import Symbolic, backtrack, peak_filter, penalty_weight
 SCHEMES = ("simpson", "hermite-simpson")
 
 
-def plain_map(function, n, shared=()):
+def plain_map(function, n, shared=(), windows=None):
     """CasADi's own ``function.map(n)``; inputs in ``shared`` may be given once (one column).
 
-    The default of the ``mapper`` arguments below; :func:`ascentguide.guidance.codegen.lanes_map`
-    is the vectorised C alternative for compiled steps.
+    ``windows`` maps an input to a stride: that input is then one column
+    in which point k's values are the ``nnz_in`` starting at ``stride * k``
+    (overlapping windows: a segment's three point blocks, say). The default
+    of the ``mapper`` arguments below; :func:`ascentguide.guidance.codegen.lanes_map`
+    is the vectorised C alternative for compiled steps, where a window is
+    read in place instead of copied out.
     """
-    return function.map(n)
+    mapped = function.map(n)
+    if not windows:
+        return mapped
+    inputs, args = [], []
+    for i in range(function.n_in()):
+        if i in windows:
+            m, stride = function.nnz_in(i), windows[i]
+            x = ca.MX.sym(function.name_in(i), m + stride * (n - 1))
+            args.append(ca.horzcat(*[x[stride * k : stride * k + m] for k in range(n)]))
+        else:
+            x = ca.MX.sym(function.name_in(i), mapped.sparsity_in(i))
+            args.append(x)
+        inputs.append(x)
+    return ca.Function(f"{function.name()}_windows", inputs, mapped.call(args))
 
 
 class LinearTPBVP:
@@ -321,9 +338,9 @@ class LinearTPBVP:
         return self._point_rows(Bm, dzm, lamm)
 
     def _segment_function(self):
-        """One segment's 2 nz rows of eq. (54): ``(B_0, B_m, B_1, z_0, z_1, h, shift) -> (A_i, B_i)``.
+        """One segment's 2 nz rows of eq. (54): ``(B, z_0, z_1, h, shift) -> (A_i, B_i)``.
 
-        ``B_0``, ``B_m``, ``B_1``: the point blocks at its start, midpoint and end.
+        ``B``: the point blocks at its start, midpoint and end, one after the other.
 
         ``A_i`` (dense, 2 nz x 4 nz) multiplies the segment's end unknowns
         ``[dz_0, lambda_0, dz_1, lambda_1]``: the state defect, then the
@@ -333,7 +350,8 @@ class LinearTPBVP:
         sparsity.
         """
         nz, nb = self.nz, self.n_block
-        B0, Bm, B1 = (ca.SX.sym(name, nb) for name in ("B0", "Bm", "B1"))
+        B = ca.SX.sym("B", 3 * nb)  # the blocks at the start, the midpoint and the end: adjacent columns
+        B0, Bm, B1 = ca.vertsplit(B, [0, nb, 2 * nb, 3 * nb])
         Z0, Z1, h, shift = ca.SX.sym("Z0", nz), ca.SX.sym("Z1", nz), ca.SX.sym("h"), ca.SX.sym("shift", nz)
         X = ca.SX.sym("X", 4 * nz)
         dz0, lam0, dz1, lam1 = ca.vertsplit(X, [0, nz, 2 * nz, 3 * nz, 4 * nz])
@@ -345,7 +363,7 @@ class LinearTPBVP:
             lam1 - lam0 - simpson(h, yl0, ylm, yl1),
         )
         A_i, B_i = ca.jacobian(r, X), -ca.substitute(r, X, ca.DM.zeros(X.shape))
-        segment = ca.Function("segment", [B0, Bm, B1, Z0, Z1, h, shift], [ca.densify(A_i), B_i])
+        segment = ca.Function("segment", [B, Z0, Z1, h, shift], [ca.densify(A_i), B_i])
         return segment, A_i.sparsity()
 
     def _system_pattern(self, segment_sparsity):
@@ -381,21 +399,39 @@ class LinearTPBVP:
             raise RuntimeError("eq. (54): two entries of A fall on one position")
         return pattern, np.array(src)[order]
 
+    def _assembly(self, mapper, Bs, Z, zc, s, shift):
+        """eq. (54) in pieces: the segments' dense blocks, ``W_z`` (dense) and ``B``."""
+        N, nb = self.N, self.n_block
+        h = (s[1:] - s[:-1]).T
+        segments = mapper(self.segment, N, windows={0: 2 * nb})  # segment i reads columns 2i .. 2i + 2
+        A_seg, B_seg = segments(ca.vec(Bs), Z[:, :-1], Z[:, 1:], h, shift[:, :-1])
+        w_val, w_jac = self._terminal(Z[:, N])
+        b = ca.vertcat(zc - Z[:, 0], ca.vec(B_seg), -w_val, shift[:, N])
+        return A_seg, ca.vec(ca.densify(w_jac)), b
+
+    def _entries(self, A_seg, w_jac):
+        """``A``'s nonzeros, in its sparsity's order, from the pieces of :meth:`_assembly`."""
+        values = ca.vertcat(ca.vec(A_seg), w_jac, -w_jac, 1.0)
+        return ca.sparsity_cast(values[list(self._sources)], self._pattern)
+
     def _assemble_function(self, mapper):
         """``assemble``, the segment rows mapped over the segments by ``mapper`` (:func:`plain_map`)."""
         N, nz, nb = self.N, self.nz, self.n_block
         Bs, Z, zc = ca.MX.sym("blocks", nb, 2 * N + 1), ca.MX.sym("Z", nz, N + 1), ca.MX.sym("zc", nz)
         s, shift = ca.MX.sym("s", N + 1), ca.MX.sym("shift", nz, N + 1)
-        h = (s[1:] - s[:-1]).T
-        A_seg, B_seg = mapper(self.segment, N)(
-            Bs[:, 0 : 2 * N - 1 : 2], Bs[:, 1 : 2 * N : 2], Bs[:, 2::2], Z[:, :-1], Z[:, 1:], h, shift[:, :-1]
-        )
-        w_val, w_jac = self._terminal(Z[:, N])
-        w_jac = ca.vec(ca.densify(w_jac))
-        values = ca.vertcat(ca.vec(A_seg), w_jac, -w_jac, 1.0)
-        A = ca.sparsity_cast(values[list(self._sources)], self._pattern)
-        b = ca.vertcat(zc - Z[:, 0], ca.vec(B_seg), -w_val, shift[:, N])
-        return ca.Function("assemble", [Bs, Z, zc, s, shift], [A, b])
+        A_seg, w_jac, b = self._assembly(mapper, Bs, Z, zc, s, shift)
+        return ca.Function("assemble", [Bs, Z, zc, s, shift], [self._entries(A_seg, w_jac), b])
+
+    def _pieces_solve_function(self):
+        """``(A_seg, W_z, B) -> X``: the banded LU reading the pieces where they lie, for the C step.
+
+        The same elimination as :attr:`linear_solve`, with ``A``'s entries
+        taken from the segments' blocks directly: no gathered copy of ``A``.
+        """
+        A_seg = ca.SX.sym("A_seg", 8 * self.nz * self.nz, self.N)
+        w_jac, b = ca.SX.sym("W_z", self.nW * self.nz), ca.SX.sym("b", self.n_unknowns)
+        X = self.linear_solve(self._entries(A_seg, w_jac), b)
+        return ca.Function("pieces_solve", [A_seg, w_jac, b], [X])
 
     def _recover(self, Bs, s, X):
         """dz and lambda at the nodes, and dw at every point, from the solution ``X`` of eq. (54)."""
@@ -536,11 +572,13 @@ class LinearTPBVP:
         p, s, eta_prev = ca.MX.sym("p", self.np_), ca.MX.sym("s", N + 1), ca.MX.sym("eta_prev")
         T, shift = ca.MX.sym("tilt", nz + nw, 2 * N + 1), ca.MX.sym("shift", nz, N + 1)
         linearise = self.linearise if mapper is plain_map else self._linearise_function(mapper)
-        # inlined: their outputs are then the step's own work, not copied out of a call (2,700 doubles)
+        # inlined: its output is then the step's own work, not copied out of a call
         blocks, _ = linearise.call([Z, Wp, Lam, p, s, T], True, False)
-        assemble = self.assemble if mapper is plain_map else self._assemble_function(mapper)
-        A, b = assemble.call([blocks, Z, zc, s, shift], True, False)
-        X = self.linear_solve(A, b) if solver == "lu" else ca.solve(A, b, solver)
+        A_seg, w_jac, b = self._assembly(mapper, blocks, Z, zc, s, shift)
+        if solver == "lu":
+            X = self._pieces_solve_function()(A_seg, w_jac, b)
+        else:
+            X = ca.solve(self._entries(A_seg, w_jac), b, solver)
         dz, lam_new, dw = self.recover(blocks, Z, zc, s, shift, X)
         cost, defect, w_err, init, dcost = self.base_merit(blocks, Z, zc, s, shift, dz, dw)
         violation = defect + w_err + init

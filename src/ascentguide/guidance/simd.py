@@ -43,7 +43,8 @@ _ARITHMETIC = {
     ca.OP_INV: "1./{0}",
     ca.OP_ASSIGN: "{0}",
 }
-# as integer masks (-1 true, 0 false), converted to CasADi's 1.0 and 0.0
+# as integer masks (-1 true, 0 false), made CasADi's 1.0 and 0.0 by keeping 1.0's bits where true
+# (AVX2 has no vector int64-to-double conversion: the compiler would convert lane by lane)
 _LOGIC = {
     ca.OP_LT: "{0}<{1}",
     ca.OP_LE: "{0}<={1}",
@@ -199,7 +200,7 @@ def _body(function, n, strides, signature, whole=None):
         elif op in _ARITHMETIC:
             line = f"w[{o[0]}] = {_ARITHMETIC[op].format(*v)};"
         elif op in _LOGIC:
-            line = f"w[{o[0]}] = __builtin_convertvector(-({_LOGIC[op].format(*v)}), ag_v);"
+            line = f"w[{o[0]}] = (ag_v)(({_LOGIC[op].format(*v)}) & 0x3ff0000000000000LL);"
         elif op == ca.OP_IF_ELSE_ZERO:  # the value where the condition holds, +0 elsewhere
             line = f"w[{o[0]}] = (ag_v)((ag_m){v[1]} & ({v[0]} != 0));"
         elif op in whole:

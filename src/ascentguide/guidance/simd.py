@@ -177,11 +177,18 @@ def _body(function, n, strides, signature, whole=None):
     vectors; the other functions of :data:`_PER_LANE` are called lane by lane.
     """
     whole = whole or {}
+    most_out = max(function.nnz_out(i) for i in range(function.n_out()))
+    sizes = ", ".join(str(function.nnz_out(i)) for i in range(function.n_out()))
     lines = [
         f"{signature}(const casadi_real** arg, casadi_real** res, int k0) {{",
+        f"  static const casadi_int out_nnz[{function.n_out()}] = {{{sizes}}};",
         f"  ag_v w[{function.sz_w()}];",
-        f"  int j, k[{LANES}];",
+        f"  casadi_real pad[{most_out}], *r[{function.n_out()}][{LANES}];",
+        f"  int i, j, k[{LANES}];",
         f"  for (j = 0; j < {LANES}; ++j) k[j] = k0 + j < {n} ? k0 + j : {n - 1};",
+        # each lane's outputs, a padding lane's into pad: the stores need no test
+        f"  for (i = 0; i < {function.n_out()}; ++i) for (j = 0; j < {LANES}; ++j)",
+        f"    r[i][j] = k0 + j < {n} ? res[i] + (casadi_int)(k0 + j) * out_nnz[i] : pad;",
     ]
     each = f"for (j = 0; j < {LANES}; ++j) "
     for i in range(function.n_instructions()):
@@ -195,8 +202,7 @@ def _body(function, n, strides, signature, whole=None):
             lanes = ", ".join(f"arg[{a[0]}][{a[1]} + {strides[a[0]]} * k[{j}]]" for j in range(LANES))
             line = f"w[{o[0]}] = (ag_v){{{lanes}}};"
         elif op == ca.OP_OUTPUT:
-            at = f"res[{o[0]}][{o[1]} + {function.nnz_out(o[0])} * (k0 + j)]"
-            line = each + f"if (k0 + j < {n}) {at} = w[{a[0]}][j];"
+            line = " ".join(f"r[{o[0]}][{j}][{o[1]}] = w[{a[0]}][{j}];" for j in range(LANES))
         elif op in _ARITHMETIC:
             line = f"w[{o[0]}] = {_ARITHMETIC[op].format(*v)};"
         elif op in _LOGIC:

@@ -184,8 +184,9 @@ class CorrectionGuidance:
         """The whole correction step as one CasADi function, inputs :data:`STEP_INPUTS`.
 
         ``vectorised``: its pointwise functions as the vectorised C kernels of
-        :func:`~ascentguide.guidance.codegen.lanes_map` (bit-identical to
-        CasADi's map); by default wherever a C compiler is found.
+        :func:`~ascentguide.guidance.codegen.lanes_map` (equal to CasADi's
+        map to rounding: glibc's vector libm where the CPU has AVX2); by
+        default wherever a C compiler is found.
         """
         if vectorised is None:
             vectorised = codegen.compiler() is not None

@@ -16,10 +16,12 @@ second order: for a linear ODE it is the trapezoidal rule) or the cubic
 Hermite interpolant (``"hermite-simpson"``, fourth order). ``dw`` is
 eliminated at the nodes and at the midpoints.
 
-The discretised equations are written once, as a residual ``r(X)`` that is
-linear in the unknowns ``X = [dz_0, lambda_0, ..., dz_N, lambda_N, omega]``;
-CasADi gives ``A = dr/dX`` exactly, and ``B = -r(0)``. Ordering unknowns
-node by node makes ``A`` banded, so the solve is O(N).
+The discretised equations are written once, segment by segment, as a
+residual that is linear in the unknowns ``X = [dz_0, lambda_0, ..., dz_N,
+lambda_N, omega]``; CasADi gives each segment's rows of ``A = dr/dX``
+exactly, and ``B = -r(0)``, from one segment function mapped over the
+segments. Ordering unknowns node by node makes ``A`` banded, so the solve
+is O(N).
 
 The nonlinear discrete problem that the linear system linearises has node
 states, controls at the nodes and midpoints, and the same midpoint rule; its

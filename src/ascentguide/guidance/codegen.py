@@ -186,7 +186,7 @@ CACHE_DIR = Path(os.environ.get("ASCENTGUIDE_CACHE", Path.home() / ".cache" / "a
 _LOADED = {}
 #: C sources of the vectorised kernels of :func:`lanes_map`, by function name
 _KERNELS = {}
-#: the kernels loaded in this process, by the hash of (function, n, shared)
+#: the kernels loaded in this process, by the hash of lanes_map's arguments
 _LANES = {}
 
 

@@ -379,7 +379,7 @@ class LinearTPBVP:
         N, nz, nW, per = self.N, self.nz, self.nW, 2 * self.nz
         rows, cols, src = [], [], []
         seg_rows, seg_cols = segment_sparsity.get_triplet()
-        size = 2 * nz * 4 * nz
+        size = segment_sparsity.numel()  # a segment's dense block
         for i in range(N):
             rows += [nz + per * i + r for r in seg_rows]
             cols += [per * i + c for c in seg_cols]
@@ -430,7 +430,7 @@ class LinearTPBVP:
         The same elimination as :attr:`linear_solve`, with ``A``'s entries
         taken from the segments' blocks directly: no gathered copy of ``A``.
         """
-        A_seg = ca.SX.sym("A_seg", 8 * self.nz * self.nz, self.N)
+        A_seg = ca.SX.sym("A_seg", self.segment.nnz_out(0), self.N)
         w_jac, b = ca.SX.sym("W_z", self.nW * self.nz), ca.SX.sym("b", self.n_unknowns)
         X = self.linear_solve(self._entries(A_seg, w_jac), b)
         return ca.Function("pieces_solve", [A_seg, w_jac, b], [X])

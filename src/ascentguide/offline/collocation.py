@@ -5,8 +5,15 @@ both Hermite-Simpson (separated form) and solved by IPOPT:
 
 * :func:`solve_energy_domain` - the paper's form, E from E0 to E_f, giving
   the reference trajectory with costate estimates from the NLP multipliers;
-* :func:`solve_time_domain` - eq. (1) in SI with free final time, an
+* :func:`solve_time_domain` - eq. (1) in SI with free final time: the
+  robust one (no division by dE/dtau), solved from a cold start built from
+  the boundary conditions alone; it seeds the energy domain, and it is an
   independent cross-check of the fuel.
+
+Both carry the same path constraints: q <= q_max and dE/dtau >= the floor
+:data:`~ascentguide.model.problem.MIN_ENERGY_RATE`, below which energy is no
+valid independent variable (a time-domain optimum may otherwise overshoot
+E_f and coast back to it, which no energy-domain trajectory can follow).
 
 Every optimum can be re-integrated explicitly by
 :func:`ascentguide.plant.reintegrate`.
@@ -20,24 +27,28 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..model.constants import EARTH_RADIUS_M, VELOCITY_UNIT_MPS
+from ..model.constants import EARTH_RADIUS_M, TIME_UNIT_S, VELOCITY_UNIT_MPS
 from ..model.dynamics import energy, normalised_from_si, si_from_normalised
 from ..model.problem import MIN_ENERGY_RATE, U_SCALE, X_LOWER, X_OFFSET, X_SCALE, X_UPPER
-from ..model.trajectory import Trajectory, interleave, simpson, time_along_energy
+from ..model.trajectory import Trajectory, interleave, mapped, simpson, time_along_energy
 
 DEFAULT_INTERVALS = 40
-COARSE_INTERVALS = 10  # mesh of the cold-start solve that seeds finer meshes
 _FUEL_SCALE = X_SCALE[3]  # cost unit: ~5.5 t of fuel in mu
 
 
-def ipopt_options(print_level=0, **extra):
+SEED_INTERVALS = 20  # mesh of the cold time-domain solve that seeds finer meshes
+MAX_ITERATIONS = 500
+TOLERANCE = 1e-10
+
+
+def ipopt_options(print_level=0, max_iterations=MAX_ITERATIONS, tolerance=TOLERANCE, **extra):
     """CasADi options of an IPOPT solve: tight tolerances, ``extra`` as IPOPT option names."""
     opts = {
         "ipopt.print_level": print_level,
         "print_time": False,
-        "ipopt.tol": 1e-10,
-        "ipopt.acceptable_tol": 1e-8,
-        "ipopt.max_iter": 500,
+        "ipopt.tol": tolerance,
+        "ipopt.acceptable_tol": 100 * tolerance,
+        "ipopt.max_iter": max_iterations,
         "ipopt.sb": "yes",
     }
     opts.update({f"ipopt.{k}": v for k, v in extra.items()})
@@ -112,16 +123,40 @@ class _HermiteSimpson:
         )
 
 
-def _energy_guess(problem, grid_e):
-    """A simple initial guess: altitude linear in E, a gentle flight-path bump."""
+def _cold_guess(problem, n):
+    """A cold start from the boundary conditions alone, on ``2 n + 1`` points.
+
+    Altitude linear in energy from the initial to the target state, a gentle
+    flight-path bump, 5 % of the mass burned, alpha 3 deg and throttle 0.9;
+    the time along it is that of the vehicle's own energy rate on this path
+    (floored at a tenth of its largest value where the guess decelerates).
+    """
+    grid_e = problem.e0 + (problem.ef - problem.e0) * np.linspace(0, 1, 2 * n + 1)
     s = (grid_e - problem.e0) / (problem.ef - problem.e0)
     radius = problem.x0[0] + s * (problem.target_radius - problem.x0[0])
     speed = np.sqrt(2 * (grid_e + 1 / radius))
-    gamma = np.radians(problem.initial_flight_path_deg) * (1 - s) + np.radians(2.0) * np.sin(np.pi * s)
+    gamma = (
+        np.radians(problem.initial_flight_path_deg) * (1 - s)
+        + np.radians(problem.target_flight_path_deg) * s
+        + np.radians(2.0) * np.sin(np.pi * s)
+    )
     mu = problem.x0[3] - 0.05 * s
     x = np.vstack([radius, speed, gamma, mu])
     u = np.vstack([np.full_like(s, np.radians(3.0)), np.full_like(s, 0.9)])
-    return x, u
+    rate = np.asarray(mapped(problem.energy_rate, len(s))(x, u, problem.dispersion)).ravel()
+    rate = np.maximum(rate, 0.1 * max(rate.max(), MIN_ENERGY_RATE))
+    h = grid_e[2] - grid_e[0]
+    tau = np.zeros_like(grid_e)
+    tau[2::2] = np.cumsum(simpson(h, 1 / rate[:-1:2], 1 / rate[1::2], 1 / rate[2::2]))
+    tau[1::2] = 0.5 * (tau[:-1:2] + tau[2::2])
+    return Trajectory(
+        energy=grid_e,
+        state=x.T,
+        control=u.T,
+        time_s=tau * TIME_UNIT_S,
+        mass_ref_kg=problem.vehicle.initial_mass_kg,
+        midpoints=True,
+    )
 
 
 class EnergyDomainNLP:
@@ -157,6 +192,20 @@ class EnergyDomainNLP:
         nlp = {"x": self.x, "f": self.hs.cost, "g": self.g, "p": self.hs.theta}
         return ca.nlpsol("energy_domain", "ipopt", nlp, options)
 
+    def proximal_solver(self, options):
+        """The NLP with a proximal term ``rho |x - x_ref|^2``; call it with ``p = [E_f - E_c, rho, x_ref]``.
+
+        The term makes the Hessian positive definite near ``x_ref``: from a seed
+        that is close but not this NLP's own optimum (the time domain's), the
+        plain NLP's first Newton steps are unbounded where its Hessian is
+        indefinite, while a few proximal solves, warm primal and dual, walk to
+        the optimum with multipliers that the last, plain solve can start from.
+        """
+        rho, x_ref = ca.MX.sym("rho"), ca.MX.sym("x_ref", self.x.numel())
+        f = self.hs.cost + rho * ca.sumsqr(self.x - x_ref)
+        nlp = {"x": self.x, "f": f, "g": self.g, "p": ca.vertcat(self.hs.theta, rho, x_ref)}
+        return ca.nlpsol("energy_domain_proximal", "ipopt", nlp, options)
+
     def bounds(self, z0):
         """Variable bounds with the initial scaled state ``z0`` fixed."""
         n, problem, hs = self.n, self.problem, self.hs
@@ -168,8 +217,31 @@ class EnergyDomainNLP:
         return hs.pack(lbz, lbw, lbz[:, 1:], lbw[:, :n]), hs.pack(ubz, ubw, ubz[:, 1:], ubw[:, :n])
 
 
-def solve_energy_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_level=0):
+#: the proximal weights of the continuation from a time-domain seed; the last solve is the plain NLP
+PROXIMAL_WEIGHTS = (1e-2, 1e-4, 0.0)
+#: the finer mesh tried, as a multiple of the one asked for, when that one does not solve
+FINER_MESH_FACTOR = 3
+
+
+def solve_energy_domain(
+    problem,
+    intervals=DEFAULT_INTERVALS,
+    guess=None,
+    print_level=0,
+    max_iterations=MAX_ITERATIONS,
+    tolerance=TOLERANCE,
+):
     """Solve eq. (11) over [E0, E_f] by Hermite-Simpson collocation and IPOPT.
+
+    The route (``docs/missions.md`` has the measurements that chose it):
+
+    1. with a ``guess``, proximal solves from it (below);
+    2. else, or if that fails, the time-domain problem is solved cold and
+       refined on this mesh (:func:`time_domain_seed`), and the energy domain
+       is walked from it by proximal solves (:meth:`EnergyDomainNLP.proximal_solver`);
+    3. if that fails too, step 2 on a mesh ``FINER_MESH_FACTOR`` times finer
+       (capped at 400): on coarse meshes uniform in energy some missions'
+       NLPs have no optimum IPOPT reaches, while the finer one solves.
 
     Parameters
     ----------
@@ -177,43 +249,76 @@ def solve_energy_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_
     intervals : int
         Collocation intervals, uniform in E.
     guess : Trajectory, optional
-        Initial guess. Without one, a simple profile seeds a cold solve on
-        at most ``COARSE_INTERVALS`` intervals, and each mesh seeds one twice
-        as fine up to this one (mesh continuation: cold starts on fine meshes
-        are fragile here).
+        Initial guess.
+    max_iterations, tolerance : int, float
+        IPOPT's iteration cap and tolerance, per solve (``[optimizer]``).
 
     Returns
     -------
     OptimalSolution
-        With a :class:`Trajectory` of ``2 intervals + 1`` points and costates.
+        With a :class:`Trajectory` of ``2 intervals + 1`` points and costates
+        (``intervals`` says the mesh, which step 3 makes finer);
+        ``extra["residuals"]``: what the last iterate violates;
+        ``extra["attempts"]``: every solve made, seeds included.
     """
-    if guess is None and intervals > COARSE_INTERVALS:
-        coarse = solve_energy_domain(problem, max(COARSE_INTERVALS, intervals // 2), print_level=print_level)
-        fine = solve_energy_domain(problem, intervals, guess=coarse.trajectory, print_level=print_level)
-        fine.solve_time_s += coarse.solve_time_s
-        fine.iterations += coarse.iterations
-        return fine
+    settings = {"max_iterations": max_iterations, "tolerance": tolerance, "print_level": print_level}
+    attempts, spent, result = [], 0.0, None
+    if guess is not None:
+        result = _energy_domain_on_mesh(problem, intervals, guess, PROXIMAL_WEIGHTS, settings)
+        attempts, spent = [_attempt("energy domain, warm from the guess", result)], result.solve_time_s
+    meshes = [intervals, min(400, FINER_MESH_FACTOR * intervals)]
+    for n in dict.fromkeys(meshes):
+        if result is not None and result.success:
+            break
+        seed = time_domain_seed(problem, n, print_level, max_iterations=max_iterations, tolerance=tolerance)
+        attempts += seed.extra["attempts"]
+        spent += seed.solve_time_s
+        if not seed.success:
+            result = result or seed
+            continue
+        result = _energy_domain_on_mesh(problem, n, seed.trajectory, PROXIMAL_WEIGHTS, settings)
+        spent += result.solve_time_s
+        attempts.append(_attempt("energy domain, proximal from the time domain", result))
+    result.solve_time_s = spent
+    result.extra["attempts"] = attempts
+    return result
+
+
+def _energy_domain_on_mesh(problem, n, guess, weights, settings):
+    """The energy-domain NLP on ``n`` intervals from ``guess``: a solve per proximal weight, warm.
+
+    Each solve starts from the last one's primal and dual solution; a weight
+    of 0 is the plain NLP. ``weights = (0,)``: one plain warm start.
+    """
     e0, ef = problem.e0, problem.ef
     d_e = ef - e0
-    nlp = EnergyDomainNLP(problem, intervals)
-    hs, n = nlp.hs, intervals
+    nlp = EnergyDomainNLP(problem, n)
+    hs = nlp.hs
     lbx, ubx = nlp.bounds((problem.x0 - X_OFFSET) / X_SCALE)
-
     grid_e = e0 + d_e * np.linspace(0, 1, 2 * n + 1)
-    if guess is None:
-        xg, ug = _energy_guess(problem, grid_e)
-    else:
-        xg, ug = guess.state_at(grid_e).T, guess.control_at(grid_e).T
+    xg, ug = guess.state_at(grid_e).T, guess.control_at(grid_e).T
     zg, wg = (xg - X_OFFSET[:, None]) / X_SCALE[:, None], ug / U_SCALE[:, None]
-    x_init = hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2])
+    x = np.clip(hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2]), lbx, ubx)
 
-    # A warm start keeps its active bounds only with a small initial barrier.
-    warm = {} if guess is None else WARM_START_OPTIONS
-    solver = nlp.solver(ipopt_options(print_level, **warm))
-    t_start = time.perf_counter()
-    sol = solver(x0=x_init, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=d_e)
-    solve_time = time.perf_counter() - t_start
-    stats = solver.stats()
+    level, ipopt = settings["print_level"], {k: v for k, v in settings.items() if k != "print_level"}
+    duals, solve_time, iterations = {}, 0.0, 0
+    for weight in weights:
+        # A warm start keeps its active bounds only with a small initial barrier.
+        options = ipopt_options(level, **ipopt, **WARM_START_OPTIONS)
+        if duals:
+            options["ipopt.warm_start_init_point"] = "yes"
+        if weight > 0:
+            solver, p = nlp.proximal_solver(options), np.concatenate([[d_e, weight], x])
+        else:
+            solver, p = nlp.solver(options), d_e
+        t_start = time.perf_counter()
+        sol = solver(x0=x, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=p, **duals)
+        solve_time += time.perf_counter() - t_start
+        stats = solver.stats()
+        iterations += int(stats["iter_count"])
+        if not stats["success"]:
+            break
+        x, duals = np.asarray(sol["x"]).ravel(), {"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
 
     zn, wn, zm, wm, _ = hs.unpack(sol["x"])
     zz, ww = interleave(zn, zm), interleave(wn, wm)
@@ -231,16 +336,61 @@ def solve_energy_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_
         costate=costate,
         midpoints=True,
     )
-    return OptimalSolution(
+    result = OptimalSolution(
         trajectory=traj,
         fuel_kg=traj.fuel_kg,
         final_time_s=float(time_s[-1]),
         solve_time_s=solve_time,
-        iterations=int(stats["iter_count"]),
+        iterations=iterations,
         success=bool(stats["success"]),
         status=str(stats["return_status"]),
         intervals=n,
     )
+    g = np.asarray(sol["g"]).ravel()
+    n_def = hs.defects.numel()
+    path = g[n_def + 2 :].reshape(-1, 2)
+    result.extra["residuals"] = _residuals(problem, g[:n_def], g[n_def : n_def + 2], path[:, 0], path[:, 1])
+    return result
+
+
+def time_domain_seed(problem, intervals, print_level=0, **settings):
+    """The time-domain optimum on ``intervals``, cold on at most ``SEED_INTERVALS`` and refined.
+
+    The seed of an energy-domain solve without a guess: the time domain has
+    no division by dE/dtau, so its iterates stay well defined far from the
+    optimum, and a seed on the energy domain's own mesh puts the corners
+    where a control leaves its bound where that mesh has them.
+    """
+    seed = solve_time_domain(problem, min(intervals, SEED_INTERVALS), None, print_level, **settings)
+    attempts, seed_time = [_attempt("time domain, cold", seed)], seed.solve_time_s
+    if seed.success and intervals > seed.intervals:
+        seed = solve_time_domain(problem, intervals, seed.trajectory, print_level, **settings)
+        attempts.append(_attempt("time domain, refined", seed))
+        seed.solve_time_s += seed_time
+    seed.extra["attempts"] = attempts
+    return seed
+
+
+def _attempt(method, solution):
+    """One solve as a record of what was tried and what it ended on."""
+    return {
+        "method": method,
+        "intervals": solution.intervals,
+        "status": solution.status,
+        "iterations": solution.iterations,
+        "residuals": solution.extra.get("residuals", {}),
+    }
+
+
+def _residuals(problem, defects, terminal, q_ratio, energy_rate):
+    """What an iterate violates, in named units: the worst of each kind of constraint."""
+    return {
+        "max_scaled_defect": float(np.max(np.abs(defects))),
+        "terminal_altitude_m": float(terminal[0] * X_SCALE[0] * EARTH_RADIUS_M),
+        "terminal_flight_path_deg": float(np.degrees(terminal[1] * X_SCALE[2])),
+        "q_over_limit_pa": float(max(0.0, np.max(q_ratio)) * problem.q_max_pa),
+        "min_energy_rate": float(np.min(energy_rate)),
+    }
 
 
 def _costate_from_multipliers(nu):
@@ -267,17 +417,26 @@ def _costate_from_multipliers(nu):
     return (_FUEL_SCALE * full / X_SCALE[:, None]).T
 
 
-def solve_time_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_level=0):
+def solve_time_domain(
+    problem,
+    intervals=DEFAULT_INTERVALS,
+    guess=None,
+    print_level=0,
+    max_iterations=MAX_ITERATIONS,
+    tolerance=TOLERANCE,
+):
     """Solve the same problem in the time domain (eq. 1, SI) with free final time.
 
     States ``[h, v, gamma, m]`` scaled like the energy-domain ones; the target
     altitude, speed and flight-path angle are imposed at the free final time
-    (which is E = E_f with the altitude condition). Uniform mesh in time.
+    (which is E = E_f with the altitude condition), and the energy rate is
+    held above the energy domain's floor. Uniform mesh in time.
 
     Parameters
     ----------
     guess : Trajectory, optional
-        Initial guess, interpolated in time; usually the energy-domain optimum.
+        Initial guess, interpolated in time (a warm start). Without one, a
+        cold start built from the boundary conditions (:func:`_cold_guess`).
     """
     vehicle, p = problem.vehicle, problem.dispersion
     si_scale = np.array(
@@ -295,7 +454,7 @@ def solve_time_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_le
     F = ca.Function("F", [z, w, th], [th * rhs / si_scale])
     G = ca.Function("G", [z, w, th], [-th * rhs[3] / (si_scale[3])])
     xn = normalised_from_si(vehicle, x_si)
-    P = ca.Function("P", [z, w, th], [problem.c(xn, p)])
+    P = ca.Function("P", [z, w, th], [ca.vertcat(problem.c(xn, p), problem.energy_rate(xn, u, p))])
     n = intervals
     hs = _HermiteSimpson(F, G, n, 4, 2, ntheta=1)
     path = ca.horzcat(
@@ -308,31 +467,37 @@ def solve_time_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_le
     )
     g = ca.vertcat(hs.defects, (end[:3] - target) / si_scale[:3], ca.vec(path))
     n_eq = hs.defects.numel() + 3
-    lbg = np.concatenate([np.zeros(n_eq), np.full(path.numel(), -np.inf)])
-    ubg = np.concatenate([np.zeros(n_eq), np.zeros(path.numel())])
+    lbg = np.concatenate([np.zeros(n_eq), np.tile([-np.inf, MIN_ENERGY_RATE], path.shape[1])])
+    ubg = np.concatenate([np.zeros(n_eq), np.tile([0.0, np.inf], path.shape[1])])
 
-    x0_si = si_from_normalised(vehicle, problem.x0)
-    lbz, ubz = np.full((4, n + 1), -np.inf), np.full((4, n + 1), np.inf)
-    lbz[:, 0] = ubz[:, 0] = x0_si / si_scale
+    # the energy domain's box on the state, in SI: it keeps iterates where the model is defined
+    box_lo, box_hi = (
+        si_from_normalised(vehicle, X_LOWER) / si_scale,
+        si_from_normalised(vehicle, X_UPPER) / si_scale,
+    )
+    lbz, ubz = np.tile(box_lo[:, None], (1, n + 1)), np.tile(box_hi[:, None], (1, n + 1))
+    lbz[:, 0] = ubz[:, 0] = si_from_normalised(vehicle, problem.x0) / si_scale
     lbw = np.tile((problem.u_lower / U_SCALE)[:, None], (1, n + 1))
     ubw = np.tile((problem.u_upper / U_SCALE)[:, None], (1, n + 1))
-    lbx = hs.pack(lbz, lbw, np.full((4, n), -np.inf), lbw[:, :n], [1.0])
-    ubx = hs.pack(ubz, ubw, np.full((4, n), np.inf), ubw[:, :n], [1e4])
+    lbx = hs.pack(lbz, lbw, lbz[:, 1:], lbw[:, :n], [1.0])
+    ubx = hs.pack(ubz, ubw, ubz[:, 1:], ubw[:, :n], [1e4])
 
-    if guess is None:
-        raise ValueError("the time-domain cross-check needs an initial guess trajectory")
+    cold = guess is None
+    guess = _cold_guess(problem, n) if cold else guess
     tf_guess = guess.time_s[-1]
     t_grid = np.linspace(0, tf_guess, 2 * n + 1)
     e_of_t = np.interp(t_grid, guess.time_s, guess.energy)
     xg = si_from_normalised(vehicle, guess.state_at(e_of_t).T)
     zg, wg = xg / si_scale[:, None], guess.control_at(e_of_t).T / U_SCALE[:, None]
-    x_init = hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2], [tf_guess])
+    x_init = np.clip(hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2], [tf_guess]), lbx, ubx)
 
+    warm = {} if cold else WARM_START_OPTIONS
+    settings = {"max_iterations": max_iterations, "tolerance": tolerance}
     solver = ca.nlpsol(
         "time_domain",
         "ipopt",
         {"x": hs.vars, "f": hs.cost, "g": g},
-        ipopt_options(print_level, **WARM_START_OPTIONS),
+        ipopt_options(print_level, **settings, **warm),
     )
     t_start = time.perf_counter()
     sol = solver(x0=x_init, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
@@ -351,7 +516,7 @@ def solve_time_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_le
         mass_ref_kg=vehicle.initial_mass_kg,
         midpoints=True,
     )
-    return OptimalSolution(
+    result = OptimalSolution(
         trajectory=traj,
         fuel_kg=float(x_si_grid[3, 0] - x_si_grid[3, -1]),
         final_time_s=float(tf[0]),
@@ -361,3 +526,10 @@ def solve_time_domain(problem, intervals=DEFAULT_INTERVALS, guess=None, print_le
         status=str(stats["return_status"]),
         intervals=n,
     )
+    gv = np.asarray(sol["g"]).ravel()
+    n_def = hs.defects.numel()
+    pv = gv[n_eq:].reshape(-1, 2)
+    # the altitude and flight-path rows are scaled as the energy domain's W is
+    terminal = gv[n_def : n_def + 3][[0, 2]]
+    result.extra["residuals"] = _residuals(problem, gv[:n_def], terminal, pv[:, 0], pv[:, 1])
+    return result

@@ -17,6 +17,7 @@ from .guidance.nlp import NLPGuidance
 from .guidance.rti import RTIGuidance, RTIOptions
 from .guidance.tracking import TrackingGuidance, TrackingOptions
 from .model.problem import AscentProblem
+from .model.trajectory import trajectory_from_json
 from .model.vehicle import KeshmiriAero, PointMassVehicle, TableAero, WangStengelAero
 from .offline import solve_energy_domain
 from .scenario import DEFAULT_LAW, LAW_NAMES, CaseSpec, ScenarioError
@@ -119,9 +120,38 @@ def problem(scenario, case=None, vehicle=None, constraints=None):
 
 
 # -- off-line solves ------------------------------------------------------------
-def _not_converged(scenario, what, n, solution):
+def _describe(solution):
+    """What a failed off-line solve tried and what its last iterate violates, in one line."""
+    tried = "; ".join(
+        f"{a['method']} on {a['intervals']} intervals: {a['status']} after {a['iterations']} iterations"
+        for a in solution.extra.get("attempts", [])
+    )
+    r = solution.extra.get("residuals", {})
+    last = (
+        f"last iterate: collocation defect {r['max_scaled_defect']:.2g} (scaled), terminal altitude "
+        f"{r['terminal_altitude_m']:+.1f} m and flight path {r['terminal_flight_path_deg']:+.3f} deg off, "
+        f"q {r['q_over_limit_pa']:.0f} Pa over the limit, least energy rate {r['min_energy_rate']:.2g}"
+        if r
+        else ""
+    )
+    return "; ".join(part for part in (tried, last) if part)
+
+
+def _not_converged(scenario, what, solution, pb):
+    reason = pb.plainly_infeasible()
+    if reason:
+        return SolveError(f"{scenario.source}: {what} has no solution: {reason}")
+    o = scenario.optimizer
+    if solution.status == "Infeasible_Problem_Detected":
+        return SolveError(
+            f"{scenario.source}: {what} looks infeasible: IPOPT, from the time domain's cold start, "
+            f"converged to a point of least infeasibility ({_describe(solution)}); check the vehicle's "
+            "thrust and mass against the target and the q limit"
+        )
     return SolveError(
-        f"{scenario.source}: the off-line NLP of {what} did not converge on {n} intervals ({solution.status})"
+        f"{scenario.source}: no off-line optimum of {what} was found ({_describe(solution)}); "
+        f"[optimizer] max_iterations = {o.max_iterations}, tolerance = {o.tolerance:g}, "
+        f"intervals = {o.intervals}, reference_intervals = {o.reference_intervals}"
     )
 
 
@@ -129,23 +159,46 @@ def _label(case):
     return "the nominal problem" if case is None else f"case {case!r}"
 
 
+def _solve(scenario, case, intervals, guess, what=None):
+    """One off-line solve of the nominal or a case's problem; raises :class:`SolveError` if none is found."""
+    pb = problem(scenario, case)
+    reason = pb.plainly_infeasible()
+    if reason:
+        raise SolveError(f"{scenario.source}: {what or _label(case)} has no solution: {reason}")
+    sol = solve_energy_domain(pb, intervals, guess=guess, **scenario.optimizer.settings)
+    if not sol.success:
+        raise _not_converged(scenario, what or _label(case), sol, pb)
+    return sol
+
+
+def initial_guess(scenario):
+    """The scenario's ``[optimizer] initial_guess``: None for "auto", else the trajectory in that file."""
+    name = scenario.optimizer.initial_guess
+    if name == "auto":
+        return None
+    path = Path(name)
+    if not path.is_absolute() and scenario.source not in ("<default>", "<text>"):
+        path = Path(scenario.source).parent / path
+    try:
+        return trajectory_from_json(path, build_vehicle(scenario).initial_mass_kg)
+    except (OSError, ValueError, KeyError) as err:
+        raise ScenarioError(f"{scenario.source}: optimizer.initial_guess: {path}: {err}") from None
+
+
 def solve_offline(scenario, case=None, nominal=None):
     """The off-line optimum of the nominal problem, or of a case's hindsight problem.
 
-    A hindsight problem is seeded with the nominal optimum (``nominal``, if
-    already solved): its cold start is fragile (the alpha arcs on the bound).
-    Raises :class:`SolveError` if IPOPT fails.
+    The nominal problem starts from ``[optimizer] initial_guess``; a
+    hindsight problem from the nominal optimum (``nominal``, if already
+    solved). Raises :class:`SolveError`, naming what was tried and what the
+    last iterate violates, if no optimum is found.
     """
     n = scenario.optimizer.intervals
-    sol = nominal if nominal is not None else solve_energy_domain(problem(scenario), n)
-    if not sol.success:
-        raise _not_converged(scenario, _label(None), n, sol)
+    sol = nominal if nominal is not None else _solve(scenario, None, n, initial_guess(scenario))
     if case is not None:
         nominal_time = sol.solve_time_s
-        sol = solve_energy_domain(problem(scenario, case), n, guess=sol.trajectory)
+        sol = _solve(scenario, case, n, sol.trajectory)
         sol.extra["nominal_seed_solve_time_s"] = nominal_time
-        if not sol.success:
-            raise _not_converged(scenario, _label(case), n, sol)
     return sol
 
 
@@ -159,10 +212,7 @@ def refine(scenario, seed, case=None):
     n = scenario.optimizer.reference_intervals
     if case is None and n == seed.intervals:
         return seed
-    sol = solve_energy_domain(problem(scenario, case), n, guess=seed.trajectory)
-    if not sol.success:
-        raise _not_converged(scenario, _label(case), n, sol)
-    return sol
+    return _solve(scenario, case, n, seed.trajectory)
 
 
 def solve_reference(scenario, nominal=None):
@@ -183,15 +233,9 @@ def solve_tracking_reference(scenario, reference):
     margin = scenario.tracking.alpha_margin_deg
     if margin == 0:
         return reference
-    n = scenario.optimizer.reference_intervals
-    sol = solve_energy_domain(
-        problem(scenario, constraints=scenario.tracking_constraints()), n, guess=reference.trajectory
-    )
-    if not sol.success:
-        raise _not_converged(
-            scenario, f"the tracking reference ([tracking] alpha_margin_deg = {margin})", n, sol
-        )
-    return sol
+    margined = scenario.model_copy(update={"constraints": scenario.tracking_constraints()})
+    what = f"the tracking reference ([tracking] alpha_margin_deg = {margin})"
+    return _solve(margined, None, scenario.optimizer.reference_intervals, reference.trajectory, what)
 
 
 def law_references(scenario, laws, reference=None):

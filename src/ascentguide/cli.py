@@ -73,8 +73,9 @@ def _cmd_optimize(args, scenario):
         f"{summary['iterations']} IPOPT iterations, {summary['solve_time_s']:.2f} s)",
         f"  final state: {summary['final_altitude_m']:.1f} m, {summary['final_velocity_mps']:.3f} m/s, "
         f"{summary['final_flight_path_deg']:.4f} deg",
-        f"  time-domain cross-check: {summary['time_domain_fuel_kg']:.2f} kg "
-        f"({summary['fuel_difference_percent']:+.3f} %), {summary['time_domain_solve_time_s']:.2f} s",
+        f"  independent check (time domain, cold, {summary['time_domain_intervals']} intervals): "
+        f"{summary['time_domain_fuel_kg']:.2f} kg ({summary['fuel_difference_percent']:+.3f} %), "
+        f"{summary['time_domain_status']}, {summary['time_domain_solve_time_s']:.2f} s",
         f"  re-integration error at E_f: {r['altitude_m']:+.2f} m, {r['velocity_mps']:+.4f} m/s, "
         f"{r['flight_path_deg']:+.4f} deg",
     )

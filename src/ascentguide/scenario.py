@@ -68,8 +68,18 @@ class ConstraintSpec(_Strict):
 
 
 class OptimizerSpec(_Strict):
+    """The off-line solves: meshes, IPOPT's iteration cap and tolerance, and the initial guess."""
+
     intervals: int = Field(40, ge=4, le=400)
     reference_intervals: int = Field(120, ge=4, le=400)
+    max_iterations: int = Field(500, ge=1, le=100_000)  # per IPOPT solve
+    tolerance: float = Field(1e-10, ge=1e-14, le=1e-2)  # IPOPT's tol (acceptable_tol is 100 times it)
+    initial_guess: str = Field("auto", min_length=1)  # "auto", or a file written by `optimize --json`
+
+    @property
+    def settings(self):
+        """The keyword arguments of an off-line solve."""
+        return {"max_iterations": self.max_iterations, "tolerance": self.tolerance}
 
 
 class GuidanceSpec(_Strict):
@@ -106,7 +116,11 @@ class RequirementSpec(_Strict):
     dr_f_m: float = Field(110.0, gt=0, le=1e5)
     dv_f_mps: float = Field(0.5, gt=0, le=1e3)
     dgamma_f_deg: float = Field(0.25, gt=0, le=30)
-    q_max_pa: float = Field(140_700.0, gt=0, le=1e7)
+    q_max_pa: float | None = Field(None, gt=0, le=1e7)  # None: [constraints] q_max_pa with Q_MARGIN
+
+
+#: the q requirement's margin over the q limit when [requirements] does not set it (the paper's 140.7/140 kPa)
+Q_MARGIN = 0.005
 
 
 _Weight = Annotated[float, Field(ge=0, le=1e9)]
@@ -272,6 +286,12 @@ class Scenario(_Strict):
     faults: list[FaultSpec] = []
     cases: list[CaseSpec] = []
     source: str = Field("<default>", exclude=True)
+
+    @model_validator(mode="after")
+    def _q_requirement_follows_the_limit(self):
+        if self.requirements.q_max_pa is None:
+            self.requirements.q_max_pa = self.constraints.q_max_pa + Q_MARGIN * self.constraints.q_max_pa
+        return self
 
     @model_validator(mode="after")
     def _unique_names(self):

@@ -1,4 +1,10 @@
-"""One off-line optimum, solved, cross-checked in the time domain and re-integrated explicitly."""
+"""One off-line optimum, solved, checked independently in the time domain and re-integrated explicitly.
+
+The check is the time-domain problem (another independent variable, a mesh
+uniform in time, twice as fine) solved from the cold start alone: it does
+not see the energy-domain optimum, so it can say the mission is solvable
+when the energy-domain route failed, and its fuel checks the optimum's.
+"""
 
 from __future__ import annotations
 
@@ -6,15 +12,22 @@ import numpy as np
 
 from .. import assemble
 from ..model.plant import reintegrate
-from ..offline import solve_time_domain
+from ..model.trajectory import trajectory_to_json
+from ..offline import time_domain_seed
 from .flight import trajectory_series
 
 
+def independent_check(scenario, case=None):
+    """The time-domain optimum on twice the search mesh, from the cold start alone."""
+    problem = assemble.problem(scenario, case)
+    return time_domain_seed(problem, 2 * scenario.optimizer.intervals, **scenario.optimizer.settings)
+
+
 def optimize_summary(scenario, case=None):
-    """Solve, cross-check and re-integrate one problem; the ``optimize`` JSON."""
+    """Solve, check independently and re-integrate one problem; the ``optimize`` JSON."""
     problem = assemble.problem(scenario, case)
     sol = assemble.solve_offline(scenario, case)
-    cross = solve_time_domain(problem, scenario.optimizer.intervals, guess=sol.trajectory)
+    cross = independent_check(scenario, case)
     _, mismatch = reintegrate(problem, sol.trajectory)
     traj = sol.trajectory
     series = trajectory_series(problem, traj)
@@ -35,7 +48,10 @@ def optimize_summary(scenario, case=None):
         "time_domain_final_time_s": cross.final_time_s,
         "time_domain_solve_time_s": cross.solve_time_s,
         "time_domain_status": cross.status,
+        "time_domain_intervals": cross.intervals,
         "fuel_difference_percent": 100 * (cross.fuel_kg / sol.fuel_kg - 1),
         "reintegration_error": mismatch,
+        "attempts": sol.extra.get("attempts", []),
+        "trajectory": trajectory_to_json(traj),
     }
     return summary, problem, traj, series

@@ -123,6 +123,46 @@ class AscentProblem:
     def u_upper(self):
         return np.array([np.radians(self.alpha_max_deg), self.throttle_max])
 
+    @property
+    def x_target(self):
+        """Normalised target state, at the initial mass."""
+        return state_from_si(
+            self.vehicle,
+            self.target_altitude_m,
+            self.target_velocity_mps,
+            self.target_flight_path_deg,
+            self.initial_mass_kg,
+        )
+
+    def plainly_infeasible(self):
+        """Why no trajectory can exist, for a reason that needs no solve; None if none is plain.
+
+        Checked: both ends inside the state box every solver keeps to, both
+        ends' dynamic pressure within q_max, and at each end an angle of attack
+        at full throttle where energy still rises (thrust above drag).
+        """
+        ends = (("initial", self.x0), ("target", self.x_target))
+        for name, x in ends:
+            if np.any(x < X_LOWER) or np.any(x > X_UPPER):
+                return (
+                    f"the {name} state leaves the box of altitude 2 to 80 km, speed 300 to 4000 m/s "
+                    "and flight path -30 to 30 deg where the model is used"
+                )
+        for name, x in ends:
+            q = float(dynamic_pressure_pa(self.vehicle, x, self.dispersion))
+            if q > self.q_max_pa:
+                limit = self.q_max_pa / 1e3
+                return f"the {name} state's dynamic pressure {q / 1e3:.1f} kPa is above q_max {limit:.1f} kPa"
+        alphas = np.linspace(self.u_lower[0], self.u_upper[0], 25)
+        for name, x in ends:
+            rates = [float(self.energy_rate(x, [a, self.throttle_max], self.dispersion)) for a in alphas]
+            if max(rates) <= MIN_ENERGY_RATE:
+                return (
+                    f"at the {name} state the engine's full-throttle thrust is below the drag at every alpha "
+                    f"from {self.alpha_min_deg:g} to {self.alpha_max_deg:g} deg: energy cannot rise there"
+                )
+        return None
+
     # -- symbolic pieces ---------------------------------------------------
     def _build(self):
         v = self.vehicle

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import bisect
+import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,3 +165,34 @@ class Trajectory:
     def costate_at(self, energy):
         """Costate at normalised energies (clipped to the grid)."""
         return self._interpolate(self.costate, energy)
+
+
+def trajectory_to_json(trajectory):
+    """A trajectory as plain lists (what ``optimize --json`` writes under ``"trajectory"``)."""
+    return {
+        "energy": trajectory.energy.tolist(),
+        "state": trajectory.state.tolist(),
+        "control": trajectory.control.tolist(),
+        "time_s": trajectory.time_s.tolist(),
+        "midpoints": trajectory.midpoints,
+    }
+
+
+def trajectory_from_json(path, mass_ref_kg):
+    """The trajectory in a JSON file of ``optimize --json`` (its ``"trajectory"``), for an initial guess."""
+    with open(path, encoding="utf-8") as handle:
+        data = json.load(handle)["trajectory"]
+    energy = np.asarray(data["energy"], float)
+    if energy.ndim != 1 or energy.size < 3 or np.any(np.diff(energy) <= 0):
+        raise ValueError("its trajectory's energy must be an increasing list of at least 3 values")
+    state, control = np.asarray(data["state"], float), np.asarray(data["control"], float)
+    if state.shape != (energy.size, 4) or control.shape != (energy.size, 2):
+        raise ValueError("its trajectory's state and control must have 4 and 2 columns, a row per energy")
+    return Trajectory(
+        energy=energy,
+        state=state,
+        control=control,
+        time_s=np.asarray(data["time_s"], float),
+        mass_ref_kg=mass_ref_kg,
+        midpoints=bool(data.get("midpoints", False)),
+    )

@@ -8,6 +8,7 @@ from .collocation import (
     ipopt_options,
     solve_energy_domain,
     solve_time_domain,
+    time_domain_seed,
 )
 
 __all__ = [
@@ -18,4 +19,5 @@ __all__ = [
     "ipopt_options",
     "solve_energy_domain",
     "solve_time_domain",
+    "time_domain_seed",
 ]

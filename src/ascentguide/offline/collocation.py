@@ -273,9 +273,9 @@ def solve_energy_domain(
         seed = time_domain_seed(problem, n, print_level, max_iterations=max_iterations, tolerance=tolerance)
         attempts += seed.extra["attempts"]
         spent += seed.solve_time_s
-        if not seed.success:
+        if not seed.success:  # the cold start failed: a finer mesh starts from the same one
             result = result or seed
-            continue
+            break
         result = _energy_domain_on_mesh(problem, n, seed.trajectory, PROXIMAL_WEIGHTS, settings)
         spent += result.solve_time_s
         attempts.append(_attempt("energy domain, proximal from the time domain", result))

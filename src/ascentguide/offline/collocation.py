@@ -218,7 +218,7 @@ class EnergyDomainNLP:
 
 
 #: the proximal weights of the continuation from a time-domain seed; the last solve is the plain NLP
-PROXIMAL_WEIGHTS = (1e-2, 1e-4, 0.0)
+PROXIMAL_WEIGHTS = (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 0.0)
 #: the finer mesh tried, as a multiple of the one asked for, when that one does not solve
 FINER_MESH_FACTOR = 3
 

@@ -108,17 +108,25 @@ def test_scenario_command_prints_the_default():
 
 
 def test_a_solve_that_fails_is_one_line_without_traceback(monkeypatch, capsys):
-    # IPOPT's failure (here forced) must reach the user as the problem, the mesh and the status.
+    # IPOPT's failure (here forced) must reach the user as the problem, what was tried, and the knobs.
     from types import SimpleNamespace
 
     from ascentguide import assemble, cli
 
-    def failing(problem, intervals, guess=None):
-        return SimpleNamespace(success=False, status="Maximum_Iterations_Exceeded", trajectory=None)
+    attempt = {"method": "energy domain", "intervals": 40, "status": "Maximum_Iterations_Exceeded"}
+
+    def failing(problem, intervals, guess=None, **settings):
+        return SimpleNamespace(
+            success=False,
+            status="Maximum_Iterations_Exceeded",
+            trajectory=None,
+            extra={"attempts": [{**attempt, "iterations": settings["max_iterations"]}]},
+        )
 
     monkeypatch.setattr(assemble, "solve_energy_domain", failing)
     assert cli.main(["optimize"]) == 3
     assert capsys.readouterr().err == (
-        "ascentguide: <default>: the off-line NLP of the nominal problem did not converge"
-        " on 40 intervals (Maximum_Iterations_Exceeded)\n"
+        "ascentguide: <default>: no off-line optimum of the nominal problem was found (energy domain on "
+        "40 intervals: Maximum_Iterations_Exceeded after 500 iterations); [optimizer] max_iterations = 500, "
+        "tolerance = 1e-10, intervals = 40, reference_intervals = 120\n"
     )

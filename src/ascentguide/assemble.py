@@ -159,13 +159,13 @@ def _label(case):
     return "the nominal problem" if case is None else f"case {case!r}"
 
 
-def _solve(scenario, case, intervals, guess, what=None):
+def _solve(scenario, case, intervals, guess, what=None, fallback=True):
     """One off-line solve of the nominal or a case's problem; raises :class:`SolveError` if none is found."""
     pb = problem(scenario, case)
     reason = pb.plainly_infeasible()
     if reason:
         raise SolveError(f"{scenario.source}: {what or _label(case)} has no solution: {reason}")
-    sol = solve_energy_domain(pb, intervals, guess=guess, **scenario.optimizer.settings)
+    sol = solve_energy_domain(pb, intervals, guess=guess, fallback=fallback, **scenario.optimizer.settings)
     if not sol.success:
         raise _not_converged(scenario, what or _label(case), sol, pb)
     return sol
@@ -185,19 +185,21 @@ def initial_guess(scenario):
         raise ScenarioError(f"{scenario.source}: optimizer.initial_guess: {path}: {err}") from None
 
 
-def solve_offline(scenario, case=None, nominal=None):
+def solve_offline(scenario, case=None, nominal=None, fallback=True):
     """The off-line optimum of the nominal problem, or of a case's hindsight problem.
 
     The nominal problem starts from ``[optimizer] initial_guess``; a
     hindsight problem from the nominal optimum (``nominal``, if already
     solved). Raises :class:`SolveError`, naming what was tried and what the
-    last iterate violates, if no optimum is found.
+    last iterate violates, if no optimum is found. ``fallback=False``: a
+    case's solve is only the warm start from ``nominal`` (a search over
+    seeds, whose other routes do not depend on the seed).
     """
     n = scenario.optimizer.intervals
     sol = nominal if nominal is not None else _solve(scenario, None, n, initial_guess(scenario))
     if case is not None:
         nominal_time = sol.solve_time_s
-        sol = _solve(scenario, case, n, sol.trajectory)
+        sol = _solve(scenario, case, n, sol.trajectory, fallback=fallback)
         sol.extra["nominal_seed_solve_time_s"] = nominal_time
     return sol
 

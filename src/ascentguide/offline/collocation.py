@@ -230,6 +230,7 @@ def solve_energy_domain(
     print_level=0,
     max_iterations=MAX_ITERATIONS,
     tolerance=TOLERANCE,
+    fallback=True,
 ):
     """Solve eq. (11) over [E0, E_f] by Hermite-Simpson collocation and IPOPT.
 
@@ -252,6 +253,9 @@ def solve_energy_domain(
         Initial guess.
     max_iterations, tolerance : int, float
         IPOPT's iteration cap and tolerance, per solve (``[optimizer]``).
+    fallback : bool
+        With a ``guess``: go on to steps 2 and 3 if step 1 fails. A search
+        over many seeds says False: steps 2 and 3 do not depend on the seed.
 
     Returns
     -------
@@ -266,6 +270,9 @@ def solve_energy_domain(
     if guess is not None:
         result = _energy_domain_on_mesh(problem, intervals, guess, PROXIMAL_WEIGHTS, settings)
         attempts, spent = [_attempt("energy domain, warm from the guess", result)], result.solve_time_s
+        if not fallback:
+            result.extra["attempts"] = attempts
+            return result
     meshes = [intervals, min(400, FINER_MESH_FACTOR * intervals)]
     for n in dict.fromkeys(meshes):
         if result is not None and result.success:

@@ -13,7 +13,7 @@ import pytest
 from ascentguide import assemble
 from ascentguide.experiments.flight import fly_case
 from ascentguide.experiments.missions import FAMILY, draw_missions, mission_scenario, solve_mission
-from ascentguide.scenario import ScenarioError, default_scenario_text, parse_scenario
+from ascentguide.scenario import ScenarioError, default_scenario_text, load_scenario, parse_scenario
 
 #: three missions of the family, drawn once with this seed (not chosen by their results)
 MISSIONS = draw_missions(3, seed=3)
@@ -55,11 +55,7 @@ def _scenario(old, new):
 def test_the_q_requirement_follows_the_q_limit():
     s = _scenario("q_max_pa = 140000.0", "q_max_pa = 110000.0")
     assert s.requirements.q_max_pa == pytest.approx(110_550.0, rel=1e-12)
-    assert load_default().requirements.q_max_pa == pytest.approx(140_700.0, rel=1e-12)  # the paper's
-
-
-def load_default():
-    return parse_scenario(default_scenario_text(), "<default>")
+    assert load_scenario().requirements.q_max_pa == pytest.approx(140_700.0, rel=1e-12)  # the paper's
 
 
 def test_an_initial_q_above_the_limit_is_named_without_a_solve():
@@ -84,7 +80,7 @@ def test_optimize_json_is_an_initial_guess(tmp_path):
     from ascentguide.experiments.optimize import optimize_summary
     from ascentguide.reporting.files import write_json
 
-    scenario = load_default()
+    scenario = load_scenario()
     summary = optimize_summary(scenario)[0]
     write_json(tmp_path / "o.json", summary)
     text = default_scenario_text().replace(

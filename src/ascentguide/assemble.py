@@ -137,10 +137,7 @@ def _describe(solution):
     return "; ".join(part for part in (tried, last) if part)
 
 
-def _not_converged(scenario, what, solution, pb):
-    reason = pb.plainly_infeasible()
-    if reason:
-        return SolveError(f"{scenario.source}: {what} has no solution: {reason}")
+def _not_converged(scenario, what, solution):
     o = scenario.optimizer
     if solution.status == "Infeasible_Problem_Detected":
         return SolveError(
@@ -167,7 +164,7 @@ def _solve(scenario, case, intervals, guess, what=None, fallback=True):
         raise SolveError(f"{scenario.source}: {what or _label(case)} has no solution: {reason}")
     sol = solve_energy_domain(pb, intervals, guess=guess, fallback=fallback, **scenario.optimizer.settings)
     if not sol.success:
-        raise _not_converged(scenario, what or _label(case), sol, pb)
+        raise _not_converged(scenario, what or _label(case), sol)
     return sol
 
 

@@ -126,7 +126,7 @@ def solve_mission(mission):
             optimize_reason=str(err).split(": ", 1)[-1],
         )
     row["optimize_wall_s"] = time.perf_counter() - start
-    check = independent_check(scenario)
+    check = independent_check(assemble.problem(scenario), scenario.optimizer)
     row.update(
         check_status=check.status,
         check_fuel_kg=check.fuel_kg if check.success else float("nan"),

@@ -17,17 +17,16 @@ from ..offline import time_domain_seed
 from .flight import trajectory_series
 
 
-def independent_check(scenario, case=None):
-    """The time-domain optimum on twice the search mesh, from the cold start alone."""
-    problem = assemble.problem(scenario, case)
-    return time_domain_seed(problem, 2 * scenario.optimizer.intervals, **scenario.optimizer.settings)
+def independent_check(problem, optimizer):
+    """The time-domain optimum of ``problem`` on twice ``optimizer``'s search mesh, from the cold start."""
+    return time_domain_seed(problem, 2 * optimizer.intervals, **optimizer.settings)
 
 
 def optimize_summary(scenario, case=None):
     """Solve, check independently and re-integrate one problem; the ``optimize`` JSON."""
     problem = assemble.problem(scenario, case)
     sol = assemble.solve_offline(scenario, case)
-    cross = independent_check(scenario, case)
+    cross = independent_check(problem, scenario.optimizer)
     _, mismatch = reintegrate(problem, sol.trajectory)
     traj = sol.trajectory
     series = trajectory_series(problem, traj)

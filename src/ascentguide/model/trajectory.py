@@ -47,6 +47,11 @@ def time_along_energy(problem, grid_e, state, control, dispersion=None):
     """Time (s) along an energy grid with midpoints: Simpson's rule on dtau/dE."""
     p = problem.dispersion if dispersion is None else dispersion
     rate = np.asarray(mapped(problem.energy_rate, len(grid_e))(state.T, control.T, p)).ravel()
+    return time_from_energy_rate(grid_e, rate)
+
+
+def time_from_energy_rate(grid_e, rate):
+    """Time (s) along an energy grid with midpoints, from dE/dtau at its points: Simpson's rule."""
     y = 1.0 / rate
     h = grid_e[2] - grid_e[0]
     y0, ym, y1 = y[:-1:2], y[1::2], y[2::2]

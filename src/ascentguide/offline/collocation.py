@@ -27,10 +27,17 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..model.constants import EARTH_RADIUS_M, TIME_UNIT_S, VELOCITY_UNIT_MPS
+from ..model.constants import EARTH_RADIUS_M, VELOCITY_UNIT_MPS
 from ..model.dynamics import energy, normalised_from_si, si_from_normalised
 from ..model.problem import MIN_ENERGY_RATE, U_SCALE, X_LOWER, X_OFFSET, X_SCALE, X_UPPER
-from ..model.trajectory import Trajectory, interleave, mapped, simpson, time_along_energy
+from ..model.trajectory import (
+    Trajectory,
+    interleave,
+    mapped,
+    simpson,
+    time_along_energy,
+    time_from_energy_rate,
+)
 
 DEFAULT_INTERVALS = 40
 _FUEL_SCALE = X_SCALE[3]  # cost unit: ~5.5 t of fuel in mu
@@ -123,14 +130,8 @@ class _HermiteSimpson:
         )
 
 
-def _cold_guess(problem, n):
-    """A cold start from the boundary conditions alone, on ``2 n + 1`` points.
-
-    Altitude linear in energy from the initial to the target state, a gentle
-    flight-path bump, 5 % of the mass burned, alpha 3 deg and throttle 0.9;
-    the time along it is that of the vehicle's own energy rate on this path
-    (floored at a tenth of its largest value where the guess decelerates).
-    """
+def _cold_start(problem, n):
+    """The cold start on the ``2 n + 1`` points of the energy mesh: its grid, state and control."""
     grid_e = problem.e0 + (problem.ef - problem.e0) * np.linspace(0, 1, 2 * n + 1)
     s = (grid_e - problem.e0) / (problem.ef - problem.e0)
     radius = problem.x0[0] + s * (problem.target_radius - problem.x0[0])
@@ -143,17 +144,25 @@ def _cold_guess(problem, n):
     mu = problem.x0[3] - 0.05 * s
     x = np.vstack([radius, speed, gamma, mu])
     u = np.vstack([np.full_like(s, np.radians(3.0)), np.full_like(s, 0.9)])
-    rate = np.asarray(mapped(problem.energy_rate, len(s))(x, u, problem.dispersion)).ravel()
+    return grid_e, x, u
+
+
+def _cold_guess(problem, n):
+    """A cold start from the boundary conditions alone, on ``2 n + 1`` points.
+
+    Altitude linear in energy from the initial to the target state, a gentle
+    flight-path bump, 5 % of the mass burned, alpha 3 deg and throttle 0.9;
+    the time along it is that of the vehicle's own energy rate on this path
+    (floored at a tenth of its largest value where the guess decelerates).
+    """
+    grid_e, x, u = _cold_start(problem, n)
+    rate = np.asarray(mapped(problem.energy_rate, len(grid_e))(x, u, problem.dispersion)).ravel()
     rate = np.maximum(rate, 0.1 * max(rate.max(), MIN_ENERGY_RATE))
-    h = grid_e[2] - grid_e[0]
-    tau = np.zeros_like(grid_e)
-    tau[2::2] = np.cumsum(simpson(h, 1 / rate[:-1:2], 1 / rate[1::2], 1 / rate[2::2]))
-    tau[1::2] = 0.5 * (tau[:-1:2] + tau[2::2])
     return Trajectory(
         energy=grid_e,
         state=x.T,
         control=u.T,
-        time_s=tau * TIME_UNIT_S,
+        time_s=time_from_energy_rate(grid_e, rate),
         mass_ref_kg=problem.vehicle.initial_mass_kg,
         midpoints=True,
     )
@@ -217,10 +226,11 @@ class EnergyDomainNLP:
         return hs.pack(lbz, lbw, lbz[:, 1:], lbw[:, :n]), hs.pack(ubz, ubw, ubz[:, 1:], ubw[:, :n])
 
 
-#: the proximal weights of the continuation from a time-domain seed; the last solve is the plain NLP
+#: the proximal weights of the continuation from a seed that is not the NLP's own optimum; 0: the plain NLP
 PROXIMAL_WEIGHTS = (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 0.0)
 #: the finer mesh tried, as a multiple of the one asked for, when that one does not solve
 FINER_MESH_FACTOR = 3
+COARSE_INTERVALS = 10  # mesh of the energy domain's own cold start, each mesh seeding one twice as fine
 
 
 def solve_energy_domain(
@@ -234,15 +244,22 @@ def solve_energy_domain(
 ):
     """Solve eq. (11) over [E0, E_f] by Hermite-Simpson collocation and IPOPT.
 
-    The route (``docs/missions.md`` has the measurements that chose it):
+    The route, each step only if the ones before failed (``docs/missions.md``
+    has the measurements that chose it):
 
-    1. with a ``guess``, proximal solves from it (below);
-    2. else, or if that fails, the time-domain problem is solved cold and
-       refined on this mesh (:func:`time_domain_seed`), and the energy domain
-       is walked from it by proximal solves (:meth:`EnergyDomainNLP.proximal_solver`);
-    3. if that fails too, step 2 on a mesh ``FINER_MESH_FACTOR`` times finer
-       (capped at 400): on coarse meshes uniform in energy some missions'
-       NLPs have no optimum IPOPT reaches, while the finer one solves.
+    1. with a ``guess``, a plain warm start from it, then proximal solves
+       from it (:meth:`EnergyDomainNLP.proximal_solver`);
+    2. without one, the energy domain's own cold start (:func:`_cold_start`)
+       on ``COARSE_INTERVALS`` intervals, each mesh seeding one twice as fine;
+    3. the time-domain problem solved cold and refined on this mesh
+       (:func:`time_domain_seed`), and the energy domain walked from it by
+       proximal solves;
+    4. step 3 on a mesh ``FINER_MESH_FACTOR`` times finer (capped at 400): on
+       coarse meshes uniform in energy some missions' NLPs have no optimum
+       IPOPT reaches, while the finer one solves.
+
+    Steps 1 and 2 are the route this project had before; where they solve
+    (the paper's mission and its cases among them) the optimum is theirs.
 
     Parameters
     ----------
@@ -254,48 +271,78 @@ def solve_energy_domain(
     max_iterations, tolerance : int, float
         IPOPT's iteration cap and tolerance, per solve (``[optimizer]``).
     fallback : bool
-        With a ``guess``: go on to steps 2 and 3 if step 1 fails. A search
-        over many seeds says False: steps 2 and 3 do not depend on the seed.
+        With a ``guess``: if its plain warm start fails, go on to the proximal
+        solves and steps 3 and 4. A search over many seeds says False: it
+        skips a seed that does not solve, and steps 3 and 4 do not depend on it.
 
     Returns
     -------
     OptimalSolution
         With a :class:`Trajectory` of ``2 intervals + 1`` points and costates
-        (``intervals`` says the mesh, which step 3 makes finer);
+        (``intervals`` says the mesh, which step 4 makes finer);
         ``extra["residuals"]``: what the last iterate violates;
         ``extra["attempts"]``: every solve made, seeds included.
     """
-    settings = {"max_iterations": max_iterations, "tolerance": tolerance, "print_level": print_level}
-    attempts, spent, result = [], 0.0, None
+    settings = {"max_iterations": max_iterations, "tolerance": tolerance}
     if guess is not None:
-        result = _energy_domain_on_mesh(problem, intervals, guess, PROXIMAL_WEIGHTS, settings)
-        attempts, spent = [_attempt("energy domain, warm from the guess", result)], result.solve_time_s
-        if not fallback:
-            result.extra["attempts"] = attempts
-            return result
-    meshes = [intervals, min(400, FINER_MESH_FACTOR * intervals)]
-    for n in dict.fromkeys(meshes):
-        if result is not None and result.success:
-            break
-        seed = time_domain_seed(problem, n, print_level, max_iterations=max_iterations, tolerance=tolerance)
+        result = _energy_domain_on_mesh(problem, intervals, guess, (0.0,), print_level, **settings)
+        attempts = [_attempt("energy domain, warm from the guess", result)]
+        if fallback and not result.success:
+            result = _energy_domain_on_mesh(
+                problem, intervals, guess, PROXIMAL_WEIGHTS, print_level, **settings
+            )
+            attempts.append(_attempt("energy domain, proximal from the guess", result))
+    else:
+        result = _energy_domain_continuation(problem, intervals, print_level, **settings)
+        attempts = result.extra["attempts"]
+    spent = sum(a["solve_time_s"] for a in attempts)
+    if result.success or (guess is not None and not fallback):
+        result.solve_time_s, result.extra["attempts"] = spent, attempts
+        return result
+    cold = None  # the cold time-domain solve, refined for each mesh
+    for n in dict.fromkeys([intervals, min(400, FINER_MESH_FACTOR * intervals)]):
+        seed = time_domain_seed(problem, n, print_level, cold=cold, **settings)
         attempts += seed.extra["attempts"]
         spent += seed.solve_time_s
         if not seed.success:  # the cold start failed: a finer mesh starts from the same one
-            result = result or seed
+            result = seed
             break
-        result = _energy_domain_on_mesh(problem, n, seed.trajectory, PROXIMAL_WEIGHTS, settings)
+        cold = seed.extra["cold"]
+        result = _energy_domain_on_mesh(
+            problem, n, seed.trajectory, PROXIMAL_WEIGHTS, print_level, **settings
+        )
         spent += result.solve_time_s
         attempts.append(_attempt("energy domain, proximal from the time domain", result))
-    result.solve_time_s = spent
-    result.extra["attempts"] = attempts
+        if result.success:
+            break
+    result.solve_time_s, result.extra["attempts"] = spent, attempts
     return result
 
 
-def _energy_domain_on_mesh(problem, n, guess, weights, settings):
-    """The energy-domain NLP on ``n`` intervals from ``guess``: a solve per proximal weight, warm.
+def _energy_domain_continuation(problem, n, print_level=0, **settings):
+    """The energy domain from its own cold start on ``COARSE_INTERVALS``, each mesh seeding one twice as fine.
+
+    Stops at the first mesh that fails; ``extra["attempts"]`` lists each mesh's solve.
+    """
+    if n <= COARSE_INTERVALS:
+        result = _energy_domain_on_mesh(problem, n, None, (0.0,), print_level, **settings)
+        result.extra["attempts"] = [_attempt("energy domain, cold", result)]
+        return result
+    coarse = _energy_domain_continuation(problem, max(COARSE_INTERVALS, n // 2), print_level, **settings)
+    if not coarse.success:
+        return coarse
+    result = _energy_domain_on_mesh(problem, n, coarse.trajectory, (0.0,), print_level, **settings)
+    result.extra["attempts"] = [*coarse.extra["attempts"], _attempt("energy domain, refined", result)]
+    return result
+
+
+def _energy_domain_on_mesh(problem, n, guess, weights, print_level=0, **settings):
+    """The energy-domain NLP on ``n`` intervals from ``guess``: a solve per proximal weight.
 
     Each solve starts from the last one's primal and dual solution; a weight
-    of 0 is the plain NLP. ``weights = (0,)``: one plain warm start.
+    of 0 is the plain NLP. ``weights = (0,)``: one plain start. ``guess``
+    None: the cold start of :func:`_cold_start`, without the warm-start options.
+    ``settings``: :func:`ipopt_options`' iteration cap and tolerance.
     """
     e0, ef = problem.e0, problem.ef
     d_e = ef - e0
@@ -303,21 +350,30 @@ def _energy_domain_on_mesh(problem, n, guess, weights, settings):
     hs = nlp.hs
     lbx, ubx = nlp.bounds((problem.x0 - X_OFFSET) / X_SCALE)
     grid_e = e0 + d_e * np.linspace(0, 1, 2 * n + 1)
-    xg, ug = guess.state_at(grid_e).T, guess.control_at(grid_e).T
+    if guess is None:
+        _, xg, ug = _cold_start(problem, n)
+    else:
+        xg, ug = guess.state_at(grid_e).T, guess.control_at(grid_e).T
     zg, wg = (xg - X_OFFSET[:, None]) / X_SCALE[:, None], ug / U_SCALE[:, None]
-    x = np.clip(hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2]), lbx, ubx)
+    x = hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2])
 
-    level, ipopt = settings["print_level"], {k: v for k, v in settings.items() if k != "print_level"}
+    # A warm start keeps its active bounds only with a small initial barrier; after the first
+    # solve, the duals are warm too. One solver per kind, built once.
+    solvers, warm = {}, {} if guess is None else WARM_START_OPTIONS
+
+    def solver_for(proximal, warm_duals):
+        if (proximal, warm_duals) not in solvers:
+            options = ipopt_options(print_level, **settings, **warm)
+            if warm_duals:
+                options["ipopt.warm_start_init_point"] = "yes"
+            build = nlp.proximal_solver if proximal else nlp.solver
+            solvers[proximal, warm_duals] = build(options)
+        return solvers[proximal, warm_duals]
+
     duals, solve_time, iterations = {}, 0.0, 0
     for weight in weights:
-        # A warm start keeps its active bounds only with a small initial barrier.
-        options = ipopt_options(level, **ipopt, **WARM_START_OPTIONS)
-        if duals:
-            options["ipopt.warm_start_init_point"] = "yes"
-        if weight > 0:
-            solver, p = nlp.proximal_solver(options), np.concatenate([[d_e, weight], x])
-        else:
-            solver, p = nlp.solver(options), d_e
+        solver = solver_for(weight > 0, bool(duals))
+        p = np.concatenate([[d_e, weight], x]) if weight > 0 else d_e
         t_start = time.perf_counter()
         sol = solver(x0=x, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=p, **duals)
         solve_time += time.perf_counter() - t_start
@@ -360,21 +416,26 @@ def _energy_domain_on_mesh(problem, n, guess, weights, settings):
     return result
 
 
-def time_domain_seed(problem, intervals, print_level=0, **settings):
+def time_domain_seed(problem, intervals, print_level=0, cold=None, **settings):
     """The time-domain optimum on ``intervals``, cold on at most ``SEED_INTERVALS`` and refined.
 
     The seed of an energy-domain solve without a guess: the time domain has
     no division by dE/dtau, so its iterates stay well defined far from the
     optimum, and a seed on the energy domain's own mesh puts the corners
-    where a control leaves its bound where that mesh has them.
+    where a control leaves its bound where that mesh has them. ``cold``: the
+    cold solve, if already made (``extra["cold"]`` of an earlier seed).
     """
-    seed = solve_time_domain(problem, min(intervals, SEED_INTERVALS), None, print_level, **settings)
-    attempts, seed_time = [_attempt("time domain, cold", seed)], seed.solve_time_s
-    if seed.success and intervals > seed.intervals:
-        seed = solve_time_domain(problem, intervals, seed.trajectory, print_level, **settings)
+    attempts, cold_time = [], 0.0
+    if cold is None:
+        cold = solve_time_domain(problem, min(intervals, SEED_INTERVALS), None, print_level, **settings)
+        attempts.append(_attempt("time domain, cold", cold))
+        cold_time = cold.solve_time_s
+    seed = cold
+    if cold.success and intervals > cold.intervals:
+        seed = solve_time_domain(problem, intervals, cold.trajectory, print_level, **settings)
         attempts.append(_attempt("time domain, refined", seed))
-        seed.solve_time_s += seed_time
-    seed.extra["attempts"] = attempts
+        seed.solve_time_s += cold_time
+    seed.extra.update(attempts=attempts, cold=cold)
     return seed
 
 
@@ -385,6 +446,7 @@ def _attempt(method, solution):
         "intervals": solution.intervals,
         "status": solution.status,
         "iterations": solution.iterations,
+        "solve_time_s": solution.solve_time_s,
         "residuals": solution.extra.get("residuals", {}),
     }
 
@@ -499,13 +561,8 @@ def solve_time_domain(
     x_init = np.clip(hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2], [tf_guess]), lbx, ubx)
 
     warm = {} if cold else WARM_START_OPTIONS
-    settings = {"max_iterations": max_iterations, "tolerance": tolerance}
-    solver = ca.nlpsol(
-        "time_domain",
-        "ipopt",
-        {"x": hs.vars, "f": hs.cost, "g": g},
-        ipopt_options(print_level, **settings, **warm),
-    )
+    options = ipopt_options(print_level, max_iterations, tolerance, **warm)
+    solver = ca.nlpsol("time_domain", "ipopt", {"x": hs.vars, "f": hs.cost, "g": g}, options)
     t_start = time.perf_counter()
     sol = solver(x0=x_init, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     solve_time = time.perf_counter() - t_start

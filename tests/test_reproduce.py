@@ -227,10 +227,10 @@ def test_a_failed_nominal_seeded_hindsight_leaves_the_other_seeds(tmp_path, monk
 
     real = assemble.solve_offline
 
-    def no_nominal_seed(scenario, case=None, nominal=None):
+    def no_nominal_seed(scenario, case=None, nominal=None, fallback=True):
         if case is not None and nominal is not None and nominal.status != "flown":
             raise assemble.SolveError("refused")
-        return real(scenario, case, nominal)
+        return real(scenario, case, nominal, fallback)
 
     monkeypatch.setattr(assemble, "solve_offline", no_nominal_seed)
     scenario = load_scenario()

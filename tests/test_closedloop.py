@@ -351,3 +351,40 @@ def test_an_overrun_is_judged_by_the_steps_processor_time_not_the_wall_clock(set
     assert max(c["wall_ms"] for c in waited.cycles) >= 500.0
     late = [c for c in computed.cycles if c["status"] == "overrun"]
     assert len(late) == 1 and late[0]["cpu_ms"] >= 350.0
+
+
+def test_default_law_flies_the_optimum_when_nothing_is_dispersed(setup):
+    # The default law is anchored until its estimate departs from the nominal model. On the
+    # undispersed flight the estimate never departs (chi-square test, false-alarm 1e-6 a cycle),
+    # so the law flies the off-line optimum: measured 5213.10 kg against the tracking law's
+    # 5212.94 kg on the same reference, +0.003 % (unanchored, the law burned 5218.57 kg, +0.108 %:
+    # docs/guidance.md). The bound: 0.01 % of the tracking law's fuel.
+    scenario, nominal, reference = setup
+    law, estimator = assemble.make_law("correction-adaptive", scenario, nominal, reference)
+    options = assemble.flight_options(scenario)
+    flight = fly(nominal, nominal, law, _initial(reference), options, estimator=estimator)
+    tracked = fly(nominal, nominal, TrackingGuidance(nominal, reference), _initial(reference))
+    assert not estimator.departed and law.anchor is not None
+    assert flight.reached_final_energy and abs(flight.terminal_errors(nominal)["dr_f_m"]) < 1.0
+    assert flight.fuel_kg <= tracked.fuel_kg * (1 + 1e-4)
+
+
+def test_a_dispersed_model_releases_the_anchor_once(setup):
+    # The anchor is exact for its own model only: a law with release_anchor drops it the first
+    # time it is given another model, for good, and a snapshot carries whether it has.
+    scenario, nominal, reference = setup
+    law, _ = assemble.make_law("correction-adaptive", scenario, nominal, reference)
+    kept = law.snapshot()
+    law.set_model_dispersion(nominal.dispersion)  # the anchor's own model: kept
+    assert law.anchor is not None
+    law.set_model_dispersion([0.95, 1.05, 1.0, 1.0])
+    assert law.anchor is None
+    released = law.snapshot()
+    law.set_model_dispersion(nominal.dispersion)
+    assert law.anchor is None  # released for good
+    fresh, _ = assemble.make_law("correction-adaptive", scenario, nominal, reference)
+    fresh.restore(released)
+    assert fresh.anchor is None
+    again, _ = assemble.make_law("correction-adaptive", scenario, nominal, reference)
+    again.restore(kept)
+    assert again.anchor is not None

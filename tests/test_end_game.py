@@ -49,7 +49,7 @@ def test_predicted_landing_agrees_with_an_explicit_re_integration(setup):
     scenario, nominal, reference = setup
     law = TerminalGuidance(nominal)
     x = _state_before_the_end(nominal, reference, 8.0) + [0.0, 0.0, np.radians(-0.3), 0.0]
-    schedule = law.command(x, reference.control[-1])
+    schedule = law.command(x, lambda _e: reference.control[-1])
     predicted = law.residual * np.asarray(law.options.scale)
     arc = Plant(nominal).propagate(x, 0.0, 60.0, schedule)
     assert arc.reached_final_energy
@@ -65,13 +65,14 @@ def test_predicted_landing_agrees_with_an_explicit_re_integration(setup):
 def test_out_of_reach_state_gets_the_fastest_climb_in_energy(setup):
     # A state from which E_f is not reached in the prediction horizon under any control tried
     # (the engine's thrust scaled to 1 %): the law commands alpha on its lower bound at full
-    # throttle and says the residual is infinite, never NaN.
+    # throttle and says the residual is infinite, never NaN. The schedule taken over is the
+    # reference's own u(E).
     scenario, nominal, reference = setup
     law = TerminalGuidance(nominal)
     law.set_model_dispersion([1.0, 1.0, 1.0, 0.01])
-    schedule = law.command(_state_before_the_end(nominal, reference, 8.0), reference.control[-1])
-    assert list(law.u) == [nominal.u_lower[0], nominal.u_lower[0], nominal.u_upper[1]]
-    assert list(schedule(nominal.ef)) == [nominal.u_lower[0], nominal.u_upper[1]]
+    schedule = law.command(_state_before_the_end(nominal, reference, 8.0), reference.control_at_energy)
+    for e in (law.e0, nominal.ef):
+        assert list(schedule(e)) == [nominal.u_lower[0], nominal.u_upper[1]]
     assert np.all(np.isinf(law.residual))
     assert not law.lands
     law.reset()  # a trial that does not land is forgotten: the next one starts from its first guess

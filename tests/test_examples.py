@@ -29,14 +29,14 @@ def test_the_readme_example_flies_a_case_and_prints_its_errors_and_gap(tmp_path)
     fuel, gap = map(
         float, re.fullmatch(r"fuel ([\d.]+) kg, ([+-][\d.]+) % above the hindsight optimum", second).groups()
     )
-    # Table 2's case-1 row of the default law (README): 5458.54 kg, +0.138 %, 0.059 m here (AMD EPYC;
-    # 5458.62 kg, +0.139 % before the q filter). Its last bits depend on the platform, and the law's
-    # discrete decisions grow them: before the end game's alpha slope the same line read 5457.52 kg,
-    # +0.119 % here, 5457.59 kg with CasADi 3.7.2, and 5457.75 kg, +0.123 % on an Intel Xeon
-    # (docs/montecarlo.md). The tolerances are twice that spread.
+    # Table 2's case-1 row of the default law (README): 5457.52 kg, +0.119 %, 0.051 m here (AMD EPYC),
+    # since the law is anchored until its estimate departs and its end game changes the plan
+    # (5458.54 kg, +0.138 % before). Its last bits depend on the platform, and the law's discrete
+    # decisions grow them: the line has read 5457.52 to 5457.75 kg and +0.119 to +0.123 % across
+    # CasADi versions and an Intel Xeon (docs/montecarlo.md). The tolerances are twice that spread.
     assert outcome == "pass" and abs(errors["dr_f_m"]) < 0.1
     assert abs(errors["dv_f_mps"]) < 1e-3 and abs(errors["dgamma_f_deg"]) < 1e-3
-    assert fuel == pytest.approx(5458.6, abs=0.5) and gap == pytest.approx(0.139, abs=0.01)
+    assert fuel == pytest.approx(5457.5, abs=0.5) and gap == pytest.approx(0.119, abs=0.01)
 
 
 def test_custom_vehicle_example_lands(tmp_path):

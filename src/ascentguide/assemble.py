@@ -18,7 +18,7 @@ from .guidance.rti import RTIGuidance, RTIOptions
 from .guidance.tracking import TrackingGuidance, TrackingOptions
 from .model.problem import AscentProblem
 from .model.trajectory import trajectory_from_json
-from .model.vehicle import KeshmiriAero, PointMassVehicle, TableAero, WangStengelAero
+from .model.vehicle import KeshmiriAero, PaperScramjet, PointMassVehicle, Scramjet, TableAero, WangStengelAero
 from .offline import solve_energy_domain
 from .scenario import DEFAULT_LAW, LAW_NAMES, CaseSpec, ScenarioError
 
@@ -52,9 +52,10 @@ LAWS = {
         end_game=True,
     ),
     "correction-adaptive": LawSpec(
-        "the correction guidance, not anchored, with the in-flight estimate of the lift, drag and "
-        "thrust scale factors; the end game's predictor-corrector",
-        correction={"anchored": False},
+        "the correction guidance with the in-flight estimate of the lift, drag and thrust scale "
+        "factors, anchored until the estimate departs from the nominal model; the end game's "
+        "predictor-corrector",
+        correction={"release_anchor": True},
         estimator=True,
         end_game=True,
     ),
@@ -72,21 +73,44 @@ DEFAULT = DEFAULT_LAW
 
 
 # -- problems -------------------------------------------------------------------
+def _scenario_file(scenario, name):
+    """A file the scenario names, relative to the scenario's own directory."""
+    path = Path(name)
+    if not path.is_absolute() and not scenario.source.startswith("<"):
+        path = Path(scenario.source).parent / path
+    return path
+
+
+def _read(scenario, key, reader, *names):
+    """``reader`` of the scenario's files ``names``; a bad file is a one-line ScenarioError naming ``key``."""
+    try:
+        return reader(*(_scenario_file(scenario, n) for n in names))
+    except (OSError, ValueError) as err:
+        raise ScenarioError(f"{scenario.source}: {key}: {err}") from None
+
+
+def build_engine(scenario):
+    """The scenario's engine: the paper's scramjet, or one of its form with fits or tables of one's own."""
+    e = scenario.vehicle.engine
+    if e.model == "fits":
+        return Scramjet.from_fits(e.c_t_terms, e.isp_terms)
+    if e.model == "tables":
+        return _read(scenario, "vehicle.engine", Scramjet.from_tables, e.c_t_table_csv, e.isp_table_csv)
+    return PaperScramjet()
+
+
 def build_vehicle(scenario):
-    """The scenario's vehicle: the GHV with the named aerodynamics, or a user's table."""
+    """The scenario's vehicle: the named aerodynamics or a user's table, and the scenario's engine."""
     v = scenario.vehicle
     if v.aerodynamics == "table":
-        path = Path(v.aero_table_csv)
-        if not path.is_absolute() and scenario.source != "<default>":
-            path = Path(scenario.source).parent / path
-        try:
-            aero = TableAero.from_csv(path)
-        except (OSError, ValueError) as err:
-            raise ScenarioError(f"{scenario.source}: vehicle.aero_table_csv: {err}") from None
+        aero = _read(scenario, "vehicle.aero_table_csv", TableAero.from_csv, v.aero_table_csv)
     else:
         aero = {"keshmiri2005": KeshmiriAero, "wang-stengel2000": WangStengelAero}[v.aerodynamics]()
     return PointMassVehicle(
-        aerodynamics=aero, reference_area_m2=v.reference_area_m2, initial_mass_kg=v.initial_mass_kg
+        aerodynamics=aero,
+        propulsion=build_engine(scenario),
+        reference_area_m2=v.reference_area_m2,
+        initial_mass_kg=v.initial_mass_kg,
     )
 
 
@@ -173,9 +197,7 @@ def initial_guess(scenario):
     name = scenario.optimizer.initial_guess
     if name == "auto":
         return None
-    path = Path(name)
-    if not path.is_absolute() and scenario.source not in ("<default>", "<text>"):
-        path = Path(scenario.source).parent / path
+    path = _scenario_file(scenario, name)
     try:
         return trajectory_from_json(path, build_vehicle(scenario).initial_mass_kg)
     except (OSError, ValueError, KeyError) as err:
@@ -268,6 +290,7 @@ def flight_options(scenario, law=DEFAULT):
         latency_cycles=g.latency_cycles,
         freeze_time_to_go_s=g.freeze_time_to_go_s,
         end_game_time_to_go_s=window,
+        end_game_corrects_plan=spec.estimator,
         fallback_after_cycles=g.fallback_after_cycles,
         recover_after_cycles=g.recover_after_cycles,
     )

@@ -113,6 +113,9 @@ class FlightOptions:
     end_game_freeze_s : float
         In the end game, the command is frozen below this time to go instead
         of ``freeze_time_to_go_s``.
+    end_game_corrects_plan : bool
+        The end game changes the plan it takes over (True), or the constant
+        command in force (:meth:`.guidance.terminal.TerminalGuidance.command`).
     """
 
     cycle_s: float = 0.3
@@ -129,6 +132,7 @@ class FlightOptions:
     end_game_time_to_go_s: float = 0.0
     end_game_backstop_s: float = 10.0
     end_game_freeze_s: float = 0.6
+    end_game_corrects_plan: bool = True
 
     def __post_init__(self):
         if self.latency_cycles not in (0, 1):
@@ -417,10 +421,13 @@ class _Guided:
         w0 = time.perf_counter()
         if self.estimator is not None and self.previous is not None:
             before, flown = self.previous
-            expected = predict(model, before, o.cycle_s, flown, self.estimator.p)
+            # Integrated as the plant is: an RK4 prediction's error where the plan's alpha leaves
+            # its bound (1.35e-7 rad in a cycle, above the estimator's floor) was taken for drag.
+            expected = Plant(model, self.estimator.p).propagate(before, t, o.cycle_s, flown).final
             p_estimate = self.estimator.update(before, nav, o.cycle_s, flown, expected)
-            self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
-            self.law.set_model_dispersion(self.p_model)
+            if self.estimator.departed:  # until then the prior model: it is the anchor's
+                self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
+                self.law.set_model_dispersion(self.p_model)
         if self.air_data is not None:
             self._density_from_air_data(x, nav)
         solve_from = nav
@@ -478,7 +485,7 @@ class _Guided:
         """
         w0 = time.perf_counter()
         self.end_game.set_model_dispersion(self.p_model)
-        schedule = self.end_game.command(solve_from, active(energy_of_si(solve_from[0], solve_from[1])))
+        schedule = self.end_game.command(solve_from, active, self.o.end_game_corrects_plan)
         dt = time.perf_counter() - w0
         wall["guidance"] += dt
         if trial and not self.end_game.lands:

@@ -32,11 +32,37 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
+_C_T_TERM = tuple[float, int, int]  # (coefficient, power of Mach, power of alpha in degrees)
+
+
+class EngineSpec(_Strict):
+    """The scramjet of eqs. (55) to (57), T = 0.5 phi Isp rho v g0 C_T: the paper's, fits or tables."""
+
+    model: Literal["paper-scramjet", "fits", "tables"] = "paper-scramjet"
+    c_t_terms: list[_C_T_TERM] | None = None  # C_T = sum c M^i alpha_deg^j
+    isp_terms: list[_C_T_TERM] | None = None  # Isp s = sum c M^i phi^j
+    c_t_table_csv: str | None = None  # columns mach, alpha_deg, c_t
+    isp_table_csv: str | None = None  # columns mach, throttle, isp_s
+
+    @model_validator(mode="after")
+    def _complete(self):
+        needs = {"fits": ("c_t_terms", "isp_terms"), "tables": ("c_t_table_csv", "isp_table_csv")}
+        missing = [k for k in needs.get(self.model, ()) if not getattr(self, k)]
+        if missing:
+            raise ValueError(f"model = '{self.model}' needs {' and '.join(missing)}")
+        for key in ("c_t_terms", "isp_terms"):
+            for _, i, j in getattr(self, key) or ():
+                if not (0 <= i <= 6 and 0 <= j <= 6):
+                    raise ValueError(f"{key}: powers must be 0 to 6, got ({i}, {j})")
+        return self
+
+
 class VehicleSpec(_Strict):
     aerodynamics: Literal["keshmiri2005", "wang-stengel2000", "table"] = "keshmiri2005"
     aero_table_csv: str | None = None
     reference_area_m2: float = Field(334.73, gt=0, le=10_000)
     initial_mass_kg: float = Field(110_000.0, gt=0, le=1e7)
+    engine: EngineSpec = EngineSpec()
 
     @model_validator(mode="after")
     def _table_needs_file(self):

@@ -78,6 +78,11 @@ class EstimatorOptions:
         Weight of the newest cycle in the running mean of the squared
         differences of successive innovations, the in-flight estimate of the
         navigation noise (a memory of about 1 / noise_memory cycles).
+    departure_probability : float
+        The false-alarm probability of the test that the estimate has left
+        its prior mean (chi-square of the departure under the posterior
+        covariance). Until it fires the guidance plans with the prior model
+        (:attr:`AeroEstimator.departed`).
     model_blend : float
         Fraction of the gap between the guidance model and the estimate
         closed per cycle. The estimate settles within a cycle or two; a
@@ -93,6 +98,7 @@ class EstimatorOptions:
     fault_window: int = 20
     fault_probability: float = 1e-6
     noise_memory: float = 0.05
+    departure_probability: float = 1e-6
 
 
 class AeroEstimator:
@@ -123,6 +129,9 @@ class AeroEstimator:
         self.innovations = deque(maxlen=max(self.options.fault_window, 2))
         self.differences = 3.0 * np.diag(self.noise)
         self._step_limit = chi2.isf(self.options.fault_probability, len(MEASURED))
+        self._departure_limit = chi2.isf(self.options.departure_probability, len(self.estimated))
+        #: True once the estimate has left the prior mean beyond its uncertainty (it stays True)
+        self.departed = False
         x, u, p = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("p", 4)
         rates = problem.dynamics.time_si(x, u, p)
         self._sensitivity = ca.Function("dfdp", [x, u, p], [ca.jacobian(rates, p)])
@@ -150,6 +159,9 @@ class AeroEstimator:
         self.p[self.estimated] += step
         self.cov = (np.eye(len(self.estimated)) - gain @ jac) @ self.cov
         self.p[self.estimated] = np.clip(self.p[self.estimated], 0.5, 1.5)  # beyond 50 % is not a bias
+        if not self.departed:
+            d = (self.p - self.problem.dispersion)[self.estimated]
+            self.departed = bool(d @ np.linalg.solve(self.cov, d) > self._departure_limit)
         return self.p.copy()
 
     def thrust_step(self, residual):

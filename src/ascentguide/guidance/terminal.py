@@ -1,4 +1,4 @@
-"""The end game: a predictor-corrector on constant controls for the last seconds.
+"""The end game: a predictor-corrector on changes of the plan for the last seconds.
 
 Near E_f the correction law's linear TPBVP becomes singular (the controls'
 authority over a radius error falls as the interval squared), and a frozen
@@ -7,8 +7,9 @@ a schedule whose throttle buys time (the way a plan with alpha on its lower
 bound brings the flight path down) can stall the true energy, and a schedule
 indexed by energy then never ends (``docs/robustness.md``).
 
-This law replaces both in the last seconds. Each cycle it looks for a
-schedule, alpha linear in energy from now to E_f and a constant throttle,
+This law replaces both in the last seconds. It corrects the schedule it
+takes over (the plan's u(E)): each cycle it looks for a change of it, alpha
+changed linearly in energy from now to E_f and the throttle by a constant,
 under which the guidance model, flown from the navigated state to E = E_f,
 lands on the target altitude and flight-path angle (at a fixed energy the
 speed follows the altitude): two equations in three unknowns, solved by a
@@ -17,10 +18,14 @@ residual from an RK4 prediction, the Jacobian by finite differences,
 warm-started from the last cycle. It is the numerical predictor-corrector
 of entry guidance, applied to the end of an ascent.
 
-Why alpha's slope: the fuel optimum ends at full throttle with alpha near
-its lower bound, so the throttle has no authority left, and one constant
-alpha cannot land both the altitude and the flight path. It landed such
-draws in least squares at the edge of the tolerances (``docs/robustness.md``).
+Why a change of the plan: where the plan already lands, the end game flies
+the plan, whose controls are the fuel optimum's. Replacing it by a constant
+throttle and alpha linear in energy (the law before) landed too, but spent
+3 to 4 kg of fuel on an undispersed flight: the Newton step took the
+throttle off its full-throttle optimum (``docs/guidance.md``). Why alpha's
+slope: the fuel optimum ends at full throttle with alpha near its lower
+bound, so the throttle has no authority left, and one constant change of
+alpha cannot land both the altitude and the flight path.
 """
 
 from __future__ import annotations
@@ -55,7 +60,7 @@ class TerminalOptions:
 
 
 class TerminalGuidance:
-    """Constant controls that land the target at E_f, re-solved every cycle.
+    """Changes of the plan's schedule that land the target at E_f, re-solved every cycle.
 
     Parameters
     ----------
@@ -70,9 +75,10 @@ class TerminalGuidance:
         self.dispersion = np.asarray(problem.dispersion, float).copy()
         self.lower = np.asarray(problem.u_lower, float)
         self.upper = np.asarray(problem.u_upper, float)
-        #: bounds of the parameters (alpha now, alpha at E_f, throttle)
-        self._theta_lower, self._theta_upper = self.lower[[0, 0, 1]], self.upper[[0, 0, 1]]
-        self.u = None  # the last solution (alpha now, alpha at E_f, throttle), the next first guess
+        #: the ranges of the controls the parameters change (alpha, alpha, throttle)
+        self._range = (self.upper - self.lower)[[0, 0, 1]]
+        self.base = None  # the schedule taken over, u(E) -> (alpha rad, throttle)
+        self.u = None  # the last solution (the three changes), the next first guess
         self.e0 = None  # the energy the last solution starts from
         self.residual = np.full(2, np.nan)
 
@@ -82,23 +88,31 @@ class TerminalGuidance:
         return bool(np.all(np.abs(self.residual) <= 1.0))
 
     def reset(self):
-        """Forget the last solution: the next :meth:`command` starts from its ``first_guess``."""
-        self.u, self.e0, self.residual = None, None, np.full(2, np.nan)
+        """Forget the last solution and the schedule taken over: the next :meth:`command` starts afresh."""
+        self.base, self.u, self.e0, self.residual = None, None, None, np.full(2, np.nan)
+
+    def _alpha_change(self, theta, e0, energy):
+        """Alpha's change at ``energy`` under ``theta`` solved from ``e0``: linear in energy to E_f."""
+        w = min(max((energy - e0) / (self.problem.ef - e0), 0.0), 1.0)
+        return theta[0] + (theta[1] - theta[0]) * w
 
     def schedule(self, theta, e0):
-        """``u(E)`` of the parameters ``theta`` = (alpha at ``e0``, alpha at E_f, throttle)."""
-        alpha_lo, alpha_hi = self.lower[0], self.upper[0]
-        a0, a1, throttle = (float(v) for v in theta)
-        span = self.problem.ef - e0
+        """``u(E)``: the schedule taken over, changed by ``theta`` (alpha at ``e0`` and at E_f, throttle)."""
+        base, lower, upper = self.base, self.lower, self.upper
+        theta = np.array(theta, float)
 
         def u(e):
-            alpha = a0 + (a1 - a0) * min(max((e - e0) / span, 0.0), 1.0)
-            return np.array([min(max(alpha, alpha_lo), alpha_hi), throttle])
+            change = np.array([self._alpha_change(theta, e0, e), theta[2]])
+            return np.clip(np.asarray(base(e), float) + change, lower, upper)
 
         return u
 
-    def _project(self, theta):
-        return np.clip(theta, self._theta_lower, self._theta_upper)
+    def _limits(self, e0):
+        """Bounds of the parameters: each keeps the control it changes (alpha at ``e0`` and at E_f,
+        the throttle at ``e0``) within the control bounds, so that no parameter moves a clipped control."""
+        b0, b1 = np.asarray(self.base(e0), float), np.asarray(self.base(self.problem.ef), float)
+        base = np.array([b0[0], b1[0], b0[1]])
+        return self.lower[[0, 0, 1]] - base, self.upper[[0, 0, 1]] - base
 
     def set_model_dispersion(self, dispersion):
         """Predict with another model ``p`` (an in-flight estimate)."""
@@ -126,20 +140,38 @@ class TerminalGuidance:
             x, e = x_new, e_new
         return None
 
-    def command(self, x_si, first_guess):
-        """``u(E)`` from the navigated ``x_si``; ``first_guess`` (alpha rad, throttle) starts the first cycle.
+    def command(self, x_si, base, corrects_plan=True):
+        """``u(E)`` from the navigated ``x_si``: a change of ``base``, the schedule in force.
 
-        The solution's parameters stay in :attr:`u` (alpha now, alpha at E_f,
-        throttle), its predicted miss in :attr:`residual`.
+        Where no change of ``base`` lands (a plan that ends on an arc of
+        almost no energy rate, say), the first cycle also tries a change of
+        the constant control ``base`` commands now, and keeps the schedule
+        with the smaller miss; ``corrects_plan=False`` tries only that. Later
+        cycles go on changing the schedule taken over first. The solution's changes stay in :attr:`u` (alpha
+        now, alpha at E_f, throttle), its predicted miss in :attr:`residual`.
         """
         e0 = energy_of_si(x_si[0], x_si[1])
-        if self.u is None:
-            guess = np.clip(np.asarray(first_guess, float), self.lower, self.upper)
-            theta = np.array([guess[0], guess[0], guess[1]])
-        else:  # the last schedule, re-based on this energy
+        if self.u is not None:  # the last changes, re-based on this energy
             theta = self.u.copy()
-            theta[0] = self.schedule(self.u, self.e0)(e0)[0]
-        theta = self._project(theta)
+            theta[0] = self._alpha_change(self.u, self.e0, e0)
+            return self._solve(x_si, e0, theta)
+        self.base = base
+        schedule = self._solve(x_si, e0, np.zeros(3)) if corrects_plan else None
+        if self.lands:
+            return schedule
+        first = (self.base, self.u, self.residual)
+        now = np.asarray(base(e0), float).copy()
+        self.base = lambda _e: now
+        schedule = self._solve(x_si, e0, np.zeros(3))
+        if corrects_plan and not _norm(self.residual) < _norm(first[2]):
+            self.base, self.u, self.residual = first
+            schedule = self.schedule(self.u, e0)
+        return schedule
+
+    def _solve(self, x_si, e0, theta):
+        """Newton iterations on the changes ``theta`` of :attr:`base` from ``x_si`` (energy ``e0``)."""
+        lower, upper = self._limits(e0)
+        theta = np.clip(theta, lower, upper)
         self.e0 = e0
 
         def miss(parameters):
@@ -147,27 +179,28 @@ class TerminalGuidance:
 
         r = miss(theta)
         if r is None:  # E_f out of reach from the guess: the fastest climb in energy first
-            theta = np.array([self.lower[0], self.lower[0], self.upper[1]])
+            climb = np.array([self.lower[0], self.upper[1]])
+            self.base, theta = (lambda _e: climb), np.zeros(3)
+            lower, upper = self._limits(e0)
             r = miss(theta)
             if r is None:
                 self.u, self.residual = theta, np.full(2, np.inf)
                 return self.schedule(theta, e0)
-        span = self._theta_upper - self._theta_lower
+        span = self._range
         for _ in range(self.options.iterations):
             jac = np.empty((2, 3))
             for j in range(3):
                 d = np.zeros(3)
-                d[j] = 1e-3 * span[j] * (1 if theta[j] + 1e-3 * span[j] <= self._theta_upper[j] else -1)
+                d[j] = 1e-3 * span[j] * (1 if theta[j] + 1e-3 * span[j] <= upper[j] else -1)
                 rj = miss(theta + d)
                 if rj is None:
                     break
                 jac[:, j] = (rj - r) / d[j]
             else:
-                # the minimum-norm step in units of each control's range
-                step = span * np.linalg.lstsq(jac * span, -r, rcond=1e-8)[0]
+                step = _step(jac, r, span, theta <= lower + 1e-12 * span, theta >= upper - 1e-12 * span)
                 accepted = False
                 for fraction in (1.0, 0.5, 0.25):  # a damped step that lowers the residual
-                    trial = self._project(theta + fraction * step)
+                    trial = np.clip(theta + fraction * step, lower, upper)
                     rt = miss(trial)
                     if rt is not None and rt @ rt < r @ r:
                         theta, r, accepted = trial, rt, True
@@ -177,3 +210,23 @@ class TerminalGuidance:
             break
         self.u, self.residual = theta, r
         return self.schedule(theta, e0)
+
+
+def _step(jac, r, span, at_lower, at_upper):
+    """The minimum-norm Newton step in units of each control's range, on the parameters it may move.
+
+    A parameter on a bound that the step would push out is held there and
+    the step solved again on the others (an active set): clipping the step
+    instead can leave a residual the free parameters could remove.
+    """
+    step = span * np.linalg.lstsq(jac * span, -r, rcond=1e-8)[0]
+    free = ~((at_lower & (step < 0)) | (at_upper & (step > 0)))
+    if free.any() and not free.all():
+        step = np.zeros_like(step)
+        step[free] = span[free] * np.linalg.lstsq(jac[:, free] * span[free], -r, rcond=1e-8)[0]
+    return step
+
+
+def _norm(residual):
+    """A residual's size; an unreachable E_f (inf) is the largest."""
+    return float(np.hypot(*residual))

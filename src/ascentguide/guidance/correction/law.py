@@ -135,8 +135,23 @@ class CorrectionGuidance:
 
     # -- the law's public interface -------------------------------------------
     def set_model_dispersion(self, dispersion):
-        """Plan with another model ``p`` from the next cycle on (an in-flight estimate)."""
+        """Plan with another model ``p`` from the next cycle on (an in-flight estimate).
+
+        With ``release_anchor``, a model other than the anchor's drops the
+        anchor for the rest of the flight: the off-line optimum is the
+        optimum of its own model only, and the plan, which is the anchor plus
+        its change, goes on as the N-node problem's own.
+        """
         self.dispersion = np.asarray(dispersion, float).copy()
+        anchor = self.anchor
+        if anchor is not None and self.options.release_anchor:
+            if not np.array_equal(self.dispersion, anchor.dispersion):
+                self.release_anchor()
+
+    def release_anchor(self):
+        """Go on unanchored: the plan stays, the offsets go, the command is the plan's own."""
+        self.anchor, self._anchor_plan = None, None
+        self._offsets = self.tpbvp.no_offsets()
 
     def inject(self, fault, cycles=1):
         """Force ``fault`` (one of :data:`FAULTS`) on the next ``cycles`` cycles: fault injection."""
@@ -152,11 +167,14 @@ class CorrectionGuidance:
 
     def snapshot(self):
         """The law's state between cycles; :meth:`restore` returns to it (replays, forensics)."""
-        return (self._plan, self._plan_trajectory, self._last, self.eta, self.dispersion.copy())
+        anchored = self.anchor is not None
+        return (self._plan, self._plan_trajectory, self._last, self.eta, self.dispersion.copy(), anchored)
 
     def restore(self, snapshot):
         """Return to a state taken by :meth:`snapshot` (of this law or of one built alike)."""
-        self._plan, self._plan_trajectory, self._last, self.eta, p = snapshot
+        self._plan, self._plan_trajectory, self._last, self.eta, p, anchored = snapshot
+        if not anchored:
+            self.release_anchor()
         self.set_model_dispersion(p)
         if self.anchor is not None:
             self._anchor_plan, *self._offsets = self.anchor.on_grid(self._plan[0], self.dispersion)

@@ -41,6 +41,11 @@ class CorrectionOptions:
         optimum, made an exact solution of the N-node problem by a cost tilt
         and a defect shift (:mod:`.anchor`), and fly the optimum's own u(E)
         plus that change.
+    release_anchor : bool
+        Drop the anchor, for the rest of the flight, once the law is given a
+        model other than the anchor's (:meth:`CorrectionGuidance.set_model_dispersion`):
+        the anchor is exact for its own model only (an anchor kept under a
+        10 % lift and drag estimate cost 46 kg on one mission, docs/guidance.md).
     control_weight, q_weight : float
         Penalty weights mu of the control bounds and of the q limit.
     armijo, backtrack, convergence_margin : float
@@ -83,6 +88,7 @@ class CorrectionOptions:
     active_set_release: float = 0.1
     held_bound_curvature: bool = True
     anchored: bool = True
+    release_anchor: bool = False
     control_weight: float = 1000.0
     q_weight: float = 10.0
     armijo: float = 0.1

@@ -15,6 +15,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .tables import bspline, read_grid_csv
+
 _DEG = 180.0 / math.pi
 
 # Keshmiri, Colgren & Mirmirani (AIAA GNC 2005), hypersonic fit, alpha in degrees.
@@ -100,45 +102,14 @@ class TableAero:
     def __init__(self, mach, alpha_deg, cl, cd):
         self.mach = np.asarray(mach, float)
         self.alpha_deg = np.asarray(alpha_deg, float)
-        cl, cd = np.asarray(cl, float), np.asarray(cd, float)
-        shape = (self.mach.size, self.alpha_deg.size)
-        if cl.shape != shape or cd.shape != shape:
-            raise ValueError(f"table values must have shape {shape}, got {cl.shape} and {cd.shape}")
-        for label, grid in (("mach", self.mach), ("alpha_deg", self.alpha_deg)):
-            if grid.size < 4 or np.any(np.diff(grid) <= 0):
-                raise ValueError(f"{label} grid must be strictly increasing with >= 4 points")
-        grid = [self.mach, self.alpha_deg]
-        # CasADi wants the values with the first grid dimension running fastest.
-        self._cl = ca.interpolant("cl", "bspline", grid, cl.ravel(order="F"))
-        self._cd = ca.interpolant("cd", "bspline", grid, cd.ravel(order="F"))
+        grid, labels = [self.mach, self.alpha_deg], ("mach", "alpha_deg")
+        self._cl = bspline("cl", grid, cl, labels)
+        self._cd = bspline("cd", grid, cd, labels)
 
     @classmethod
     def from_csv(cls, path):
         """Read a long-format CSV with columns ``mach, alpha_deg, cl, cd``; ValueError names what is wrong."""
-        columns = ("mach", "alpha_deg", "cl", "cd")
-        with Path(path).open(newline="", encoding="utf-8") as handle:
-            reader = csv.DictReader(handle)
-            missing = [c for c in columns if c not in (reader.fieldnames or ())]
-            if missing:
-                raise ValueError(
-                    f"{path}: needs the columns {', '.join(columns)}; missing {', '.join(missing)}"
-                )
-            try:
-                rows = [tuple(float(r[c]) for c in columns) for r in reader]
-            except (TypeError, ValueError):
-                raise ValueError(f"{path}: every row needs four numbers ({', '.join(columns)})") from None
-        if not rows:
-            raise ValueError(f"{path}: the table has no rows")
-        data = np.array(rows)
-        if not np.all(np.isfinite(data)):
-            raise ValueError(f"{path}: the table holds a value that is not a finite number")
-        mach, alpha = np.unique(data[:, 0]), np.unique(data[:, 1])
-        if len(data) != mach.size * alpha.size:
-            raise ValueError(f"{path}: the table is not a full Mach x alpha grid")
-        cl = np.full((mach.size, alpha.size), np.nan)
-        cd = cl.copy()
-        i, j = np.searchsorted(mach, data[:, 0]), np.searchsorted(alpha, data[:, 1])
-        cl[i, j], cd[i, j] = data[:, 2], data[:, 3]
+        (mach, alpha), (cl, cd) = read_grid_csv(path, ("mach", "alpha_deg"), ("cl", "cd"))
         return cls(mach, alpha, cl, cd)
 
     @classmethod

@@ -1,8 +1,10 @@
 """Fly the first missions of the family (docs/missions.md) with the default law and with tracking.
 
-Run: python benchmarks/mission_flights.py [--count 10] [--seed 2027] [--out results/mission_flights.csv]
+Run: python benchmarks/mission_flights.py [--first 10] [--draws 40] [--seed 2027] [--out FILE.csv]
 
-Each mission is flown in its three cases (nominal, CL -10 %/CD +10 %, CL +10 %/CD -10 %) by
+The missions are the first FIRST of the DRAWS missions drawn with SEED: with the defaults,
+m00 to m09 of docs/missions.md's table (a draw depends on how many are drawn). Each mission
+is flown in its three cases (nominal, CL -10 %/CD +10 %, CL +10 %/CD -10 %) by
 the default law and by the tracking law, each on the reference it flies, perfect
 navigation, as `ascentguide reproduce --scenario` flies them (without the hindsight
 optima: `reproduce` adds the gaps). Writes a row per flight and prints the outcome counts
@@ -31,7 +33,7 @@ def fly_mission(mission):
     scenario = mission_scenario(mission)
     references = assemble.law_references(scenario, LAWS)
     rows = []
-    for case in [None] + [c.name for c in scenario.cases]:
+    for case in [c.name for c in scenario.cases]:  # the family's cases, nominal among them
         for law in LAWS:
             row = fly_case(scenario, case, law, references[law]).row
             rows.append({"mission": mission.name, **{k: row[k] for k in COLUMNS}})
@@ -40,14 +42,15 @@ def fly_mission(mission):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--count", type=int, default=10)
+    parser.add_argument("--first", type=int, default=10)
+    parser.add_argument("--draws", type=int, default=40)
     parser.add_argument("--seed", type=int, default=2027)
     parser.add_argument("--out", type=Path, default=Path("results/mission_flights.csv"))
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(args.workers) as pool:
-        flown = pool.map(fly_mission, draw_missions(args.count, args.seed))
+        flown = pool.map(fly_mission, draw_missions(args.draws, args.seed)[: args.first])
         rows = [r for mission_rows in flown for r in mission_rows]
     table = pd.DataFrame(rows)
     table.to_csv(args.out, index=False)

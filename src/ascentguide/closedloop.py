@@ -425,9 +425,9 @@ class _Guided:
             # its bound (1.35e-7 rad in a cycle, above the estimator's floor) was taken for drag.
             expected = Plant(model, self.estimator.p).propagate(before, t, o.cycle_s, flown).final
             p_estimate = self.estimator.update(before, nav, o.cycle_s, flown, expected)
-            if self.estimator.departed:  # until then the prior model: it is the anchor's
-                self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
-                self.law.set_model_dispersion(self.p_model)
+            self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
+            # an anchored law keeps its anchor until the estimate departs from the nominal model
+            self.law.set_model_dispersion(self.p_model, keep_anchor=not self.estimator.departed)
         if self.air_data is not None:
             self._density_from_air_data(x, nav)
         solve_from = nav

@@ -134,17 +134,18 @@ class CorrectionGuidance:
             raise ValueError(f"backend must be 'casadi' or 'c', got {self.options.backend!r}")
 
     # -- the law's public interface -------------------------------------------
-    def set_model_dispersion(self, dispersion):
+    def set_model_dispersion(self, dispersion, keep_anchor=False):
         """Plan with another model ``p`` from the next cycle on (an in-flight estimate).
 
         With ``release_anchor``, a model other than the anchor's drops the
-        anchor for the rest of the flight: the off-line optimum is the
-        optimum of its own model only, and the plan, which is the anchor plus
-        its change, goes on as the N-node problem's own.
+        anchor for the rest of the flight, unless ``keep_anchor`` (an estimate
+        that has not yet departed from the anchor's model): the off-line
+        optimum is the optimum of its own model only, and the plan, which is
+        the anchor plus its change, goes on as the N-node problem's own.
         """
         self.dispersion = np.asarray(dispersion, float).copy()
         anchor = self.anchor
-        if anchor is not None and self.options.release_anchor:
+        if anchor is not None and self.options.release_anchor and not keep_anchor:
             if not np.array_equal(self.dispersion, anchor.dispersion):
                 self.release_anchor()
 

@@ -349,6 +349,8 @@ class _Guided:
         self.air_data = None  # true state -> measured q (Pa), when the vehicle has air data
         self.air_data_std = 0.0  # its relative noise
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
+        #: the estimator's one-cycle prediction, integrated as the plant is (its dispersion set each cycle)
+        self.predictor = Plant(model) if estimator is not None else None
         self.in_end_game = False
 
     def stalling(self, x, t, measure, frozen):
@@ -423,7 +425,8 @@ class _Guided:
             before, flown = self.previous
             # Integrated as the plant is: an RK4 prediction's error where the plan's alpha leaves
             # its bound (1.35e-7 rad in a cycle, above the estimator's floor) was taken for drag.
-            expected = Plant(model, self.estimator.p).propagate(before, t, o.cycle_s, flown).final
+            self.predictor.dispersion = np.asarray(self.estimator.p, float).copy()
+            expected = self.predictor.propagate(before, t, o.cycle_s, flown).final
             p_estimate = self.estimator.update(before, nav, o.cycle_s, flown, expected)
             self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
             # an anchored law keeps its anchor until the estimate departs from the nominal model

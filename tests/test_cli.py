@@ -4,20 +4,43 @@ import os
 import stat
 import subprocess
 import sys
-import time
 
 import pytest
 
 from ascentguide.scenario import default_scenario_text
 
+#: run the command line, then print on stderr's last line the heavy modules it imported and,
+#: with PROBE_SOLVERS set, how many IPOPT solvers it built
+_PROBE = """
+import os, sys
+built = []
+if os.environ.get("PROBE_SOLVERS"):
+    import casadi
+    nlpsol = casadi.nlpsol
+    casadi.nlpsol = lambda *a, **k: built.append(1) or nlpsol(*a, **k)
+import ascentguide.cli as cli
+status = cli.main()
+heavy = ("casadi", "scipy", "dask", "xarray", "matplotlib")
+print("probe:", len(built), *[m for m in heavy if m in sys.modules], file=sys.stderr)
+sys.exit(status)
+"""
 
-def run(*args, cwd=None):
-    """Run ``ascentguide ARGS``; returns (exit status, stdout, stderr, seconds)."""
-    t0 = time.perf_counter()
-    done = subprocess.run(
-        [sys.executable, "-m", "ascentguide.cli", *args], capture_output=True, text=True, cwd=cwd
-    )
-    return done.returncode, done.stdout, done.stderr, time.perf_counter() - t0
+
+def run(*args, cwd=None, count_solvers=False):
+    """Run ``ascentguide ARGS``; returns (exit status, stdout, stderr, probe).
+
+    ``probe``: None where argparse exits first, else ``(solvers built, heavy
+    modules imported)``; ``count_solvers`` imports CasADi first to count them.
+    """
+    env = {**os.environ, "PROBE_SOLVERS": "1"} if count_solvers else None
+    command = [sys.executable, "-c", _PROBE, *args]
+    done = subprocess.run(command, capture_output=True, text=True, cwd=cwd, env=env)
+    lines = done.stderr.splitlines()
+    probe = None
+    if lines and lines[-1].startswith("probe:"):
+        words, lines = lines[-1].split()[1:], lines[:-1]
+        probe = int(words[0]), set(words[1:])
+    return done.returncode, done.stdout, "\n".join(lines), probe
 
 
 def one_line_error(err):
@@ -42,6 +65,27 @@ def test_version():
     assert status == 0 and out.strip() == f"ascentguide {__version__}"
 
 
+def test_help_version_and_bad_arguments_print_before_any_heavy_import():
+    code = (
+        "import sys, contextlib, io, ascentguide.cli as cli\n"
+        "argvs = (['--help'], ['--version'], ['montecarlo', '--runs', '0'], ['montecarlo', '--seed', '-1'])\n"
+        "for argv in argvs:\n"
+        "    with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()), "
+        "contextlib.redirect_stderr(io.StringIO()):\n"
+        "        cli.main(argv)\n"
+        "print(*[m for m in ('casadi', 'scipy', 'dask', 'xarray', 'matplotlib') if m in sys.modules])\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout.strip() == "", (done.stdout, done.stderr)
+
+
+def test_seeds_are_non_negative_and_laws_named_once():
+    status, _, err, _ = run("montecarlo", "--seed", "-1")
+    assert status == 2 and "argument --seed: must be an integer >= 0, got '-1'" in err
+    status, _, err, _ = run("montecarlo", "--laws", "tracking,tracking")
+    assert status == 2 and "argument --laws: each law once" in err
+
+
 def test_unwritable_output_paths_fail_at_once(tmp_path):
     blocker = tmp_path / "a-file"
     blocker.write_text("")
@@ -57,10 +101,10 @@ def test_unwritable_output_paths_fail_at_once(tmp_path):
         (["codegen", "--out", str(blocker)], "exists and is not a directory"),
     ]
     for args, expected in cases:
-        status, _, err, seconds = run(*args)
+        status, _, err, probe = run(*args)
         line = one_line_error(err)
         assert status == 2 and line and expected in line, (args, err)
-        assert seconds < 10  # measured about 1 s: the interpreter's start, no solve
+        assert probe == (0, set()), probe  # refused before the scenario, let alone a solve, loads
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere")
@@ -117,9 +161,9 @@ def test_bad_values_and_a_scenario_without_cases(tmp_path):
         (no_cases, ["reproduce", "--out", str(tmp_path / "r")], "no [[cases]] to fly"),
     ]
     for path, command, message in expected:
-        status, _, err, seconds = run(*command, "--scenario", str(path))
+        status, _, err, probe = run(*command, "--scenario", str(path), count_solvers=True)
         assert status == 2 and message in one_line_error(err), err
-        assert seconds < 30  # the no-cases check comes before any solve
+        assert probe[0] == 0  # refused before any solve
 
 
 def test_converge_needs_at_least_one_step():
@@ -170,6 +214,6 @@ def test_the_c_backend_without_a_compiler_is_refused_at_once(tmp_path, monkeypat
     # on PATH the scenario is refused in one line before any work, not in every flight.
     path = scenario_file(tmp_path, 'backend = "casadi"', 'backend = "c"')
     monkeypatch.setenv("PATH", str(tmp_path))  # no cc, gcc or clang here
-    status, _, err, seconds = run("scenario", "--scenario", str(path))
+    status, _, err, probe = run("scenario", "--scenario", str(path), count_solvers=True)
     assert status == 2 and "guidance: backend = 'c' needs a C compiler" in one_line_error(err), err
-    assert seconds < 30
+    assert probe[0] == 0

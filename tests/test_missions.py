@@ -37,6 +37,15 @@ def test_family_missions_solve_on_defaults_within_a_third_of_a_percent_of_the_ch
         assert abs(row["fuel_difference_percent"]) <= 0.3, row
 
 
+def test_a_mission_that_needs_the_adaptive_barrier_solves():
+    # m13 of docs/missions.md: from the time-domain seed the proximal walk with IPOPT's
+    # monotone barrier ends at Restoration_Failed; the adaptive one solves it, measured
+    # 3978.10 kg against the check's 3978.10 kg. Bound: the 0.3 %.
+    row = solve_mission(draw_missions(40, seed=2027)[13])
+    assert row["optimize_status"] == "Solve_Succeeded", row["optimize_reason"]
+    assert abs(row["fuel_difference_percent"]) <= 0.3, row
+
+
 def test_a_family_mission_flies_the_dispersed_case_with_the_default_law():
     scenario = mission_scenario(MISSIONS[0])
     reference = assemble.solve_reference(scenario)

@@ -135,11 +135,17 @@ def test_files_and_json_schema(result):
         assert status.attrs["flag_meanings"].split()[:3] == ["ok", "step_rejected", "line_search_failed"]
 
 
-def test_a_second_run_resumes_from_the_cache(result, tmp_path):
+def test_a_second_run_resumes_from_the_cache(result, monkeypatch):
+    # In this process (workers=1), with flying forbidden: every flight comes from the cache.
+    from ascentguide.experiments import table2
+
+    def no_flight(*args, **kwargs):
+        raise AssertionError("a cached flight was flown again")
+
+    monkeypatch.setattr(table2, "fly_case", no_flight)
     first, out = result
-    again = reproduce(load_scenario(), out, show_progress=False)
+    again = reproduce(load_scenario(), out, show_progress=False, workers=1)
     assert again["rows"] == first["rows"]
-    assert again["wall_time_s"] < 0.5 * first["wall_time_s"]
 
 
 def test_equal_terms_is_nan_for_a_flight_that_missed_the_final_energy():

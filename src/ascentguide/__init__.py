@@ -11,15 +11,47 @@ Generic Hypersonic Vehicle, with the tools to fly and judge it::
     print(flown.terminal_errors, flown.outcome)
 """
 
-from .assemble import LAWS, SolveError, make_law, problem, solve_offline, solve_reference
-from .closedloop import FlightOptions, Navigation, fly
-from .experiments.flight import CaseFlight, fly_case
-from .experiments.hindsight import gap_percent, hindsight_optimum
-from .experiments.table2 import reproduce
-from .model.problem import AscentProblem
-from .model.trajectory import Trajectory
-from .scenario import Scenario, ScenarioError, load_scenario, parse_scenario
+from importlib import import_module
+
 from .version import __version__
+
+#: each public name and the module that defines it, imported on first use (PEP 562), so that
+#: ``ascentguide --help`` and ``--version`` print before CasADi and SciPy load
+_EXPORTS = {
+    "LAWS": "assemble",
+    "SolveError": "assemble",
+    "make_law": "assemble",
+    "problem": "assemble",
+    "solve_offline": "assemble",
+    "solve_reference": "assemble",
+    "FlightOptions": "closedloop",
+    "Navigation": "closedloop",
+    "fly": "closedloop",
+    "CaseFlight": "experiments.flight",
+    "fly_case": "experiments.flight",
+    "gap_percent": "experiments.hindsight",
+    "hindsight_optimum": "experiments.hindsight",
+    "reproduce": "experiments.table2",
+    "AscentProblem": "model.problem",
+    "Trajectory": "model.trajectory",
+    "Scenario": "scenario",
+    "ScenarioError": "scenario",
+    "load_scenario": "scenario",
+    "parse_scenario": "scenario",
+}
+
+
+def __getattr__(name):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'ascentguide' has no attribute {name!r}")
+    value = getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(__all__)
+
 
 __all__ = [
     "LAWS",

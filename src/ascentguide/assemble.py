@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .closedloop import FlightOptions
+from .errors import SolveError
 from .guidance.correction import PAPER, CorrectionGuidance, CorrectionOptions
 from .guidance.estimation import AeroEstimator
 from .guidance.nlp import NLPGuidance
@@ -21,10 +22,6 @@ from .model.trajectory import trajectory_from_json
 from .model.vehicle import KeshmiriAero, PaperScramjet, PointMassVehicle, Scramjet, TableAero, WangStengelAero
 from .offline import solve_energy_domain
 from .scenario import DEFAULT_LAW, LAW_NAMES, CaseSpec, ScenarioError
-
-
-class SolveError(RuntimeError):
-    """An off-line NLP that did not converge; the message says which problem and IPOPT's status."""
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,10 @@ import os
 import sys
 import time
 
+from .errors import UserError
 from .version import __version__
 
-EXIT_FAILED, EXIT_INPUT, EXIT_SOLVE = 1, 2, 3
+EXIT_FAILED = 1
 
 
 def positive_int(text):
@@ -29,6 +30,17 @@ def positive_int(text):
     return value
 
 
+def seed(text):
+    """An argparse type: a seed, an integer of at least 0 (NumPy's SeedSequence)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return value
+
+
 def law_list(text):
     """An argparse type: comma-separated law names."""
     from .assemble import LAWS
@@ -37,6 +49,8 @@ def law_list(text):
     unknown = [n for n in names if n not in LAWS]
     if not names or unknown:
         raise argparse.ArgumentTypeError(f"laws are {', '.join(LAWS)}; got {text!r}")
+    if len(set(names)) < len(names):
+        raise argparse.ArgumentTypeError(f"each law once; got {text!r}")
     return tuple(names)
 
 
@@ -326,7 +340,7 @@ def parser():
         "montecarlo", _cmd_montecarlo, "a Monte Carlo campaign over the scenario's dispersion envelope"
     )
     p.add_argument("--runs", type=positive_int, default=230, metavar="N", help="draws (default 230)")
-    p.add_argument("--seed", type=int, default=1, metavar="S", help="seed of the draws (default 1)")
+    p.add_argument("--seed", type=seed, default=1, metavar="S", help="seed of the draws (default 1)")
     p.add_argument("--sampler", choices=("random", "lhs", "sobol"), default="random")
     p.add_argument(
         "--laws", type=law_list, metavar="A,B", help="laws to fly (default: the default law, tracking)"
@@ -375,24 +389,22 @@ def _check_outputs(args):
 
 
 def main(argv=None):
-    """Run the command line; returns the exit status."""
+    """Run the command line; returns the exit status.
+
+    The output paths are checked before the scenario loads, and before any
+    heavy module (CasADi, SciPy, Dask) is imported.
+    """
     args = parser().parse_args(argv)
     t0 = time.perf_counter()
-    from .assemble import SolveError
-    from .experiments.campaign import CampaignError
-    from .reporting.files import OutputError
-    from .scenario import ScenarioError, load_scenario
-
     try:
         _check_outputs(args)
+        from .scenario import load_scenario
+
         scenario = load_scenario(args.scenario)
         status = args.run(args, scenario)
-    except (ScenarioError, OutputError, CampaignError) as err:
+    except UserError as err:
         print(f"ascentguide: {err}", file=sys.stderr)
-        return EXIT_INPUT
-    except SolveError as err:
-        print(f"ascentguide: {err}", file=sys.stderr)
-        return EXIT_SOLVE
+        return err.exit_status
     except BrokenPipeError:  # the reader went away (| head): not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0

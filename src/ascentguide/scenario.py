@@ -16,16 +16,13 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from .errors import ScenarioError
 from .guidance.codegen import compiler
 from .model.dynamics import energy_of_si
 
 #: The guidance laws a scenario may name (built by :mod:`ascentguide.assemble`).
 LAW_NAMES = ("paper", "correction", "correction-adaptive", "tracking", "rti", "nlp")
 DEFAULT_LAW = "correction-adaptive"
-
-
-class ScenarioError(ValueError):
-    """A scenario file that cannot be used; the message is one line."""
 
 
 class _Strict(BaseModel):

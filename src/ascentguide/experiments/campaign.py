@@ -20,6 +20,7 @@ from pydantic import ValidationError
 
 from .. import assemble
 from ..closedloop import STATUSES, Navigation
+from ..errors import CampaignError
 from ..reporting.files import write_json
 from ..reporting.statistics import (
     rank_correlations,
@@ -54,10 +55,6 @@ RECORD_KEYS = (
 )
 TERMINAL = ("dr_f_m", "dv_f_mps", "dgamma_f_deg")
 COVERAGE, CONFIDENCE = 0.99, 0.9
-
-
-class CampaignError(ValueError):
-    """A campaign directory that does not fit the arguments; the message is one line."""
 
 
 def run_case(scenario, run, parameters):

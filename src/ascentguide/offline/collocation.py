@@ -228,6 +228,9 @@ class EnergyDomainNLP:
 
 #: the proximal weights of the continuation from a seed that is not the NLP's own optimum; 0: the plain NLP
 PROXIMAL_WEIGHTS = (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 0.0)
+#: IPOPT's barrier strategies, each tried in turn for that continuation: neither solves every
+#: mission of docs/missions.md alone (the monotone one fails m13, the adaptive one m03 and m33)
+BARRIER_STRATEGIES = ("monotone", "adaptive")
 #: the finer mesh tried, as a multiple of the one asked for, when that one does not solve
 FINER_MESH_FACTOR = 3
 COARSE_INTERVALS = 10  # mesh of the energy domain's own cold start, each mesh seeding one twice as fine
@@ -253,7 +256,7 @@ def solve_energy_domain(
        on ``COARSE_INTERVALS`` intervals, each mesh seeding one twice as fine;
     3. the time-domain problem solved cold and refined on this mesh
        (:func:`time_domain_seed`), and the energy domain walked from it by
-       proximal solves;
+       proximal solves (IPOPT's monotone barrier, then its adaptive one);
     4. step 3 on a mesh ``FINER_MESH_FACTOR`` times finer (capped at 400): on
        coarse meshes uniform in energy some missions' NLPs have no optimum
        IPOPT reaches, while the finer one solves.
@@ -288,10 +291,9 @@ def solve_energy_domain(
         result = _energy_domain_on_mesh(problem, intervals, guess, (0.0,), print_level, **settings)
         attempts = [_attempt("energy domain, warm from the guess", result)]
         if fallback and not result.success:
-            result = _energy_domain_on_mesh(
-                problem, intervals, guess, PROXIMAL_WEIGHTS, print_level, **settings
+            result = _proximal_continuation(
+                problem, intervals, guess, "the guess", attempts, print_level, **settings
             )
-            attempts.append(_attempt("energy domain, proximal from the guess", result))
     else:
         result = _energy_domain_continuation(problem, intervals, print_level, **settings)
         attempts = result.extra["attempts"]
@@ -308,14 +310,31 @@ def solve_energy_domain(
             result = seed
             break
         cold = seed.extra["cold"]
-        result = _energy_domain_on_mesh(
-            problem, n, seed.trajectory, PROXIMAL_WEIGHTS, print_level, **settings
+        result = _proximal_continuation(
+            problem, n, seed.trajectory, "the time domain", attempts, print_level, **settings
         )
         spent += result.solve_time_s
-        attempts.append(_attempt("energy domain, proximal from the time domain", result))
         if result.success:
             break
     result.solve_time_s, result.extra["attempts"] = spent, attempts
+    return result
+
+
+def _proximal_continuation(problem, n, seed, source, attempts, print_level=0, **settings):
+    """The energy domain walked from ``seed`` by proximal solves, with each barrier strategy until one solves.
+
+    Appends each try to ``attempts``; the solution's ``solve_time_s`` counts them all.
+    """
+    spent = 0.0
+    for strategy in BARRIER_STRATEGIES:
+        result = _energy_domain_on_mesh(
+            problem, n, seed, PROXIMAL_WEIGHTS, print_level, **settings, mu_strategy=strategy
+        )
+        spent += result.solve_time_s
+        attempts.append(_attempt(f"energy domain, proximal from {source} ({strategy} barrier)", result))
+        if result.success:
+            break
+    result.solve_time_s = spent
     return result
 
 

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import OutputError
+
 
 def _umask():
     mask = os.umask(0)
@@ -37,10 +39,6 @@ def replace_atomic(path, write):
 def write_atomic(path, text):
     """Write text to ``path`` atomically (see :func:`replace_atomic`)."""
     replace_atomic(path, lambda tmp: Path(tmp).write_text(text))
-
-
-class OutputError(ValueError):
-    """An output path that cannot be written; the message is one line."""
 
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")

@@ -23,3 +23,9 @@ def test_benchmark_runs_and_reports_every_figure():
     assert r["machine"]["cores"] >= 1
     assert [row["nodes"] for row in r["n_scaling"]["rows"]] == [5, 10]
     assert "(c) NLP guidance" in format_report(r)
+    # whole flights (quick: case 1 only), each law's time split into parts that add up to it
+    assert r["flight_s_median"] > 0 and r["flights_per_core_second"] > 0
+    assert r["ratio_flight_over_tracking_flight"] > 0
+    assert set(r["flight_time_shares"]) == {"plant", "guidance", "prediction", "recording", "other"}
+    assert sum(r["flight_time_shares"].values()) == pytest.approx(1.0, abs=1e-9)
+    assert [row["outcome"] for row in r["throughput"]["correction-adaptive"]["rows"]] == ["pass"]

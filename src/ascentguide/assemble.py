@@ -6,6 +6,7 @@ the one place where the named laws and their defaults are defined.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
@@ -201,6 +202,30 @@ def initial_guess(scenario):
         raise ScenarioError(f"{scenario.source}: optimizer.initial_guess: {path}: {err}") from None
 
 
+#: the nominal optima solved in this process, by scenario (at most ``_SOLVED_KEPT``)
+_SOLVED, _SOLVED_KEPT = {}, 8
+
+
+def _nominal_key(scenario, n):
+    """The key of a scenario's nominal optimum on ``n`` intervals; None if the scenario reads files."""
+    v, e = scenario.vehicle, scenario.vehicle.engine
+    if v.aero_table_csv or e.c_t_table_csv or e.isp_table_csv or scenario.optimizer.initial_guess != "auto":
+        return None  # a file may change between two calls
+    return scenario.model_dump_json(include={"vehicle", "initial", "target", "constraints", "optimizer"}), n
+
+
+def _once(key, solve):
+    """``solve()``, or a copy of its solution if ``key`` was solved before in this process (None: always)."""
+    if key is None or key not in _SOLVED:
+        solution = solve()
+        if key is None:
+            return solution
+        if len(_SOLVED) >= _SOLVED_KEPT:
+            _SOLVED.pop(next(iter(_SOLVED)))
+        _SOLVED[key] = solution
+    return copy.deepcopy(_SOLVED[key])
+
+
 def solve_offline(scenario, case=None, nominal=None, fallback=True):
     """The off-line optimum of the nominal problem, or of a case's hindsight problem.
 
@@ -212,7 +237,9 @@ def solve_offline(scenario, case=None, nominal=None, fallback=True):
     seeds, whose other routes do not depend on the seed).
     """
     n = scenario.optimizer.intervals
-    sol = nominal if nominal is not None else _solve(scenario, None, n, initial_guess(scenario))
+    if nominal is None:
+        nominal = _once(_nominal_key(scenario, n), lambda: _solve(scenario, None, n, initial_guess(scenario)))
+    sol = nominal
     if case is not None:
         nominal_time = sol.solve_time_s
         sol = _solve(scenario, case, n, sol.trajectory, fallback=fallback)
@@ -238,7 +265,10 @@ def solve_reference(scenario, nominal=None):
 
     ``nominal``: the nominal optimum on the search mesh, if already solved.
     """
-    return refine(scenario, nominal if nominal is not None else solve_offline(scenario))
+    if nominal is not None:
+        return refine(scenario, nominal)
+    key = _nominal_key(scenario, scenario.optimizer.reference_intervals)
+    return _once(key and (*key, "reference"), lambda: refine(scenario, solve_offline(scenario)))
 
 
 def solve_tracking_reference(scenario, reference):

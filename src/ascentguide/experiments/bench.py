@@ -39,7 +39,9 @@ from ..guidance.rti import RTIGuidance, RTIOptions
 from ..guidance.tracking import TrackingGuidance
 from ..model.dynamics import si_from_normalised
 from ..version import platform_fingerprint
+from .campaign import fly_drawn
 from .flight import fly_case
+from .sampling import draw
 
 
 def machine():
@@ -207,6 +209,52 @@ def closed_loop_breakdown(scenario, laws=("correction",)):
     return out
 
 
+#: the seed of the envelope draws the throughput flies (a benchmark's, not a campaign's)
+THROUGHPUT_SEED = 2026
+
+
+def flight_throughput(scenario, case="case1", draws=3, laws=(assemble.DEFAULT, "tracking")):
+    """Whole flights end to end on one core: ``case`` and ``draws`` draws of the scenario's envelope.
+
+    Each flight as a user flies it (law and estimator built, flown, recorded),
+    every law on the same flights in this run. Returns each flight's wall and
+    CPU time and where its wall time went (plant, guidance, prediction, the
+    rest: building the law, the estimator, recording), and the medians.
+    """
+    references = assemble.law_references(scenario, laws, _solved(scenario)[1])
+    drawn = draw(scenario.dispersions, draws, THROUGHPUT_SEED) if draws else []
+    out = {"flights": [case] + [f"run {k}" for k in range(draws)], "seed": THROUGHPUT_SEED}
+
+    def fly_one(k, law):  # k = -1: the case, else run k of the draws, with its navigation noise
+        if k < 0:
+            return fly_case(scenario, case, law, references[law])
+        return fly_drawn(scenario, k, drawn[k], law, THROUGHPUT_SEED, references[law])
+
+    for law in laws:
+        rows = []
+        for k in range(-1, draws):
+            w0, c0 = time.perf_counter(), time.process_time()
+            flown = fly_one(k, law)
+            wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+            parts = dict(flown.row["wall_time_s"])
+            parts["other"] = max(0.0, wall - sum(parts.values()))
+            rows.append({"wall_s": wall, "cpu_s": cpu, "outcome": flown.outcome, "parts_s": parts})
+        wall = np.array([r["wall_s"] for r in rows])
+        shares = {k: float(sum(r["parts_s"][k] for r in rows) / wall.sum()) for k in rows[0]["parts_s"]}
+        out[law] = {
+            "rows": rows,
+            "flight_s_median": float(np.median(wall)),
+            "flight_cpu_s_median": float(np.median([r["cpu_s"] for r in rows])),
+            "shares": shares,
+        }
+    default, tracking = out[laws[0]], out[laws[-1]]
+    out["flight_s_median"] = default["flight_s_median"]
+    out["flights_per_core_second"] = 1.0 / default["flight_cpu_s_median"]
+    out["ratio_flight_over_tracking_flight"] = default["flight_s_median"] / tracking["flight_s_median"]
+    out["time_shares"] = default["shares"]
+    return out
+
+
 def run(scenario, case="case4", quick=False, with_c=True, progress=print):
     """Run the whole benchmark; returns the JSON-ready figures."""
     t_start = time.perf_counter()
@@ -306,6 +354,13 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
         )
     result.update(flat)
 
+    progress("whole flights: case 1 and three envelope draws (quick: case 1), default law and tracking")
+    throughput = flight_throughput(scenario, draws=0 if quick else 3)
+    result["throughput"] = throughput
+    for key in ("flight_s_median", "flights_per_core_second", "ratio_flight_over_tracking_flight"):
+        result[key] = throughput[key]
+    result["flight_time_shares"] = throughput["time_shares"]
+
     progress("N scaling of one step (Python path), correction and RTI")
     result["n_scaling"] = n_scaling(scenario, nodes=(5, 10) if quick else (5, 10, 20, 40, 80))
     result["rti_n_scaling"] = rti_n_scaling(scenario, nodes=(5, 10) if quick else (5, 10, 20, 40))
@@ -380,6 +435,12 @@ def format_report(r):
         "  RTI N scaling: "
         + ", ".join(f"N={x['nodes']}: {x['step_ms_median']:.2f} ms" for x in rs["rows"])
         + f"; exponent {rs['exponent']:.2f}"
+    )
+    shares = ", ".join(f"{k} {100 * v:.0f} %" for k, v in r["flight_time_shares"].items())
+    out.append(
+        f"  whole flights, default law: median {r['flight_s_median']:.2f} s a flight, "
+        f"{r['flights_per_core_second']:.3f} flights per core-second, "
+        f"{r['ratio_flight_over_tracking_flight']:.1f} x a tracking flight; time: {shares}"
     )
     for run_name, t in r.get("closed_loop_wall_time_s", {}).items():
         out.append(f"  {run_name}: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))

@@ -122,9 +122,13 @@ def problem(scenario, case=None, vehicle=None, constraints=None):
     c, i = constraints or scenario.constraints, scenario.initial
     case = scenario.case(case) if isinstance(case, str) else case
     d = case or CaseSpec(name="nominal")
+    key = (
+        None if vehicle is not None or _reads_vehicle_files(scenario) else scenario.vehicle.model_dump_json()
+    )
     vehicle = vehicle or build_vehicle(scenario)
     return AscentProblem(
         vehicle=vehicle,
+        vehicle_key=key,
         initial_altitude_m=i.altitude_m + d.d_altitude_m,
         initial_velocity_mps=i.velocity_mps + d.d_velocity_mps,
         initial_flight_path_deg=i.flight_path_deg + d.d_flight_path_deg,
@@ -206,11 +210,16 @@ def initial_guess(scenario):
 _SOLVED, _SOLVED_KEPT = {}, 8
 
 
+def _reads_vehicle_files(scenario):
+    """True if the scenario's vehicle is read from files (which may change between two calls)."""
+    v, e = scenario.vehicle, scenario.vehicle.engine
+    return bool(v.aero_table_csv or e.c_t_table_csv or e.isp_table_csv)
+
+
 def _nominal_key(scenario, n):
     """The key of a scenario's nominal optimum on ``n`` intervals; None if the scenario reads files."""
-    v, e = scenario.vehicle, scenario.vehicle.engine
-    if v.aero_table_csv or e.c_t_table_csv or e.isp_table_csv or scenario.optimizer.initial_guess != "auto":
-        return None  # a file may change between two calls
+    if _reads_vehicle_files(scenario) or scenario.optimizer.initial_guess != "auto":
+        return None
     return scenario.model_dump_json(include={"vehicle", "initial", "target", "constraints", "optimizer"}), n
 
 

@@ -19,7 +19,7 @@ The problem also owns the scaling that every solver uses: ``z = (x - x_offset)
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import casadi as ca
 import numpy as np
@@ -83,6 +83,8 @@ class AscentProblem:
     throttle_min: float = 0.0
     throttle_max: float = 1.0
     dispersion: np.ndarray = field(default_factory=lambda: NOMINAL_DISPERSION.copy())
+    #: a text that names the vehicle (its scenario table), or None: with it, :meth:`signature`
+    vehicle_key: str | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         if self.initial_mass_kg is None:
@@ -90,6 +92,17 @@ class AscentProblem:
         self.dispersion = np.asarray(self.dispersion, float)
         self.dynamics = Dynamics(self.vehicle)
         self._build()
+
+    def signature(self):
+        """Everything that defines the problem but ``p``, as a hashable key; None without a vehicle key.
+
+        Guidance built on the problem's symbolic functions, which take ``p`` as
+        an input, can be shared by two problems of one signature.
+        """
+        if self.vehicle_key is None:
+            return None
+        names = [f.name for f in fields(self) if f.name not in ("vehicle", "dispersion", "vehicle_key")]
+        return (self.vehicle_key, *(float(getattr(self, n)) for n in names))
 
     # -- boundary values ---------------------------------------------------
     @property

@@ -34,8 +34,29 @@ class SmoothedProblem:
     span: float  # E per unit s
 
 
+#: smoothed problems built in this process, by problem signature and options (at most ``_KEPT``)
+_BUILT, _KEPT = {}, 8
+
+
 def smoothed_problem(problem, options):
-    """Build the smoothed problem of ``problem`` (an :class:`AscentProblem`) with ``options``."""
+    """The smoothed problem of ``problem`` (an :class:`AscentProblem`) with ``options``.
+
+    Built once per process for a problem with a :meth:`~AscentProblem.signature`
+    (about 1 s of symbolic work): ``p`` is an input of every function in it,
+    and nothing in it changes once built, so laws of one problem share it.
+    """
+    signature = problem.signature()
+    if signature is None:
+        return _build(problem, options)
+    key = (signature, repr(options))
+    if key not in _BUILT:
+        if len(_BUILT) >= _KEPT:
+            _BUILT.pop(next(iter(_BUILT)))
+        _BUILT[key] = _build(problem, options)
+    return _BUILT[key]
+
+
+def _build(problem, options):
     o = options
     span = problem.ef - problem.e0
     z, w, p = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("p", 4)

@@ -131,6 +131,11 @@ def test_files_and_json_schema(result):
             accepted.encoding["dtype"] == np.int8 and accepted.attrs["flag_meanings"] == "rejected accepted"
         )
         assert set(np.unique(accepted.values[np.isfinite(accepted.values)])) <= {0.0, 1.0}
+        # units from each field's name; the outcome reads back as the int8 of its flags
+        assert ds["cycle_altitude_error_m"].attrs["units"] == "m"
+        assert ds["cycle_flight_path_error_deg"].attrs["units"] == "degree"
+        assert ds["outcome"].dtype == np.int8 and ds["outcome"].attrs["flag_values"].dtype == np.int8
+        assert list(ds["cycle"].values[:3]) == [0, 1, 2] and "sample" in ds.coords
         status = ds["cycle_status_code"]  # every cycle's CycleStatus, as flags
         assert status.attrs["flag_meanings"].split()[:3] == ["ok", "step_rejected", "line_search_failed"]
 

@@ -20,8 +20,23 @@ SERIES = {
     "energy": ("1", "normalised specific energy V^2/2 - 1/R (units g0 r0)"),
     "fuel_kg": ("kg", "fuel burnt"),
 }
-#: per-cycle status fields whose units are known; the rest are dimensionless
-CYCLE_UNITS = {"t_s": "s", "wall_ms": "ms", "cpu_ms": "ms", "fuel_kg": "kg", "q_max_pa": "Pa"}
+#: a per-cycle field's units, by the suffix of its name (UDUNITS); a field without one is dimensionless
+UNIT_SUFFIXES = {
+    "_ms": "ms",
+    "_s": "s",
+    "_m": "m",
+    "_mps": "m s-1",
+    "_deg": "degree",
+    "_kg": "kg",
+    "_pa": "Pa",
+}
+
+
+def units_of(name):
+    """The units a field's name says (``cycle_altitude_error_m``: m), "1" if it names none."""
+    return next((u for suffix, u in UNIT_SUFFIXES.items() if name.endswith(suffix)), "1")
+
+
 FLAGS = {"accepted": "rejected accepted", "status_code": " ".join(CycleStatus)}
 
 
@@ -67,29 +82,29 @@ def write_histories(path, records, rows, scenario_json, title="ascentguide close
             flags = np.arange(len(FLAGS[k].split()), dtype=np.int8)
             attrs.update(flag_values=flags, flag_meanings=FLAGS[k], _FillValue=np.int8(-1))
         else:
-            attrs["units"] = CYCLE_UNITS.get(k, "1")
+            attrs["units"] = units_of(k)
         data[f"cycle_{k}"] = (cdims, values, attrs)
     outcomes = OUTCOMES
     code = np.full((len(cases), len(laws)), -1, np.int8)
     for r in rows:
         if (r["case"], r["guidance"]) in records:
             code[cases.index(r["case"]), laws.index(r["guidance"])] = outcomes.index(r["outcome"])
-    data["outcome"] = (
-        ("case", "law"),
-        code,
-        {
-            "long_name": "the flight's outcome against the scenario's requirements",
-            "flag_values": np.arange(len(outcomes), dtype=np.int8),
-            "flag_meanings": " ".join(outcomes),
-            "_FillValue": np.int8(-1),
-        },
-    )
+    attrs = {
+        "long_name": "the flight's outcome against the scenario's requirements",
+        "flag_values": np.arange(len(outcomes), dtype=np.int8),
+        "flag_meanings": " ".join(outcomes),
+    }
+    if (code < 0).any():  # a (case, law) not flown; without one the flags read back as int8
+        attrs["_FillValue"] = np.int8(-1)
+    data["outcome"] = (("case", "law"), code, attrs)
     time = grid(lambda r: r["time_s"], n_samples)
     ds = xr.Dataset(
         data,
         coords={
             "case": cases,
             "law": laws,
+            "sample": ("sample", np.arange(n_samples), {"long_name": "integrator sample of the plant"}),
+            "cycle": ("cycle", np.arange(n_cycles), {"long_name": "guidance cycle"}),
             "time_s": (dims, time, {"units": "s", "long_name": "time since the start of the flight"}),
         },
         attrs={

@@ -100,6 +100,8 @@ def test_unwritable_output_paths_fail_at_once(tmp_path):
         (["bench", "--json", str(tmp_path)], "is a directory"),
         (["codegen", "--out", str(blocker)], "exists and is not a directory"),
     ]
+    if os.path.isdir("/proc"):  # no one, root included, makes a directory there
+        cases.append((["reproduce", "--out", "/proc/ascentguide-results"], "--out /proc/ascentguide-results"))
     for args, expected in cases:
         status, _, err, probe = run(*args)
         line = one_line_error(err)

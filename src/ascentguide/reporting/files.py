@@ -45,13 +45,21 @@ FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def check_directory(path, option):
-    """Fail now, not after the work, if ``path`` cannot be made a writable directory."""
+    """Fail now, not after the work, if ``path`` cannot be made a writable directory.
+
+    Checked by doing it: the directory is made and a probe file written in it
+    and removed (``os.access`` says yes to root everywhere, and knows nothing
+    of read-only mounts).
+    """
     path = Path(path)
-    existing = next((p for p in (path, *path.parents) if p.exists()), Path("."))
-    if existing == path and not path.is_dir():
+    if path.exists() and not path.is_dir():
         raise OutputError(f"{option} {path}: exists and is not a directory")
-    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
-        raise OutputError(f"{option} {path}: cannot write in {existing}")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".ascentguide-probe-"):
+            pass
+    except OSError as err:
+        raise OutputError(f"{option} {path}: cannot write there ({err.strerror or err})") from None
 
 
 def check_file(path, option, suffixes=None):

@@ -219,3 +219,25 @@ def test_the_c_backend_without_a_compiler_is_refused_at_once(tmp_path, monkeypat
     status, _, err, probe = run("scenario", "--scenario", str(path), count_solvers=True)
     assert status == 2 and "guidance: backend = 'c' needs a C compiler" in one_line_error(err), err
     assert probe[0] == 0
+
+
+def test_a_bug_exits_4_in_one_line_with_its_traceback_kept():
+    # A crash is not a failed flight (exit 1): a script must be able to tell them apart.
+    code = (
+        "import sys, ascentguide.cli as cli\n"
+        "def broken(args, scenario):\n"
+        "    raise ZeroDivisionError('a bug')\n"
+        "cli._cmd_scenario = broken\n"
+        "sys.exit(cli.main(['scenario']))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    line = one_line_error(done.stderr)
+    assert done.returncode == 4 and line and "internal error: ZeroDivisionError: a bug" in line, done.stderr
+    kept = line.split("traceback in ")[1].rstrip(")")
+    assert "ZeroDivisionError" in open(kept).read()
+    os.remove(kept)
+
+
+def test_a_scheduler_address_is_checked_before_any_work():
+    status, _, err, probe = run("montecarlo", "--scheduler", "not-an-address")
+    assert status == 2 and "argument --scheduler: must be a scheduler address" in err and probe is None

@@ -2,7 +2,8 @@
 
 Exit status: 0 done; 1 a flight failed its requirements; 2 bad input (a
 scenario field, an output path, an argument); 3 an off-line solve that did
-not converge. Every error is one line on stderr.
+not converge; 4 an internal error (a bug: its traceback is written to a
+file the message names). Every error is one line on stderr.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import time
 from .errors import UserError
 from .version import __version__
 
-EXIT_FAILED = 1
+EXIT_FAILED, EXIT_INTERNAL = 1, 4
 
 
 def positive_int(text):
@@ -39,6 +40,15 @@ def seed(text):
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
     return value
+
+
+def scheduler_address(text):
+    """An argparse type: a Dask scheduler's address, ``[protocol://]host:port``."""
+    protocol, _, rest = text.rpartition("://")
+    host, _, port = rest.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536 or protocol not in ("", "tcp", "tls"):
+        raise argparse.ArgumentTypeError(f"must be a scheduler address as tcp://host:port, got {text!r}")
+    return text
 
 
 def law_list(text):
@@ -350,7 +360,12 @@ def parser():
     where.add_argument(
         "--workers", type=positive_int, metavar="N", help="local Dask workers (default: the cores)"
     )
-    where.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler, tcp://host:port")
+    where.add_argument(
+        "--scheduler",
+        type=scheduler_address,
+        metavar="ADDRESS",
+        help="a running Dask scheduler, tcp://host:port",
+    )
     p.add_argument("--hindsight", action="store_true", help="also each run's hindsight optimum and gap")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")
     p.set_defaults(dirs=(("--out", "out"),), action=None)
@@ -411,7 +426,27 @@ def main(argv=None):
     except KeyboardInterrupt:
         print(f"ascentguide: interrupted after {time.perf_counter() - t0:.0f} s", file=sys.stderr)
         return 130
+    except Exception as err:  # a bug: one line, the traceback kept, and not a failed flight's status
+        print(
+            f"ascentguide: internal error: {type(err).__name__}: {err} ({_keep_traceback()})", file=sys.stderr
+        )
+        return EXIT_INTERNAL
     return status
+
+
+def _keep_traceback():
+    """Write the exception being handled to a file; returns where, for the one-line message."""
+    import tempfile
+    import traceback
+
+    try:
+        with tempfile.NamedTemporaryFile(
+            "w", prefix="ascentguide-traceback-", suffix=".txt", delete=False
+        ) as f:
+            traceback.print_exc(file=f)
+        return f"traceback in {f.name}"
+    except OSError:
+        return "no traceback file could be written"
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ the statistics (:func:`summarise`), and ``DIR/*.png`` the figures.
 from __future__ import annotations
 
 import json
+import logging
 import time
 from pathlib import Path
 
@@ -53,6 +54,7 @@ RECORD_KEYS = (
     "failed_steps",
     "wall_s",
 )
+_log = logging.getLogger(__name__)
 TERMINAL = ("dr_f_m", "dv_f_mps", "dgamma_f_deg")
 COVERAGE, CONFIDENCE = 0.99, 0.9
 
@@ -142,6 +144,26 @@ def _identity(scenario, runs, seed, sampler, laws, hindsight):
     }
 
 
+def _read_json(path):
+    """The JSON in ``path``, or CampaignError naming the file."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise CampaignError(f"{path}: not readable as JSON ({err}); move it away, or another --out") from None
+
+
+def _readable_record(path):
+    """True if ``path`` holds a record; a damaged one is named, and its run flown again."""
+    if not path.exists():
+        return False
+    try:
+        json.loads(path.read_text())
+        return True
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        _log.warning("ascentguide: %s: not a readable record; that run is flown again", path)
+        return False
+
+
 def _check_directory(out, identity):
     """Refuse a directory of another campaign; write this one's identity if new.
 
@@ -150,7 +172,7 @@ def _check_directory(out, identity):
     """
     path = out / "campaign.json"
     if path.exists():
-        old = json.loads(path.read_text())
+        old = _read_json(path)
         changed = [k for k in identity if old.get(k) != identity[k] and k not in ("runs", "platform")]
         if changed:
             raise CampaignError(
@@ -204,7 +226,7 @@ def run_campaign(
     _check_directory(out, identity)
     draws = draw(scenario.dispersions, runs, seed, sampler)
     wanted = [(k, law) for k in range(runs) for law in laws + (("hindsight",) if hindsight else ())]
-    missing = [(k, law) for k, law in wanted if not (records / _task_name(k, law)).exists()]
+    missing = [(k, law) for k, law in wanted if not _readable_record(records / _task_name(k, law))]
     t_start = time.perf_counter()
     if missing:
         nominal = assemble.solve_offline(scenario)
@@ -234,7 +256,7 @@ def run_campaign(
             for function, args in jobs:
                 done(function(*args))
         bar.close()
-    rows = [json.loads((records / _task_name(k, law)).read_text()) for k, law in wanted]
+    rows = [_read_json(records / _task_name(k, law)) for k, law in wanted]
     table = _table(rows, draws, hindsight)
     _write_parquet(out / "runs.parquet", table)
     summary = summarise(table, laws, runs, seed, sampler, list(scenario.dispersions.parameters()))

@@ -5,6 +5,11 @@ from __future__ import annotations
 import logging
 import sys
 
+from ..errors import UserError
+
+#: how long to wait for a scheduler given by address before saying it cannot be reached
+CONNECT_TIMEOUT_S = 20
+
 DASK_LOGGERS = ("distributed", "distributed.nanny", "distributed.scheduler", "distributed.worker")
 
 
@@ -37,7 +42,16 @@ def run_on_dask(jobs, done, workers=2, scheduler=None, verbose=False):
         except (OSError, TimeoutError) as err:
             print(f"ascentguide: no local Dask cluster ({err}); running in this process", file=sys.stderr)
             return False
-    client = Client(cluster if cluster is not None else scheduler)
+    if cluster is not None:
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError, ValueError, TypeError) as err:
+            raise UserError(
+                f"--scheduler {scheduler}: cannot connect within {CONNECT_TIMEOUT_S} s "
+                f"({type(err).__name__}: {err}); give a running Dask scheduler as tcp://host:port"
+            ) from None
     try:
         futures = {client.submit(function, *args, pure=False): i for i, (function, args) in enumerate(jobs)}
         for future in as_completed(futures):

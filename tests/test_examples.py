@@ -80,3 +80,17 @@ def test_the_hard_examples_land_every_case_with_the_default_law(name):
     for case in scenario.cases:
         row = fly_case(scenario, case.name, assemble.DEFAULT, reference).row
         assert row["outcome"] == "pass", (case.name, row["outcome_reason"])
+
+
+def test_a_law_of_your_own_is_flown_and_named_by_its_registration(tmp_path):
+    # examples/own_law.py: one class and one register_law call; fly_case flies it by name and a
+    # scenario may name it. Measured on case 1: terminal_miss at -139.2 m, -0.28 deg (the example
+    # says it is not a good law); what is asserted is that it flies to E_f by name.
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "own_law.py")], capture_output=True, text=True, cwd=tmp_path
+    )
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.strip().splitlines()
+    assert lines[0].startswith("proportional: ") and "reached E_f True" in lines[0]
+    assert lines[1].startswith("tracking: pass")
+    assert lines[2] == "a scenario can name it: proportional"

@@ -14,11 +14,13 @@ PACKAGE = Path(__file__).parents[1] / "src" / "ascentguide"
 #: top-level module or sub-package -> layer (lowest first)
 LAYERS = {
     "version": 0,
+    "errors": 0,
     "model": 0,
     "offline": 1,
     "guidance": 2,
     "closedloop": 3,
     "faults": 3,
+    "laws": 4,
     "scenario": 4,
     "reporting": 4,
     "assemble": 5,

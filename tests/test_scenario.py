@@ -38,8 +38,8 @@ def test_default_scenario_is_the_papers():
         (
             'law = "correction-adaptive"',
             'law = "fancy"',
-            "guidance.law: Input should be 'paper', 'correction', 'correction-adaptive', 'tracking',"
-            " 'rti' or 'nlp'",
+            "guidance.law: must be one of 'paper', 'correction', 'correction-adaptive',"
+            " 'tracking', 'rti', 'nlp'",
         ),
         (
             "q_max_pa = 140000.0",

@@ -18,7 +18,9 @@ from .version import __version__
 #: each public name and the module that defines it, imported on first use (PEP 562), so that
 #: ``ascentguide --help`` and ``--version`` print before CasADi and SciPy load
 _EXPORTS = {
-    "LAWS": "assemble",
+    "LAWS": "laws",
+    "LawSpec": "laws",
+    "register_law": "laws",
     "SolveError": "assemble",
     "make_law": "assemble",
     "problem": "assemble",
@@ -55,6 +57,7 @@ def __dir__():
 
 __all__ = [
     "LAWS",
+    "LawSpec",
     "AscentProblem",
     "CaseFlight",
     "FlightOptions",
@@ -72,6 +75,7 @@ __all__ = [
     "make_law",
     "parse_scenario",
     "problem",
+    "register_law",
     "reproduce",
     "solve_offline",
     "solve_reference",

@@ -7,66 +7,18 @@ the one place where the named laws and their defaults are defined.
 from __future__ import annotations
 
 import copy
-import dataclasses
-from dataclasses import dataclass
 from pathlib import Path
 
 from .closedloop import FlightOptions
 from .errors import SolveError
-from .guidance.correction import PAPER, CorrectionGuidance, CorrectionOptions
-from .guidance.estimation import AeroEstimator
-from .guidance.nlp import NLPGuidance
-from .guidance.rti import RTIGuidance, RTIOptions
-from .guidance.tracking import TrackingGuidance, TrackingOptions
+from .guidance.tracking import TrackingGuidance
+from .laws import DEFAULT_LAW, LAWS, tracking_options
 from .model.problem import AscentProblem
 from .model.trajectory import trajectory_from_json
 from .model.vehicle import KeshmiriAero, PaperScramjet, PointMassVehicle, Scramjet, TableAero, WangStengelAero
 from .offline import solve_energy_domain
-from .scenario import DEFAULT_LAW, LAW_NAMES, CaseSpec, ScenarioError
+from .scenario import CaseSpec, ScenarioError
 
-
-@dataclass(frozen=True)
-class LawSpec:
-    """A named guidance law: what it is, and the correction options it changes (None: tracking)."""
-
-    description: str
-    correction: dict | None = None
-    estimator: bool = False
-    end_game: bool = False
-    kind: str = "correction"  # "correction", "tracking", "rti" or "nlp"
-
-
-#: The named laws. Each row is the whole difference from the project's correction law.
-LAWS = {
-    "paper": LawSpec(
-        "the paper's correction guidance as published: its smoothing of every bound, exact Hessian, "
-        "its own problem on N nodes",
-        correction=PAPER,
-    ),
-    "correction": LawSpec(
-        "the project's correction guidance on the nominal model: anchored on the off-line optimum, "
-        "throttle active set, held bound curvature; the end game's predictor-corrector",
-        correction={},
-        end_game=True,
-    ),
-    "correction-adaptive": LawSpec(
-        "the correction guidance with the in-flight estimate of the lift, drag and thrust scale "
-        "factors, anchored until the estimate departs from the nominal model; the end game's "
-        "predictor-corrector",
-        correction={"release_anchor": True},
-        estimator=True,
-        end_game=True,
-    ),
-    "tracking": LawSpec("energy-indexed LQR tracking of the off-line nominal optimum", kind="tracking"),
-    "rti": LawSpec(
-        "real-time-iteration NMPC: one SQP step a cycle (exact Hessian, HPIPM) on a multiple-shooting "
-        "transcription of the same problem and N; the end game's predictor-corrector",
-        kind="rti",
-        end_game=True,
-    ),
-    "nlp": LawSpec("full re-optimisation every cycle: IPOPT on the same problem and N", kind="nlp"),
-}
-assert tuple(LAWS) == LAW_NAMES, "the scenario schema and the law registry name the same laws"
 DEFAULT = DEFAULT_LAW
 
 
@@ -296,14 +248,16 @@ def solve_tracking_reference(scenario, reference):
 
 
 def law_references(scenario, laws, reference=None):
-    """The trajectory each law flies: the reference, or for the tracking law the tracking reference.
+    """The trajectory each law flies: the reference, or for a tracking law the tracking reference.
 
     ``reference``: the scenario's reference solution, if already solved.
     """
     reference = reference or solve_reference(scenario)
     flown = {law: reference.trajectory for law in laws}
-    if "tracking" in laws:
-        flown["tracking"] = solve_tracking_reference(scenario, reference).trajectory
+    trackers = [law for law in laws if LAWS[law].tracks]
+    if trackers:
+        tracked = solve_tracking_reference(scenario, reference).trajectory
+        flown.update(dict.fromkeys(trackers, tracked))
     return flown
 
 
@@ -332,26 +286,6 @@ def flight_options(scenario, law=DEFAULT):
     )
 
 
-def correction_options(scenario, law=DEFAULT, **changes):
-    """The correction options of a named law with the scenario's tuning (``changes``: a study's own)."""
-    spec = LAWS[law]
-    if spec.correction is None:
-        raise ValueError(f"{law!r} is not a correction law")
-    g = scenario.guidance
-    options = CorrectionOptions(
-        nodes=g.nodes, sharpness=g.sharpness, throttle_sharpness=g.throttle_sharpness, backend=g.backend
-    )
-    return dataclasses.replace(options, **spec.correction, **changes)
-
-
-def tracking_options(scenario):
-    """The tracking law's LQR weights from the scenario's ``[tracking]``."""
-    t = scenario.tracking
-    return TrackingOptions(
-        state=t.state_weights, alpha=t.alpha_weight, terminal=t.terminal_weights, gain_hold_s=t.gain_hold_s
-    )
-
-
 def safe_law(scenario, model, reference):
     """The law a correction law hands over to when it keeps failing: tracking of its reference."""
     return TrackingGuidance(model, reference, tracking_options(scenario))
@@ -367,12 +301,4 @@ def make_law(name, scenario, model, reference, navigation_std=None, **changes):
     """
     if name not in LAWS:
         raise ValueError(f"unknown guidance law {name!r}; laws are " + ", ".join(LAWS))
-    spec = LAWS[name]
-    if spec.kind == "tracking":
-        return TrackingGuidance(model, reference, tracking_options(scenario)), None
-    if spec.kind == "rti":
-        return RTIGuidance(model, reference, RTIOptions(nodes=scenario.guidance.nodes)), None
-    if spec.kind == "nlp":
-        return NLPGuidance(model, reference, scenario.guidance.nodes), None
-    law = CorrectionGuidance(model, reference, correction_options(scenario, name, **changes))
-    return law, (AeroEstimator(model, navigation_std=navigation_std) if spec.estimator else None)
+    return LAWS[name].build(scenario, model, reference, navigation_std=navigation_std, **changes)

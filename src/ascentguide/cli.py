@@ -53,7 +53,7 @@ def scheduler_address(text):
 
 def law_list(text):
     """An argparse type: comma-separated law names."""
-    from .assemble import LAWS
+    from .laws import LAWS
 
     names = [n.strip() for n in text.split(",") if n.strip()]
     unknown = [n for n in names if n not in LAWS]

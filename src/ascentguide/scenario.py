@@ -14,15 +14,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import ScenarioError
 from .guidance.codegen import compiler
+from .laws import DEFAULT_LAW, LAWS
 from .model.dynamics import energy_of_si
 
 #: The guidance laws a scenario may name (built by :mod:`ascentguide.assemble`).
-LAW_NAMES = ("paper", "correction", "correction-adaptive", "tracking", "rti", "nlp")
-DEFAULT_LAW = "correction-adaptive"
 
 
 class _Strict(BaseModel):
@@ -108,7 +107,15 @@ class OptimizerSpec(_Strict):
 class GuidanceSpec(_Strict):
     """The guidance law by name, and what a user tunes of it."""
 
-    law: Literal[LAW_NAMES] = DEFAULT_LAW
+    law: str = DEFAULT_LAW  # a name of ``laws.LAWS``
+
+    @field_validator("law")
+    @classmethod
+    def _a_law(cls, name):
+        if name not in LAWS:
+            raise ValueError("must be one of " + ", ".join(repr(n) for n in LAWS))
+        return name
+
     cycle_s: float = Field(0.3, gt=0, le=10)
     latency_cycles: int = Field(1, ge=0, le=1)
     freeze_time_to_go_s: float = Field(3.0, ge=0, le=60)

@@ -136,7 +136,7 @@ def fly_case(
     noise = None if navigation is None else navigation.noise_std
     guidance, estimator = assemble.make_law(law, scenario, model, reference, navigation_std=noise)
     options = flight_options or assemble.flight_options(scenario, law)
-    fallback = None if law == "tracking" else (lambda: assemble.safe_law(scenario, model, reference))
+    fallback = None if assemble.LAWS[law].tracks else (lambda: assemble.safe_law(scenario, model, reference))
     flight = fly(
         truth,
         model,

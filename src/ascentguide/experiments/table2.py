@@ -24,7 +24,7 @@ from .flight import fly_case
 from .hindsight import best_hindsight, equal_terms, flown_seed, gap_percent
 from .runner import run_on_dask
 
-LAWS = ("paper", "correction", "correction-adaptive", "tracking")
+LAWS = assemble.TABLE2_LAWS
 
 
 def reproduce_case(
@@ -67,7 +67,9 @@ def reproduce_case(
         else:
             on_flight = None if progress is None else (lambda fraction, k=k: progress(k + fraction))
             own = (
-                tracking_reference if law_name == "tracking" and tracking_reference is not None else reference
+                tracking_reference
+                if assemble.LAWS[law_name].tracks and tracking_reference is not None
+                else reference
             )
             flown = fly_case(scenario, case, law_name, own, on_flight)
             row, record = flown.row, flown.record
@@ -124,7 +126,9 @@ def reproduce(
     reference_solution = assemble.solve_reference(scenario, nominal_solution)
     reference = reference_solution.trajectory
     tracking_solution = (
-        assemble.solve_tracking_reference(scenario, reference_solution) if "tracking" in laws else None
+        assemble.solve_tracking_reference(scenario, reference_solution)
+        if any(assemble.LAWS[law].tracks for law in laws)
+        else None
     )
     cases = [c.name for c in scenario.cases]
     workers = min(len(cases), workers or os.cpu_count() or 1)
@@ -177,6 +181,7 @@ def reproduce(
         "requirements": scenario.requirements.model_dump(),
         "latency_cycles": scenario.guidance.latency_cycles,
         "laws": {k: assemble.LAWS[k].description for k in laws},
+        "law_labels": {k: assemble.LAWS[k].short for k in laws},
     }
     write_json(out / "table2.json", result)
     write_atomic(out / "table2.csv", table_csv(rows))

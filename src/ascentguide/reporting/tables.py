@@ -2,15 +2,6 @@
 
 from __future__ import annotations
 
-SHORT = {
-    "paper": "paper",
-    "correction": "corr",
-    "correction-adaptive": "adapt",
-    "tracking": "track",
-    "rti": "rti",
-    "nlp": "nlp",
-}
-
 CSV_KEYS = (
     "case",
     "guidance",
@@ -47,12 +38,13 @@ def format_table(result):
     """The printed Table 2: the paper's layout for the default law, then every law's row and outcome."""
     rows = {(r["case"], r["guidance"]): r for r in result["rows"]}
     laws = list(result["laws"])
+    short = result.get("law_labels", {})  # each law's column label (``LawSpec.short``)
     default = result["default_law"]
     cases = list(result["hindsight"])
     w = max(8, 2 + max(len(c) for c in cases))
     head = f"{'case':<{w}}{'dr_f m':>9}{'dv_f m/s':>10}{'dgam_f deg':>11}"
-    head += "".join(f"{'fuel ' + SHORT.get(law, law):>12}" for law in laws)
-    head += f"{'hindsight':>11}" + "".join(f"{'gap ' + SHORT.get(law, law):>11}" for law in laws)
+    head += "".join(f"{'fuel ' + short.get(law, law):>12}" for law in laws)
+    head += f"{'hindsight':>11}" + "".join(f"{'gap ' + short.get(law, law):>11}" for law in laws)
     head += f"{'q_max kPa':>11}"
     lines = [
         f"Table 2: terminal errors and q_max of the default law ({default}); fuel in kg, gaps in % "

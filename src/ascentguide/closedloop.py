@@ -40,29 +40,59 @@ from .model.plant import RTOL, Plant
 
 @dataclass
 class Navigation:
-    """Navigation errors: a constant bias plus white noise on each state.
+    """Navigation errors: a constant bias, white noise and a first-order Gauss-Markov error on each state.
 
     Order ``[altitude m, speed m/s, flight-path rad, mass kg]``; perfect by default.
-    ``air_data_q_std``: with it, a flush air-data system also measures the
-    dynamic pressure, with this relative white noise (0: no air data).
+    The Gauss-Markov error ``b`` (an INS's drift as GPS aiding bounds it) has
+    the stationary standard deviation ``markov_std`` and the correlation time
+    ``markov_time_s``: ``b(t + dt) = exp(-dt/T) b(t) + sqrt(1 - exp(-2 dt/T))
+    markov_std w``, started from its stationary distribution, drawn from its
+    own stream so that the white noise is the same with or without it.
+    ``air_data_q_std``, ``air_data_q_bias``: with them, a flush air-data
+    system also measures the dynamic pressure, with this relative white noise
+    and relative bias (both 0: no air data).
     """
 
     bias: tuple = (0.0, 0.0, 0.0, 0.0)
     noise_std: tuple = (0.0, 0.0, 0.0, 0.0)
     seed: int = 0
     air_data_q_std: float = 0.0
+    markov_std: tuple = (0.0, 0.0, 0.0, 0.0)
+    markov_time_s: tuple = (1.0, 1.0, 1.0, 1.0)
+    air_data_q_bias: float = 0.0
 
     def __post_init__(self):
         self._rng = np.random.default_rng(self.seed)
+        self._markov_rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(2,)))
+        self._markov, self._markov_t = None, None
 
-    def measure(self, x_si):
-        """The state navigation reports for the true state ``x_si``."""
+    def measure(self, x_si, time_s=None):
+        """The state navigation reports for the true state ``x_si`` at ``time_s``."""
         noise = self._rng.standard_normal(4) * np.asarray(self.noise_std, float)
-        return np.asarray(x_si, float) + np.asarray(self.bias, float) + noise
+        return np.asarray(x_si, float) + np.asarray(self.bias, float) + noise + self._drift(time_s)
+
+    def _drift(self, time_s):
+        """The Gauss-Markov error at ``time_s`` (exact discretisation over the time since the last)."""
+        sigma = np.asarray(self.markov_std, float)
+        if not sigma.any():
+            return np.zeros(4)
+        if self._markov is None:
+            self._markov = sigma * self._markov_rng.standard_normal(4)
+        elif time_s is not None and time_s > self._markov_t:
+            decay = np.exp(-(time_s - self._markov_t) / np.asarray(self.markov_time_s, float))
+            w = self._markov_rng.standard_normal(4)
+            self._markov = decay * self._markov + np.sqrt(1 - decay**2) * sigma * w
+        self._markov_t = time_s if time_s is not None else self._markov_t
+        return self._markov
+
+    @property
+    def air_data(self):
+        """True if a flush air-data system measures q."""
+        return self.air_data_q_std > 0 or self.air_data_q_bias != 0
 
     def measure_q(self, q_pa):
         """The dynamic pressure the air data reports for the true ``q_pa``."""
-        return q_pa * (1 + self.air_data_q_std * self._rng.standard_normal())
+        return q_pa * (1 + self.air_data_q_bias + self.air_data_q_std * self._rng.standard_normal())
 
 
 @dataclass
@@ -265,12 +295,12 @@ def fly(
     injected = Faults(faults, o.cycle_s, seed=navigation.seed + 1)
     base_dispersion = plant.dispersion.copy()
     loop = _Guided(model, law, estimator, o, injected, fallback)
-    if navigation.air_data_q_std > 0:
+    if navigation.air_data:
         loop.air_data = lambda state: navigation.measure_q(plant.dynamic_pressure_pa(state))
-        loop.air_data_std = navigation.air_data_q_std
+        loop.air_data_std = max(navigation.air_data_q_std, 1e-6)
 
     def measure(state, time_s):
-        return injected.navigation(time_s, navigation.measure(state), navigation.noise_std)
+        return injected.navigation(time_s, navigation.measure(state, time_s), navigation.noise_std)
 
     reached, failure, stalled = False, "", 0
     while t < o.max_time_s:

@@ -262,12 +262,30 @@ class NavigationNoise(NavigationStates):
     mass_kg: float = Field(0.0, ge=0, le=1e4)
 
 
+class CorrelationTimes(_Strict):
+    """A correlation time (s) per navigated state."""
+
+    altitude: float = Field(300.0, gt=0, le=1e6)
+    velocity: float = Field(300.0, gt=0, le=1e6)
+    flight_path: float = Field(300.0, gt=0, le=1e6)
+    mass: float = Field(300.0, gt=0, le=1e6)
+
+
+class MarkovErrors(_Strict):
+    """First-order Gauss-Markov navigation errors: stationary sigma and correlation time per state."""
+
+    sigma: NavigationNoise = NavigationNoise()
+    correlation_time_s: CorrelationTimes = CorrelationTimes()
+
+
 class NavigationSpec(_Strict):
-    """The navigation errors of a campaign's flights: white noise per cycle and a constant bias."""
+    """The navigation errors of a campaign's flights: white noise, a bias and a Gauss-Markov error."""
 
     noise_std: NavigationNoise = NavigationNoise()
     bias: NavigationStates = NavigationStates()
+    markov: MarkovErrors = MarkovErrors()
     air_data_q_std: float = Field(0.0, ge=0, le=0.2)  # flush air data: q's relative noise (0: none)
+    air_data_q_bias: float = Field(0.0, ge=-0.2, le=0.2)  # and its relative bias
 
 
 FAULT_KINDS = (

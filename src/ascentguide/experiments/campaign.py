@@ -84,11 +84,15 @@ def navigation(scenario, seed, run):
     to_si = np.array([1.0, 1.0, np.pi / 180, 1.0])  # the angle is given in degrees
     bias = np.array([getattr(nav.bias, k) for k in order]) * to_si
     noise = np.array([getattr(nav.noise_std, k) for k in order]) * to_si
+    m = nav.markov
     return Navigation(
         bias=tuple(bias),
         noise_std=tuple(noise),
         seed=navigation_seed(seed, run),
         air_data_q_std=nav.air_data_q_std,
+        markov_std=tuple(np.array([getattr(m.sigma, k) for k in order]) * to_si),
+        markov_time_s=tuple(getattr(m.correlation_time_s, k.rsplit("_", 1)[0]) for k in order),
+        air_data_q_bias=nav.air_data_q_bias,
     )
 
 

@@ -7,12 +7,14 @@ the one place where the named laws and their defaults are defined.
 from __future__ import annotations
 
 import copy
+import math
 from pathlib import Path
 
 from .closedloop import FlightOptions
 from .errors import SolveError
 from .guidance.tracking import TrackingGuidance
 from .laws import DEFAULT_LAW, LAWS, tracking_options
+from .model.plant import Actuators
 from .model.problem import AscentProblem
 from .model.trajectory import trajectory_from_json
 from .model.vehicle import KeshmiriAero, PaperScramjet, PointMassVehicle, Scramjet, TableAero, WangStengelAero
@@ -283,6 +285,16 @@ def flight_options(scenario, law=DEFAULT):
         end_game_corrects_plan=spec.estimator,
         fallback_after_cycles=g.fallback_after_cycles,
         recover_after_cycles=g.recover_after_cycles,
+    )
+
+
+def actuators(scenario):
+    """How the truth's controls follow the commands (the scenario's ``[plant]``; ideal by default)."""
+    p = scenario.plant
+    return Actuators(
+        alpha_time_constant_s=p.alpha_time_constant_s,
+        alpha_rate_limit_rad_s=math.radians(p.alpha_rate_limit_deg_s),
+        throttle_time_constant_s=p.throttle_time_constant_s,
     )
 
 

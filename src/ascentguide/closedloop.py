@@ -252,6 +252,7 @@ def fly(
     progress=None,
     faults=(),
     fallback=None,
+    actuators=None,
 ):
     """Fly one closed-loop ascent.
 
@@ -282,10 +283,13 @@ def fly(
         The safe law the loop hands over to after ``fallback_after_cycles`` bad
         cycles in a row, until the primary law has ``recover_after_cycles``
         good ones (a callable builds it when first needed).
+    actuators : Actuators, optional
+        How the true controls follow the commands (:class:`~ascentguide.model.plant.Actuators`);
+        ideal when omitted. The histories keep the commands.
     """
     o = options or FlightOptions()
     navigation = navigation or Navigation()
-    plant = Plant(truth, rtol=o.plant_rtol)
+    plant = Plant(truth, rtol=o.plant_rtol, actuators=actuators)
     x = np.asarray(si_from_normalised(truth.vehicle, truth.x0) if x0_si is None else x0_si, float)
     t, active, frozen = 0.0, bounded(initial_command, model.u_lower, model.u_upper), False
     ts, xs, cycles = [np.array([t])], [x[:, None]], []

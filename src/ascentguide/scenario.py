@@ -262,6 +262,14 @@ class NavigationNoise(NavigationStates):
     mass_kg: float = Field(0.0, ge=0, le=1e4)
 
 
+class PlantSpec(_Strict):
+    """The truth plant's dynamics that the guidance does not model; all off (ideal) by default."""
+
+    alpha_time_constant_s: float = Field(0.0, ge=0, le=5)  # the attitude loop's first-order lag
+    alpha_rate_limit_deg_s: float = Field(0.0, ge=0, le=100)  # and its rate limit (0: none)
+    throttle_time_constant_s: float = Field(0.0, ge=0, le=5)  # the engine's lag
+
+
 class CorrelationTimes(_Strict):
     """A correlation time (s) per navigated state."""
 
@@ -331,6 +339,7 @@ class Scenario(_Strict):
     requirements: RequirementSpec = RequirementSpec()
     dispersions: DispersionSpec = DispersionSpec()
     navigation: NavigationSpec = NavigationSpec()
+    plant: PlantSpec = PlantSpec()
     faults: list[FaultSpec] = []
     cases: list[CaseSpec] = []
     source: str = Field("<default>", exclude=True)

@@ -148,6 +148,7 @@ def fly_case(
         progress=progress,
         faults=scenario.faults,
         fallback=fallback,
+        actuators=assemble.actuators(scenario),
     )
     t0 = time.perf_counter()
     record = flight_record(truth, flight)

@@ -29,6 +29,33 @@ def shear_factor(altitude_m, per_km):
     return 1.0 + per_km * (altitude_m - SHEAR_BASE_ALTITUDE_M) / 1000.0
 
 
+@dataclass(frozen=True)
+class Actuators:
+    """How the true alpha and throttle follow their commands: first-order lags, alpha's rate limited.
+
+    A time constant of 0 is an ideal actuator (the control jumps to the
+    command, as in the paper); a rate limit of 0 is none.
+    """
+
+    alpha_time_constant_s: float = 0.0
+    alpha_rate_limit_rad_s: float = 0.0
+    throttle_time_constant_s: float = 0.0
+
+    @property
+    def ideal(self):
+        return self.alpha_time_constant_s == 0 and self.throttle_time_constant_s == 0
+
+    def rate(self, u, command):
+        """d(alpha, throttle)/dt towards ``command`` from ``u``."""
+        out = np.zeros(2)
+        for j, tau in enumerate((self.alpha_time_constant_s, self.throttle_time_constant_s)):
+            out[j] = (command[j] - u[j]) / tau if tau > 0 else 0.0
+        limit = self.alpha_rate_limit_rad_s
+        if limit > 0:
+            out[0] = min(max(out[0], -limit), limit)
+        return out
+
+
 class _Budget(Exception):
     """The right-hand-side budget of one arc is spent."""
 
@@ -41,6 +68,7 @@ class Arc:
     x_si: np.ndarray  # shape (4, n): altitude m, speed m/s, flight-path rad, mass kg
     reached_final_energy: bool
     stopped: str = ""  # why the plant ended the flight: the ground, a structural q
+    u: np.ndarray | None = None  # shape (2, n): the true alpha rad and throttle, with lagged actuators
 
     @property
     def final(self):
@@ -56,10 +84,15 @@ class Plant:
         Gives the vehicle, E_f and the dynamics.
     dispersion : array_like, optional
         The plant's true ``p``; the problem's by default.
+    actuators : Actuators, optional
+        Ideal by default. With lags, the true controls are states of the
+        plant (:attr:`controls`), started at the first command.
     """
 
-    def __init__(self, problem, dispersion=None, rtol=RTOL, atol=ATOL):
+    def __init__(self, problem, dispersion=None, rtol=RTOL, atol=ATOL, actuators=None):
         self.problem = problem
+        self.actuators = actuators or Actuators()
+        self.controls = None  # the true [alpha rad, throttle], with lagged actuators
         self.dispersion = np.asarray(problem.dispersion if dispersion is None else dispersion, float)
         self.rtol, self.atol = rtol, atol
         self._rhs = problem.dynamics.time_si_fast
@@ -85,13 +118,26 @@ class Plant:
         rhs = self._rhs
         shear = self.density_shear_per_km
 
-        def f(_t, x):
-            u = command(self.energy(x))
+        def vehicle(x, u):
             if shear:
                 sheared = p.copy()
                 sheared[2] = p[2] * shear_factor(x[0], shear)
                 return rhs(x, u, sheared)
             return rhs(x, u, p)
+
+        lagged = not self.actuators.ideal
+        if lagged:
+            if self.controls is None:
+                self.controls = np.asarray(command(self.energy(x_si)), float)
+
+            def f(_t, y):
+                x, u = y[:4], y[4:]
+                return np.concatenate([vehicle(x, u), self.actuators.rate(u, command(self.energy(x)))])
+
+        else:
+
+            def f(_t, x):
+                return vehicle(x, command(self.energy(x)))
 
         def at_final_energy(_t, x):
             return self.energy(x) - self.final_energy
@@ -115,14 +161,17 @@ class Plant:
                 raise _Budget
             return f(t, x)
 
+        y0, atol = np.asarray(x_si, float), self.atol
+        if lagged:
+            y0, atol = np.concatenate([y0, self.controls]), np.concatenate([self.atol, [1e-10, 1e-10]])
         try:
             sol = solve_ivp(
                 counted,
                 (t0_s, t0_s + duration_s),
-                np.asarray(x_si, float),
+                y0,
                 method="DOP853",
                 rtol=self.rtol,
-                atol=self.atol,
+                atol=atol,
                 events=(at_final_energy, on_ground, structural_q),
             )
         except _Budget:
@@ -139,7 +188,11 @@ class Plant:
         stopped = {1: "hit the ground", 2: f"q above {STRUCTURAL_Q_FACTOR:g} q_max (structural)"}.get(
             which, ""
         )
-        return Arc(t_s=t, x_si=x, reached_final_energy=which == 0, stopped=stopped)
+        u = None
+        if lagged:
+            x, u = x[:4], x[4:]
+            self.controls = u[:, -1].copy()
+        return Arc(t_s=t, x_si=x, reached_final_energy=which == 0, stopped=stopped, u=u)
 
     def dynamic_pressure_pa(self, x_si):
         """Dynamic pressure (Pa) of the true vehicle at an SI state, the density shear included."""

@@ -186,6 +186,8 @@ def reproduce(
     write_json(out / "table2.json", result)
     write_atomic(out / "table2.csv", table_csv(rows))
     write_histories(out / "histories.nc", records, rows, scenario.model_dump_json())
-    plot_figures(out, records, rows, series, scenario.constraints.q_max_pa, default)
+    plot_figures(
+        out, records, rows, series, scenario.constraints.q_max_pa, default, scenario.requirements.q_max_pa
+    )
     result["wall_time_s"] = time.perf_counter() - t_start
     return result

@@ -56,13 +56,14 @@ FIGURES = (
 LAW_STYLES = ("-", "--", ":", "-.")
 
 
-def plot_figures(out, records, rows, hindsight, q_max_pa, default_law):
+def plot_figures(out, records, rows, hindsight, q_max_pa, default_law, q_requirement_pa=None):
     """Figures 4 to 8: one quantity against time; colour marks the case, line style the law.
 
     ``records`` maps ``(case, law)`` to a flight record; ``hindsight`` maps a
     case to its hindsight optimum's series (drawn wide and faint in the
     case's colour, the band a flight should hug), or None. A flight that
-    failed its requirements ends in an x.
+    failed its requirements ends in an x. Figure 8 draws the q limit and,
+    if given, the requirement a flight is judged by.
     """
     import matplotlib
 
@@ -91,6 +92,8 @@ def plot_figures(out, records, rows, hindsight, q_max_pa, default_law):
                     ax.plot(r["time_s"][-1], y[-1], "x", color=colour, ms=9, mew=2)
         if key == "q_pa":
             ax.axhline(q_max_pa * scale, color="k", lw=1, ls=(0, (5, 2, 1, 2)))
+            if q_requirement_pa is not None:
+                ax.axhline(q_requirement_pa * scale, color="tab:red", lw=1, ls=":")
         ax.set_xlabel("time (s)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
@@ -105,6 +108,8 @@ def plot_figures(out, records, rows, hindsight, q_max_pa, default_law):
             )
         if key == "q_pa":
             handles.append(Line2D([], [], color="k", lw=1, ls=(0, (5, 2, 1, 2)), label="q limit"))
+            if q_requirement_pa is not None:
+                handles.append(Line2D([], [], color="tab:red", lw=1, ls=":", label="q requirement"))
         ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
         fig.tight_layout()
         fig.savefig(Path(out) / name, dpi=120)
@@ -122,6 +127,34 @@ def _save(fig, ax, path, xlabel, ylabel):
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+#: axis labels of the campaign figures, by column
+LABELS = {
+    "dr_f_m": "altitude error at E_f (m)",
+    "dv_f_mps": "speed error at E_f (m/s)",
+    "dgamma_f_deg": "flight-path error at E_f (deg)",
+}
+#: the probability the dispersion ellipse of the terminal errors holds (a normal fit of the landed flights)
+ELLIPSE_PROBABILITY = 0.99
+
+
+def _ellipse(ax, x, y, colour):
+    """The ``ELLIPSE_PROBABILITY`` ellipse of a normal fit to the points (x, y); nothing with < 3."""
+    from matplotlib.patches import Ellipse
+    from scipy import stats
+
+    if len(x) < 3:
+        return
+    cov = np.cov(np.vstack([x, y]))
+    values, vectors = np.linalg.eigh(cov)
+    scale = np.sqrt(stats.chi2.ppf(ELLIPSE_PROBABILITY, 2) * np.maximum(values, 0.0))
+    angle = np.degrees(np.arctan2(vectors[1, 1], vectors[0, 1]))
+    ax.add_patch(
+        Ellipse(
+            (np.mean(x), np.mean(y)), 2 * scale[1], 2 * scale[0], angle=angle, fill=False, ec=colour, lw=1
+        )
+    )
 
 
 OUTCOME_COLOURS = {
@@ -159,12 +192,17 @@ def plot_campaign(out, table, laws, requirements, parameters, default_law):
         for i, law in enumerate(laws):
             mine = landed[landed["law"] == law]
             ax.plot(mine[x], mine[y], "o", ms=3, alpha=0.6, color=colours[i % len(colours)], label=law)
+            _ellipse(ax, mine[x].to_numpy(float), mine[y].to_numpy(float), colours[i % len(colours)])
         ax.add_patch(plt.Rectangle((-box[0], -box[1]), 2 * box[0], 2 * box[1], fill=False, ec="k", lw=1))
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
+        ax.set_xlabel(LABELS[x])
+        ax.set_ylabel(LABELS[y])
         ax.grid(alpha=0.3)
     lost = {law: int((table[table["law"] == law]["outcome"] == "lost").sum()) for law in laws}
-    axes[0].set_title("terminal errors at E_f; box: the requirements", fontsize=9)
+    axes[0].set_title(
+        f"terminal errors at E_f; box: the requirements; ellipses: {100 * ELLIPSE_PROBABILITY:.0f} % "
+        "of a normal fit",
+        fontsize=9,
+    )
     axes[1].set_title("not shown, lost: " + ", ".join(f"{k} {v}" for k, v in lost.items()), fontsize=9)
     axes[1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()

@@ -247,7 +247,7 @@ def _cmd_montecarlo(args, scenario):
         args.hindsight,
         args.workers,
         args.scheduler,
-        show_progress=not (args.json or args.quiet) and sys.stderr.isatty(),
+        show_progress=not (args.json or args.quiet),
         verbose=args.verbose,
     )
     _emit(

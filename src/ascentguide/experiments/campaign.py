@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
+import sys
 import time
 from pathlib import Path
 
@@ -236,10 +237,15 @@ def run_campaign(
         nominal = assemble.solve_offline(scenario)
         reference_solution = assemble.solve_reference(scenario, nominal)
         references = assemble.law_references(scenario, laws, reference_solution)
+        # a bar on a terminal; in a log (nohup, a batch job) a line every twentieth of the campaign
+        terminal = sys.stderr.isatty()
         bar = tqdm(
-            total=len(wanted), initial=len(wanted) - len(missing), unit="flight", disable=not show_progress
+            total=len(wanted),
+            initial=len(wanted) - len(missing),
+            unit="flight",
+            disable=not (show_progress and terminal),
         )
-        failures = 0
+        failures, every = 0, max(1, len(wanted) // 20)
 
         def done(record):
             nonlocal failures
@@ -247,6 +253,13 @@ def run_campaign(
             failures += record.get("outcome", "pass") != "pass"
             bar.set_postfix(failures=failures, refresh=False)
             bar.update(1)
+            if show_progress and not terminal and (bar.n % every == 0 or bar.n == len(wanted)):
+                elapsed = time.perf_counter() - t_start
+                print(
+                    f"ascentguide: {bar.n} of {len(wanted)} flights, {failures} not passed, {elapsed:.0f} s",
+                    file=sys.stderr,
+                    flush=True,
+                )
 
         def task(k, law):
             if law == "hindsight":

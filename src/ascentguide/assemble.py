@@ -14,6 +14,8 @@ from .closedloop import FlightOptions
 from .errors import SolveError
 from .guidance.tracking import TrackingGuidance
 from .laws import DEFAULT_LAW, LAWS, tracking_options
+from .laws import TABLE2_LAWS as TABLE2_LAWS  # re-exported: the laws, by name, as a study builds them
+from .laws import correction_options as correction_options
 from .model.plant import Actuators
 from .model.problem import AscentProblem
 from .model.trajectory import trajectory_from_json

@@ -12,10 +12,20 @@ from .constants import EARTH_RADIUS_M, TIME_UNIT_S, VELOCITY_UNIT_MPS
 
 
 def interleave(nodes, mids):
-    """Columns of interval ends and midpoints in grid order: n + 1 and n -> 2 n + 1."""
-    out = np.empty((nodes.shape[0], nodes.shape[1] + mids.shape[1]))
-    out[:, ::2], out[:, 1::2] = nodes, mids
-    return out
+    """Columns of interval ends and midpoints in grid order: n + 1 and n -> 2 n + 1.
+
+    NumPy arrays, or CasADi matrices (then symbolic: CasADi has no strided assignment).
+    """
+    if isinstance(nodes, np.ndarray) and isinstance(mids, np.ndarray):
+        out = np.empty((nodes.shape[0], nodes.shape[1] + mids.shape[1]))
+        out[:, ::2], out[:, 1::2] = nodes, mids
+        return out
+    import casadi as ca
+
+    cols = []
+    for k in range(mids.shape[1]):
+        cols += [nodes[:, k], mids[:, k]]
+    return ca.horzcat(*cols, nodes[:, -1])
 
 
 _MAPPED = {}

@@ -18,7 +18,7 @@ from __future__ import annotations
 import casadi as ca
 
 from ...model.problem import U_SCALE, X_OFFSET, X_SCALE
-from ...model.trajectory import TIME_UNIT_S, simpson, simpson_first_half
+from ...model.trajectory import TIME_UNIT_S, interleave, simpson, simpson_first_half
 from .smoothed import COST_SCALE
 from .tpbvp import plain_map
 
@@ -34,14 +34,6 @@ def _column(values, columns):
 
 def _midpoints(nodes):
     return 0.5 * (nodes[:, :-1] + nodes[:, 1:])
-
-
-def _interleave(nodes, mids):
-    """Symbolic :func:`ascentguide.model.trajectory.interleave`."""
-    cols = []
-    for k in range(mids.shape[1]):
-        cols += [nodes[:, k], mids[:, k]]
-    return ca.horzcat(*cols, nodes[:, -1])
 
 
 def _resample(values, grid, at):
@@ -85,8 +77,8 @@ def rebase_function(nz, nw, nodes, span):
     grid, s, points = ca.SX.sym("grid", 2 * N + 1), ca.SX.sym("s", N + 1), ca.SX.sym("points", 2 * N + 1)
     n = 2 * N + 1
     x_scale, x_offset, u_scale = _column(X_SCALE, n), _column(X_OFFSET, n), _column(U_SCALE, n)
-    state = x_offset + x_scale * _interleave(Z, _midpoints(Z))
-    costate = _interleave(Lam, _midpoints(Lam)) * COST_SCALE / x_scale
+    state = x_offset + x_scale * interleave(Z, _midpoints(Z))
+    costate = interleave(Lam, _midpoints(Lam)) * COST_SCALE / x_scale
     e = s * span
     x_scale, x_offset = x_scale[:, : N + 1], x_offset[:, : N + 1]
     Z_new = (_resample(state, grid, e) - x_offset) / x_scale
@@ -100,7 +92,7 @@ def time_function(problem, span, nodes):
     N = nodes
     Z, Wp, p = ca.SX.sym("Z", 4, N + 1), ca.SX.sym("Wp", 2, 2 * N + 1), ca.SX.sym("p", 4)
     s = ca.SX.sym("s", 2)  # the first and last node
-    state = _interleave(Z, _midpoints(Z))
+    state = interleave(Z, _midpoints(Z))
     n = 2 * N + 1
     state = _column(X_OFFSET, n) + _column(X_SCALE, n) * state
     y = 1.0 / ca.vec(problem.energy_rate.map(n)(state, _column(U_SCALE, n) * Wp, p))

@@ -35,7 +35,7 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import solve_banded
 
-from ...model.trajectory import simpson
+from ...model.trajectory import interleave, simpson
 from .linesearch import Symbolic, backtrack, peak_filter, penalty_weight
 
 SCHEMES = ("simpson", "hermite-simpson")
@@ -197,7 +197,7 @@ class LinearTPBVP:
         """States and costates at the nodes and midpoints, interleaved; and the midpoint states."""
         Zm = self._midpoints(Z, self.F.map(self.N + 1)(Z, Wp[:, ::2], p), s[1:] - s[:-1])
         Lm = 0.5 * (Lam[:, :-1] + Lam[:, 1:])
-        return self._interleave(Z, Zm), self._interleave(Lam, Lm), Zm
+        return interleave(Z, Zm), interleave(Lam, Lm), Zm
 
     def unpack(self, column, shapes=None):
         """The point function's packed column as its blocks (f, g, their derivatives, ...)."""
@@ -286,7 +286,7 @@ class LinearTPBVP:
         N, nz = self.N, self.nz
         blocks = self.first_derivatives(Z, Wp, Lam, p, s)
         Lm = 0.5 * (Lam[:, :-1] + Lam[:, 1:])
-        Lall = self._interleave(Lam, Lm)
+        Lall = interleave(Lam, Lm)
         pts = [self.unpack(blocks[:, j], self._light_shapes) for j in range(2 * N + 1)]
         # the free controls' stationarity residual (pinned ones keep their multiplier)
         tilt_w = ca.horzcat(*[pt[-1] for pt in pts])
@@ -308,16 +308,6 @@ class LinearTPBVP:
         tilt = ca.vertcat(ca.horzcat(*tilt_z), tilt_w)
         #: (Z, W, Lambda, p, s) -> (tilt, shift) that make (Z, W, Lambda) a fixed point
         self.offsets = ca.Function("offsets", [Z, Wp, Lam, p, s], [tilt, ca.horzcat(*shift)])
-
-    @staticmethod
-    def _interleave(nodes, mids):
-        n = nodes.shape[1]
-        cols = []
-        for i in range(n):
-            cols.append(nodes[:, i])
-            if i < n - 1:
-                cols.append(mids[:, i])
-        return ca.horzcat(*cols)
 
     def _point_rows(self, Bj, dzj, lamj):
         """dw, the linear part of dz', all of dz', and lambda' at a point with blocks ``Bj``."""

@@ -124,6 +124,7 @@ def test_a_solve_that_fails_is_one_line_without_traceback(monkeypatch, capsys):
         )
 
     monkeypatch.setattr(assemble, "solve_energy_domain", failing)
+    assemble.forget_solved()  # the nominal optimum another test of this process solved
     assert cli.main(["optimize"]) == 3
     assert capsys.readouterr().err == (
         "ascentguide: <default>: no off-line optimum of the nominal problem was found (energy domain on "

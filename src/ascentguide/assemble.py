@@ -179,6 +179,11 @@ def _nominal_key(scenario, n):
     return scenario.model_dump_json(include={"vehicle", "initial", "target", "constraints", "optimizer"}), n
 
 
+def forget_solved():
+    """Forget the optima solved in this process: after the solver or a scenario's files changed."""
+    _SOLVED.clear()
+
+
 def _once(key, solve):
     """``solve()``, or a copy of its solution if ``key`` was solved before in this process (None: always)."""
     if key is None or key not in _SOLVED:

@@ -169,15 +169,42 @@ def compiler():
     return shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 
 
-def compile_shared(source, flags=CFLAGS, extra=()):
-    """Compile generated C (and the ``extra`` sources) into a shared library next to it; returns its path."""
+def _compiler():
     cc = compiler()
     if cc is None:
         raise RuntimeError("no C compiler (cc, gcc or clang) on PATH")
+    return cc
+
+
+#: the object file of each source compiled in this process, by (path, size, mtime, flags)
+_OBJECTS = {}
+
+
+def _objects(sources, flags):
+    """Each C source compiled to a position-independent object beside it, once per process.
+
+    The shared library and the example program of one generated step link
+    the same objects: generated C of the unrolled step takes about a minute
+    to compile at -O3.
+    """
+    cc, objects = _compiler(), []
+    for source in map(Path, sources):
+        status = source.stat()
+        key = (str(source.resolve()), status.st_size, status.st_mtime_ns, tuple(flags))
+        if key not in _OBJECTS or not Path(_OBJECTS[key]).exists():
+            target = source.with_suffix(".o")
+            subprocess.run([cc, *flags, "-fPIC", "-c", "-o", str(target), str(source)], check=True)
+            _OBJECTS[key] = target
+        objects.append(str(_OBJECTS[key]))
+    return objects
+
+
+def compile_shared(source, flags=CFLAGS, extra=()):
+    """Compile generated C (and the ``extra`` sources) into a shared library next to it; returns its path."""
     source = Path(source)
     library = source.with_suffix(".so")
-    sources = [str(source), *map(str, extra)]
-    subprocess.run([cc, *flags, "-fPIC", "-shared", "-o", str(library), *sources, "-lm"], check=True)
+    objects = _objects([source, *extra], flags)
+    subprocess.run([_compiler(), *flags, "-shared", "-o", str(library), *objects, "-lm"], check=True)
     return library
 
 
@@ -284,13 +311,10 @@ def load_step(library):
 
 def build_example(out_dir, kernels=()):
     """Compile and run the example, with the ``kernels`` of :func:`generate`; returns its parsed output."""
-    cc = compiler()
-    if cc is None:
-        raise RuntimeError("no C compiler (cc, gcc or clang) on PATH")
     out = Path(out_dir)
     exe = out / "example"
-    sources = [str(out / "example.c"), str(out / SOURCE), *map(str, kernels)]
-    subprocess.run([cc, *CFLAGS, "-o", str(exe), *sources, "-lm"], check=True, cwd=out)
+    objects = _objects([out / "example.c", out / SOURCE, *kernels], CFLAGS)
+    subprocess.run([_compiler(), *CFLAGS, "-o", str(exe), *objects, "-lm"], check=True, cwd=out)
     text = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
     parsed = {}
     for line in text.splitlines():

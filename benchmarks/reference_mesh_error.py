@@ -1,6 +1,6 @@
 """The reference's own discretisation error on the missions of docs/missions.md.
 
-Run: python benchmarks/reference_mesh_error.py [--first 10] [--draws 40] [--seed 2027] [--fine 360]
+Run: python benchmarks/reference_mesh_error.py [--first 10] [--draws 40] [--seed 2027] [--fine 360] [--skip 0]
 
 For each mission: the reference the laws fly (the nominal optimum on the
 scenario's reference mesh, 120 intervals) and the same problem solved on
@@ -24,10 +24,11 @@ def main():
     parser.add_argument("--draws", type=int, default=40)
     parser.add_argument("--seed", type=int, default=2027)
     parser.add_argument("--fine", type=int, default=360)
+    parser.add_argument("--skip", type=int, default=0, help="start at this mission (resume a run)")
     args = parser.parse_args()
     print(f"| mission | reference kg (mesh) | {args.fine} intervals kg | reference - fine kg |")
     print("|---|---|---|---|")
-    for m in draw_missions(args.draws, args.seed)[: args.first]:
+    for m in draw_missions(args.draws, args.seed)[args.skip : args.first]:
         scenario = mission_scenario(m)
         reference = assemble.solve_reference(scenario)
         fine = solve_energy_domain(assemble.problem(scenario), args.fine, guess=reference.trajectory)

@@ -14,8 +14,10 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def result(tmp_path_factory):
+    # in this process: on two cores beside another test worker a local Dask cluster only adds
+    # its processes' start-up (the Dask path is test_a_dask_cluster_gives_the_serial_run_to_the_digit)
     out = tmp_path_factory.mktemp("results")
-    return reproduce(load_scenario(), out, show_progress=False), out
+    return reproduce(load_scenario(), out, show_progress=False, workers=1), out
 
 
 def _rows(result, law):

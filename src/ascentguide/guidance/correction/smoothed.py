@@ -42,7 +42,7 @@ def smoothed_problem(problem, options):
     """The smoothed problem of ``problem`` (an :class:`AscentProblem`) with ``options``.
 
     Built once per process for a problem with a :meth:`~AscentProblem.signature`
-    (about 1 s of symbolic work): ``p`` is an input of every function in it,
+    (0.3 s of symbolic work here): ``p`` is an input of every function in it,
     and nothing in it changes once built, so laws of one problem share it.
     """
     signature = problem.signature()

@@ -34,7 +34,14 @@ from .faults import Faults, navigation_invalid
 from .guidance.base import CycleStatus, bounded
 from .guidance.terminal import TerminalGuidance
 from .model.constants import TIME_UNIT_S
-from .model.dynamics import energy, energy_of_si, normalised_from_si, rk4_step, si_from_normalised
+from .model.dynamics import (
+    DISPERSION_NAMES,
+    energy,
+    energy_of_si,
+    normalised_from_si,
+    rk4_step,
+    si_from_normalised,
+)
 from .model.plant import RTOL, Plant
 
 
@@ -440,8 +447,8 @@ class _Guided:
         if time_to_go < freeze:
             return True, None
         nav = measure(x, t)
-        record = {"t_s": t, "energy": e_now, "navigation": nav, "cl_scale": float(self.p_model[0])}
-        record["cd_scale"] = float(self.p_model[1])
+        record = {"t_s": t, "energy": e_now, "navigation": nav}
+        record.update(zip(DISPERSION_NAMES, map(float, self.p_model)))  # the model the law plans with
         cycles.append(record)
         why = navigation_invalid(
             nav, None if self.good_nav is None else self.good_nav[1], t - (self.good_nav or (t,))[0]

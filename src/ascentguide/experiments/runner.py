@@ -54,8 +54,11 @@ def run_on_dask(jobs, done, workers=2, scheduler=None, verbose=False):
             ) from None
     try:
         futures = {client.submit(function, *args, pure=False): i for i, (function, args) in enumerate(jobs)}
-        for future in as_completed(futures):
-            done(futures[future], future.result())
+        for future in as_completed(list(futures)):
+            done(futures.pop(future), future.result())
+            # released once handed over (written to disk by ``done``): a worker lost later
+            # takes only unfinished jobs with it, not results the scheduler would recompute
+            future.release()
     finally:
         client.close()
         if cluster is not None:

@@ -62,7 +62,8 @@ def plot_figures(out, records, rows, hindsight, q_max_pa, default_law, q_require
     ``records`` maps ``(case, law)`` to a flight record; ``hindsight`` maps a
     case to its hindsight optimum's series (drawn wide and faint in the
     case's colour, the band a flight should hug), or None. A flight that
-    failed its requirements ends in an x. Figure 8 draws the q limit and,
+    failed its requirements is marked x where it failed: at its peak q for a
+    q exceedance, at its end otherwise. Figure 8 draws the q limit and,
     if given, the requirement a flight is judged by.
     """
     import matplotlib
@@ -88,8 +89,10 @@ def plot_figures(out, records, rows, hindsight, q_max_pa, default_law, q_require
                 r = records[(case, law)]
                 y = np.asarray(r[key]) * scale
                 ax.plot(r["time_s"], y, style[law], color=colour, lw=1.3 if law == default_law else 0.9)
-                if outcome.get((case, law), "pass") != "pass":
-                    ax.plot(r["time_s"][-1], y[-1], "x", color=colour, ms=9, mew=2)
+                failed = outcome.get((case, law), "pass")
+                if failed != "pass":  # where it failed: its peak q, or its end (a miss, a loss)
+                    k = int(np.nanargmax(r["q_pa"])) if failed == "q_exceeded" else len(y) - 1
+                    ax.plot(r["time_s"][k], y[k], "x", color=colour, ms=9, mew=2)
         if key == "q_pa":
             ax.axhline(q_max_pa * scale, color="k", lw=1, ls=(0, (5, 2, 1, 2)))
             if q_requirement_pa is not None:

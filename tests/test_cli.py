@@ -68,7 +68,8 @@ def test_version():
 def test_help_version_and_bad_arguments_print_before_any_heavy_import():
     code = (
         "import sys, contextlib, io, ascentguide.cli as cli\n"
-        "argvs = (['--help'], ['--version'], ['montecarlo', '--runs', '0'], ['montecarlo', '--seed', '-1'])\n"
+        "argvs = (['--help'], ['--version'], ['montecarlo', '--runs', '0'], ['montecarlo', '--seed', '-1'],\n"
+        "         ['reproduce', '--laws', 'bogus'])\n"
         "for argv in argvs:\n"
         "    with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()), "
         "contextlib.redirect_stderr(io.StringIO()):\n"

@@ -10,11 +10,10 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from .guidance.correction import PAPER, CorrectionGuidance, CorrectionOptions
-from .guidance.estimation import AeroEstimator
-from .guidance.nlp import NLPGuidance
-from .guidance.rti import RTIGuidance, RTIOptions
-from .guidance.tracking import TrackingGuidance, TrackingOptions
+from .guidance.correction.options import PAPER, CorrectionOptions
+
+# The laws themselves (CasADi, SciPy) are imported by their builders, so that naming a law,
+# or checking a name (``--laws``), loads nothing heavy.
 
 DEFAULT_LAW = "correction-adaptive"
 
@@ -56,11 +55,32 @@ def _correction_law(name):
     """The builder of the named correction law: the scenario's tuning and the law's own options."""
 
     def build(scenario, model, reference, navigation_std=None, **changes):
+        from .guidance.correction import CorrectionGuidance
+        from .guidance.estimation import AeroEstimator
+
         law = CorrectionGuidance(model, reference, correction_options(scenario, name, **changes))
         estimator = AeroEstimator(model, navigation_std=navigation_std) if LAWS[name].estimator else None
         return law, estimator
 
     return build
+
+
+def _tracking_law(scenario, model, reference, navigation_std=None):
+    from .guidance.tracking import TrackingGuidance
+
+    return TrackingGuidance(model, reference, tracking_options(scenario)), None
+
+
+def _rti_law(scenario, model, reference, navigation_std=None):
+    from .guidance.rti import RTIGuidance, RTIOptions
+
+    return RTIGuidance(model, reference, RTIOptions(nodes=scenario.guidance.nodes)), None
+
+
+def _nlp_law(scenario, model, reference, navigation_std=None):
+    from .guidance.nlp import NLPGuidance
+
+    return NLPGuidance(model, reference, scenario.guidance.nodes), None
 
 
 #: The named laws; :func:`register_law` adds one. Each row is the whole difference between them.
@@ -116,10 +136,7 @@ register_law(
     "tracking",
     LawSpec(
         "energy-indexed LQR tracking of the off-line nominal optimum",
-        lambda scenario, model, reference, navigation_std=None: (
-            TrackingGuidance(model, reference, tracking_options(scenario)),
-            None,
-        ),
+        _tracking_law,
         "track",
         in_table2=True,
         tracks=True,
@@ -130,10 +147,7 @@ register_law(
     LawSpec(
         "real-time-iteration NMPC: one SQP step a cycle (exact Hessian, HPIPM) on a multiple-shooting "
         "transcription of the same problem and N; the end game's predictor-corrector",
-        lambda scenario, model, reference, navigation_std=None: (
-            RTIGuidance(model, reference, RTIOptions(nodes=scenario.guidance.nodes)),
-            None,
-        ),
+        _rti_law,
         "rti",
         end_game=True,
     ),
@@ -142,10 +156,7 @@ register_law(
     "nlp",
     LawSpec(
         "full re-optimisation every cycle: IPOPT on the same problem and N",
-        lambda scenario, model, reference, navigation_std=None: (
-            NLPGuidance(model, reference, scenario.guidance.nodes),
-            None,
-        ),
+        _nlp_law,
         "nlp",
     ),
 )
@@ -167,6 +178,8 @@ def correction_options(scenario, law=DEFAULT_LAW, **changes):
 
 def tracking_options(scenario):
     """The tracking law's LQR weights from the scenario's ``[tracking]``."""
+    from .guidance.tracking import TrackingOptions
+
     t = scenario.tracking
     return TrackingOptions(
         state=t.state_weights, alpha=t.alpha_weight, terminal=t.terminal_weights, gain_hold_s=t.gain_hold_s

@@ -7,7 +7,18 @@ written once), ``anchor`` (the off-line optimum as an exact solution, beyond
 the paper) and ``law`` (the cycle).
 """
 
-from .law import STEP_INPUTS, CorrectionGuidance, StepStatus
+from importlib import import_module
+
 from .options import PAPER, CorrectionOptions
 
 __all__ = ["PAPER", "STEP_INPUTS", "CorrectionGuidance", "CorrectionOptions", "StepStatus"]
+#: names of ``law`` (CasADi and the whole cycle), imported on first use: the options are light
+_FROM_LAW = ("STEP_INPUTS", "CorrectionGuidance", "StepStatus")
+
+
+def __getattr__(name):
+    if name not in _FROM_LAW:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(".law", __name__), name)
+    globals()[name] = value
+    return value

@@ -12,10 +12,10 @@ from pathlib import Path
 
 from .closedloop import FlightOptions
 from .errors import SolveError
-from .guidance.tracking import TrackingGuidance
-from .laws import DEFAULT_LAW, LAWS, tracking_options
+from .laws import DEFAULT_LAW, LAWS
 from .laws import TABLE2_LAWS as TABLE2_LAWS  # re-exported: the laws, by name, as a study builds them
 from .laws import correction_options as correction_options
+from .laws import tracking_options as tracking_options
 from .model.plant import Actuators
 from .model.problem import AscentProblem
 from .model.trajectory import trajectory_from_json
@@ -307,7 +307,8 @@ def actuators(scenario):
 
 def safe_law(scenario, model, reference):
     """The law a correction law hands over to when it keeps failing: tracking of its reference."""
-    return TrackingGuidance(model, reference, tracking_options(scenario))
+    law, _ = LAWS["tracking"].build(scenario, model, reference)
+    return law
 
 
 def make_law(name, scenario, model, reference, navigation_std=None, **changes):

@@ -21,8 +21,6 @@ from .guidance.codegen import compiler
 from .laws import DEFAULT_LAW, LAWS
 from .model.dynamics import energy_of_si
 
-#: The guidance laws a scenario may name (built by :mod:`ascentguide.assemble`).
-
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)

@@ -157,16 +157,15 @@ def _read_json(path):
         raise CampaignError(f"{path}: not readable as JSON ({err}); move it away, or another --out") from None
 
 
-def _readable_record(path):
-    """True if ``path`` holds a record; a damaged one is named, and its run flown again."""
+def _existing_record(path):
+    """The record in ``path``, or None if there is none; a damaged one is named, and its run flown again."""
     if not path.exists():
-        return False
+        return None
     try:
-        json.loads(path.read_text())
-        return True
+        return json.loads(path.read_text())
     except (UnicodeDecodeError, json.JSONDecodeError):
         _log.warning("ascentguide: %s: not a readable record; that run is flown again", path)
-        return False
+        return None
 
 
 def _check_directory(out, identity):
@@ -231,7 +230,8 @@ def run_campaign(
     _check_directory(out, identity)
     draws = draw(scenario.dispersions, runs, seed, sampler)
     wanted = [(k, law) for k in range(runs) for law in laws + (("hindsight",) if hindsight else ())]
-    missing = [(k, law) for k, law in wanted if not _readable_record(records / _task_name(k, law))]
+    found = {key: _existing_record(records / _task_name(*key)) for key in wanted}
+    missing = [key for key in wanted if found[key] is None]
     t_start = time.perf_counter()
     if missing:
         nominal = assemble.solve_offline(scenario)
@@ -273,7 +273,8 @@ def run_campaign(
             for function, args in jobs:
                 done(function(*args))
         bar.close()
-    rows = [_read_json(records / _task_name(k, law)) for k, law in wanted]
+    # each record as read back from its file (flown now, or found above)
+    rows = [found[key] or _read_json(records / _task_name(*key)) for key in wanted]
     table = _table(rows, draws, hindsight)
     _write_parquet(out / "runs.parquet", table)
     summary = summarise(table, laws, runs, seed, sampler, list(scenario.dispersions.parameters()))

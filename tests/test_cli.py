@@ -215,7 +215,7 @@ def test_a_flight_that_fails_its_requirements_fails_reproduce(tmp_path):
 def test_the_c_backend_without_a_compiler_is_refused_at_once(tmp_path, monkeypatch):
     # `[guidance] backend = "c"` compiles the cycle with the system's C compiler: with none
     # on PATH the scenario is refused in one line before any work, not in every flight.
-    path = scenario_file(tmp_path, 'backend = "casadi"', 'backend = "c"')
+    path = scenario_file(tmp_path, 'backend = "auto"', 'backend = "c"')
     monkeypatch.setenv("PATH", str(tmp_path))  # no cc, gcc or clang here
     status, _, err, probe = run("scenario", "--scenario", str(path), count_solvers=True)
     assert status == 2 and "guidance: backend = 'c' needs a C compiler" in one_line_error(err), err

@@ -39,54 +39,63 @@ def test_example_program_matches_python(generated):
         assert np.max(np.abs(got - want) / np.maximum(np.abs(want), 1.0)) <= 1e-9
 
 
-def test_compiled_step_drives_the_guidance_like_python(generated):
-    # The shared library loaded back into CorrectionGuidance: five cycles at moving
-    # states give the same references as the phase-by-phase Python path, to 1e-9.
+def test_take_away_step_is_the_laws_own_step(generated):
+    # The shared library loaded back, called on the law's own inputs at five moving states:
+    # its updated plan is the one the law's cycle gives (the cycle function wraps the same
+    # step), to 1e-9.
     scenario, reference, files, _ = generated
     nominal = assemble.problem(scenario)
-    library = codegen.compile_shared(files["source"], extra=files["kernels"])
-    python = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario))
-    compiled = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario))
-    compiled.use_compiled_step(codegen.load_step(library))
+    step = codegen.load_step(codegen.compile_shared(files["source"], extra=files["kernels"]))
+    law = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario))
     x = si_from_normalised(nominal.vehicle, nominal.x0)
     for k in range(5):
         state = x + np.array([30.0 * k, 3.0 * k, 1e-4 * k, -10.0 * k])
-        a, b = python.step(state), compiled.step(state)
-        assert b.status.accepted == a.status.accepted
-        scale = np.maximum(np.abs(a.plan.state), 1.0)
-        assert np.max(np.abs(b.plan.state - a.plan.state) / scale) <= 1e-9
-        assert np.max(np.abs(b.command.control - a.command.control)) <= 1e-9
-
-
-@pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    with pytest.MonkeyPatch.context() as mp:
-        path = tmp_path_factory.mktemp("cache")
-        mp.setattr(codegen, "CACHE_DIR", path)
-        yield path
+        Z_new, _, _, stats = (np.asarray(v) for v in step(*law.step_inputs(state).values()))
+        result = law.step(state)
+        assert (stats[0, 0] > 0) == result.status.accepted
+        assert result.status.accepted  # a real correction each cycle
+        assert np.max(np.abs(Z_new - law.scaled_plan[1]) / np.maximum(np.abs(Z_new), 1.0)) <= 1e-9
 
 
 @pytest.mark.parametrize("law", ["correction-adaptive", "correction"])
-def test_c_backend_cycle_matches_python(generated, law, cache):
-    # backend "c": the whole cycle (re-basing, step, q, time) in one call of compiled C.
-    # From the same law state at moving states, the plan, command, q and time agree with
-    # the phase-by-phase path to 1e-9 (measured 9e-15 on the 373 states of `bench`); the
-    # re-basing replicates scaled_samples' arithmetic because the active-set throttle is
-    # not continuous one ulp above its bound.
+def test_c_and_casadi_backends_give_the_same_cycle(generated, law):
+    # The cycle's one function, compiled C against CasADi's virtual machine: from the same
+    # law state at moving states, the plan, command, q and time agree to 1e-9 (measured
+    # 9e-15 on the 373 states of `bench`).
     scenario, reference, _, _ = generated
     nominal = assemble.problem(scenario)
-    options = assemble.correction_options(scenario, law)
-    python = CorrectionGuidance(nominal, reference, options)
-    c = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, law, backend="c"))
-    assert len(list(cache.glob("correction_cycle_*.so"))) == 1  # both laws have the same cycle: compiled once
+    casadi, c = (
+        CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, law, backend=b))
+        for b in ("casadi", "c")
+    )
     x = si_from_normalised(nominal.vehicle, nominal.x0)
     for k in range(8):
         state = x + np.array([30.0 * k, 3.0 * k, 1e-4 * k, -10.0 * k]) * (k % 3 != 2)  # some repeat
-        c.restore(python.snapshot())
-        a, b = python.step(state), c.step(state)
-        assert "compiled_step" in b.status.time_s
+        c.restore(casadi.snapshot())
+        a, b = casadi.step(state), c.step(state)
         assert b.status.accepted == a.status.accepted
         assert np.max(np.abs(b.plan.state - a.plan.state) / np.maximum(np.abs(a.plan.state), 1.0)) <= 1e-9
         assert np.max(np.abs(b.command.control - a.command.control)) <= 1e-9
         assert b.status.q_max_pa == pytest.approx(a.status.q_max_pa, rel=1e-9)
         assert np.max(np.abs(b.plan.time_s - a.plan.time_s)) <= 1e-6  # s, over a 100 s plan
+
+
+@pytest.mark.parametrize("backend", ["c", "casadi"])
+@pytest.mark.parametrize(
+    "fault, message", [("singular_system", "singular system"), ("line_search_failed", "line search failed")]
+)
+def test_forced_faults_act_on_either_backend(generated, backend, fault, message):
+    # Fault injection is an input of the cycle function: a forced fault gives its status on
+    # the compiled path as on CasADi's, the plan is kept (not stepped), and the next cycle
+    # steps again.
+    scenario, reference, _, _ = generated
+    nominal = assemble.problem(scenario)
+    law = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, backend=backend))
+    x = si_from_normalised(nominal.vehicle, nominal.x0) + np.array([30.0, 3.0, 1e-4, -10.0])
+    law.inject(fault)
+    law.step_inputs(x)  # re-based on the state's nodes: what the forced cycle keeps
+    before = law.plan().state.copy()
+    forced = law.step(x)
+    assert forced.status.message == message and not forced.status.accepted
+    assert np.array_equal(forced.plan.state, before)
+    assert law.step(x).status.accepted

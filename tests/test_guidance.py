@@ -221,16 +221,13 @@ def test_the_q_filter_cuts_the_step_where_the_plan_would_cross_the_limit(peak_no
     # Closed form: penalty (1 - l)^2, Armijo accepts l = 1; the trial's q ratio is
     # peak_now + 0.04 l, the margin 0.002. Below it, l <= (0.002 - peak_now) / 0.04 = 0.3 is admissible
     # (l = 0.5^2); above it, no step that lifts the peak further is (l = 0 after 12 halvings).
-    # The numeric and the symbolic (compiled) rules must agree.
+    # The rule is symbolic (the cycle function's); evaluated here at x = 1.
     from ascentguide.guidance.correction import CorrectionOptions
-    from ascentguide.guidance.correction.linesearch import Symbolic, backtrack, peak_filter
+    from ascentguide.guidance.correction.linesearch import backtrack, peak_filter
 
     o = CorrectionOptions()
-    admissible = peak_filter(peak_now, lambda l: peak_now + 0.04 * l, 0.002)
-    numeric = backtrack(1.0, -2.0, lambda l: (1 - l) ** 2, o, admissible=admissible)
-    assert numeric == pytest.approx(expected, abs=1e-15)
-    x = ca.SX.sym("x")  # x = 1: the same problem, as the compiled step sees it
-    admissible = peak_filter(peak_now * x, lambda l: peak_now * x + 0.04 * l, 0.002 * x, Symbolic)
-    found = backtrack(x, -2.0 * x, lambda l: (x - l) ** 2, o, Symbolic, admissible)
+    x = ca.SX.sym("x")
+    admissible = peak_filter(peak_now * x, lambda l: peak_now * x + 0.04 * l, 0.002 * x)
+    found = backtrack(x, -2.0 * x, lambda l: (x - l) ** 2, o, admissible)
     symbolic = ca.Function("search", [x], [found])(1.0)
     np.testing.assert_allclose(np.asarray(symbolic).ravel(), expected, atol=1e-15)

@@ -123,12 +123,13 @@ class GuidanceSpec(_Strict):
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)
     fallback_after_cycles: int = Field(0, ge=0, le=1000)  # 0: never hand over to the safe law
     recover_after_cycles: int = Field(3, ge=1, le=1000)
-    backend: Literal["casadi", "c"] = "casadi"  # the correction laws' cycle: CasADi, or compiled C
+    #: the correction laws' cycle: "auto" is compiled C where a C compiler is found
+    backend: Literal["auto", "casadi", "c"] = "auto"
 
     @model_validator(mode="after")
     def _c_needs_compiler(self):
         if self.backend == "c" and compiler() is None:
-            raise ValueError("backend = 'c' needs a C compiler (cc, gcc or clang) on PATH; use 'casadi'")
+            raise ValueError("backend = 'c' needs a C compiler (cc, gcc or clang) on PATH; use 'auto'")
         return self
 
 

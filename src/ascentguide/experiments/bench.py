@@ -9,9 +9,8 @@
     CasADi path beside it;
 (b) the take-away step of ``ascentguide codegen``, compiled with the
     system's C compiler and loaded back with ``casadi.external``. Reported
-    three ways: the C call alone, with the CasADi path's Python re-basing and
-    output objects around it, and in a pure C loop (the generated example
-    program);
+    two ways: the C call alone on the law's inputs, and in a pure C loop
+    (the generated example program);
 (c) NLP guidance: IPOPT on the same problem and N, warm-started;
 (d) the tracking law;
 (e) real-time-iteration NMPC: one SQP step per cycle, HPIPM (:mod:`..guidance.rti`).
@@ -125,6 +124,21 @@ def _relative_difference(a, b):
     return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1.0)))
 
 
+def _take_away_replay(law, step, states):
+    """The take-away C ``step`` on ``law``'s inputs at each state: its call times (ms) and the
+    largest relative difference of its updated plan from the law's own cycle."""
+    times, worst = [], 0.0
+    for x in states:
+        inputs = list(law.step_inputs(x).values())
+        t0 = time.perf_counter()
+        Z_new = np.asarray(step(*inputs)[0])
+        times.append(1e3 * (time.perf_counter() - t0))
+        result = law.step(x)
+        if result.status.accepted:
+            worst = max(worst, _relative_difference(Z_new, law.scaled_plan[1]))
+    return times, worst
+
+
 def _per_cycle_match(law_a, law_b, states):
     """Largest relative difference of ``law_b``'s plan and command from ``law_a``'s, cycle by cycle.
 
@@ -144,36 +158,30 @@ def _per_cycle_match(law_a, law_b, states):
 
 
 def n_scaling(scenario, nodes=(5, 10, 20, 40, 80), repeats=30):
-    """Median step time (Python path) at a frozen state for each N, and the fitted exponent."""
+    """Median cycle time (backend "casadi") at a frozen state for each N, and the fitted exponent."""
     nominal = assemble.problem(scenario)
     reference = _reference(scenario)
     x0 = si_from_normalised(nominal.vehicle, nominal.x0)
     rows = []
     for n in nodes:
-        law = CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, nodes=n))
+        options = assemble.correction_options(scenario, nodes=n, backend="casadi")
+        law = CorrectionGuidance(nominal, reference, options)
         for _ in range(5):  # converge first: the steady state of a cycle
             law.step(x0)
         ms, results = replay(law, [x0] * repeats)
         phases = _phase_medians(results)
-        core = sum(phases[k] for k in ("linearise", "assemble", "solve"))
         backtracks = float(np.median([r.status.backtracks for r in results]))
         rows.append(
             {
                 "nodes": n,
                 "step_ms_median": float(np.median(ms)),
-                "linearise_to_solve_ms_median": core,
                 "backtracks_median": backtracks,
                 "phases_ms_median": phases,
             }
         )
 
-    # The line search's cost depends on how many trials each N needs at this state,
-    # so the one-linear-solve phases are fitted on their own too.
-    return {
-        "rows": rows,
-        "exponent": _exponent(rows, "step_ms_median"),
-        "exponent_linearise_to_solve": _exponent(rows, "linearise_to_solve_ms_median"),
-    }
+    # The line search's cost depends on how many trials each N needs at this state (backtracks_median).
+    return {"rows": rows, "exponent": _exponent(rows, "step_ms_median")}
 
 
 def rti_n_scaling(scenario, nodes=(5, 10, 20, 40), repeats=20):
@@ -277,7 +285,7 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
     result["correction_ms"] = _summary(ms_a)
     result["correction_phases_ms_median"] = _phase_medians(res_a)
     progress("(a) the same law on the CasADi path, and the paper's law")
-    ms_v, res_v = replay(correction(), states)
+    ms_v, res_v = replay(correction(backend="casadi"), states)
     result["correction_casadi_ms"] = _summary(ms_v)
     result["correction_casadi_phases_ms_median"] = _phase_medians(res_v)
     # the anchor's offsets cost a little: the paper's law beside it, on the same states
@@ -287,7 +295,7 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
     result["correction_paper_problem_ms"] = _summary(ms_p)
     if backend == "c":
         result["c_backend_matches_casadi_per_cycle_max_relative"] = _per_cycle_match(
-            correction(), correction(backend="c"), states
+            correction(backend="casadi"), correction(backend="c"), states
         )
 
     if with_c and codegen.compiler() is not None:
@@ -299,23 +307,14 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
             result["c_build_s"] = time.perf_counter() - t0
             compiled = codegen.load_step(library)
             example = codegen.build_example(tmp, files["kernels"])
-        law_b = correction()
-        law_b.use_compiled_step(compiled)
-        ms_b, res_b = replay(law_b, states)
-        # The C call itself (one casadi.external call); the Python re-basing and the
-        # output objects around it are the CasADi path's and are reported apart.
-        result["correction_c_ms"] = _summary([1e3 * r.status.time_s["compiled_step"] for r in res_b])
-        result["correction_c_with_python_wrapper_ms"] = _summary(ms_b)
+        c_ms, worst = _take_away_replay(correction(), compiled, states)
+        # The C call itself (one casadi.external call) on the law's own inputs, cycle by cycle.
+        result["correction_c_ms"] = _summary(c_ms)
         result["correction_c_in_c_loop_ms"] = {
             key: float(example[f"microseconds_per_step{suffix}"][0]) / 1e3
             for key, suffix in (("median", "_median"), ("mean", ""), ("min", "_min"))
         }
-        law_b = correction()
-        law_b.use_compiled_step(compiled)
-        result["c_matches_python_per_cycle_max_relative"] = _per_cycle_match(correction(), law_b, states)
-        result["c_flight_long_drift_max_relative"] = max(
-            _relative_difference(rb.plan.state, rv.plan.state) for rv, rb in zip(res_v, res_b)
-        )
+        result["c_matches_python_per_cycle_max_relative"] = worst
 
     progress(f"(c) NLP guidance: IPOPT, N = {scenario.guidance.nodes}, warm-started")
     ms_c, res_c = replay(NLPGuidance(nominal, reference, scenario.guidance.nodes), states)
@@ -390,15 +389,10 @@ def format_report(r):
     out.append(line("    the paper's law, CasADi path", r["correction_paper_problem_ms"]))
     if "correction_c_ms" in r:
         out.append(line("(b) correction, generated C call", r["correction_c_ms"]))
-        out.append(line("    with the Python wrapper", r["correction_c_with_python_wrapper_ms"]))
         out.append(
             f"      in a pure C loop: {1e3 * r['correction_c_in_c_loop_ms']['median']:.1f} us per step "
             f"(median of 2000 calls; min {1e3 * r['correction_c_in_c_loop_ms']['min']:.1f}); "
             f"matches (a) per cycle to {r['c_matches_python_per_cycle_max_relative']:.1e} relative"
-        )
-        out.append(
-            f"      (each path carrying its own reference over the replay: "
-            f"{r['c_flight_long_drift_max_relative']:.1e})"
         )
     out.append(line("(c) NLP guidance, IPOPT", r["ipopt_ms"]))
     out.append(
@@ -427,8 +421,7 @@ def format_report(r):
     out.append(
         "  N scaling: "
         + ", ".join(f"N={x['nodes']}: {x['step_ms_median']:.2f} ms" for x in ns["rows"])
-        + f"; exponent {ns['exponent']:.2f} (linearise + assemble + solve: "
-        f"{ns['exponent_linearise_to_solve']:.2f})"
+        + f"; exponent {ns['exponent']:.2f}"
     )
     rs = r["rti_n_scaling"]
     out.append(

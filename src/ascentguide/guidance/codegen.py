@@ -22,7 +22,7 @@ the paper's; see ``LinearTPBVP.offsets``; an anchored guidance's file also
 holds ``anchor_offsets``, which computes them from the anchor sampled on the
 nodes); and ``Z_new``,
 ``Wp_new``, ``Lam_new`` and ``stats`` = [step, eta, penalty, trial penalty,
-delta p, cost, violation, |defects|, |W|, |z_0 - z_c|, |H_u|]. Re-basing the
+delta p, cost, violation, |defects|, |W|, |z_0 - z_c|, |H_u|, 1 if the direction is finite]. Re-basing the
 reference onto the new nodes and converting SI to scaled units are a few
 lines each around it (``CorrectionGuidance.step_inputs``).
 """
@@ -69,7 +69,7 @@ static int by_value(const void *a, const void *b) {
 int main(void) {
   static const casadi_real eta_prev[1] = {ETA_PREV};
   static casadi_real z_new[sizeof Z / sizeof Z[0]], wp_new[sizeof WP / sizeof WP[0]];
-  static casadi_real lam_new[sizeof LAM / sizeof LAM[0]], stats[11];
+  static casadi_real lam_new[sizeof LAM / sizeof LAM[0]], stats[12];
   /* CasADi uses arg and res beyond the inputs and outputs as work space: size them by _work. */
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
   correction_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
@@ -87,7 +87,7 @@ int main(void) {
   res[0] = z_new; res[1] = wp_new; res[2] = lam_new; res[3] = stats;
   if (correction_step(arg, res, iw, w, 0)) return 1;
   printf("stats");
-  for (int i = 0; i < 11; ++i) printf(" %.17g", stats[i]);
+  for (int i = 0; i < 12; ++i) printf(" %.17g", stats[i]);
   printf("\nZ_new");
   for (unsigned i = 0; i < sizeof z_new / sizeof z_new[0]; ++i) printf(" %.17g", z_new[i]);
   printf("\nWp_new");

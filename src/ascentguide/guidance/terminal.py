@@ -14,8 +14,8 @@ under which the guidance model, flown from the navigated state to E = E_f,
 lands on the target altitude and flight-path angle (at a fixed energy the
 speed follows the altitude): two equations in three unknowns, solved by a
 projected minimum-norm Newton iteration on the control bounds, each
-residual from an RK4 prediction, the Jacobian by finite differences,
-warm-started from the last cycle. It is the numerical predictor-corrector
+residual from an RK4 prediction compiled with its Jacobian by AD
+(:mod:`.prediction`), warm-started from the last cycle. It is the numerical predictor-corrector
 of entry guidance, applied to the end of an ascent.
 
 Why a change of the plan: where the plan already lands, the end game flies
@@ -34,7 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model.dynamics import energy_of_si, rk4_step
+from ..model.dynamics import energy_of_si
+from .prediction import LandingPredictor
 
 
 @dataclass
@@ -81,6 +82,9 @@ class TerminalGuidance:
         self.u = None  # the last solution (the three changes), the next first guess
         self.e0 = None  # the energy the last solution starts from
         self.residual = np.full(2, np.nan)
+        o = self.options
+        self._predictor = LandingPredictor(problem, o.step_s, o.horizon_s, o.scale)
+        self._taken = None  # (the schedule, the energy) the predictor has sampled
 
     @property
     def lands(self):
@@ -118,27 +122,13 @@ class TerminalGuidance:
         """Predict with another model ``p`` (an in-flight estimate)."""
         self.dispersion = np.asarray(dispersion, float).copy()
 
-    def predict(self, x_si, command):
-        """Scaled altitude and flight-path errors at E_f flying ``command(E)``; None short of E_f."""
-        pr, o = self.problem, self.options
-        rhs, p, h = pr.dynamics.time_si_fast, self.dispersion, o.step_s
-
-        def f(x):
-            return rhs(x, command(energy_of_si(x[0], x[1])), p)
-
-        x, e = np.asarray(x_si, float), energy_of_si(x_si[0], x_si[1])
-        target = np.array([pr.target_altitude_m, np.radians(pr.target_flight_path_deg)])
-        for _ in range(int(o.horizon_s / h)):
-            x_new = rk4_step(f, x, h)
-            e_new = energy_of_si(x_new[0], x_new[1])
-            if e_new >= pr.ef:  # the crossing, by linear interpolation in energy
-                w = (pr.ef - e) / (e_new - e)
-                end = (1 - w) * x[[0, 2]] + w * x_new[[0, 2]]
-                return (end - target) / np.asarray(o.scale)
-            if not np.all(np.isfinite(x_new)) or e_new <= e - 1e-12:
-                break
-            x, e = x_new, e_new
-        return None
+    def predict(self, x_si, theta, e0):
+        """Scaled altitude and flight-path errors at E_f under the change ``theta`` of :attr:`base`
+        from ``e0``, and their Jacobian in ``theta``; ``(None, None)`` short of E_f."""
+        if self._taken != (self.base, e0):
+            self._predictor.take(self.base, e0)
+            self._taken = (self.base, e0)
+        return self._predictor.miss(x_si, self.dispersion, theta)
 
     def command(self, x_si, base, corrects_plan=True):
         """``u(E)`` from the navigated ``x_si``: a change of ``base``, the schedule in force.
@@ -173,41 +163,27 @@ class TerminalGuidance:
         lower, upper = self._limits(e0)
         theta = np.clip(theta, lower, upper)
         self.e0 = e0
-
-        def miss(parameters):
-            return self.predict(x_si, self.schedule(parameters, e0))
-
-        r = miss(theta)
+        r, jac = self.predict(x_si, theta, e0)
         if r is None:  # E_f out of reach from the guess: the fastest climb in energy first
             climb = np.array([self.lower[0], self.upper[1]])
             self.base, theta = (lambda _e: climb), np.zeros(3)
             lower, upper = self._limits(e0)
-            r = miss(theta)
+            r, jac = self.predict(x_si, theta, e0)
             if r is None:
                 self.u, self.residual = theta, np.full(2, np.inf)
                 return self.schedule(theta, e0)
         span = self._range
         for _ in range(self.options.iterations):
-            jac = np.empty((2, 3))
-            for j in range(3):
-                d = np.zeros(3)
-                d[j] = 1e-3 * span[j] * (1 if theta[j] + 1e-3 * span[j] <= upper[j] else -1)
-                rj = miss(theta + d)
-                if rj is None:
+            step = _step(jac, r, span, theta <= lower + 1e-12 * span, theta >= upper - 1e-12 * span)
+            accepted = False
+            for fraction in (1.0, 0.5, 0.25):  # a damped step that lowers the residual
+                trial = np.clip(theta + fraction * step, lower, upper)
+                rt, jt = self.predict(x_si, trial, e0)
+                if rt is not None and rt @ rt < r @ r:
+                    theta, r, jac, accepted = trial, rt, jt, True
                     break
-                jac[:, j] = (rj - r) / d[j]
-            else:
-                step = _step(jac, r, span, theta <= lower + 1e-12 * span, theta >= upper - 1e-12 * span)
-                accepted = False
-                for fraction in (1.0, 0.5, 0.25):  # a damped step that lowers the residual
-                    trial = np.clip(theta + fraction * step, lower, upper)
-                    rt = miss(trial)
-                    if rt is not None and rt @ rt < r @ r:
-                        theta, r, accepted = trial, rt, True
-                        break
-                if accepted and r @ r > 1e-6:
-                    continue
-            break
+            if not (accepted and r @ r > 1e-6):
+                break
         self.u, self.residual = theta, r
         return self.schedule(theta, e0)
 

@@ -14,10 +14,11 @@ node-midpoint-node values for states and controls, linear for the costate).
 When the grid is unchanged (frozen navigation state) the sampling is the
 identity.
 
-With ``backend = "c"`` the cycle is one call of compiled C
-(:mod:`.compiled`): the same re-basing and step, the banded LU with static
-pivots in place of LAPACK's with partial pivoting (a singular matrix then
-shows as a non-finite direction).
+Steps 2 to 4 are one CasADi function (:mod:`.compiled`), the cycle's one
+definition: compiled C where a C compiler is found (``backend = "auto"``,
+the default, or ``"c"``), CasADi's virtual machine otherwise (``"casadi"``).
+Its linear solve is the banded LU with static pivots; a singular matrix
+shows as a non-finite direction.
 """
 
 from __future__ import annotations
@@ -34,8 +35,7 @@ from ...model.trajectory import Trajectory, interleave, time_along_energy
 from .. import codegen
 from ..base import CycleStatus, GuidanceResult, Health, Status, command_schedule, within_bounds
 from .anchor import Anchor, CorrectedSchedule
-from .compiled import cycle_function
-from .linesearch import backtrack, peak_filter, penalty_weight
+from .compiled import cycle
 from .options import CorrectionOptions
 from .smoothed import COST_SCALE, scaled_samples, smoothed_problem
 from .tpbvp import plain_map
@@ -70,11 +70,12 @@ class StepStatus(Status):
     message: str = ""
 
 
-def _message(accepted, finite, delta_p):
+def _message(finite, linearised, accepted, delta_p):
+    """The cycle's message: a non-finite direction from a finite linearisation is a singular system."""
     if accepted:
         return "ok"
     if not finite:
-        return "non-finite direction"
+        return "singular system" if linearised else "non-finite direction"
     return "no descent direction" if delta_p >= 0 else "line search failed"
 
 
@@ -115,8 +116,6 @@ class CorrectionGuidance:
         self._plan = None  # (s grid, Z, W at all points, Lambda), scaled
         self._plan_trajectory = None  # (the _plan it was built from, its Trajectory)
         self._last = None  # previous cycle, for eq. (30)
-        self._compiled = None  # the core step as one compiled function, if attached
-        self._cycle = None  # the whole cycle as compiled C (backend "c")
         self._plan_time = None  # (the _plan, its time at every point) when the cycle gave it
         self.anchor = (
             Anchor(self.smoothed, reference, self.dispersion, self.options) if self.options.anchored else None
@@ -125,13 +124,8 @@ class CorrectionGuidance:
         self._offsets = self.tpbvp.no_offsets()  # (tilt, shift)
         self._forced = {}  # fault -> cycles left (fault injection)
         self._set_plan_from(reference, reference.energy[0])
-        if self.options.backend == "c":
-            if codegen.compiler() is None:
-                raise ValueError("backend 'c' needs a C compiler (cc, gcc or clang) on PATH; use 'casadi'")
-            cycle = cycle_function(self.smoothed, problem, self.options, codegen.lanes_map)
-            self._cycle = codegen.compiled(cycle)
-        elif self.options.backend != "casadi":
-            raise ValueError(f"backend must be 'casadi' or 'c', got {self.options.backend!r}")
+        #: the cycle's steps 2 to 4 as one function (:func:`.compiled.cycle`)
+        self._cycle = cycle(self.smoothed, problem, self.options, self.options.backend)
 
     # -- the law's public interface -------------------------------------------
     def set_model_dispersion(self, dispersion, keep_anchor=False):
@@ -219,15 +213,6 @@ class CorrectionGuidance:
         values = (Z, Wp, Lam, z_c, self.dispersion, s, self.eta, *self._offsets)
         return dict(zip(STEP_INPUTS, values))
 
-    def use_compiled_step(self, function):
-        """Run the core of every step through ``function`` (see :mod:`ascentguide.guidance.codegen`).
-
-        ``function`` has the signature of :meth:`step_function`, e.g. the
-        generated C loaded back with ``casadi.external``. None returns to the
-        phase-by-phase CasADi path.
-        """
-        self._compiled = function
-
     def scaled_state(self, navigation_state_si):
         """The scaled state ``z_c`` and normalised energy of an SI navigation state."""
         x_c = np.asarray(normalised_from_si(self.problem.vehicle, np.asarray(navigation_state_si, float)))
@@ -252,19 +237,11 @@ class CorrectionGuidance:
         z_c, energy_c = self.scaled_state(x_si)
         if not energy_c < self.problem.ef - 1e-9 * abs(self.problem.ef):
             return self._hold("rejected: at or past the final energy", times)
-        q = None
-        if self._cycle is not None and not any(self._forced.values()):  # C has no fault injection
-            record, q = self._cycle_compiled(z_c, energy_c, times, t0)
-            A = None
-        else:
-            self.rebase(energy_c)
-            times["rebase"] = time.perf_counter() - t0
-            if self._compiled is None:
-                record, A = self._correct(z_c, times)
-            else:
-                record, A = self._correct_compiled(z_c, times), None
+        self.rebase(energy_c)
+        times["rebase"] = time.perf_counter() - t0
+        record, q = self._correct(z_c, times)
         plan = self.plan()
-        status = self._status(A, times, z_c, energy_c, plan, q, **record)
+        status = self._status(times, z_c, energy_c, plan, q, **record)
         self._last = (z_c, plan, energy_c)  # eq. (30) compares the next cycle with this one
         return self._result(plan, status)
 
@@ -283,115 +260,37 @@ class CorrectionGuidance:
         plan = self.plan()
         record = {"eta": self.eta, "accepted": False, "message": message}
         return self._result(
-            plan, self._status(None, times, self._plan[1][:, 0], plan.energy[0], plan, None, **record)
+            plan, self._status(times, self._plan[1][:, 0], plan.energy[0], plan, None, **record)
         )
 
     def _correct(self, z_c, times):
-        """Linearise, assemble, solve and line-search, phase by phase; update the plan."""
-        o, tp, p = self.options, self.tpbvp, self.dispersion
-        s, Z, Wp, Lam = self._plan
-        tilt, shift = self._offsets
-        t0 = time.perf_counter()
-        blocks, _ = tp.linearise(Z, Wp, Lam, p, s, tilt)
-        times["linearise"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        A, b = tp.assemble(blocks, Z, z_c, s, shift)
-        times["assemble"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        X = tp.solve(A, b)
-        if self._forcing("singular_system"):
-            X = np.full_like(X, np.nan)  # what the banded LU gives for a singular matrix
-        dz, lam_new, dw = (np.asarray(v) for v in tp.recover(blocks, Z, z_c, s, shift, X))
-        times["solve"] = time.perf_counter() - t0
-        singular = not np.all(np.isfinite(X)) and bool(np.all(np.isfinite(np.asarray(blocks))))
+        """Linearise, solve and line-search in one call of the cycle function; update the plan.
 
-        t0 = time.perf_counter()
-        cost, defect, w_err, init, dcost = (float(v) for v in tp.base_merit(blocks, Z, z_c, s, shift, dz, dw))
-        violation = defect + w_err + init
-        finite = bool(np.all(np.isfinite(X)))
-        lam_max = float(np.max(np.abs(lam_new))) if finite else 0.0
-        self.eta = eta = penalty_weight(self.eta, lam_max, violation, dcost)
-        penalty = cost + eta * violation
-        delta_p = dcost - eta * violation
-
-        def trial_penalty(step):
-            c_t, d_t, w_t, i_t = (
-                float(v) for v in tp.merit(Z + step * dz, Wp + step * dw, z_c, p, s, tilt, shift)
-            )
-            return c_t + eta * (d_t + w_t + i_t)
-
-        step, trial, backtracks = 0.0, penalty, 0
-        if finite and delta_p < 0:
-            if self._forcing("line_search_failed"):
-                step, trial, backtracks = 0.0, penalty, o.max_backtracks
-            else:
-                admissible = None
-                if tp.peak is not None:
-                    peak_now = float(tp.peak(Z, p))
-                    trial_peak = lambda l: float(tp.peak(Z + l * dz, p))  # noqa: E731
-                    admissible = peak_filter(peak_now, trial_peak, tp.peak_margin)
-                step, trial, backtracks = backtrack(penalty, delta_p, trial_penalty, o, admissible=admissible)
-        accepted = step > 0
-        if accepted:
-            self._plan = (s, Z + step * dz, Wp + step * dw, Lam + step * (lam_new - Lam))
-        times["line_search"] = time.perf_counter() - t0
-        record = dict(
-            step_size=step,
-            cost=cost,
-            violation=violation,
-            penalty_before=penalty,
-            penalty_after=trial,
-            delta_p=delta_p,
-            eta=eta,
-            defect_norm=defect,
-            w_norm=w_err,
-            initial_error_norm=init,
-            hu_norm=float(np.max(np.abs(np.asarray(blocks)[-tp.nw :, :]))),  # free H_w: the last block
-            backtracks=backtracks,
-            accepted=accepted,
-            message="singular system" if singular else _message(accepted, finite, delta_p),
-        )
-        return record, A
-
-    def _correct_compiled(self, z_c, times):
-        """The same correction as :meth:`_correct`, in one call of the compiled step."""
-        s, Z, Wp, Lam = self._plan
-        t0 = time.perf_counter()
-        Z_new, W_new, L_new, stats = self._compiled(
-            Z, Wp, Lam, z_c, self.dispersion, s, self.eta, *self._offsets
-        )
-        times["compiled_step"] = time.perf_counter() - t0
-        record = self._record(stats)
-        if record["accepted"]:
-            self._plan = (s, np.asarray(Z_new), np.asarray(W_new), np.asarray(L_new))
-        return record
-
-    def _cycle_compiled(self, z_c, energy_c, times, t0):
-        """The whole cycle in one call of the compiled C (backend "c"); returns its record and q.
-
-        An anchored law re-bases in Python first, on the anchor (the C's
-        re-basing is then the identity).
+        Returns the cycle's record and q / q_max - 1 at the nodes of the plan.
         """
-        s_new = self._grid(energy_c)
-        if self.anchor is not None:
-            self.rebase(energy_c)
         s, Z, Wp, Lam = self._plan
-        moved = 0.0 if np.array_equal(s_new, s) else 1.0
-        n, e = 2 * len(s) - 1, s_new * self.span  # the energies as plan() and scaled_samples() have them
-        grid, points = np.linspace(s[0], s[-1], n) * self.span, np.linspace(e[0], e[-1], n)
-        times["rebase"] = time.perf_counter() - t0
+        fault = [float(self._forcing(name)) for name in FAULTS]
+        cond = self._condition_number(z_c) if self.options.condition_number else np.nan
         t0 = time.perf_counter()
         Z, Wp, Lam, stats, q, time_s = self._cycle.outputs(
-            Z, Wp, Lam, grid, s_new, points, moved, z_c, self.dispersion, self.eta, *self._offsets
+            Z, Wp, Lam, z_c, self.dispersion, s, self.eta, *self._offsets, fault
         )
-        times["compiled_step"] = time.perf_counter() - t0
-        self._plan = (s_new, Z, Wp, Lam)
+        times["cycle"] = time.perf_counter() - t0
+        self._plan = (s, Z, Wp, Lam)
         self._plan_time = (self._plan, time_s.ravel())
-        return self._record(stats), q.ravel()
+        return dict(self._record(stats), condition_number=cond), q.ravel()
+
+    def _condition_number(self, z_c):
+        """The 1-norm condition number of this cycle's matrix A (eq. 54), a diagnostic (about 1 ms)."""
+        s, Z, Wp, Lam = self._plan
+        tilt, shift = self._offsets
+        blocks, _ = self.tpbvp.linearise(Z, Wp, Lam, self.dispersion, s, tilt)
+        A, _ = self.tpbvp.assemble(blocks, Z, z_c, s, shift)
+        return float(np.linalg.cond(np.asarray(ca.densify(A)), 1))
 
     def _record(self, stats):
         """A compiled step's ``stats`` as the record of :meth:`_correct`; sets the penalty weight."""
-        step, eta, penalty, trial, delta_p, cost, violation, defect, w_err, init, hu = np.asarray(
+        step, eta, penalty, trial, delta_p, cost, violation, defect, w_err, init, hu, finite = np.asarray(
             stats
         ).ravel()
         self.eta = float(eta)
@@ -411,10 +310,10 @@ class CorrectionGuidance:
             hu_norm=float(hu),
             backtracks=backtracks,
             accepted=bool(accepted),
-            message=_message(accepted, np.isfinite(hu), delta_p),
+            message=_message(bool(finite), np.isfinite(hu), accepted, delta_p),
         )
 
-    def _status(self, A, times, z_c, energy_c, plan, q=None, **record):
+    def _status(self, times, z_c, energy_c, plan, q=None, **record):
         """The step's record; ``record`` holds what the correction measured, ``q`` q/q_max - 1 if known."""
         o, tp = self.options, self.tpbvp
         # Eq. (30): the state's departure from the previous plan over one cycle.
@@ -428,8 +327,6 @@ class CorrectionGuidance:
                 eta * float(np.sum(np.abs(z_c - z_prev - moved))) / (-delta_p * step * o.convergence_margin)
             )
         q_all = np.asarray(self.smoothed.q_nodes(self._plan[1], self.dispersion)).ravel() if q is None else q
-        with_cond = o.condition_number and A is not None
-        cond = float(np.linalg.cond(np.asarray(ca.densify(A)), 1)) if with_cond else float("nan")
         times["total"] = sum(times.values())
         return StepStatus(
             **record,
@@ -438,7 +335,6 @@ class CorrectionGuidance:
             q_max_pa=float((1 + q_all.max()) * self.problem.q_max_pa),
             system_size=tp.n_unknowns,
             bandwidth=(tp.lower, tp.upper),
-            condition_number=cond,
             time_s=dict(times),
         )
 

@@ -57,13 +57,12 @@ class CorrectionOptions:
         descent direction (the paper assumes H_uu > 0).
     condition_number : bool
         Compute the 1-norm condition number of A each step (about 1 ms).
-    backend : {"casadi", "c"}
-        How a cycle runs. "casadi": phase by phase through CasADi's virtual
-        machine and LAPACK's banded LU. "c": the whole cycle (re-basing, the
-        step, its outputs) as one function of generated C, compiled once with
-        the system's C compiler and cached on disk
-        (:func:`ascentguide.guidance.codegen.compiled`); it agrees with
-        "casadi" to rounding, and needs a C compiler.
+    backend : {"auto", "c", "casadi"}
+        How the cycle's one function (:mod:`.compiled`) runs. "c": generated
+        C, compiled once with the system's C compiler and cached on disk
+        (:func:`ascentguide.guidance.codegen.compiled`); "casadi": CasADi's
+        virtual machine, the same function (they agree to rounding); "auto":
+        "c" where a C compiler is found.
     energy_rate_floor : bool
         Beyond the paper: penalise dE/dtau below the off-line NLP's floor, like
         q. Energy is the independent variable only while it rises: below the
@@ -99,7 +98,7 @@ class CorrectionOptions:
     condition_number: bool = False
     energy_rate_floor: bool = True
     q_filter: bool = True
-    backend: str = "casadi"
+    backend: str = "auto"
 
 
 #: The paper's law: its smoothing of every bound, the exact Hessian, its own problem on N nodes.

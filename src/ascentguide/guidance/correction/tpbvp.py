@@ -36,7 +36,7 @@ import numpy as np
 from scipy.linalg import solve_banded
 
 from ...model.trajectory import interleave, simpson
-from .linesearch import Symbolic, backtrack, peak_filter, penalty_weight
+from .linesearch import backtrack, peak_filter, penalty_weight
 
 SCHEMES = ("simpson", "hermite-simpson")
 
@@ -397,6 +397,7 @@ class LinearTPBVP:
         h = (s[1:] - s[:-1]).T
         segments = mapper(self.segment, N, windows={0: 2 * nb})  # segment i reads columns 2i .. 2i + 2
         A_seg, B_seg = segments(ca.vec(Bs), Z[:, :-1], Z[:, 1:], h, shift[:, :-1])
+        A_seg = ca.reshape(A_seg, self.segment.nnz_out(0), N)  # a segment's block per column, either map
         w_val, w_jac = self._terminal(Z[:, N])
         b = ca.vertcat(zc - Z[:, 0], ca.vec(B_seg), -w_val, shift[:, N])
         return A_seg, ca.vec(ca.densify(w_jac)), b
@@ -542,7 +543,7 @@ class LinearTPBVP:
         return (cost, *l1)
 
     # -- the whole correction step as one function (for code generation) ---
-    def step_function(self, options, solver="lu", mapper=plain_map):
+    def step_function(self, options, solver="lu", mapper=plain_map, faults=False):
         """One correction step, linearise to update, as a single CasADi function.
 
         The same algorithm as :meth:`CorrectionGuidance.step`, the same eta
@@ -554,9 +555,14 @@ class LinearTPBVP:
         maps the pointwise functions over the points (:func:`plain_map`, or
         the vectorised C of :func:`ascentguide.guidance.codegen.lanes_map`).
 
-        Inputs ``(Z, Wp, Lam, z_c, p, s, eta_prev, tilt, shift)``; outputs
-        ``(Z_new, Wp_new, Lam_new, stats)`` with ``stats = [step, eta, penalty,
-        trial_penalty, delta_p, cost, violation, defect, w_err, init, hu_norm]``.
+        Inputs ``(Z, Wp, Lam, z_c, p, s, eta_prev, tilt, shift)``, and with
+        ``faults`` a last input ``fault`` = (singular system, failed line
+        search), 1 to force it (fault injection); outputs ``(Z_new, Wp_new,
+        Lam_new, stats)`` with ``stats = [step, eta, penalty, trial_penalty,
+        delta_p, cost, violation, defect, w_err, init, hu_norm, finite]``:
+        ``hu_norm`` is max |H_w| of the linearisation, ``finite`` 1 if the
+        direction is finite (a finite linearisation with a non-finite
+        direction is a singular system).
         """
         N, nz, nw = self.N, self.nz, self.nw
         Z, Wp = ca.MX.sym("Z", nz, N + 1), ca.MX.sym("Wp", nw, 2 * N + 1)
@@ -571,13 +577,16 @@ class LinearTPBVP:
             X = self._pieces_solve_function()(A_seg, w_jac, b)
         else:
             X = ca.solve(self._entries(A_seg, w_jac), b, solver)
+        fault = ca.MX.sym("fault", 2) if faults else ca.MX.zeros(2)
+        if faults:  # a forced singular system: what the LU gives for one, a NaN direction
+            X = ca.if_else(fault[0], ca.MX(ca.DM.nan(*X.shape)), X)
         dz, lam_new, dw = self.recover(blocks, Z, zc, s, shift, X)
         cost, defect, w_err, init, dcost = self.base_merit(blocks, Z, zc, s, shift, dz, dw)
         violation = defect + w_err + init
-        lam_max = ca.mmax(ca.fabs(lam_new))
-        finite = lam_max == lam_max  # false for NaN
-        lam_max = ca.if_else(finite, lam_max, 0.0)
-        eta = penalty_weight(eta_prev, lam_max, violation, dcost, Symbolic)
+        total = ca.sum1(ca.fabs(X))  # a sum, not mmax: C's fmax drops NaNs
+        finite = ca.logic_and(total == total, total < ca.inf)
+        lam_max = ca.if_else(finite, ca.mmax(ca.fabs(lam_new)), 0.0)
+        eta = penalty_weight(eta_prev, lam_max, violation, dcost)
         penalty = cost + eta * violation
         delta_p = dcost - eta * violation
         descent = ca.logic_and(delta_p < 0, finite)
@@ -588,14 +597,21 @@ class LinearTPBVP:
             peak = None if self.peak is None else self._peak_function(mapper)
         search = self._line_search_function(options, merit, peak)
         chosen = search(Z, Wp, dz, dw, zc, p, s, T, shift, eta, penalty, delta_p, descent)
+        if faults:  # a forced failed line search: every trial rejected
+            chosen = ca.if_else(ca.logic_and(fault[1], descent), ca.vertcat(0.0, penalty, 0.0), chosen)
         step = chosen[0]
-        hu = ca.if_else(finite, ca.mmax(ca.fabs(blocks[-nw:, :])), ca.inf)
-        stats = ca.vertcat(step, eta, penalty, chosen[1], delta_p, cost, violation, defect, w_err, init, hu)
+        hu = ca.mmax(ca.fabs(blocks[-nw:, :]))
+        stats = ca.vertcat(
+            step, eta, penalty, chosen[1], delta_p, cost, violation, defect, w_err, init, hu, finite
+        )
+        inputs = [Z, Wp, Lam, zc, p, s, eta_prev, T, shift] + ([fault] if faults else [])
+        names = ["Z", "Wp", "Lam", "z_c", "p", "s", "eta_prev", "tilt", "shift"]
+        names += ["fault"] if faults else []
         return ca.Function(
             "correction_step",
-            [Z, Wp, Lam, zc, p, s, eta_prev, T, shift],
+            inputs,
             [Z + step * dz, Wp + step * dw, Lam + step * (lam_new - Lam), stats],
-            ["Z", "Wp", "Lam", "z_c", "p", "s", "eta_prev", "tilt", "shift"],
+            names,
             ["Z_new", "Wp_new", "Lam_new", "stats"],
         )
 
@@ -623,8 +639,8 @@ class LinearTPBVP:
 
         admissible = None
         if peak is not None:
-            admissible = peak_filter(peak(Z, p), lambda l: peak(Z + l * dz, p), self.peak_margin, Symbolic)
-        searched = backtrack(penalty, delta_p, trial_penalty, options, Symbolic, admissible)
+            admissible = peak_filter(peak(Z, p), lambda l: peak(Z + l * dz, p), self.peak_margin)
+        searched = backtrack(penalty, delta_p, trial_penalty, options, admissible)
         chosen = ca.if_else(descent, searched, ca.vertcat(0.0, penalty, 0.0), True)
         inputs = [Z, Wp, dz, dw, zc, p, s, T, shift, eta, penalty, delta_p, descent]
         return ca.Function("line_search", inputs, [chosen])

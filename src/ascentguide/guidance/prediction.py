@@ -1,0 +1,138 @@
+"""The end game's predictor as one CasADi function: fly a changed u(E) to E_f with RK4.
+
+The guidance model (eq. 1 of :mod:`ascentguide.model.dynamics`) is flown from
+a navigated state under ``u(E) = clip(base(E) + change(theta, E))``: the
+schedule taken over, ``base``, sampled at :data:`SAMPLES` energies uniform on
+[e0, E_f] and interpolated linearly (CasADi's parametric interpolant), and
+the change, alpha linear in energy from ``theta[0]`` at e0 to ``theta[1]`` at
+E_f, the throttle by ``theta[2]``. Fixed RK4 steps, ``mapaccum``-ed over the
+horizon; the crossing of E_f is interpolated linearly in energy. The output
+is the scaled miss (altitude, flight path) at E_f, a flag saying the
+prediction reached E_f, and the miss's Jacobian in ``theta`` by AD.
+
+Compiled to C where a C compiler is found (:func:`.codegen.compiled`), else
+evaluated by CasADi's virtual machine; both are the same function.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..model.constants import EARTH_RADIUS_M, VELOCITY_UNIT_MPS
+from ..model.dynamics import FastCall
+from . import codegen
+
+#: how many energies the schedule taken over is sampled at, uniform on [e0, E_f]
+SAMPLES = 65
+#: names of the landing function's inputs and outputs
+LANDING_INPUTS = ("x0", "p", "theta", "e0", "base", "lower", "upper")
+LANDING_OUTPUTS = ("miss", "reached", "jacobian")
+
+
+def _energy(x):
+    return (x[1] / VELOCITY_UNIT_MPS) ** 2 / 2 - 1 / (1.0 + x[0] / EARTH_RADIUS_M)
+
+
+def landing_function(problem, step_s, horizon_s, scale, samples=SAMPLES):
+    """``(x0, p, theta, e0, base, lower, upper) -> (miss, reached, jacobian)`` of the end game.
+
+    ``base``: the schedule's (alpha, throttle) at the ``samples`` energies,
+    interleaved; ``miss``: (altitude, flight-path) error at E_f over ``scale``.
+    """
+    ef = float(problem.ef)
+    target = ca.DM([problem.target_altitude_m, np.radians(problem.target_flight_path_deg)])
+    table = ca.interpolant("base", "linear", [np.linspace(0.0, 1.0, samples).tolist()], 2)
+    x, p, theta = ca.MX.sym("x", 4), ca.MX.sym("p", 4), ca.MX.sym("theta", 3)
+    e0, base = ca.MX.sym("e0"), ca.MX.sym("base", 2 * samples)
+    lower, upper = ca.MX.sym("lower", 2), ca.MX.sym("upper", 2)
+
+    def f(state):
+        w = ca.fmin(ca.fmax((_energy(state) - e0) / (ef - e0), 0.0), 1.0)
+        change = ca.vertcat(theta[0] + (theta[1] - theta[0]) * w, theta[2])
+        u = table(w, base) + change
+        # clipped with the derivative from inside the bounds (a Newton step holds a parameter on its bound)
+        u = ca.if_else(u > upper, upper, ca.if_else(u < lower, lower, u))
+        return problem.dynamics.time_si(state, u, p)
+
+    # one step of the carry [x (4), e, done, reached, end (2)]
+    carry = ca.MX.sym("carry", 9)
+    xk, ek, done, end = carry[:4], carry[4], carry[5], carry[7:9]
+    k1 = f(xk)
+    k2 = f(xk + 0.5 * step_s * k1)
+    k3 = f(xk + 0.5 * step_s * k2)
+    k4 = f(xk + step_s * k3)
+    x_new = xk + step_s / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    e_new = _energy(x_new)
+    w = (ef - ek) / (e_new - ek)
+    crossed = ca.vertcat(x_new, e_new, 1, 1, (1 - w) * xk[[0, 2]] + w * x_new[[0, 2]])
+    finite = ca.logic_and(e_new == e_new, ca.fabs(ca.sum1(x_new)) < ca.inf)
+    failed = ca.vertcat(xk, ek, 1, 0, end)
+    going = ca.vertcat(x_new, e_new, 0, 0, end)
+    moved = ca.if_else(
+        e_new >= ef, crossed, ca.if_else(ca.logic_and(finite, e_new > ek - 1e-12), going, failed)
+    )
+    params = [p, theta, e0, base, lower, upper]
+    # short-circuited: the steps after the crossing cost nothing
+    step = ca.Function("landing_step", [carry, *params], [ca.if_else(done, carry, moved, True)])
+    steps = int(horizon_s / step_s)
+    flown = step.mapaccum("landing_steps", steps)
+    start = ca.vertcat(x, _energy(x), 0, 0, 0, 0)
+    last = flown(start, *params)[:, -1]
+    miss = (last[7:9] - target) / ca.DM(scale)
+    return ca.Function(
+        "end_game_landing",
+        [x, *params],
+        [miss, last[6], ca.jacobian(miss, theta)],
+        LANDING_INPUTS,
+        LANDING_OUTPUTS,
+    )
+
+
+#: the landing functions built in this process, by the problem's vehicle and the predictor's settings
+_BUILT = {}
+
+
+class LandingPredictor:
+    """The end game's prediction of the miss at E_f under a change of a schedule, with its Jacobian.
+
+    Parameters
+    ----------
+    problem : AscentProblem
+        The guidance model.
+    step_s, horizon_s : float
+        RK4 step and the longest prediction.
+    scale : sequence of 2 floats
+        The miss's scales (m, rad).
+    backend : {"auto", "c", "casadi"}
+        Compiled C ("auto": where a C compiler is found) or CasADi's virtual machine.
+    """
+
+    def __init__(self, problem, step_s, horizon_s, scale, backend="auto"):
+        self.problem = problem
+        if backend == "auto":
+            backend = "c" if codegen.compiler() is not None else "casadi"
+        signature = problem.signature()
+        key = (signature, step_s, horizon_s, tuple(scale), backend)
+        if signature is None or key not in _BUILT:
+            function = landing_function(problem, step_s, horizon_s, tuple(scale))
+            _BUILT[key] = codegen.compiled(function) if backend == "c" else FastCall(function)
+        self._function = _BUILT[key]
+        self.lower = np.asarray(problem.u_lower, float)
+        self.upper = np.asarray(problem.u_upper, float)
+        self.base, self.e0 = None, None
+
+    def take(self, base, e0):
+        """Sample the schedule ``base`` (u(E)) on [e0, E_f] for the predictions from ``e0``."""
+        energies = np.linspace(e0, self.problem.ef, SAMPLES)
+        self.base = np.ravel([np.asarray(base(e), float) for e in energies])
+        self.e0 = float(e0)
+
+    def miss(self, x_si, dispersion, theta):
+        """``(scaled miss at E_f, its Jacobian in theta)``; ``(None, None)`` if E_f is not reached."""
+        miss, reached, jacobian = self._function.outputs(
+            x_si, dispersion, theta, self.e0, self.base, self.lower, self.upper
+        )
+        if not reached.item() or not np.all(np.isfinite(miss)):
+            return None, None
+        return miss.ravel(), jacobian

@@ -90,8 +90,25 @@ class AscentProblem:
         if self.initial_mass_kg is None:
             self.initial_mass_kg = self.vehicle.initial_mass_kg
         self.dispersion = np.asarray(self.dispersion, float)
-        self.dynamics = Dynamics(self.vehicle)
-        self._build()
+        key = self._symbolic_key()
+        if key is None or key not in _SYMBOLIC:
+            self.dynamics = Dynamics(self.vehicle)
+            self._build()
+            if key is not None:
+                _SYMBOLIC[key] = {name: getattr(self, name) for name in SYMBOLIC_PIECES}
+        else:  # a problem of the same vehicle, limit and target: its functions are these
+            self.__dict__.update(_SYMBOLIC[key])
+
+    def _symbolic_key(self):
+        """What the symbolic functions depend on (not the initial state, nor ``p``); None without a key."""
+        if self.vehicle_key is None:
+            return None
+        return (
+            self.vehicle_key,
+            float(self.q_max_pa),
+            float(self.target_altitude_m),
+            float(self.target_flight_path_deg),
+        )
 
     def signature(self):
         """Everything that defines the problem but ``p``, as a hashable key; None without a vehicle key.
@@ -178,6 +195,7 @@ class AscentProblem:
 
     # -- symbolic pieces ---------------------------------------------------
     def _build(self):
+        """The problem's CasADi functions, :data:`SYMBOLIC_PIECES` (0.15 s, shared by problems of one key)."""
         v = self.vehicle
         x, u, p = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("p", len(NOMINAL_DISPERSION))
         self.x_sym, self.u_sym, self.p_sym = x, u, p
@@ -198,3 +216,9 @@ class AscentProblem:
             (x[2] - np.radians(self.target_flight_path_deg)) / X_SCALE[2],
         )
         self.w = ca.Function("W", [x], [w], ["x"], ["W"])
+
+
+#: the attributes :meth:`AscentProblem._build` makes, shared by the problems of one symbolic key
+SYMBOLIC_PIECES = ("dynamics", "x_sym", "u_sym", "p_sym", "f", "g", "c", "energy_rate", "w")
+#: the symbolic pieces built in this process, by :meth:`AscentProblem._symbolic_key`
+_SYMBOLIC = {}

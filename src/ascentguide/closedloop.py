@@ -43,6 +43,7 @@ from .model.dynamics import (
     si_from_normalised,
 )
 from .model.plant import RTOL, Plant
+from .model.schedule import Schedule
 
 
 @dataclass
@@ -127,6 +128,10 @@ class FlightOptions:
         Give up if the true energy has not risen for this long.
     plant_rtol : float
         Relative tolerance of the truth plant's integrator.
+    plant_integrator : {"cvodes", "dop853"}
+        "cvodes": a command that is data (a Schedule) is flown in compiled code
+        (:mod:`ascentguide.model.plant`); "dop853": every command by SciPy's
+        DOP853 on a Python right-hand side (the reference it is checked against).
     fallback_after_cycles, recover_after_cycles : int
         Bad cycles in a row after which the safe law flies (0: never; the
         tracking law made the hard cases of ``examples/`` land worse, see
@@ -163,6 +168,7 @@ class FlightOptions:
     max_time_s: float = 600.0
     stall_time_s: float = 10.0
     plant_rtol: float = RTOL
+    plant_integrator: str = "cvodes"
     fallback_after_cycles: int = 0
     recover_after_cycles: int = 3
     recovery_after_s: float = 3.0
@@ -174,6 +180,8 @@ class FlightOptions:
     def __post_init__(self):
         if self.latency_cycles not in (0, 1):
             raise ValueError("latency_cycles must be 0 or 1")
+        if self.plant_integrator not in ("cvodes", "dop853"):
+            raise ValueError(f"plant_integrator must be 'cvodes' or 'dop853', got {self.plant_integrator!r}")
 
 
 @dataclass
@@ -237,7 +245,7 @@ def energy_rate(problem, x_si, command, dispersion=None):
     """dE/dt (normalised energy per second) of the guidance model at ``x_si`` (eq. 9)."""
     p = problem.dispersion if dispersion is None else dispersion
     x = normalised_from_si(problem.vehicle, np.asarray(x_si, float))
-    return float(problem.energy_rate(x, command(energy(x)), p)) / TIME_UNIT_S
+    return float(problem.dynamics.outputs_fast.outputs(x, command(energy(x)), p)[2][0, 0]) / TIME_UNIT_S
 
 
 def _degraded(health, eta_watch, options):
@@ -272,8 +280,9 @@ def fly(
         over the latency.
     law : GuidanceLaw
         ``law.step(x_si, time_s)`` returns a :class:`~ascentguide.guidance.base.GuidanceResult`.
-    initial_command : callable
-        ``u(E)`` flown before the first update takes effect (the off-line reference).
+    initial_command : Trajectory, Schedule or callable
+        ``u(E)`` flown before the first update takes effect (the off-line
+        reference); a trajectory's or a schedule's is flown in compiled code.
     options : FlightOptions, optional
     navigation : Navigation, optional
         Perfect when omitted.
@@ -296,7 +305,8 @@ def fly(
     """
     o = options or FlightOptions()
     navigation = navigation or Navigation()
-    plant = Plant(truth, rtol=o.plant_rtol, actuators=actuators)
+    compiled = o.plant_integrator == "cvodes"
+    plant = Plant(truth, rtol=o.plant_rtol, actuators=actuators, compiled=compiled)
     x = np.asarray(si_from_normalised(truth.vehicle, truth.x0) if x0_si is None else x0_si, float)
     t, active, frozen = 0.0, bounded(initial_command, model.u_lower, model.u_upper), False
     ts, xs, cycles = [np.array([t])], [x[:, None]], []
@@ -391,7 +401,7 @@ class _Guided:
         self.air_data_std = 0.0  # its relative noise
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
         #: the estimator's one-cycle prediction, integrated as the plant is (its dispersion set each cycle)
-        self.predictor = Plant(model) if estimator is not None else None
+        self.predictor = Plant(model, compiled=options.plant_integrator == "cvodes") if estimator else None
         self.in_end_game = False
 
     def stalling(self, x, t, measure, frozen):
@@ -434,7 +444,7 @@ class _Guided:
     def recovery_command(self):
         """u(E) of the energy recovery: alpha on its lower bound, full throttle."""
         lower, upper = self.model.u_lower, self.model.u_upper
-        return bounded(lambda e: (lower[0], upper[1]), lower, upper)
+        return Schedule.constant_command((lower[0], upper[1]), lower, upper)
 
     def cycle(self, x, t, measure, active, cycles, wall):
         """One guidance cycle at the true state ``x``; returns ``(frozen, the new command or None)``."""
@@ -508,7 +518,7 @@ class _Guided:
             if not self.in_fallback:  # nothing handed over yet: keep the command in force
                 return False, None
             safe = self.fallback.step(solve_from, t + o.cycle_s * o.latency_cycles)
-            return False, bounded(safe.command_at, model.u_lower, model.u_upper)
+            return False, bounded(safe, model.u_lower, model.u_upper)
         _mark(record, status)
         if time_to_go < o.watch_time_to_go_s and _degraded(result.health, self.eta_watch, o):
             # Near the end, a rejected step or a penalty weight that blows up says the plan
@@ -519,7 +529,7 @@ class _Guided:
             self.eta_watch = result.health.penalty_weight
         if status == CycleStatus.OVERRUN:
             return False, None  # a late command is not flown
-        return False, bounded(result.command_at, model.u_lower, model.u_upper)
+        return False, bounded(result, model.u_lower, model.u_upper)
 
     def _end_game_cycle(self, solve_from, active, record, wall, trial=False):
         """One end-game cycle: the constant controls that land the target (:mod:`.guidance.terminal`).
@@ -553,7 +563,9 @@ class _Guided:
         """
         q_measured = self.air_data(x)
         q_model = float(
-            self.model.dynamics.outputs(normalised_from_si(self.model.vehicle, nav), [0, 0], [1, 1, 1, 1])[0]
+            self.model.dynamics.outputs_fast.outputs(
+                normalised_from_si(self.model.vehicle, nav), [0, 0], [1, 1, 1, 1]
+            )[0][0, 0]
         )
         p = self.p_model.copy()
         p[2] += AIR_DATA_BLEND * (q_measured / q_model - p[2])

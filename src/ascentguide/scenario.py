@@ -17,9 +17,9 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import ScenarioError
-from .guidance.codegen import compiler
 from .laws import DEFAULT_LAW, LAWS
 from .model.dynamics import energy_of_si
+from .native import compiler
 
 
 class _Strict(BaseModel):

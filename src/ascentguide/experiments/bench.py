@@ -69,7 +69,7 @@ def record_states(scenario, case):
         assemble.problem(scenario, case),
         nominal,
         law,
-        reference.control_at_energy,
+        reference,
         assemble.flight_options(scenario),
     )
     return np.array(law.states)

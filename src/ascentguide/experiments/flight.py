@@ -141,7 +141,7 @@ def fly_case(
         truth,
         model,
         guidance,
-        reference.control_at_energy,
+        reference,
         options,
         navigation=navigation,
         estimator=estimator,

@@ -13,6 +13,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from ..model.schedule import Schedule
 from ..model.trajectory import Trajectory
 
 
@@ -107,8 +108,19 @@ def within_bounds(u, lower, upper):
 def bounded(schedule, lower, upper):
     """``schedule`` (u(E)) clamped to the bounds, as the plant flies it; a NaN becomes the bounds' middle.
 
-    Scalar arithmetic: the plant calls it at every right-hand side.
+    A command that is data (a :class:`~ascentguide.model.schedule.Schedule`,
+    a :class:`Trajectory`'s controls, a :class:`GuidanceResult`'s command)
+    comes back as a Schedule, which the plant flies in compiled code; any
+    other callable as a function of scalar arithmetic (the plant calls it at
+    every right-hand side).
     """
+    if isinstance(schedule, GuidanceResult):
+        schedule = schedule.schedule if schedule.schedule is not None else schedule.command
+    if isinstance(schedule, Trajectory):
+        return Schedule.of(schedule, lower=lower, upper=upper)
+    same_bounds = isinstance(schedule, Schedule) and np.array_equal(schedule.lower, lower)
+    if same_bounds and np.array_equal(schedule.upper, upper):
+        return schedule
     lo0, lo1, hi0, hi1 = float(lower[0]), float(lower[1]), float(upper[0]), float(upper[1])
     mid0, mid1 = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1)
 

@@ -29,23 +29,27 @@ lines each around it (``CorrectionGuidance.step_inputs``).
 
 from __future__ import annotations
 
-import hashlib
-import os
-import shutil
 import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from ..model.dynamics import FastCall
+from ..native import (
+    CFLAGS,
+    cached_file,
+    compile_objects,
+    compile_shared,
+    compiler,  # noqa: F401  (this module's API: codegen.compiler())
+    external,
+    require_compiler,
+    text_key,
+)
 from .simd import lanes_source
 
 STEP_NAME = "correction_step"
 SOURCE = "ascentguide_step.c"
-#: no contraction into fused multiply-adds: the C must round like CasADi's virtual machine
-CFLAGS = ("-O3", "-ffp-contract=off")
 
 
 def _c_array(name, values):
@@ -164,72 +168,10 @@ def generate(out_dir, guidance, navigation_state_si):
     }
 
 
-def compiler():
-    """The system's C compiler, or None."""
-    return shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
-
-
-def _compiler():
-    cc = compiler()
-    if cc is None:
-        raise RuntimeError("no C compiler (cc, gcc or clang) on PATH")
-    return cc
-
-
-#: the object file of each source compiled in this process, by (path, size, mtime, flags)
-_OBJECTS = {}
-
-
-def _objects(sources, flags):
-    """Each C source compiled to a position-independent object beside it, once per process.
-
-    The shared library and the example program of one generated step link
-    the same objects: generated C of the unrolled step takes about a minute
-    to compile at -O3.
-    """
-    cc, objects = _compiler(), []
-    for source in map(Path, sources):
-        status = source.stat()
-        key = (str(source.resolve()), status.st_size, status.st_mtime_ns, tuple(flags))
-        if key not in _OBJECTS or not Path(_OBJECTS[key]).exists():
-            target = source.with_suffix(".o")
-            subprocess.run([cc, *flags, "-fPIC", "-c", "-o", str(target), str(source)], check=True)
-            _OBJECTS[key] = target
-        objects.append(str(_OBJECTS[key]))
-    return objects
-
-
-def compile_shared(source, flags=CFLAGS, extra=()):
-    """Compile generated C (and the ``extra`` sources) into a shared library next to it; returns its path."""
-    source = Path(source)
-    library = source.with_suffix(".so")
-    objects = _objects([source, *extra], flags)
-    subprocess.run([_compiler(), *flags, "-shared", "-o", str(library), *objects, "-lm"], check=True)
-    return library
-
-
-#: where :func:`compiled` keeps its libraries (``ASCENTGUIDE_CACHE`` overrides it)
-CACHE_DIR = Path(os.environ.get("ASCENTGUIDE_CACHE", Path.home() / ".cache" / "ascentguide")) / "c"
-_LOADED = {}
 #: C sources of the vectorised kernels of :func:`lanes_map`, by function name
 _KERNELS = {}
 #: the kernels loaded in this process, by the hash of lanes_map's arguments
 _LANES = {}
-
-
-def _key(text):
-    return hashlib.sha256(text.encode()).hexdigest()[:20]
-
-
-def _cached(name, build, cache_dir=None):
-    """``cache/name``, made by ``build(path)`` once, atomically, if it is not there yet."""
-    cache = Path(cache_dir or CACHE_DIR)
-    target = cache / name
-    if not target.exists():
-        cache.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=cache) as tmp:
-            os.replace(build(Path(tmp)), target)
-    return target
 
 
 def lanes_map(function, n, shared=(), windows=None, cache_dir=None, exact=False):
@@ -244,21 +186,21 @@ def lanes_map(function, n, shared=(), windows=None, cache_dir=None, exact=False)
     compiler.
     """
     windows = dict(windows or {})
-    memo = _key(
+    memo = text_key(
         function.serialize() + repr((n, tuple(shared), sorted(windows.items()), str(cache_dir), exact))
     )
     if memo in _LANES:
         return _LANES[memo]
     # Named by the hash of its own source, so that a changed emitter is compiled afresh.
     unnamed = lanes_source(function, "ag_kernel", n, shared, exact, windows)
-    name = f"{function.name()}_lanes_{_key(unnamed)}"
+    name = f"{function.name()}_lanes_{text_key(unnamed)}"
     _KERNELS[name] = unnamed.replace("ag_kernel", name)
 
     def build(tmp):
         (source,) = write_kernels({name: _KERNELS[name]}, tmp)
         return compile_shared(source)
 
-    _LANES[memo] = ca.external(name, str(_cached(f"{name}.so", build, cache_dir)))
+    _LANES[memo] = ca.external(name, str(cached_file(f"{name}.so", build, cache_dir)))
     return _LANES[memo]
 
 
@@ -284,24 +226,13 @@ def compiled(function, cache_dir=None):
     ``.outputs(...)``, a few us of overhead instead of about 10 per argument.
     The library is named by the hash of the function's serialised form, so a
     changed function is compiled afresh and an unchanged one is loaded from
-    ``cache_dir`` (default :data:`CACHE_DIR`), by any process. It is written atomically: concurrent
-    workers may compile the same function, never read half a library. The
+    ``cache_dir`` (default :data:`ascentguide.native.CACHE_DIR`), by any
+    process. It is written atomically: concurrent workers may compile the
+    same function, never read half a library. The
     :func:`lanes_map` kernels it calls are compiled into it.
     """
-    key = _key(function.serialize())
-    if key in _LOADED:
-        return FastCall(_LOADED[key])
-
-    def build(tmp):
-        cg = ca.CodeGenerator(f"{function.name()}.c")
-        cg.add(function)
-        cg.generate(str(tmp) + "/")
-        extra = write_kernels(kernels_of(function), tmp)
-        return compile_shared(tmp / f"{function.name()}.c", extra=extra)
-
-    library = _cached(f"{function.name()}_{key}.so", build, cache_dir)
-    _LOADED[key] = ca.external(function.name(), str(library))
-    return FastCall(_LOADED[key])
+    kernels = kernels_of(function)
+    return FastCall(external(function, lambda tmp: write_kernels(kernels, tmp), cache_dir))
 
 
 def load_step(library):
@@ -313,8 +244,8 @@ def build_example(out_dir, kernels=()):
     """Compile and run the example, with the ``kernels`` of :func:`generate`; returns its parsed output."""
     out = Path(out_dir)
     exe = out / "example"
-    objects = _objects([out / "example.c", out / SOURCE, *kernels], CFLAGS)
-    subprocess.run([_compiler(), *CFLAGS, "-o", str(exe), *objects, "-lm"], check=True, cwd=out)
+    objects = compile_objects([out / "example.c", out / SOURCE, *kernels], CFLAGS)
+    subprocess.run([require_compiler(), *CFLAGS, "-o", str(exe), *objects, "-lm"], check=True, cwd=out)
     text = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
     parsed = {}
     for line in text.splitlines():

@@ -41,7 +41,6 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 from scipy.stats import chi2
 
@@ -132,9 +131,7 @@ class AeroEstimator:
         self._departure_limit = chi2.isf(self.options.departure_probability, len(self.estimated))
         #: True once the estimate has left the prior mean beyond its uncertainty (it stays True)
         self.departed = False
-        x, u, p = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("p", 4)
-        rates = problem.dynamics.time_si(x, u, p)
-        self._sensitivity = ca.Function("dfdp", [x, u, p], [ca.jacobian(rates, p)])
+        self._sensitivity = problem.dynamics.sensitivity_fast
 
     def update(self, x_before, x_after, dt_s, command, predicted):
         """One cycle's update; returns the new dispersion vector.
@@ -145,7 +142,8 @@ class AeroEstimator:
         from ..model.dynamics import energy_of_si
 
         u = command(energy_of_si(x_before[0], x_before[1]))
-        jac = dt_s * np.asarray(self._sensitivity(x_before, u, self.p))[np.ix_(MEASURED, self.estimated)]
+        sensitivity = self._sensitivity.outputs(x_before, u, self.p)[0]
+        jac = dt_s * sensitivity[np.ix_(MEASURED, self.estimated)]
         residual = (np.asarray(x_after) - np.asarray(predicted))[MEASURED]
         if THRUST in self.estimated:  # the thrust may drift: a random walk between cycles
             self.cov[-1, -1] += self.options.thrust_drift_std**2

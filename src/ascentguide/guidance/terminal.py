@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model.dynamics import energy_of_si
+from ..model.schedule import Schedule
 from .prediction import LandingPredictor
 
 
@@ -101,9 +102,17 @@ class TerminalGuidance:
         return theta[0] + (theta[1] - theta[0]) * w
 
     def schedule(self, theta, e0):
-        """``u(E)``: the schedule taken over, changed by ``theta`` (alpha at ``e0`` and at E_f, throttle)."""
+        """``u(E)``: the schedule taken over, changed by ``theta`` (alpha at ``e0`` and at E_f, throttle).
+
+        A :class:`~ascentguide.model.schedule.Schedule` where the schedule taken over is one (flown in
+        compiled code), else a function.
+        """
         base, lower, upper = self.base, self.lower, self.upper
         theta = np.array(theta, float)
+        if isinstance(base, Schedule):
+            changed = base.changed(e0, self.problem.ef, *theta)
+            if changed is not None:
+                return changed
 
         def u(e):
             change = np.array([self._alpha_change(theta, e0, e), theta[2]])
@@ -150,8 +159,7 @@ class TerminalGuidance:
         if self.lands:
             return schedule
         first = (self.base, self.u, self.residual)
-        now = np.asarray(base(e0), float).copy()
-        self.base = lambda _e: now
+        self.base = Schedule.constant_command(base(e0), self.lower, self.upper)
         schedule = self._solve(x_si, e0, np.zeros(3))
         if corrects_plan and not _norm(self.residual) < _norm(first[2]):
             self.base, self.u, self.residual = first
@@ -165,8 +173,8 @@ class TerminalGuidance:
         self.e0 = e0
         r, jac = self.predict(x_si, theta, e0)
         if r is None:  # E_f out of reach from the guess: the fastest climb in energy first
-            climb = np.array([self.lower[0], self.upper[1]])
-            self.base, theta = (lambda _e: climb), np.zeros(3)
+            climb = (self.lower[0], self.upper[1])
+            self.base, theta = Schedule.constant_command(climb, self.lower, self.upper), np.zeros(3)
             lower, upper = self._limits(e0)
             r, jac = self.predict(x_si, theta, e0)
             if r is None:

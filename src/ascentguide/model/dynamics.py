@@ -253,3 +253,14 @@ class Dynamics:
     def time_si_fast(self):
         """``time_si`` through a :class:`FastCall` buffer, for integrators (one per object)."""
         return FastCall(self.time_si)
+
+    @cached_property
+    def sensitivity_fast(self):
+        """d(eq. 1)/dp at ``(x, u, p)`` (SI state), through a :class:`FastCall` buffer: the estimator's."""
+        jacobian = ca.densify(ca.jacobian(self.time_si(self.x, self.u, self.p), self.p))
+        return FastCall(ca.Function("dfdp", [self.x, self.u, self.p], [jacobian]))
+
+    @cached_property
+    def outputs_fast(self):
+        """``outputs`` through a :class:`FastCall` buffer (``.outputs(x, u, p)`` for all five)."""
+        return FastCall(self.outputs)

@@ -1,9 +1,19 @@
 """The truth plant: eq. (1) in SI, integrated adaptively, ending exactly at E_f.
 
 The plant flies a command given as a function of its own current energy, as
-the paper's guidance outputs u(E). It uses the same compiled dynamics as the
+the paper's guidance outputs u(E). It uses the same dynamics as the
 optimiser (:class:`ascentguide.dynamics.Dynamics`), with its own dispersion
 vector.
+
+A command given as data (a :class:`~.schedule.Schedule`) is flown in
+compiled code: SUNDIALS' CVODES (Adams, rtol 1e-10) through CasADi, on a
+right-hand side generated as C with the schedule's numbers as parameters;
+the arc's samples are :data:`SAMPLES_PER_ARC` equal steps in time, and the
+last piece before E_f is integrated in the energy domain (eq. 7 divided by
+dE/dt), so that the flight ends exactly at E_f. A ground or structural-q
+stop is located between samples by linear interpolation. Any other
+callable is flown by SciPy's DOP853 on a Python right-hand side, with exact
+event location.
 """
 
 from __future__ import annotations
@@ -13,8 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .. import native
 from .atmosphere import atmosphere_function
 from .dynamics import FastCall, energy_of_si, si_from_normalised
+from .schedule import Schedule, table_expression
 
 RTOL = 1e-10  # relative tolerance of the plant integrator
 ATOL = np.array([1e-6, 1e-8, 1e-11, 1e-6])  # m, m/s, rad, kg
@@ -22,6 +34,7 @@ STRUCTURAL_Q_FACTOR = 3.0  # a flight beyond this many times q_max has broken th
 CALLS_PER_SECOND = 20_000  # right-hand-side budget per second flown: a stiff, lost flight stops
 MIN_CALLS_PER_ARC = 1_000  # the budget of a short arc (a normal 0.3 s arc takes about 100)
 SHEAR_BASE_ALTITUDE_M = 20_000.0  # where a density shear leaves the density scale unchanged
+SAMPLES_PER_ARC = 4  # samples of a compiled arc, equal steps in time
 
 
 def shear_factor(altitude_m, per_km):
@@ -45,6 +58,14 @@ class Actuators:
     def ideal(self):
         return self.alpha_time_constant_s == 0 and self.throttle_time_constant_s == 0
 
+    def flown(self, u, command):
+        """The true controls: the lagged states, or the command itself on an ideal channel."""
+        return np.array([u[j] if tau > 0 else command[j] for j, tau in enumerate(self._taus)])
+
+    @property
+    def _taus(self):
+        return (self.alpha_time_constant_s, self.throttle_time_constant_s)
+
     def rate(self, u, command):
         """d(alpha, throttle)/dt towards ``command`` from ``u``."""
         out = np.zeros(2)
@@ -54,6 +75,10 @@ class Actuators:
         if limit > 0:
             out[0] = min(max(out[0], -limit), limit)
         return out
+
+
+#: why the plant ended a flight, by event (0 is E_f, not a stop)
+STOPS = {1: "hit the ground", 2: f"q above {STRUCTURAL_Q_FACTOR:g} q_max (structural)"}
 
 
 class _Budget(Exception):
@@ -87,9 +112,12 @@ class Plant:
     actuators : Actuators, optional
         Ideal by default. With lags, the true controls are states of the
         plant (:attr:`controls`), started at the first command.
+    compiled : bool
+        Fly a :class:`~.schedule.Schedule` in compiled code (CVODES); False:
+        every command by DOP853 on a Python right-hand side.
     """
 
-    def __init__(self, problem, dispersion=None, rtol=RTOL, atol=ATOL, actuators=None):
+    def __init__(self, problem, dispersion=None, rtol=RTOL, atol=ATOL, actuators=None, compiled=True):
         self.problem = problem
         self.actuators = actuators or Actuators()
         self.controls = None  # the true [alpha rad, throttle], with lagged actuators
@@ -100,6 +128,8 @@ class Plant:
         #: a density bias that changes with altitude: the density scale changes by this per km from 20 km
         self.density_shear_per_km = 0.0
         self.final_energy = problem.ef
+        #: fly a :class:`Schedule` in compiled code (False: DOP853 on a Python right-hand side)
+        self.compiled = compiled
 
     def energy(self, x_si):
         """Normalised energy of an SI state."""
@@ -114,6 +144,8 @@ class Plant:
             Dense samples at the integrator's steps; the last one is exactly at
             E = E_f when ``reached_final_energy``.
         """
+        if isinstance(command, Schedule) and self.compiled:
+            return self._propagate_compiled(x_si, t0_s, duration_s, command)
         p = self.dispersion
         rhs = self._rhs
         shear = self.density_shear_per_km
@@ -132,7 +164,10 @@ class Plant:
 
             def f(_t, y):
                 x, u = y[:4], y[4:]
-                return np.concatenate([vehicle(x, u), self.actuators.rate(u, command(self.energy(x)))])
+                wanted = command(self.energy(x))
+                return np.concatenate(
+                    [vehicle(x, self.actuators.flown(u, wanted)), self.actuators.rate(u, wanted)]
+                )
 
         else:
 
@@ -185,19 +220,160 @@ class Plant:
         if which is not None:  # replace the last step by the located event
             t = np.append(t[:-1], sol.t_events[which][0])
             x = np.column_stack([x[:, :-1], sol.y_events[which][0]])
-        stopped = {1: "hit the ground", 2: f"q above {STRUCTURAL_Q_FACTOR:g} q_max (structural)"}.get(
-            which, ""
-        )
+        stopped = STOPS.get(which, "")
         u = None
         if lagged:
             x, u = x[:4], x[4:]
             self.controls = u[:, -1].copy()
         return Arc(t_s=t, x_si=x, reached_final_energy=which == 0, stopped=stopped, u=u)
 
+    def _propagate_compiled(self, x_si, t0_s, duration_s, schedule):
+        """:meth:`propagate` for a :class:`Schedule`, in compiled code (see the module's text)."""
+        act = self.actuators
+        lagged = not act.ideal
+        arcs = _compiled_arcs(self.problem, schedule.structure, lagged, self.rtol)
+        y0 = np.asarray(x_si, float)
+        if lagged:
+            if self.controls is None:
+                self.controls = np.asarray(schedule(self.energy(x_si)), float)
+            y0 = np.concatenate([y0, self.controls])
+        taus = (act.alpha_time_constant_s, act.alpha_rate_limit_rad_s, act.throttle_time_constant_s)
+        base = np.concatenate([schedule.parameters(), self.dispersion, [self.density_shear_per_km], taus])
+        budget = max(MIN_CALLS_PER_ARC, CALLS_PER_SECOND * duration_s)
+        try:
+            ys = arcs.time(y0, np.append(base, duration_s), budget)
+        except RuntimeError as exc:
+            raise RuntimeError(f"plant integration failed: {exc}".splitlines()[0]) from None
+        ys = np.column_stack([y0, ys])
+        t = t0_s + duration_s * np.linspace(0.0, 1.0, SAMPLES_PER_ARC + 1)
+        reached, stopped = False, ""
+        q_limit = STRUCTURAL_Q_FACTOR * self.problem.q_max_pa
+        for k in range(1, ys.shape[1]):
+            e_k = self.energy(ys[:, k])
+            if e_k >= self.final_energy:  # the last piece in the energy domain, to E_f exactly
+                span = self.final_energy - self.energy(ys[:, k - 1])
+                try:
+                    y_f, dt = arcs.energy(ys[:, k - 1], np.append(base, span), budget)
+                except RuntimeError as exc:
+                    raise RuntimeError(f"plant integration failed: {exc}".splitlines()[0]) from None
+                ys, t, reached = np.column_stack([ys[:, :k], y_f]), np.append(t[:k], t[k - 1] + dt), True
+                break
+            margins = (ys[0, k], q_limit - self.dynamic_pressure_pa(ys[:, k]))
+            if min(margins) < 0:  # on the ground or broken: located by linear interpolation
+                before = (ys[0, k - 1], q_limit - self.dynamic_pressure_pa(ys[:, k - 1]))
+                which = 0 if margins[0] < 0 else 1
+                w = before[which] / (before[which] - margins[which])
+                y_stop = (1 - w) * ys[:, k - 1] + w * ys[:, k]
+                ys, t = np.column_stack([ys[:, :k], y_stop]), np.append(t[:k], (1 - w) * t[k - 1] + w * t[k])
+                stopped = STOPS[which + 1]
+                break
+        u = None
+        if lagged:
+            ys, u = ys[:4], ys[4:]
+            self.controls = u[:, -1].copy()
+        return Arc(t_s=t, x_si=ys, reached_final_energy=reached, stopped=stopped, u=u)
+
     def dynamic_pressure_pa(self, x_si):
         """Dynamic pressure (Pa) of the true vehicle at an SI state, the density shear included."""
         scale = self.dispersion[2] * shear_factor(x_si[0], self.density_shear_per_km)
         return 0.5 * scale * float(self._density(x_si[0])[0]) * x_si[1] ** 2
+
+
+class _Arcs:
+    """The compiled integrators of one schedule structure: ``time`` over an arc, ``energy`` to E_f."""
+
+    def __init__(self, problem, structure, lagged, rtol):
+        import casadi as ca
+
+        nx = 6 if lagged else 4
+        y = ca.MX.sym("y", nx)
+        x = y[:4]
+        e = energy_of_si(x[0], x[1])
+        command, schedule = table_expression(structure, e)
+        p, shear, act = ca.MX.sym("p", 4), ca.MX.sym("shear"), ca.MX.sym("actuators", 3)
+        sheared = ca.vertcat(p[0], p[1], p[2] * shear_factor(x[0], shear), p[3])
+        rates = ca.MX(0, 1)
+        u = command
+        if lagged:  # each channel lagged where its time constant is > 0, alpha's rate limited
+            tau_a, limit, tau_t = act[0], act[1], act[2]
+            rate_a = ca.if_else(tau_a > 0, (command[0] - y[4]) / ca.fmax(tau_a, 1e-300), 0)
+            rate_a = ca.if_else(limit > 0, ca.fmin(ca.fmax(rate_a, -limit), limit), rate_a)
+            rate_t = ca.if_else(tau_t > 0, (command[1] - y[5]) / ca.fmax(tau_t, 1e-300), 0)
+            u = ca.vertcat(ca.if_else(tau_a > 0, y[4], command[0]), ca.if_else(tau_t > 0, y[5], command[1]))
+            rates = ca.vertcat(rate_a, rate_t)
+        ydot = ca.vertcat(problem.dynamics.time_si(x, u, sheared), rates)
+        edot = ca.jtimes(e, x, ydot[:4])  # dE/dt along the flight
+        scale = ca.MX.sym("scale")  # the arc's duration, or the energy left to E_f
+        params = [schedule, p, shear, act, scale]
+        none = ca.MX(0, 1)
+        flat = ca.MX.sym("params", sum(v.numel() for v in params))
+        # one parameter vector: its pieces substituted by slices of it
+        pieces, at = [], 0
+        for v in params:
+            pieces.append(flat[at : at + v.numel()])
+            at += v.numel()
+        t_sym, s_sym, z, w = ca.MX.sym("t"), ca.MX.sym("s"), ca.MX.sym("z", 0), ca.MX.sym("u", 0)
+        time_rhs = ca.Function("rhs", [y, *params], [scale * ydot])
+        energy_rhs = ca.Function("rhs_e", [y, *params], [ca.vertcat(scale * ydot / edot, scale / edot)])
+        ye_sym = ca.MX.sym("ye", nx + 1)  # in the energy domain, time is a state
+        time_dae = ca.Function(
+            "plant_time",
+            [t_sym, y, z, flat, w],
+            [time_rhs(y, *pieces), none, none, none],
+            ca.dyn_in(),
+            ca.dyn_out(),
+        )
+        energy_dae = ca.Function(
+            "plant_energy",
+            [s_sym, ye_sym, z, flat, w],
+            [energy_rhs(ye_sym[:nx], *pieces), none, none, none],
+            ca.dyn_in(),
+            ca.dyn_out(),
+        )
+        if native.compiler() is not None:
+            time_dae, energy_dae = (native.external(f, jacobian=True) for f in (time_dae, energy_dae))
+        self.nx, self.rtol = nx, rtol
+        self._dae = {"time": time_dae, "energy": energy_dae}
+        self._integrators = {}
+
+    def _integrator(self, kind, budget):
+        import casadi as ca
+
+        key = (kind, int(budget))
+        if key not in self._integrators:
+            grid = np.linspace(0.0, 1.0, SAMPLES_PER_ARC + 1)[1:] if kind == "time" else [1.0]
+            options = {
+                "reltol": self.rtol,
+                "abstol": 1e-11,  # m, m/s, rad, kg: the flight path's scale; rtol rules the others
+                "linear_multistep_method": "adams",
+                "nonlinear_solver_iteration": "functional",
+                "max_num_steps": int(budget),
+            }
+            function = ca.integrator(f"plant_{kind}", "cvodes", self._dae[kind], 0.0, grid, options)
+            self._integrators[key] = FastCall(function)
+        return self._integrators[key]
+
+    def time(self, y0, params, budget):
+        """The states at the arc's samples (nx, :data:`SAMPLES_PER_ARC`)."""
+        return self._integrator("time", budget).outputs(y0, [], params, [], [], [], [])[0]
+
+    def energy(self, y0, params, budget):
+        """``(the state at E_f, the time it took)``."""
+        out = self._integrator("energy", budget).outputs(np.append(y0, 0.0), [], params, [], [], [], [])[0]
+        return out[: self.nx, -1], float(out[self.nx, -1])
+
+
+#: the compiled integrators built in this process, by problem, schedule structure, lags and rtol
+_ARCS = {}
+
+
+def _compiled_arcs(problem, structure, lagged, rtol):
+    key = (problem.symbolic_key(), structure, lagged, rtol)
+    if key[0] is None:
+        return _Arcs(problem, structure, lagged, rtol)
+    if key not in _ARCS:
+        _ARCS[key] = _Arcs(problem, structure, lagged, rtol)
+    return _ARCS[key]
 
 
 def reintegrate(problem, trajectory, max_time_factor=1.5):

@@ -90,7 +90,7 @@ class AscentProblem:
         if self.initial_mass_kg is None:
             self.initial_mass_kg = self.vehicle.initial_mass_kg
         self.dispersion = np.asarray(self.dispersion, float)
-        key = self._symbolic_key()
+        key = self.symbolic_key()
         if key is None or key not in _SYMBOLIC:
             self.dynamics = Dynamics(self.vehicle)
             self._build()
@@ -99,7 +99,7 @@ class AscentProblem:
         else:  # a problem of the same vehicle, limit and target: its functions are these
             self.__dict__.update(_SYMBOLIC[key])
 
-    def _symbolic_key(self):
+    def symbolic_key(self):
         """What the symbolic functions depend on (not the initial state, nor ``p``); None without a key."""
         if self.vehicle_key is None:
             return None
@@ -220,5 +220,5 @@ class AscentProblem:
 
 #: the attributes :meth:`AscentProblem._build` makes, shared by the problems of one symbolic key
 SYMBOLIC_PIECES = ("dynamics", "x_sym", "u_sym", "p_sym", "f", "g", "c", "energy_rate", "w")
-#: the symbolic pieces built in this process, by :meth:`AscentProblem._symbolic_key`
+#: the symbolic pieces built in this process, by :meth:`AscentProblem.symbolic_key`
 _SYMBOLIC = {}

@@ -16,20 +16,8 @@ import numpy as np
 
 from ...model.problem import U_SCALE, X_OFFSET, X_SCALE
 from ...model.trajectory import mapped
-from ..base import within_bounds
 from .smoothed import scaled_samples
 from .smoothing import sigmoid
-
-
-class CorrectedSchedule:
-    """u(E) = the anchor's control plus the plan's change of it, within bounds."""
-
-    def __init__(self, anchor, change, lower, upper):
-        self.anchor, self.change, self.lower, self.upper = anchor, change, lower, upper
-
-    def __call__(self, energy):
-        u = self.anchor.control_at_energy(energy) + self.change.control_at_energy(energy)
-        return within_bounds(u, self.lower, self.upper)
 
 
 class Anchor:

@@ -31,10 +31,11 @@ import numpy as np
 
 from ...model.dynamics import energy, normalised_from_si
 from ...model.problem import U_SCALE, X_OFFSET, X_SCALE
+from ...model.schedule import Schedule
 from ...model.trajectory import Trajectory, interleave, time_along_energy
 from .. import codegen
 from ..base import CycleStatus, GuidanceResult, Health, Status, command_schedule, within_bounds
-from .anchor import Anchor, CorrectedSchedule
+from .anchor import Anchor
 from .compiled import cycle
 from .options import CorrectionOptions
 from .smoothed import COST_SCALE, scaled_samples, smoothed_problem
@@ -250,7 +251,7 @@ class CorrectionGuidance:
         command = command_schedule(plan, within_bounds(plan.control, pr.u_lower, pr.u_upper))
         schedule = None
         if self.anchor is not None:
-            schedule = CorrectedSchedule(self.anchor.trajectory, self._change(), pr.u_lower, pr.u_upper)
+            schedule = Schedule.of(self.anchor.trajectory, self._change(), lower=pr.u_lower, upper=pr.u_upper)
         cycle = STATUS_OF.get(status.message, CycleStatus.NAVIGATION_INVALID)
         health = Health(step_accepted=status.accepted, penalty_weight=status.eta, status=cycle)
         return GuidanceResult(command=command, status=status, health=health, plan=plan, schedule=schedule)

@@ -1,0 +1,117 @@
+"""Generated C, compiled once and loaded back: the machinery the compiled paths share.
+
+CasADi writes C of a function (``casadi.CodeGenerator``); the system's C
+compiler builds a shared library of it; ``casadi.external`` loads it back as
+a function like the one it was generated from. Libraries are cached on disk
+by the hash of the function's serialised form (:data:`CACHE_DIR`), written
+atomically, so that concurrent workers never read half a library.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+#: no contraction into fused multiply-adds: the C must round like CasADi's virtual machine
+CFLAGS = ("-O3", "-ffp-contract=off")
+#: where compiled libraries are kept (``ASCENTGUIDE_CACHE`` overrides it)
+CACHE_DIR = Path(os.environ.get("ASCENTGUIDE_CACHE", Path.home() / ".cache" / "ascentguide")) / "c"
+
+
+def compiler():
+    """The system's C compiler, or None."""
+    return shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+
+
+def require_compiler():
+    """The system's C compiler; RuntimeError if there is none."""
+    cc = compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler (cc, gcc or clang) on PATH")
+    return cc
+
+
+#: the object file of each source compiled in this process, by (path, size, mtime, flags)
+_OBJECTS = {}
+
+
+def compile_objects(sources, flags):
+    """Each C source compiled to a position-independent object beside it, once per process.
+
+    The shared library and the example program of one generated step link
+    the same objects: generated C of the unrolled step takes about a minute
+    to compile at -O3.
+    """
+    cc, objects = require_compiler(), []
+    for source in map(Path, sources):
+        status = source.stat()
+        key = (str(source.resolve()), status.st_size, status.st_mtime_ns, tuple(flags))
+        if key not in _OBJECTS or not Path(_OBJECTS[key]).exists():
+            target = source.with_suffix(".o")
+            subprocess.run([cc, *flags, "-fPIC", "-c", "-o", str(target), str(source)], check=True)
+            _OBJECTS[key] = target
+        objects.append(str(_OBJECTS[key]))
+    return objects
+
+
+def compile_shared(source, flags=CFLAGS, extra=()):
+    """Compile generated C (and the ``extra`` sources) into a shared library next to it; returns its path."""
+    source = Path(source)
+    library = source.with_suffix(".so")
+    objects = compile_objects([source, *extra], flags)
+    subprocess.run([require_compiler(), *flags, "-shared", "-o", str(library), *objects, "-lm"], check=True)
+    return library
+
+
+def text_key(text):
+    """A short hash of ``text``: the name of what is built from it."""
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def cached_file(name, build, cache_dir=None):
+    """``cache/name``, made by ``build(path)`` once, atomically, if it is not there yet."""
+    cache = Path(cache_dir or CACHE_DIR)
+    target = cache / name
+    if not target.exists():
+        cache.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=cache) as tmp:
+            os.replace(build(Path(tmp)), target)
+    return target
+
+
+#: the libraries loaded in this process, by the hash of their function
+_LOADED = {}
+
+
+def external(function, extra=None, cache_dir=None, jacobian=False):
+    """``function`` as generated C, compiled once (cached on disk) and loaded back (``casadi.external``).
+
+    ``extra(tmp)``: more C sources the library needs, written into the build
+    directory ``tmp`` (the vectorised kernels of the guidance's step, say).
+    ``cache_dir``: where the library is kept, :data:`CACHE_DIR` by default.
+    ``jacobian``: the library also holds the function's Jacobian (``jac_`` +
+    its name), so that CasADi can differentiate the loaded function once
+    (an integrator's set-up asks for it).
+    """
+    import casadi as ca  # here: the scenario's check of a compiler needs no CasADi
+
+    key = text_key(function.serialize() + str(cache_dir) + str(jacobian))
+    if key not in _LOADED:
+
+        def build(tmp):
+            cg = ca.CodeGenerator(f"{function.name()}.c")
+            cg.add(function)
+            if jacobian:
+                cg.add(function.jacobian())
+            cg.generate(str(tmp) + "/")
+            sources = extra(tmp) if extra is not None else ()
+            return compile_shared(tmp / f"{function.name()}.c", extra=sources)
+
+        name = f"{function.name()}_{text_key(function.serialize() + str(jacobian))}.so"
+        library = cached_file(name, build, cache_dir)
+        _LOADED[key] = ca.external(function.name(), str(library))
+    return _LOADED[key]

@@ -15,6 +15,7 @@ PACKAGE = Path(__file__).parents[1] / "src" / "ascentguide"
 LAYERS = {
     "version": 0,
     "errors": 0,
+    "native": 0,
     "model": 0,
     "offline": 1,
     "guidance": 2,

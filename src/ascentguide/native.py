@@ -62,7 +62,11 @@ def compile_shared(source, flags=CFLAGS, extra=()):
     """Compile generated C (and the ``extra`` sources) into a shared library next to it; returns its path."""
     source = Path(source)
     library = source.with_suffix(".so")
-    objects = compile_objects([source, *extra], flags)
+    return link_shared(library, compile_objects([source, *extra], flags), flags)
+
+
+def link_shared(library, objects, flags=CFLAGS):
+    """Link compiled ``objects`` into the shared ``library`` (with libm); returns its path."""
     subprocess.run([require_compiler(), *flags, "-shared", "-o", str(library), *objects, "-lm"], check=True)
     return library
 
@@ -87,7 +91,7 @@ def cached_file(name, build, cache_dir=None):
 _LOADED = {}
 
 
-def external(function, extra=None, cache_dir=None, jacobian=False):
+def external(function, extra=None, cache_dir=None, jacobian=False, flags=CFLAGS):
     """``function`` as generated C, compiled once (cached on disk) and loaded back (``casadi.external``).
 
     ``extra(tmp)``: more C sources the library needs, written into the build
@@ -95,11 +99,13 @@ def external(function, extra=None, cache_dir=None, jacobian=False):
     ``cache_dir``: where the library is kept, :data:`CACHE_DIR` by default.
     ``jacobian``: the library also holds the function's Jacobian (``jac_`` +
     its name), so that CasADi can differentiate the loaded function once
-    (an integrator's set-up asks for it).
+    (an integrator's set-up asks for it). ``flags``: the compiler's (a large
+    function compiles in a fraction of the time at -O0 or -O1).
     """
     import casadi as ca  # here: the scenario's check of a compiler needs no CasADi
 
-    key = text_key(function.serialize() + str(cache_dir) + str(jacobian))
+    built = str(jacobian) + repr(tuple(flags))
+    key = text_key(function.serialize() + str(cache_dir) + built)
     if key not in _LOADED:
 
         def build(tmp):
@@ -109,9 +115,11 @@ def external(function, extra=None, cache_dir=None, jacobian=False):
                 cg.add(function.jacobian())
             cg.generate(str(tmp) + "/")
             sources = extra(tmp) if extra is not None else ()
-            return compile_shared(tmp / f"{function.name()}.c", extra=sources)
+            main = tmp / f"{function.name()}.c"
+            objects = compile_objects([main], flags) + compile_objects(sources, CFLAGS)
+            return link_shared(main.with_suffix(".so"), objects, flags)
 
-        name = f"{function.name()}_{text_key(function.serialize() + str(jacobian))}.so"
+        name = f"{function.name()}_{text_key(function.serialize() + built)}.so"
         library = cached_file(name, build, cache_dir)
         _LOADED[key] = ca.external(function.name(), str(library))
     return _LOADED[key]

@@ -7,7 +7,7 @@ record for the histories, and the law's :class:`Health`.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import StrEnum
 from typing import Protocol, runtime_checkable
 
@@ -53,7 +53,7 @@ class Status:
     time_s: dict = field(default_factory=dict)
 
     def as_dict(self):
-        return asdict(self)
+        return {f.name: getattr(self, f.name) for f in fields(self)}  # shallow: asdict deep-copies
 
     def scalars(self):
         """The record's numeric and text scalars, as the flight histories keep them."""

@@ -219,7 +219,7 @@ def write_kernels(kernels, directory):
     return paths
 
 
-def compiled(function, cache_dir=None):
+def compiled(function, cache_dir=None, flags=CFLAGS):
     """``function`` as generated C, compiled once and loaded back (``casadi.external``).
 
     Returns it wrapped in a :class:`~ascentguide.model.dynamics.FastCall`: call
@@ -229,10 +229,11 @@ def compiled(function, cache_dir=None):
     ``cache_dir`` (default :data:`ascentguide.native.CACHE_DIR`), by any
     process. It is written atomically: concurrent workers may compile the
     same function, never read half a library. The
-    :func:`lanes_map` kernels it calls are compiled into it.
+    :func:`lanes_map` kernels it calls are compiled into it. ``flags``: the
+    compiler's for the function itself (the kernels are always -O3).
     """
     kernels = kernels_of(function)
-    return FastCall(external(function, lambda tmp: write_kernels(kernels, tmp), cache_dir))
+    return FastCall(external(function, lambda tmp: write_kernels(kernels, tmp), cache_dir, flags=flags))
 
 
 def load_step(library):

@@ -116,7 +116,8 @@ class LandingPredictor:
         key = (signature, step_s, horizon_s, tuple(scale), backend)
         if signature is None or key not in _BUILT:
             function = landing_function(problem, step_s, horizon_s, tuple(scale))
-            _BUILT[key] = codegen.compiled(function) if backend == "c" else FastCall(function)
+            flags = ("-O1", "-ffp-contract=off")  # compiles in a third of -O3's time
+            _BUILT[key] = codegen.compiled(function, flags=flags) if backend == "c" else FastCall(function)
         self._function = _BUILT[key]
         self.lower = np.asarray(problem.u_lower, float)
         self.upper = np.asarray(problem.u_upper, float)

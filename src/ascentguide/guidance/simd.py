@@ -164,6 +164,10 @@ int {name}_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casad
 """
 
 
+class Unvectorisable(ValueError):
+    """A function the kernel emitter cannot write (an operation it does not know, sparse arguments)."""
+
+
 def _dense_sparsity(rows, cols):
     """CasADi's compressed-column pattern of a dense ``rows x cols`` matrix."""
     return [rows, cols, *range(0, rows * cols + 1, rows), *(list(range(rows)) * cols)]
@@ -214,7 +218,7 @@ def _body(function, n, strides, signature, whole=None):
         elif op in _PER_LANE:
             line = each + f"w[{o[0]}][j] = {_PER_LANE[op].format(*[x + '[j]' for x in v])};"
         else:
-            raise ValueError(f"lanes_source: CasADi operation {op} is not supported")
+            raise Unvectorisable(f"lanes_source: CasADi operation {op} is not supported")
         lines.append("  " + line)
     return lines + ["}"]
 
@@ -236,7 +240,7 @@ def lanes_source(function, name, n, shared=(), exact=False, windows=None):
     patterns = [function.sparsity_in(i) for i in range(function.n_in())]
     patterns += [function.sparsity_out(i) for i in range(function.n_out())]
     if not all(sp.is_dense() for sp in patterns):
-        raise ValueError(f"lanes_source needs dense inputs and outputs; {function.name()} has sparse ones")
+        raise Unvectorisable(f"lanes_source needs dense inputs and outputs; {function.name()}'s are sparse")
     strides = [0 if i in shared else windows.get(i, function.nnz_in(i)) for i in range(function.n_in())]
     lines = _body(function, n, strides, f"AG_CLONES static void {name}_block")
     if not exact:

@@ -7,7 +7,7 @@ vector.
 
 A command given as data (a :class:`~.schedule.Schedule`) is flown in
 compiled code: SUNDIALS' CVODES (Adams, rtol 1e-10) through CasADi, on a
-right-hand side generated as C with the schedule's numbers as parameters;
+CasADi right-hand side with the schedule's numbers as parameters;
 the arc's samples are :data:`SAMPLES_PER_ARC` equal steps in time, and the
 last piece before E_f is integrated in the energy domain (eq. 7 divided by
 dE/dt), so that the flight ends exactly at E_f. A ground or structural-q
@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .. import native
 from .atmosphere import atmosphere_function
 from .dynamics import FastCall, energy_of_si, si_from_normalised
 from .schedule import Schedule, table_expression
@@ -302,7 +301,9 @@ class _Arcs:
             u = ca.vertcat(ca.if_else(tau_a > 0, y[4], command[0]), ca.if_else(tau_t > 0, y[5], command[1]))
             rates = ca.vertcat(rate_a, rate_t)
         ydot = ca.vertcat(problem.dynamics.time_si(x, u, sheared), rates)
-        edot = ca.jtimes(e, x, ydot[:4])  # dE/dt along the flight
+        xs = ca.MX.sym("x", 4)
+        gradient = ca.Function("dE_dx", [xs], [ca.gradient(energy_of_si(xs[0], xs[1]), xs)])
+        edot = ca.dot(gradient(x), ydot[:4])  # dE/dt along the flight
         scale = ca.MX.sym("scale")  # the arc's duration, or the energy left to E_f
         params = [schedule, p, shear, act, scale]
         none = ca.MX(0, 1)
@@ -330,8 +331,9 @@ class _Arcs:
             ca.dyn_in(),
             ca.dyn_out(),
         )
-        if native.compiler() is not None:
-            time_dae, energy_dae = (native.external(f, jacobian=True) for f in (time_dae, energy_dae))
+        # Evaluated by CasADi's virtual machine: compiled, they took 5 to 10 s each to build (with
+        # the Jacobian CVODES' set-up asks for) for a flight 1.5 times faster (0.19 s against 0.28 s
+        # of plant in a case-1 flight), and every schedule structure needs its own.
         self.nx, self.rtol = nx, rtol
         self._dae = {"time": time_dae, "energy": energy_dae}
         self._integrators = {}

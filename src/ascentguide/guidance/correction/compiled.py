@@ -21,11 +21,15 @@ from ...model.dynamics import FastCall
 from ...model.problem import U_SCALE, X_OFFSET, X_SCALE
 from ...model.trajectory import TIME_UNIT_S, interleave, simpson, simpson_first_half
 from .. import codegen
+from ..simd import Unvectorisable
 from .tpbvp import plain_map
 
 #: names of the cycle function's inputs and outputs
 CYCLE_INPUTS = ("Z", "Wp", "Lam", "z_c", "p", "s", "eta_prev", "tilt", "shift", "fault")
 CYCLE_OUTPUTS = ("Z_new", "Wp_new", "Lam_new", "stats", "q_ratio", "time_s")
+#: the cycle's C is large: -O0 compiles it in 13 s (-O3: 91 s) and runs it in 0.3 ms (about 0.1 at -O3), a
+#: small part of a cycle's Python around it; the take-away step of ``codegen`` is built at -O3
+CYCLE_CFLAGS = ("-O0", "-ffp-contract=off")
 #: the backends of :func:`cycle`
 BACKENDS = ("auto", "c", "casadi")
 
@@ -92,7 +96,11 @@ def cycle(smoothed, problem, options, backend="auto"):
     key = (problem.signature(), repr(options), backend)
     if key[0] is None or key not in _CYCLES:
         if backend == "c":
-            _CYCLES[key] = codegen.compiled(cycle_function(smoothed, problem, options, codegen.lanes_map))
+            try:
+                function = cycle_function(smoothed, problem, options, codegen.lanes_map)
+            except Unvectorisable:  # a vehicle model the kernels cannot write: CasADi's own map, in C
+                function = cycle_function(smoothed, problem, options)
+            _CYCLES[key] = codegen.compiled(function, flags=CYCLE_CFLAGS)
         else:
             _CYCLES[key] = FastCall(cycle_function(smoothed, problem, options))
     return _CYCLES.pop(key) if key[0] is None else _CYCLES[key]

@@ -1,0 +1,101 @@
+"""The compiled truth plant (CVODES on generated C) against SciPy's DOP853 on the same right-hand side."""
+
+import numpy as np
+import pytest
+
+from ascentguide import assemble
+from ascentguide.guidance.base import bounded
+from ascentguide.model.dynamics import si_from_normalised
+from ascentguide.model.plant import Actuators, Plant
+from ascentguide.model.schedule import Schedule
+from ascentguide.scenario import load_scenario
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def setup():
+    scenario = load_scenario()
+    nominal = assemble.problem(scenario)
+    reference = assemble.solve_reference(scenario).trajectory
+    return scenario, nominal, reference
+
+
+def _fly(plant, x, command, arc_s=0.3):
+    """Arcs of ``arc_s`` to E_f, as the closed loop flies them."""
+    t = 0.0
+    for _ in range(3000):
+        arc = plant.propagate(x, t, arc_s, command)
+        x, t = arc.final, float(arc.t_s[-1])
+        if arc.reached_final_energy or arc.stopped:
+            return arc, t
+    raise AssertionError("E_f not reached")
+
+
+@pytest.mark.parametrize("case", ["case1", "case2", "case3", "case4", "case5"])
+def test_compiled_plant_lands_where_dop853_does(setup, case):
+    # Table 2's cases flown open loop on the off-line reference's schedule, in 0.3 s arcs,
+    # both at rtol 1e-10: the final states at E_f agree within 0.1 m, 1e-3 m/s and 1e-5 deg
+    # (issue 28's bounds; measured on case 1: 1.7 mm, 8e-6 m/s, 2.9e-6 deg).
+    scenario, nominal, reference = setup
+    truth = assemble.problem(scenario, case)
+    x0 = si_from_normalised(truth.vehicle, truth.x0)
+    schedule = Schedule.of(reference, lower=nominal.u_lower, upper=nominal.u_upper)
+    compiled, t_c = _fly(Plant(truth), x0, schedule)
+    scipy, t_s = _fly(Plant(truth, compiled=False), x0, schedule)
+    assert compiled.reached_final_energy and scipy.reached_final_energy
+    d = compiled.final - scipy.final
+    assert abs(d[0]) < 0.1 and abs(d[1]) < 1e-3 and abs(np.degrees(d[2])) < 1e-5
+    assert abs(t_c - t_s) < 1e-3  # s
+    e = [Plant(truth).energy(x) for x in (compiled.final, scipy.final)]
+    assert e[0] == pytest.approx(truth.ef, abs=1e-12) and e[1] == pytest.approx(truth.ef, abs=1e-12)
+
+
+def test_schedules_are_the_functions_they_replace_to_the_bit(setup):
+    # A Schedule called from Python gives what the closures it replaced gave: the reference's
+    # controls within bounds (bounded), and the sum of two trajectories' controls, at 400
+    # energies from below the grid to above it.
+    _, nominal, reference = setup
+    lo, hi = nominal.u_lower, nominal.u_upper
+    closure = bounded(reference.control_at_energy, lo, hi)
+    one = Schedule.of(reference, lower=lo, upper=hi)
+    two = Schedule.of(reference, reference, lower=lo, upper=hi)
+    for e in np.linspace(reference.energy[0] - 0.01, reference.energy[-1] + 0.01, 400):
+        assert np.array_equal(one(e), closure(e))
+        u = reference.control_at_energy(e)
+        assert np.array_equal(two(e), np.clip(u + u, lo, hi))
+
+
+def test_compiled_plant_stops_on_a_structural_q_like_dop853(setup):
+    # Engine off, diving at -30 deg from 20 km at 1000 m/s: q passes 3 q_max before the
+    # ground. Both integrators stop for that reason, at times within 0.02 s (the compiled
+    # plant locates it between samples 0.075 s apart by linear interpolation).
+    _, nominal, _ = setup
+    dead = assemble.problem(load_scenario())
+    dead.dispersion = np.array([1.0, 1.0, 1.0, 0.0])
+    x0 = np.array([20_000.0, 1_000.0, np.radians(-30.0), 100_000.0])
+    schedule = Schedule.constant_command((0.0, 0.0), nominal.u_lower, nominal.u_upper)
+    a = Plant(dead).propagate(x0, 0.0, 60.0, schedule)
+    b = Plant(dead, compiled=False).propagate(x0, 0.0, 60.0, schedule)
+    assert a.stopped == b.stopped and "structural" in a.stopped
+    assert abs(a.t_s[-1] - b.t_s[-1]) < 0.02
+
+
+def test_compiled_actuator_lags_agree_with_dop853(setup):
+    # Lagged alpha (0.3 s, 5 deg/s) and throttle (0.5 s) over 20 s of the reference's
+    # schedule: the compiled plant's states and true controls agree with DOP853's to
+    # 1 mm, 1e-5 m/s and 1e-7 rad (rtol 1e-10 both).
+    scenario, nominal, reference = setup
+    lags = Actuators(0.3, np.radians(5.0), 0.5)
+    x0 = si_from_normalised(nominal.vehicle, nominal.x0)
+    schedule = Schedule.of(reference, lower=nominal.u_lower, upper=nominal.u_upper)
+    ends = []
+    for compiled in (True, False):
+        plant, x, t = Plant(nominal, actuators=lags, compiled=compiled), x0, 0.0
+        for _ in range(67):
+            arc = plant.propagate(x, t, 0.3, schedule)
+            x, t = arc.final, float(arc.t_s[-1])
+        ends.append((x, plant.controls))
+    (xa, ua), (xb, ub) = ends
+    assert abs(xa[0] - xb[0]) < 1e-3 and abs(xa[1] - xb[1]) < 1e-5 and abs(xa[2] - xb[2]) < 1e-7
+    assert np.max(np.abs(ua - ub)) < 1e-7

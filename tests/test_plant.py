@@ -66,18 +66,20 @@ def test_schedules_are_the_functions_they_replace_to_the_bit(setup):
         assert np.array_equal(two(e), np.clip(u + u, lo, hi))
 
 
-def test_compiled_plant_stops_on_a_structural_q_like_dop853(setup):
-    # Engine off, diving at -30 deg from 20 km at 1000 m/s: q passes 3 q_max before the
-    # ground. Both integrators stop for that reason, at times within 0.02 s (the compiled
-    # plant locates it between samples 0.075 s apart by linear interpolation).
+@pytest.mark.parametrize("speed_mps, stop", [(1_000.0, "hit the ground"), (2_000.0, "structural")])
+def test_compiled_plant_stops_like_dop853(setup, speed_mps, stop):
+    # Engine off, diving at -30 deg from 20 km: at 1000 m/s the vehicle reaches the ground,
+    # at 2000 m/s q passes 3 q_max first. Both integrators stop for that reason, at times
+    # within 0.02 s (the compiled plant locates the stop between samples 0.075 s apart by
+    # linear interpolation, DOP853 by its event function).
     _, nominal, _ = setup
     dead = assemble.problem(load_scenario())
     dead.dispersion = np.array([1.0, 1.0, 1.0, 0.0])
-    x0 = np.array([20_000.0, 1_000.0, np.radians(-30.0), 100_000.0])
+    x0 = np.array([20_000.0, speed_mps, np.radians(-30.0), 100_000.0])
     schedule = Schedule.constant_command((0.0, 0.0), nominal.u_lower, nominal.u_upper)
     a = Plant(dead).propagate(x0, 0.0, 60.0, schedule)
     b = Plant(dead, compiled=False).propagate(x0, 0.0, 60.0, schedule)
-    assert a.stopped == b.stopped and "structural" in a.stopped
+    assert a.stopped == b.stopped and stop in a.stopped
     assert abs(a.t_s[-1] - b.t_s[-1]) < 0.02
 
 

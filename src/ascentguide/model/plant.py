@@ -8,7 +8,7 @@ vector.
 A command given as data (a :class:`~.schedule.Schedule`) is flown in
 compiled code: SUNDIALS' CVODES (Adams, rtol 1e-10) through CasADi, on a
 CasADi right-hand side with the schedule's numbers as parameters;
-the arc's samples are :data:`SAMPLES_PER_ARC` equal steps in time, and the
+the arc's samples are equal steps in time (:data:`SAMPLE_SPACING_S` at most), and the
 last piece before E_f is integrated in the energy domain (eq. 7 divided by
 dE/dt), so that the flight ends exactly at E_f. A ground or structural-q
 stop is located between samples by linear interpolation. Any other
@@ -33,7 +33,7 @@ STRUCTURAL_Q_FACTOR = 3.0  # a flight beyond this many times q_max has broken th
 CALLS_PER_SECOND = 20_000  # right-hand-side budget per second flown: a stiff, lost flight stops
 MIN_CALLS_PER_ARC = 1_000  # the budget of a short arc (a normal 0.3 s arc takes about 100)
 SHEAR_BASE_ALTITUDE_M = 20_000.0  # where a density shear leaves the density scale unchanged
-SAMPLES_PER_ARC = 4  # samples of a compiled arc, equal steps in time
+SAMPLE_SPACING_S = 0.075  # the samples of a compiled arc: equal steps in time, at most this far apart
 
 
 def shear_factor(altitude_m, per_km):
@@ -143,7 +143,7 @@ class Plant:
             Dense samples at the integrator's steps; the last one is exactly at
             E = E_f when ``reached_final_energy``.
         """
-        if isinstance(command, Schedule) and self.compiled:
+        if isinstance(command, Schedule) and self.compiled and command.structure is not None:
             return self._propagate_compiled(x_si, t0_s, duration_s, command)
         p = self.dispersion
         rhs = self._rhs
@@ -239,12 +239,13 @@ class Plant:
         taus = (act.alpha_time_constant_s, act.alpha_rate_limit_rad_s, act.throttle_time_constant_s)
         base = np.concatenate([schedule.parameters(), self.dispersion, [self.density_shear_per_km], taus])
         budget = max(MIN_CALLS_PER_ARC, CALLS_PER_SECOND * duration_s)
+        samples = max(1, int(np.ceil(duration_s / SAMPLE_SPACING_S - 1e-9)))
         try:
-            ys = arcs.time(y0, np.append(base, duration_s), budget)
+            ys = arcs.time(y0, np.append(base, duration_s), budget, samples)
         except RuntimeError as exc:
             raise RuntimeError(f"plant integration failed: {exc}".splitlines()[0]) from None
         ys = np.column_stack([y0, ys])
-        t = t0_s + duration_s * np.linspace(0.0, 1.0, SAMPLES_PER_ARC + 1)
+        t = t0_s + duration_s * np.linspace(0.0, 1.0, samples + 1)
         reached, stopped = False, ""
         q_limit = STRUCTURAL_Q_FACTOR * self.problem.q_max_pa
         for k in range(1, ys.shape[1]):
@@ -338,12 +339,12 @@ class _Arcs:
         self._dae = {"time": time_dae, "energy": energy_dae}
         self._integrators = {}
 
-    def _integrator(self, kind, budget):
+    def _integrator(self, kind, budget, samples=1):
         import casadi as ca
 
-        key = (kind, int(budget))
+        key = (kind, int(budget), samples)
         if key not in self._integrators:
-            grid = np.linspace(0.0, 1.0, SAMPLES_PER_ARC + 1)[1:] if kind == "time" else [1.0]
+            grid = np.linspace(0.0, 1.0, samples + 1)[1:]
             options = {
                 "reltol": self.rtol,
                 "abstol": 1e-11,  # m, m/s, rad, kg: the flight path's scale; rtol rules the others
@@ -355,9 +356,9 @@ class _Arcs:
             self._integrators[key] = FastCall(function)
         return self._integrators[key]
 
-    def time(self, y0, params, budget):
-        """The states at the arc's samples (nx, :data:`SAMPLES_PER_ARC`)."""
-        return self._integrator("time", budget).outputs(y0, [], params, [], [], [], [])[0]
+    def time(self, y0, params, budget, samples):
+        """The states at the arc's ``samples`` equal steps in time, shape (nx, samples)."""
+        return self._integrator("time", budget, samples).outputs(y0, [], params, [], [], [], [])[0]
 
     def energy(self, y0, params, budget):
         """``(the state at E_f, the time it took)``."""

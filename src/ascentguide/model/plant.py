@@ -240,10 +240,7 @@ class Plant:
         base = np.concatenate([schedule.parameters(), self.dispersion, [self.density_shear_per_km], taus])
         budget = max(MIN_CALLS_PER_ARC, CALLS_PER_SECOND * duration_s)
         samples = max(1, int(np.ceil(duration_s / SAMPLE_SPACING_S - 1e-9)))
-        try:
-            ys = arcs.time(y0, np.append(base, duration_s), budget, samples)
-        except RuntimeError as exc:
-            raise RuntimeError(f"plant integration failed: {exc}".splitlines()[0]) from None
+        ys = arcs.time(y0, np.append(base, duration_s), budget, samples)
         ys = np.column_stack([y0, ys])
         t = t0_s + duration_s * np.linspace(0.0, 1.0, samples + 1)
         reached, stopped = False, ""
@@ -252,10 +249,7 @@ class Plant:
             e_k = self.energy(ys[:, k])
             if e_k >= self.final_energy:  # the last piece in the energy domain, to E_f exactly
                 span = self.final_energy - self.energy(ys[:, k - 1])
-                try:
-                    y_f, dt = arcs.energy(ys[:, k - 1], np.append(base, span), budget)
-                except RuntimeError as exc:
-                    raise RuntimeError(f"plant integration failed: {exc}".splitlines()[0]) from None
+                y_f, dt = arcs.energy(ys[:, k - 1], np.append(base, span), budget)
                 ys, t, reached = np.column_stack([ys[:, :k], y_f]), np.append(t[:k], t[k - 1] + dt), True
                 break
             margins = (ys[0, k], q_limit - self.dynamic_pressure_pa(ys[:, k]))
@@ -356,13 +350,20 @@ class _Arcs:
             self._integrators[key] = FastCall(function)
         return self._integrators[key]
 
+    def _run(self, integrator, y0, params):
+        """The integrator's states at its grid; CVODES' failure as a one-line RuntimeError."""
+        try:
+            return integrator.outputs(y0, [], params, [], [], [], [])[0]
+        except RuntimeError as exc:
+            raise RuntimeError(f"plant integration failed: {exc}".splitlines()[0]) from None
+
     def time(self, y0, params, budget, samples):
         """The states at the arc's ``samples`` equal steps in time, shape (nx, samples)."""
-        return self._integrator("time", budget, samples).outputs(y0, [], params, [], [], [], [])[0]
+        return self._run(self._integrator("time", budget, samples), y0, params)
 
     def energy(self, y0, params, budget):
         """``(the state at E_f, the time it took)``."""
-        out = self._integrator("energy", budget).outputs(np.append(y0, 0.0), [], params, [], [], [], [])[0]
+        out = self._run(self._integrator("energy", budget), np.append(y0, 0.0), params)
         return out[: self.nx, -1], float(out[self.nx, -1])
 
 

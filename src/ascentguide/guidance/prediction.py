@@ -19,8 +19,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..model.constants import EARTH_RADIUS_M, VELOCITY_UNIT_MPS
-from ..model.dynamics import FastCall
+from ..model.dynamics import FastCall, energy_of_si, rk4_step
 from . import codegen
 
 #: how many energies the schedule taken over is sampled at, uniform on [e0, E_f]
@@ -31,7 +30,7 @@ LANDING_OUTPUTS = ("miss", "reached", "jacobian")
 
 
 def _energy(x):
-    return (x[1] / VELOCITY_UNIT_MPS) ** 2 / 2 - 1 / (1.0 + x[0] / EARTH_RADIUS_M)
+    return energy_of_si(x[0], x[1])
 
 
 def landing_function(problem, step_s, horizon_s, scale, samples=SAMPLES):
@@ -58,11 +57,7 @@ def landing_function(problem, step_s, horizon_s, scale, samples=SAMPLES):
     # one step of the carry [x (4), e, done, reached, end (2)]
     carry = ca.MX.sym("carry", 9)
     xk, ek, done, end = carry[:4], carry[4], carry[5], carry[7:9]
-    k1 = f(xk)
-    k2 = f(xk + 0.5 * step_s * k1)
-    k3 = f(xk + 0.5 * step_s * k2)
-    k4 = f(xk + step_s * k3)
-    x_new = xk + step_s / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x_new = rk4_step(f, xk, step_s)
     e_new = _energy(x_new)
     w = (ef - ek) / (e_new - ek)
     crossed = ca.vertcat(x_new, e_new, 1, 1, (1 - w) * xk[[0, 2]] + w * x_new[[0, 2]])

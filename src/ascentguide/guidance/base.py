@@ -13,7 +13,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..model.schedule import Schedule
+from ..model.schedule import Schedule, clip_scalar
 from ..model.trajectory import Trajectory
 
 
@@ -122,13 +122,10 @@ def bounded(schedule, lower, upper):
     if same_bounds and np.array_equal(schedule.upper, upper):
         return schedule
     lo0, lo1, hi0, hi1 = float(lower[0]), float(lower[1]), float(upper[0]), float(upper[1])
-    mid0, mid1 = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1)
 
     def command(energy):
         a, t = schedule(energy)
-        a = mid0 if a != a else (lo0 if a < lo0 else (hi0 if a > hi0 else a))
-        t = mid1 if t != t else (lo1 if t < lo1 else (hi1 if t > hi1 else t))
-        return np.array((a, t))
+        return np.array((clip_scalar(a, lo0, hi0), clip_scalar(t, lo1, hi1)))
 
     return command
 

@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 
-def _clip(a, lo, hi):
+def clip_scalar(a, lo, hi):
     """Scalar clip to [lo, hi]; a NaN becomes the middle."""
     return 0.5 * (lo + hi) if a != a else (lo if a < lo else (hi if a > hi else a))
 
@@ -59,11 +59,11 @@ class Schedule:
             u = table.control_at_energy(energy)
             a, t = a + u[0], t + u[1]
         lo, hi = self.lower, self.upper
-        a, t = _clip(a, lo[0], hi[0]), _clip(t, lo[1], hi[1])
+        a, t = clip_scalar(a, lo[0], hi[0]), clip_scalar(t, lo[1], hi[1])
         if self.change is not None:
             e0, ef, a0, a1, dt = self.change
             w = min(max((energy - e0) / (ef - e0), 0.0), 1.0)
-            a, t = _clip(a + (a0 + (a1 - a0) * w), lo[0], hi[0]), _clip(t + dt, lo[1], hi[1])
+            a, t = clip_scalar(a + (a0 + (a1 - a0) * w), lo[0], hi[0]), clip_scalar(t + dt, lo[1], hi[1])
         return np.array((a, t))
 
     @classmethod

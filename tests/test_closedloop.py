@@ -164,22 +164,47 @@ def test_a_plant_that_gives_up_ends_the_flight_on_record(setup, monkeypatch):
     # A vehicle lost far off its path can make the adaptive integrator give up
     # (it did in a study of unrobust variants). The flight must end there with
     # its record and the reason, not raise: the fifth arc fails here.
+    # The truth is the first plant built (the guidance's predictions have their own).
     scenario, nominal, reference = setup
-    calls = {"n": 0}
-    original = Plant.propagate
+    calls, plants = {"n": 0}, []
+    original, built = Plant.propagate, Plant.__init__
+
+    def recorded(self, *args, **kwargs):
+        plants.append(self)
+        built(self, *args, **kwargs)
 
     def failing(self, *args, **kwargs):
-        calls["n"] += 1
-        if calls["n"] == 5:
+        calls["n"] += self is plants[0]
+        if self is plants[0] and calls["n"] == 5:
             raise RuntimeError("plant integration failed: Required step size is less than spacing")
         return original(self, *args, **kwargs)
 
+    monkeypatch.setattr(Plant, "__init__", recorded)
     monkeypatch.setattr(Plant, "propagate", failing)
     flight = fly(nominal, nominal, TrackingGuidance(nominal, reference), _initial(reference))
     assert not flight.reached_final_energy
     assert "Required step size" in flight.failure
     assert len(flight.t_s) == len(flight.x_si) == len(flight.command)
     assert flight.t_s[-1] == pytest.approx(4 * 0.3)
+
+
+def test_a_prediction_that_gives_up_is_a_cycle_without_it(setup, monkeypatch):
+    # The guidance's own predictions (the estimator's, the latency's) integrate the model;
+    # where that integrator gives up, the cycle plans from the navigated state and the
+    # flight goes on: every prediction fails here and case 4's flight still lands.
+    scenario, nominal, reference = setup
+    original = Plant.propagate
+    truth = assemble.problem(scenario, "case4")
+
+    def failing(self, *args, **kwargs):
+        if self.problem is not truth:
+            raise RuntimeError("plant integration failed: Required step size is less than spacing")
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Plant, "propagate", failing)
+    law = TrackingGuidance(nominal, reference)
+    flight = fly(truth, nominal, law, _initial(reference))
+    assert flight.reached_final_energy and not flight.failure
 
 
 def test_anchored_nominal_flight_keeps_most_of_the_offline_optimum(setup):

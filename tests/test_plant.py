@@ -1,5 +1,7 @@
 """The compiled truth plant (CVODES on generated C) against SciPy's DOP853 on the same right-hand side."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -64,6 +66,28 @@ def test_schedules_are_the_functions_they_replace_to_the_bit(setup):
         assert np.array_equal(one(e), closure(e))
         u = reference.control_at_energy(e)
         assert np.array_equal(two(e), np.clip(u + u, lo, hi))
+
+
+def test_a_schedule_sampled_at_many_energies_is_its_calls_to_the_bit(setup):
+    # Schedule.at (vectorised, what the end game and the flight record use) against calling the
+    # schedule at each energy: one table, two tables with a change, a constant, and a NaN table
+    # point (the bounds' middle), at 300 energies beyond the grid at both ends.
+    _, nominal, reference = setup
+    lo, hi = nominal.u_lower, nominal.u_upper
+    energies = np.linspace(reference.energy[0] - 0.01, reference.energy[-1] + 0.01, 300)
+    control = reference.control.copy()
+    control[7] = np.nan
+    nan = dataclasses.replace(reference, control=control)
+    schedules = [
+        Schedule.of(reference, lower=lo, upper=hi),
+        Schedule.of(reference, reference, lower=lo, upper=hi).changed(
+            energies[40], energies[250], 0.01, -0.02, 0.1
+        ),
+        Schedule.constant_command((0.02, 0.7), lo, hi),
+        Schedule.of(nan, lower=lo, upper=hi),
+    ]
+    for schedule in schedules:
+        assert np.array_equal(schedule.at(energies), np.array([schedule(e) for e in energies]))
 
 
 @pytest.mark.parametrize("speed_mps, stop", [(1_000.0, "hit the ground"), (2_000.0, "structural")])

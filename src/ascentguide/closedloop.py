@@ -39,11 +39,10 @@ from .model.dynamics import (
     energy,
     energy_of_si,
     normalised_from_si,
-    rk4_step,
     si_from_normalised,
 )
 from .model.plant import RTOL, Plant
-from .model.schedule import Schedule
+from .model.schedule import Schedule, sample
 
 
 @dataclass
@@ -227,20 +226,6 @@ class Flight:
         return np.array([c["wall_ms"] for c in self.cycles])
 
 
-def predict(problem, x_si, duration_s, command, dispersion=None, steps=3):
-    """The guidance model's state after flying ``command(E)`` for ``duration_s`` (RK4)."""
-    rhs = problem.dynamics.time_si_fast
-    p = problem.dispersion if dispersion is None else dispersion
-
-    def f(x):
-        return rhs(x, command(energy_of_si(x[0], x[1])), p)
-
-    x, h = np.asarray(x_si, float), duration_s / steps
-    for _ in range(steps):
-        x = rk4_step(f, x, h)
-    return x
-
-
 def energy_rate(problem, x_si, command, dispersion=None):
     """dE/dt (normalised energy per second) of the guidance model at ``x_si`` (eq. 9)."""
     p = problem.dispersion if dispersion is None else dispersion
@@ -353,7 +338,7 @@ def fly(
         wall["plant"] += time.perf_counter() - w0
         ts.append(arc.t_s[1:])
         xs.append(arc.x_si[:, 1:])
-        us.append(np.array([active(energy_of_si(*xi[:2])) for xi in arc.x_si[:, 1:].T]).reshape(-1, 2))
+        us.append(sample(active, energy_of_si(arc.x_si[0, 1:], arc.x_si[1, 1:])))
         t, x = float(arc.t_s[-1]), arc.final
         e_new = energy_of_si(x[0], x[1])
         if progress is not None:
@@ -400,9 +385,19 @@ class _Guided:
         self.air_data = None  # true state -> measured q (Pa), when the vehicle has air data
         self.air_data_std = 0.0  # its relative noise
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
-        #: the estimator's one-cycle prediction, integrated as the plant is (its dispersion set each cycle)
-        self.predictor = Plant(model, compiled=options.plant_integrator == "cvodes") if estimator else None
+        #: the model's one-cycle predictions (the estimator's, the latency's), integrated as the plant
+        #: is; its dispersion is set before each
+        self.predictor = Plant(model, compiled=options.plant_integrator == "cvodes")
         self.in_end_game = False
+
+    def predicted(self, x_si, t, command, dispersion):
+        """The model's state one cycle after ``x_si`` under ``command`` and ``dispersion``;
+        None where its integrator gives up (the cycle then goes on without the prediction)."""
+        self.predictor.dispersion = np.array(dispersion, float)
+        try:
+            return self.predictor.propagate(x_si, t, self.o.cycle_s, command).final
+        except RuntimeError:
+            return None
 
     def stalling(self, x, t, measure, frozen):
         """True when the navigated energy has not risen over the last ``recovery_after_s``.
@@ -422,7 +417,8 @@ class _Guided:
         if len(window) < 3 or window[-1][0] - window[0][0] < self.o.recovery_after_s - 1e-9:
             return False
         times, values = np.array(window).T
-        return np.polyfit(times - times[0], values, 1)[0] <= 0.0
+        centred = times - times.mean()  # the least-squares slope has the sign of this sum
+        return float(centred @ (values - values.mean())) <= 0.0
 
     def time_to_go(self, x, active):
         """The model's time to go (s) from the true state ``x`` under the command in force."""
@@ -476,17 +472,18 @@ class _Guided:
             before, flown = self.previous
             # Integrated as the plant is: an RK4 prediction's error where the plan's alpha leaves
             # its bound (1.35e-7 rad in a cycle, above the estimator's floor) was taken for drag.
-            self.predictor.dispersion = np.asarray(self.estimator.p, float).copy()
-            expected = self.predictor.propagate(before, t, o.cycle_s, flown).final
-            p_estimate = self.estimator.update(before, nav, o.cycle_s, flown, expected)
-            self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
-            # an anchored law keeps its anchor until the estimate departs from the nominal model
-            self.law.set_model_dispersion(self.p_model, keep_anchor=not self.estimator.departed)
+            expected = self.predicted(before, t, flown, self.estimator.p)
+            if expected is not None:
+                p_estimate = self.estimator.update(before, nav, o.cycle_s, flown, expected)
+                self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
+                # an anchored law keeps its anchor until the estimate departs from the nominal model
+                self.law.set_model_dispersion(self.p_model, keep_anchor=not self.estimator.departed)
         if self.air_data is not None:
             self._density_from_air_data(x, nav)
         solve_from = nav
-        if o.latency_cycles == 1:
-            solve_from = predict(model, nav, o.cycle_s, active, self.p_model)
+        if o.latency_cycles == 1:  # where the vehicle will be when the command is flown
+            solve_from = self.predicted(nav, t, active, self.p_model)
+            solve_from = nav if solve_from is None else solve_from
         wall["prediction"] += time.perf_counter() - w0
         if self.in_end_game:
             return False, self._end_game_cycle(solve_from, active, record, wall)

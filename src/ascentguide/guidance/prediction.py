@@ -20,6 +20,7 @@ import casadi as ca
 import numpy as np
 
 from ..model.dynamics import FastCall, energy_of_si, rk4_step
+from ..model.schedule import sample
 from . import codegen
 
 #: how many energies the schedule taken over is sampled at, uniform on [e0, E_f]
@@ -121,7 +122,7 @@ class LandingPredictor:
     def take(self, base, e0):
         """Sample the schedule ``base`` (u(E)) on [e0, E_f] for the predictions from ``e0``."""
         energies = np.linspace(e0, self.problem.ef, SAMPLES)
-        self.base = np.ravel([np.asarray(base(e), float) for e in energies])
+        self.base = np.ravel(sample(base, energies))
         self.e0 = float(e0)
 
     def miss(self, x_si, dispersion, theta):

@@ -66,6 +66,20 @@ class Schedule:
             a, t = clip_scalar(a + (a0 + (a1 - a0) * w), lo[0], hi[0]), clip_scalar(t + dt, lo[1], hi[1])
         return np.array((a, t))
 
+    def at(self, energies):
+        """The command at each of ``energies``, shape (n, 2): calling it at each, vectorised, to the bit."""
+        e = np.asarray(energies, float)
+        u = np.tile(np.asarray(self.constant, float), (e.size, 1))
+        for table in self.tables:
+            u = u + table.control_at(e)
+        lo, hi = np.asarray(self.lower), np.asarray(self.upper)
+        u = _clip_array(u, lo, hi)
+        if self.change is not None:
+            e0, ef, a0, a1, dt = self.change
+            w = np.clip((e - e0) / (ef - e0), 0.0, 1.0)
+            u = _clip_array(u + np.stack([a0 + (a1 - a0) * w, np.full(e.size, dt)], axis=-1), lo, hi)
+        return u
+
     @classmethod
     def of(cls, *trajectories, lower, upper):
         """The sum of trajectories' controls, within bounds."""
@@ -92,10 +106,8 @@ class Schedule:
 
         None if a table's grid is not uniform in energy (it is then flown as a Python function).
         """
-        for t in self.tables:
-            steps = np.diff(t.energy)
-            if not np.allclose(steps, steps[0], rtol=1e-9, atol=0.0):
-                return None
+        if not all(t.uniform_grid for t in self.tables):
+            return None
         return tuple((len(t.energy), bool(t.midpoints)) for t in self.tables), self.change is not None
 
     def parameters(self):
@@ -103,6 +115,19 @@ class Schedule:
         parts = [np.concatenate([t.energy[[0, -1]], np.ravel(t.control)]) for t in self.tables]
         change = self.change if self.change is not None else ()
         return np.concatenate([*parts, self.constant, self.lower, self.upper, change])
+
+
+def sample(command, energies):
+    """A command ``u(E)`` at each of ``energies``, shape (n, 2): a :class:`Schedule` vectorised, any
+    other callable point by point."""
+    if isinstance(command, Schedule):
+        return command.at(energies)
+    return np.array([np.asarray(command(e), float) for e in np.ravel(energies)]).reshape(-1, 2)
+
+
+def _clip_array(u, lo, hi):
+    """:func:`clip_scalar` of each row of ``u``."""
+    return np.where(np.isnan(u), 0.5 * (lo + hi), np.clip(u, lo, hi))
 
 
 def _floats(values):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import bisect
 import json
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -134,6 +135,12 @@ class Trajectory:
     @property
     def fuel_kg(self):
         return float(self.mass_kg[0] - self.mass_kg[-1])
+
+    @cached_property
+    def uniform_grid(self):
+        """True when the energy grid's steps are equal (to 1e-9): compiled schedules need it."""
+        steps = np.diff(self.energy)
+        return bool(np.allclose(steps, steps[0], rtol=1e-9, atol=0.0))
 
     # -- interpolation ---------------------------------------------------------
     def _interpolate(self, values, energy):

@@ -1,52 +1,102 @@
-"""Study: each fault of `docs/robustness.md`'s table injected into case 1, flown with the default law.
+"""Study: faults and unmodelled plant dynamics injected into case 1, flown with the default law.
 
-Not a test (`tests/test_faults.py` asserts the outcomes); prints one table row per fault.
+Not a test (`tests/test_faults.py` asserts outcomes); prints the table of
+`docs/robustness.md` ("The fault table"), one row per fault, and writes it as JSON.
 
-    python benchmarks/faults_table.py
+    python benchmarks/faults_table.py [--json results/faults_table.json]
+
+"with air data": a flush air-data system measuring q to 1 % (the default
+envelope's), otherwise perfect navigation. Each row is one flight.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
+import math
+
 from ascentguide import assemble
+from ascentguide.closedloop import Navigation
 from ascentguide.experiments.campaign import navigation
 from ascentguide.experiments.flight import fly_case
-from ascentguide.scenario import FaultSpec, load_scenario
+from ascentguide.scenario import FaultSpec, PlantSpec, load_scenario
 
-CASES = [
-    ("none", {}, 0, False),
-    ("dropout 5 cycles @40 s", dict(kind="navigation_dropout", time_s=40.0, cycles=5), 0, False),
-    ("spike +3 km @40 s", dict(kind="navigation_spike", time_s=40.0, altitude_m=3000.0), 0, False),
-    ("stale 4 cycles @40 s", dict(kind="navigation_stale", time_s=40.0, cycles=4), 0, False),
-    ("noise x5 @40 s (noisy nav)", dict(kind="navigation_noise_step", time_s=40.0, factor=5.0), 0, True),
-    ("bias +100 m @40 s", dict(kind="navigation_bias_step", time_s=40.0, altitude_m=100.0), 0, False),
-    ("solve failure 3 cycles", dict(kind="solve_failure", time_s=40.0, cycles=3), 0, False),
-    ("line-search failure 8 cycles, K=5", dict(kind="line_search_failure", time_s=40.0, cycles=8), 5, False),
-    ("guidance exception 2 cycles", dict(kind="guidance_exception", time_s=40.0, cycles=2), 0, False),
-    ("thrust loss 15 % @60 s", dict(kind="thrust_loss", time_s=60.0, fraction=0.15), 0, False),
-    ("density shear -2 %/km", dict(kind="density_shear", per_km=-0.02), 0, False),
+AIR = {"air_data_q_std": 0.01}
+
+#: (label, faults, [plant] changes, navigation: None perfect, a dict of Navigation fields, or "noisy")
+ROWS = [
+    ("none", [], {}, None),
+    ("thrust -15 % from 80 s", [dict(kind="thrust_loss", time_s=80.0, fraction=0.15)], {}, None),
+    ("thrust -15 % from 100 s", [dict(kind="thrust_loss", time_s=100.0, fraction=0.15)], {}, None),
+    ("thrust -15 % from 110 s", [dict(kind="thrust_loss", time_s=110.0, fraction=0.15)], {}, None),
+    ("density shear -1 %/km", [dict(kind="density_shear", per_km=-0.01)], {}, None),
+    ("density shear -1 %/km, air data", [dict(kind="density_shear", per_km=-0.01)], {}, AIR),
+    ("density shear +2 %/km, air data", [dict(kind="density_shear", per_km=0.02)], {}, AIR),
+    ("density shear -2 %/km, air data", [dict(kind="density_shear", per_km=-0.02)], {}, AIR),
+    ("altitude bias +50 m from 30 s", [dict(kind="navigation_bias_step", time_s=30.0, altitude_m=50.0)], {}, None),
+    (
+        "altitude bias +100 m from 30 s, air data",
+        [dict(kind="navigation_bias_step", time_s=30.0, altitude_m=100.0)],
+        {},
+        AIR,
+    ),
+    (
+        "altitude bias -100 m from 30 s, air data",
+        [dict(kind="navigation_bias_step", time_s=30.0, altitude_m=-100.0)],
+        {},
+        AIR,
+    ),
+    ("air-data q bias +3 %", [], {}, {**AIR, "air_data_q_bias": 0.03}),
+    ("air-data q bias -3 %", [], {}, {**AIR, "air_data_q_bias": -0.03}),
+    ("navigation spike +500 m at 45 s", [dict(kind="navigation_spike", time_s=45.0, altitude_m=500.0)], {}, None),
+    ("alpha lag 0.5 s, 5 deg/s", [], dict(alpha_time_constant_s=0.5, alpha_rate_limit_deg_s=5.0), None),
+    ("severe turbulence (MIL-F-8785C 1e-5)", [], dict(turbulence="severe"), "noisy"),
+    ("turbulence sigma_w 5 m/s", [], dict(turbulence_sigma_mps=5.0), "noisy"),
 ]
 
 
-def main():
+def fly_row(base, reference, faults, plant, nav):
+    scenario = base.model_copy(
+        update={"faults": [FaultSpec(**f) for f in faults], "plant": PlantSpec(**plant)}
+    )
+    if nav == "noisy":
+        navigation_ = navigation(scenario, 1, 0)  # the envelope's navigation errors, seed 1
+    elif nav is not None:
+        navigation_ = Navigation(seed=1, **nav)
+    else:
+        navigation_ = None
+    return fly_case(scenario, "case1", assemble.DEFAULT, reference, navigation=navigation_)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", help="write the rows here")
+    args = parser.parse_args(argv)
     base = load_scenario()
     reference = assemble.solve_reference(base).trajectory
-    for label, fault, k, noisy in CASES:
-        guidance = base.guidance.model_copy(update={"fallback_after_cycles": k})
-        scenario = base.model_copy(
-            update={"faults": [FaultSpec(**fault)] if fault else [], "guidance": guidance}
-        )
-        flown = fly_case(
-            scenario,
-            "case1",
-            assemble.DEFAULT,
-            reference,
-            navigation=navigation(scenario, 1, 0) if noisy else None,
-        )
-        statuses = [c.get("status") for c in flown.flight.cycles]
-        counts = {s: statuses.count(s) for s in set(statuses) if s != "ok"}
+    rows = []
+    print("| fault | outcome | miss at E_f | q max | fuel | cycles not ok |")
+    print("|---|---|---|---|---|---|")
+    for label, faults, plant, nav in ROWS:
+        flown = fly_row(base, reference, faults, plant, nav)
         r = flown.row
-        errors = f"{r['dr_f_m']:.1f} m, {r['dv_f_mps']:+.3f} m/s, {r['dgamma_f_deg']:+.3f} deg"
-        print(f"{label} | {r['outcome']} | {errors} | {counts} | {r.get('outcome_reason', '')}", flush=True)
+        statuses = [c.get("status") for c in flown.flight.cycles]
+        counts = {s: statuses.count(s) for s in sorted(set(statuses) - {"ok", None})}
+        miss = f"{r['dr_f_m']:+.1f} m, {r['dv_f_mps']:+.2f} m/s, {r['dgamma_f_deg']:+.3f} deg"
+        if not r["reached_final_energy"]:
+            miss = f"not reached: {r['failure']}"
+        outcome = r["outcome"] + (f" ({r['outcome_reason']})" if r["outcome"] != "pass" else "")
+        line = f"| {label} | {outcome} | {miss} | {r['q_max_pa'] / 1e3:.2f} kPa | {r['fuel_kg']:.1f} kg |"
+        print(f"{line} {', '.join(f'{k} {v}' for k, v in counts.items()) or '-'} |", flush=True)
+        keys = ("outcome", "outcome_reason", "dr_f_m", "dv_f_mps", "dgamma_f_deg", "q_max_pa", "fuel_kg")
+        rows.append({"fault": label, **{k: r[k] for k in keys}, "statuses": counts})
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as handle:
+            json.dump({"case": "case1", "law": assemble.DEFAULT, "rows": rows}, handle, indent=1, default=_plain)
+
+
+def _plain(value):
+    return None if isinstance(value, float) and math.isnan(value) else str(value)
 
 
 if __name__ == "__main__":

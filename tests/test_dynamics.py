@@ -2,6 +2,7 @@
 
 import casadi as ca
 import numpy as np
+import pytest
 
 from ascentguide import assemble
 from ascentguide.model.constants import TIME_UNIT_S
@@ -35,7 +36,7 @@ def test_energy_domain_is_time_domain_over_energy_rate():
     # independently as the chain rule of E = V^2/2 - 1/R along the time-domain rates.
     vehicle = ghv()
     dyn = Dynamics(vehicle)
-    p = [0.9, 1.1, 1.0, 1.0]
+    p = [0.9, 1.1, 1.0, 1.0, 1.0]
     rng = np.random.default_rng(1)
     for h, v, gamma, m, alpha, phi in _random_states(rng, 50):
         x_si = np.array([h, v, np.radians(gamma), m])
@@ -77,13 +78,28 @@ def test_dispersion_is_a_parameter_not_a_new_model():
     dyn = Dynamics(vehicle)
     x = state_from_si(vehicle, 25_000.0, 1_500.0, 2.0, 105_000.0)
     u = [np.radians(4.0), 1.0]
-    nominal = np.asarray(dyn.normalised(x, u, [1, 1, 1, 1])).ravel()
+    nominal = np.asarray(dyn.normalised(x, u, [1, 1, 1, 1, 1])).ravel()
     no_thrust = [0.0, 0.0]  # throttle 0 and alpha 0: only drag acts along the path
-    d1 = np.asarray(dyn.normalised(x, no_thrust, [1, 1, 1, 1])).ravel()
-    d2 = np.asarray(dyn.normalised(x, no_thrust, [1, 1.1, 1, 1])).ravel()
+    d1 = np.asarray(dyn.normalised(x, no_thrust, [1, 1, 1, 1, 1])).ravel()
+    d2 = np.asarray(dyn.normalised(x, no_thrust, [1, 1.1, 1, 1, 1])).ravel()
     gravity = -np.sin(x[2]) / x[0] ** 2
     assert abs((d2[1] - gravity) / (d1[1] - gravity) - 1.1) < 1e-12
-    assert not np.allclose(nominal, np.asarray(dyn.normalised(x, u, [0.9, 1.1, 1, 1])).ravel())
+    assert not np.allclose(nominal, np.asarray(dyn.normalised(x, u, [0.9, 1.1, 1, 1, 1])).ravel())
+
+
+def test_an_isp_bias_changes_the_fuel_flow_alone():
+    # Eq. (1): dm/dt = -T / (Isp g0). Isp +3 % divides the fuel flow by 1.03 and leaves the
+    # other rates as they were; thrust +3 % multiplies the fuel flow by 1.03 too (same Isp).
+    vehicle = ghv()
+    dyn = Dynamics(vehicle)
+    x_si = [25_000.0, 1_500.0, np.radians(2.0), 105_000.0]
+    u = [np.radians(4.0), 0.8]
+    nominal = np.asarray(dyn.time_si(x_si, u, [1, 1, 1, 1, 1])).ravel()
+    isp = np.asarray(dyn.time_si(x_si, u, [1, 1, 1, 1, 1.03])).ravel()
+    thrust = np.asarray(dyn.time_si(x_si, u, [1, 1, 1, 1.03, 1])).ravel()
+    assert isp[3] == pytest.approx(nominal[3] / 1.03, rel=1e-14)
+    assert np.array_equal(isp[:3], nominal[:3])
+    assert thrust[3] == pytest.approx(nominal[3] * 1.03, rel=1e-14)
 
 
 def test_fast_call_is_bit_identical_and_returns_fresh_arrays():

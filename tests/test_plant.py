@@ -10,6 +10,7 @@ from ascentguide.guidance.base import bounded
 from ascentguide.model.dynamics import si_from_normalised
 from ascentguide.model.plant import Actuators, Plant
 from ascentguide.model.schedule import Schedule
+from ascentguide.model.turbulence import Turbulence
 from ascentguide.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
@@ -98,7 +99,7 @@ def test_compiled_plant_stops_like_dop853(setup, speed_mps, stop):
     # linear interpolation, DOP853 by its event function).
     _, nominal, _ = setup
     dead = assemble.problem(load_scenario())
-    dead.dispersion = np.array([1.0, 1.0, 1.0, 0.0])
+    dead.dispersion = np.array([1.0, 1.0, 1.0, 0.0, 1.0])
     x0 = np.array([20_000.0, speed_mps, np.radians(-30.0), 100_000.0])
     schedule = Schedule.constant_command((0.0, 0.0), nominal.u_lower, nominal.u_upper)
     a = Plant(dead).propagate(x0, 0.0, 60.0, schedule)
@@ -125,3 +126,24 @@ def test_compiled_actuator_lags_agree_with_dop853(setup):
     (xa, ua), (xb, ub) = ends
     assert abs(xa[0] - xb[0]) < 1e-3 and abs(xa[1] - xb[1]) < 1e-5 and abs(xa[2] - xb[2]) < 1e-7
     assert np.max(np.abs(ua - ub)) < 1e-7
+
+
+def test_compiled_plant_in_turbulence_agrees_with_dop853(setup):
+    # Case 1 open loop in 1 s arcs through vertical gusts of sigma 1.5 m/s (MIL-F-8785C's
+    # severe intensity at 80 000 ft), the same stream for both: the not-a-knot spline through
+    # the gust samples is CasADi's bspline in compiled code and SciPy's make_interp_spline for
+    # DOP853. The final states agree within issue 28's still-air bounds (measured: 2.8 mm),
+    # and the gusts move the flight by a hundred times that (measured: 0.92 m).
+    scenario, nominal, reference = setup
+    truth = assemble.problem(scenario, "case1")
+    x0 = si_from_normalised(truth.vehicle, truth.x0)
+    schedule = Schedule.of(reference, lower=nominal.u_lower, upper=nominal.u_upper)
+    ends = []
+    for compiled, sigma in ((True, 1.5), (False, 1.5), (True, 0.0)):
+        gusts = Turbulence(sigma_w_mps=sigma).stream(1)
+        arc, _ = _fly(Plant(truth, compiled=compiled, gusts=gusts), x0, schedule, arc_s=1.0)
+        assert arc.reached_final_energy
+        ends.append(arc.final)
+    d = ends[0] - ends[1]
+    assert abs(d[0]) < 0.1 and abs(d[1]) < 1e-3 and abs(np.degrees(d[2])) < 1e-5
+    assert abs(ends[0][0] - ends[2][0]) > 0.3  # m: the gusts' effect

@@ -19,6 +19,7 @@ from .laws import tracking_options as tracking_options
 from .model.plant import Actuators
 from .model.problem import AscentProblem
 from .model.trajectory import trajectory_from_json
+from .model.turbulence import SEVERITY, Turbulence
 from .model.vehicle import KeshmiriAero, PaperScramjet, PointMassVehicle, Scramjet, TableAero, WangStengelAero
 from .offline import solve_energy_domain
 from .scenario import CaseSpec, ScenarioError
@@ -303,6 +304,15 @@ def actuators(scenario):
         alpha_rate_limit_rad_s=math.radians(p.alpha_rate_limit_deg_s),
         throttle_time_constant_s=p.throttle_time_constant_s,
     )
+
+
+def turbulence(scenario):
+    """The truth's vertical turbulence (the scenario's ``[plant]``), or None in still air."""
+    p = scenario.plant
+    if p.turbulence == "none" and p.turbulence_sigma_mps is None:
+        return None
+    probability = SEVERITY.get(p.turbulence, SEVERITY["moderate"])
+    return Turbulence(probability, p.turbulence_sigma_mps, p.turbulence_scale_length_m)
 
 
 def safe_law(scenario, model, reference):

@@ -36,6 +36,7 @@ from .guidance.terminal import TerminalGuidance
 from .model.constants import TIME_UNIT_S
 from .model.dynamics import (
     DISPERSION_NAMES,
+    NOMINAL_DISPERSION,
     energy,
     energy_of_si,
     normalised_from_si,
@@ -253,6 +254,7 @@ def fly(
     faults=(),
     fallback=None,
     actuators=None,
+    turbulence=None,
 ):
     """Fly one closed-loop ascent.
 
@@ -287,11 +289,19 @@ def fly(
     actuators : Actuators, optional
         How the true controls follow the commands (:class:`~ascentguide.model.plant.Actuators`);
         ideal when omitted. The histories keep the commands.
+    turbulence : Turbulence, optional
+        Vertical gusts in the truth (:mod:`ascentguide.model.turbulence`), a stream of their own
+        seeded by the navigation's seed; still air when omitted.
     """
     o = options or FlightOptions()
     navigation = navigation or Navigation()
     compiled = o.plant_integrator == "cvodes"
-    plant = Plant(truth, rtol=o.plant_rtol, actuators=actuators, compiled=compiled)
+    gusts = (
+        None
+        if turbulence is None
+        else turbulence.stream(np.random.SeedSequence(navigation.seed, spawn_key=(GUST_STREAM,)))
+    )
+    plant = Plant(truth, rtol=o.plant_rtol, actuators=actuators, compiled=compiled, gusts=gusts)
     x = np.asarray(si_from_normalised(truth.vehicle, truth.x0) if x0_si is None else x0_si, float)
     t, active, frozen = 0.0, bounded(initial_command, model.u_lower, model.u_upper), False
     ts, xs, cycles = [np.array([t])], [x[:, None]], []
@@ -561,7 +571,7 @@ class _Guided:
         q_measured = self.air_data(x)
         q_model = float(
             self.model.dynamics.outputs_fast.outputs(
-                normalised_from_si(self.model.vehicle, nav), [0, 0], [1, 1, 1, 1]
+                normalised_from_si(self.model.vehicle, nav), [0, 0], NOMINAL_DISPERSION
             )[0][0, 0]
         )
         p = self.p_model.copy()
@@ -595,6 +605,8 @@ class _Guided:
         self.previous = (self.nav, active) if not frozen and self.nav is not None else None
 
 
+#: the gusts' random stream: spawned from the navigation's seed, apart from its noise (0) and Markov (2) ones
+GUST_STREAM = 3
 AIR_DATA_BLEND = 0.3  # fraction of the gap to the air data's density closed per cycle
 #: the law plans with the density this many standard errors of the air data's estimate above it
 AIR_DATA_MARGIN_SIGMAS = 2.0

@@ -171,6 +171,7 @@ class CaseSpec(_Strict):
     cd_bias: float = Field(0.0, ge=-0.5, le=0.5)
     density_bias: float = Field(0.0, ge=-0.5, le=0.5)
     thrust_bias: float = Field(0.0, ge=-0.5, le=0.5)
+    isp_bias: float = Field(0.0, ge=-0.5, le=0.5)  # the fuel flow T / (Isp g0), apart from the thrust
     d_altitude_m: float = Field(0.0, ge=-5_000, le=5_000)
     d_velocity_mps: float = Field(0.0, ge=-200, le=200)
     d_flight_path_deg: float = Field(0.0, ge=-5, le=5)
@@ -179,12 +180,13 @@ class CaseSpec(_Strict):
     @property
     def dispersion(self):
         """The plant's dispersion vector ``p``."""
-        return [1 + self.cl_bias, 1 + self.cd_bias, 1 + self.density_bias, 1 + self.thrust_bias]
+        biases = (self.cl_bias, self.cd_bias, self.density_bias, self.thrust_bias, self.isp_bias)
+        return [1 + b for b in biases]
 
 
 #: The parameters a dispersion envelope may disperse: the fields of a case.
-DISPERSED = ("cl_bias", "cd_bias", "density_bias", "thrust_bias", "d_altitude_m", "d_velocity_mps")
-DISPERSED += ("d_flight_path_deg", "d_mass_kg")
+DISPERSED = ("cl_bias", "cd_bias", "density_bias", "thrust_bias", "isp_bias", "d_altitude_m")
+DISPERSED += ("d_velocity_mps", "d_flight_path_deg", "d_mass_kg")
 
 
 class Distribution(_Strict):
@@ -221,6 +223,7 @@ class DispersionSpec(_Strict):
     cd_bias: Distribution | None = None
     density_bias: Distribution | None = None
     thrust_bias: Distribution | None = None
+    isp_bias: Distribution | None = None
     d_altitude_m: Distribution | None = None
     d_velocity_mps: Distribution | None = None
     d_flight_path_deg: Distribution | None = None
@@ -267,6 +270,10 @@ class PlantSpec(_Strict):
     alpha_time_constant_s: float = Field(0.0, ge=0, le=5)  # the attitude loop's first-order lag
     alpha_rate_limit_deg_s: float = Field(0.0, ge=0, le=100)  # and its rate limit (0: none)
     throttle_time_constant_s: float = Field(0.0, ge=0, le=5)  # the engine's lag
+    #: vertical Dryden turbulence (MIL-F-8785C): its intensity by probability of exceedance
+    turbulence: Literal["none", "light", "moderate", "severe"] = "none"
+    turbulence_sigma_mps: float | None = Field(None, ge=0, le=50)  # or a fixed sigma_w at every altitude
+    turbulence_scale_length_m: float = Field(1750 * 0.3048, gt=0, le=1e5)  # L_w: the standard's 1750 ft
 
 
 class CorrelationTimes(_Strict):

@@ -149,6 +149,7 @@ def fly_case(
         faults=scenario.faults,
         fallback=fallback,
         actuators=assemble.actuators(scenario),
+        turbulence=assemble.turbulence(scenario),
     )
     t0 = time.perf_counter()
     record = flight_record(truth, flight)

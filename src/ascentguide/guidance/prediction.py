@@ -19,7 +19,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..model.dynamics import FastCall, energy_of_si, rk4_step
+from ..model.dynamics import DISPERSION_NAMES, FastCall, energy_of_si, rk4_step
 from ..model.schedule import sample
 from . import codegen
 
@@ -43,7 +43,7 @@ def landing_function(problem, step_s, horizon_s, scale, samples=SAMPLES):
     ef = float(problem.ef)
     target = ca.DM([problem.target_altitude_m, np.radians(problem.target_flight_path_deg)])
     table = ca.interpolant("base", "linear", [np.linspace(0.0, 1.0, samples).tolist()], 2)
-    x, p, theta = ca.MX.sym("x", 4), ca.MX.sym("p", 4), ca.MX.sym("theta", 3)
+    x, p, theta = ca.MX.sym("x", 4), ca.MX.sym("p", len(DISPERSION_NAMES)), ca.MX.sym("theta", 3)
     e0, base = ca.MX.sym("e0"), ca.MX.sym("base", 2 * samples)
     lower, upper = ca.MX.sym("lower", 2), ca.MX.sym("upper", 2)
 

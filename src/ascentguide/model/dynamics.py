@@ -28,7 +28,7 @@ from .atmosphere import density_kgpm3, speed_of_sound_mps
 from .constants import EARTH_RADIUS_M, G0_MPS2, TIME_UNIT_S, VELOCITY_UNIT_MPS
 
 #: Names of the entries of the dispersion vector ``p``; 1.0 each is nominal.
-DISPERSION_NAMES = ("cl_scale", "cd_scale", "density_scale", "thrust_scale")
+DISPERSION_NAMES = ("cl_scale", "cd_scale", "density_scale", "thrust_scale", "isp_scale")
 NOMINAL_DISPERSION = np.ones(len(DISPERSION_NAMES))
 
 
@@ -46,17 +46,27 @@ class Forces:
     gravity_mps2: object
 
 
-def forces(vehicle, altitude_m, speed_mps, alpha_rad, throttle, p):
-    """Forces on ``vehicle`` at a flight condition, with dispersion vector ``p``."""
+def _is_zero(value):
+    """True for a plain number 0 (still air), so that the still-air expressions stay as they were."""
+    return isinstance(value, (int, float)) and value == 0
+
+
+def forces(vehicle, altitude_m, speed_mps, alpha_rad, throttle, p, gust_alpha_rad=0.0):
+    """Forces on ``vehicle`` at a flight condition, with dispersion vector ``p``.
+
+    ``gust_alpha_rad``: a vertical gust's change of the angle of attack the
+    airframe and the inlet see, w / V (:mod:`.turbulence`); 0 in still air.
+    """
     rho = p[2] * density_kgpm3(altitude_m)
     mach = speed_mps / speed_of_sound_mps(altitude_m)
     q = 0.5 * rho * speed_mps**2
-    cl, cd = vehicle.coefficients(mach, alpha_rad)
-    thrust, isp = vehicle.thrust_isp(mach, alpha_rad, throttle, rho, speed_mps)
+    aero_alpha = alpha_rad if _is_zero(gust_alpha_rad) else alpha_rad + gust_alpha_rad
+    cl, cd = vehicle.coefficients(mach, aero_alpha)
+    thrust, isp = vehicle.thrust_isp(mach, aero_alpha, throttle, rho, speed_mps)
     radius_ratio = EARTH_RADIUS_M / (EARTH_RADIUS_M + altitude_m)
     return Forces(
         thrust_n=p[3] * thrust,
-        isp_s=isp,
+        isp_s=p[4] * isp,  # the fuel flow is T / (Isp g0): dispersed apart from the thrust
         lift_n=q * vehicle.reference_area_m2 * p[0] * cl,
         drag_n=q * vehicle.reference_area_m2 * p[1] * cd,
         density_kgpm3=rho,
@@ -66,11 +76,14 @@ def forces(vehicle, altitude_m, speed_mps, alpha_rad, throttle, p):
     )
 
 
-def time_domain_rhs(vehicle, x_si, u, p):
-    """Eq. (1): d/dt of ``[altitude m, speed m/s, flight-path rad, mass kg]``."""
+def time_domain_rhs(vehicle, x_si, u, p, gust_mps=0.0):
+    """Eq. (1): d/dt of ``[altitude m, speed m/s, flight-path rad, mass kg]``.
+
+    ``gust_mps``: a vertical gust, seen as the angle-of-attack change w / V (see :func:`forces`).
+    """
     h, v, gamma, m = x_si[0], x_si[1], x_si[2], x_si[3]
     alpha, phi = u[0], u[1]
-    F = forces(vehicle, h, v, alpha, phi, p)
+    F = forces(vehicle, h, v, alpha, phi, p, 0.0 if _is_zero(gust_mps) else gust_mps / v)
     r = EARTH_RADIUS_M + h
     return ca.vertcat(
         v * ca.sin(gamma),
@@ -248,6 +261,13 @@ class Dynamics:
             names,
             ["q_pa", "mach", "dEdtau", "thrust_n", "lift_over_drag"],
         )
+
+    @cached_property
+    def time_si_gust(self):
+        """``time_si`` with a vertical gust (m/s) as a fourth input: the truth plant's in turbulence."""
+        w = ca.SX.sym("w")
+        rhs = time_domain_rhs(self.vehicle, self.x, self.u, self.p, w)
+        return ca.Function("time_si_gust", [self.x, self.u, self.p, w], [rhs], ["x", "u", "p", "w"], ["xdot"])
 
     @cached_property
     def time_si_fast(self):

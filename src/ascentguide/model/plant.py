@@ -22,9 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
+from scipy.interpolate import make_interp_spline
 
 from .atmosphere import atmosphere_function
-from .dynamics import FastCall, energy_of_si, si_from_normalised
+from .dynamics import DISPERSION_NAMES, FastCall, energy_of_si, si_from_normalised
 from .schedule import Schedule, table_expression
 
 RTOL = 1e-10  # relative tolerance of the plant integrator
@@ -34,6 +35,7 @@ CALLS_PER_SECOND = 20_000  # right-hand-side budget per second flown: a stiff, l
 MIN_CALLS_PER_ARC = 1_000  # the budget of a short arc (a normal 0.3 s arc takes about 100)
 SHEAR_BASE_ALTITUDE_M = 20_000.0  # where a density shear leaves the density scale unchanged
 SAMPLE_SPACING_S = 0.075  # the samples of a compiled arc: equal steps in time, at most this far apart
+GUST_SPACING_S = 0.05  # the gust's samples over an arc, at most this far apart: L_w / V is 0.18 to 0.3 s
 
 
 def shear_factor(altitude_m, per_km):
@@ -114,9 +116,15 @@ class Plant:
     compiled : bool
         Fly a :class:`~.schedule.Schedule` in compiled code (CVODES); False:
         every command by DOP853 on a Python right-hand side.
+    gusts : GustStream, optional
+        Vertical turbulence (:mod:`.turbulence`), sampled over each arc
+        (:data:`GUST_SPACING_S` apart at most, the not-a-knot cubic spline through them); still air
+        when omitted.
     """
 
-    def __init__(self, problem, dispersion=None, rtol=RTOL, atol=ATOL, actuators=None, compiled=True):
+    def __init__(
+        self, problem, dispersion=None, rtol=RTOL, atol=ATOL, actuators=None, compiled=True, gusts=None
+    ):
         self.problem = problem
         self.actuators = actuators or Actuators()
         self.controls = None  # the true [alpha rad, throttle], with lagged actuators
@@ -129,6 +137,14 @@ class Plant:
         self.final_energy = problem.ef
         #: fly a :class:`Schedule` in compiled code (False: DOP853 on a Python right-hand side)
         self.compiled = compiled
+        self.gusts = gusts
+        self._gust_rhs = FastCall(problem.dynamics.time_si_gust) if gusts is not None else None
+
+    def _gust(self, x_si, duration_s):
+        """The gust (m/s) at equal steps over the next ``duration_s``: ``(times from 0, values)``."""
+        steps = max(3, int(np.ceil(duration_s / GUST_SPACING_S - 1e-9)))  # a cubic needs 4 values
+        values = self.gusts.samples(duration_s / steps, steps, x_si[0], x_si[1])
+        return np.linspace(0.0, duration_s, steps + 1), values
 
     def energy(self, x_si):
         """Normalised energy of an SI state."""
@@ -146,32 +162,41 @@ class Plant:
         if isinstance(command, Schedule) and self.compiled and command.structure is not None:
             return self._propagate_compiled(x_si, t0_s, duration_s, command)
         p = self.dispersion
-        rhs = self._rhs
         shear = self.density_shear_per_km
+        if self.gusts is not None:
+            times, values = self._gust(x_si, duration_s)
+            gust = make_interp_spline(times, values, k=3)  # as CasADi's bspline
 
-        def vehicle(x, u):
+            def rhs(t, x, u, p):
+                return self._gust_rhs(x, u, p, float(gust(t - t0_s)))
+        else:
+
+            def rhs(_t, x, u, p):
+                return self._rhs(x, u, p)
+
+        def vehicle(t, x, u):
             if shear:
                 sheared = p.copy()
                 sheared[2] = p[2] * shear_factor(x[0], shear)
-                return rhs(x, u, sheared)
-            return rhs(x, u, p)
+                return rhs(t, x, u, sheared)
+            return rhs(t, x, u, p)
 
         lagged = not self.actuators.ideal
         if lagged:
             if self.controls is None:
                 self.controls = np.asarray(command(self.energy(x_si)), float)
 
-            def f(_t, y):
+            def f(t, y):
                 x, u = y[:4], y[4:]
                 wanted = command(self.energy(x))
                 return np.concatenate(
-                    [vehicle(x, self.actuators.flown(u, wanted)), self.actuators.rate(u, wanted)]
+                    [vehicle(t, x, self.actuators.flown(u, wanted)), self.actuators.rate(u, wanted)]
                 )
 
         else:
 
-            def f(_t, x):
-                return vehicle(x, command(self.energy(x)))
+            def f(t, x):
+                return vehicle(t, x, command(self.energy(x)))
 
         def at_final_energy(_t, x):
             return self.energy(x) - self.final_energy
@@ -230,14 +255,17 @@ class Plant:
         """:meth:`propagate` for a :class:`Schedule`, in compiled code (see the module's text)."""
         act = self.actuators
         lagged = not act.ideal
-        arcs = _compiled_arcs(self.problem, schedule.structure, lagged, self.rtol)
+        gust_times, gust = (None, np.zeros(0)) if self.gusts is None else self._gust(x_si, duration_s)
+        arcs = _compiled_arcs(self.problem, schedule.structure, lagged, self.rtol, len(gust))
         y0 = np.asarray(x_si, float)
         if lagged:
             if self.controls is None:
                 self.controls = np.asarray(schedule(self.energy(x_si)), float)
             y0 = np.concatenate([y0, self.controls])
         taus = (act.alpha_time_constant_s, act.alpha_rate_limit_rad_s, act.throttle_time_constant_s)
-        base = np.concatenate([schedule.parameters(), self.dispersion, [self.density_shear_per_km], taus])
+        base = np.concatenate(
+            [schedule.parameters(), self.dispersion, [self.density_shear_per_km], taus, gust]
+        )
         budget = max(MIN_CALLS_PER_ARC, CALLS_PER_SECOND * duration_s)
         samples = max(1, int(np.ceil(duration_s / SAMPLE_SPACING_S - 1e-9)))
         ys = arcs.time(y0, np.append(base, duration_s), budget, samples)
@@ -249,6 +277,9 @@ class Plant:
             e_k = self.energy(ys[:, k])
             if e_k >= self.final_energy:  # the last piece in the energy domain, to E_f exactly
                 span = self.final_energy - self.energy(ys[:, k - 1])
+                if len(gust):  # the gust over this last piece (< one sample) is held at its start
+                    spline = make_interp_spline(gust_times, gust, k=3)
+                    base[-1] = float(spline(t[k - 1] - t0_s))
                 y_f, dt = arcs.energy(ys[:, k - 1], np.append(base, span), budget)
                 ys, t, reached = np.column_stack([ys[:, :k], y_f]), np.append(t[:k], t[k - 1] + dt), True
                 break
@@ -274,9 +305,14 @@ class Plant:
 
 
 class _Arcs:
-    """The compiled integrators of one schedule structure: ``time`` over an arc, ``energy`` to E_f."""
+    """The compiled integrators of one schedule structure: ``time`` over an arc, ``energy`` to E_f.
 
-    def __init__(self, problem, structure, lagged, rtol):
+    With ``gust_knots``, the vertical gust over a time arc is the not-a-knot cubic spline (CasADi's
+    ``bspline`` interpolant) through that many equally spaced values; the energy domain's last
+    piece holds the last of them.
+    """
+
+    def __init__(self, problem, structure, lagged, rtol, gust_knots=0):
         import casadi as ca
 
         nx = 6 if lagged else 4
@@ -284,8 +320,9 @@ class _Arcs:
         x = y[:4]
         e = energy_of_si(x[0], x[1])
         command, schedule = table_expression(structure, e)
-        p, shear, act = ca.MX.sym("p", 4), ca.MX.sym("shear"), ca.MX.sym("actuators", 3)
-        sheared = ca.vertcat(p[0], p[1], p[2] * shear_factor(x[0], shear), p[3])
+        p = ca.MX.sym("p", len(DISPERSION_NAMES))
+        shear, act = ca.MX.sym("shear"), ca.MX.sym("actuators", 3)
+        sheared = ca.vertcat(p[:2], p[2] * shear_factor(x[0], shear), p[3:])
         rates = ca.MX(0, 1)
         u = command
         if lagged:  # each channel lagged where its time constant is > 0, alpha's rate limited
@@ -295,12 +332,21 @@ class _Arcs:
             rate_t = ca.if_else(tau_t > 0, (command[1] - y[5]) / ca.fmax(tau_t, 1e-300), 0)
             u = ca.vertcat(ca.if_else(tau_a > 0, y[4], command[0]), ca.if_else(tau_t > 0, y[5], command[1]))
             rates = ca.vertcat(rate_a, rate_t)
-        ydot = ca.vertcat(problem.dynamics.time_si(x, u, sheared), rates)
+        t_sym, s_sym, z, w = ca.MX.sym("t"), ca.MX.sym("s"), ca.MX.sym("z", 0), ca.MX.sym("u", 0)
+        gust = ca.MX.sym("gust", gust_knots)  # m/s, equally spaced over the arc
+        if gust_knots:
+            grid = [np.linspace(0.0, 1.0, gust_knots).tolist()]
+            gust_time = ca.interpolant("gust", "bspline", grid, 1)(t_sym, gust)  # t: the arc's fraction
+            rhs_time = problem.dynamics.time_si_gust(x, u, sheared, gust_time)
+            rhs_energy = problem.dynamics.time_si_gust(x, u, sheared, gust[-1])
+        else:
+            rhs_time = rhs_energy = problem.dynamics.time_si(x, u, sheared)
         xs = ca.MX.sym("x", 4)
         gradient = ca.Function("dE_dx", [xs], [ca.gradient(energy_of_si(xs[0], xs[1]), xs)])
-        edot = ca.dot(gradient(x), ydot[:4])  # dE/dt along the flight
         scale = ca.MX.sym("scale")  # the arc's duration, or the energy left to E_f
-        params = [schedule, p, shear, act, scale]
+        params = [schedule, p, shear, act, gust, scale]
+        ydot, ydot_e = ca.vertcat(rhs_time, rates), ca.vertcat(rhs_energy, rates)
+        edot = ca.dot(gradient(x), ydot_e[:4])  # dE/dt along the flight
         none = ca.MX(0, 1)
         flat = ca.MX.sym("params", sum(v.numel() for v in params))
         # one parameter vector: its pieces substituted by slices of it
@@ -308,14 +354,13 @@ class _Arcs:
         for v in params:
             pieces.append(flat[at : at + v.numel()])
             at += v.numel()
-        t_sym, s_sym, z, w = ca.MX.sym("t"), ca.MX.sym("s"), ca.MX.sym("z", 0), ca.MX.sym("u", 0)
-        time_rhs = ca.Function("rhs", [y, *params], [scale * ydot])
-        energy_rhs = ca.Function("rhs_e", [y, *params], [ca.vertcat(scale * ydot / edot, scale / edot)])
+        time_rhs = ca.Function("rhs", [t_sym, y, *params], [scale * ydot])
+        energy_rhs = ca.Function("rhs_e", [y, *params], [ca.vertcat(scale * ydot_e / edot, scale / edot)])
         ye_sym = ca.MX.sym("ye", nx + 1)  # in the energy domain, time is a state
         time_dae = ca.Function(
             "plant_time",
             [t_sym, y, z, flat, w],
-            [time_rhs(y, *pieces), none, none, none],
+            [time_rhs(t_sym, y, *pieces), none, none, none],
             ca.dyn_in(),
             ca.dyn_out(),
         )
@@ -371,12 +416,12 @@ class _Arcs:
 _ARCS = {}
 
 
-def _compiled_arcs(problem, structure, lagged, rtol):
-    key = (problem.symbolic_key(), structure, lagged, rtol)
+def _compiled_arcs(problem, structure, lagged, rtol, gust_knots):
+    key = (problem.symbolic_key(), structure, lagged, rtol, gust_knots)
     if key[0] is None:
-        return _Arcs(problem, structure, lagged, rtol)
+        return _Arcs(problem, structure, lagged, rtol, gust_knots)
     if key not in _ARCS:
-        _ARCS[key] = _Arcs(problem, structure, lagged, rtol)
+        _ARCS[key] = _Arcs(problem, structure, lagged, rtol, gust_knots)
     return _ARCS[key]
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from ...model.dynamics import FastCall
+from ...model.dynamics import DISPERSION_NAMES, FastCall
 from ...model.problem import U_SCALE, X_OFFSET, X_SCALE
 from ...model.trajectory import TIME_UNIT_S, interleave, simpson, simpson_first_half
 from .. import codegen
@@ -42,7 +42,7 @@ def _column(values, columns):
 def time_function(problem, span, nodes):
     """``(Z, Wp, p, s ends) -> time (s)`` at the plan's 2N + 1 points, as ``time_along_energy``."""
     N = nodes
-    Z, Wp, p = ca.SX.sym("Z", 4, N + 1), ca.SX.sym("Wp", 2, 2 * N + 1), ca.SX.sym("p", 4)
+    Z, Wp, p = ca.SX.sym("Z", 4, N + 1), ca.SX.sym("Wp", 2, 2 * N + 1), ca.SX.sym("p", len(DISPERSION_NAMES))
     s = ca.SX.sym("s", 2)  # the first and last node
     state = interleave(Z, 0.5 * (Z[:, :-1] + Z[:, 1:]))
     n = 2 * N + 1

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ...model.dynamics import DISPERSION_NAMES
 from ...model.problem import MIN_ENERGY_RATE, U_SCALE, X_OFFSET, X_SCALE
 from .smoothing import sigmoid_weighted, softplus, softplus_curvature_deficit
 from .tpbvp import LinearTPBVP
@@ -59,7 +60,7 @@ def smoothed_problem(problem, options):
 def _build(problem, options):
     o = options
     span = problem.ef - problem.e0
-    z, w, p = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("p", 4)
+    z, w, p = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("p", len(DISPERSION_NAMES))
     x, u = X_OFFSET + X_SCALE * z, U_SCALE * w
     F = ca.Function("F", [z, w, p], [span * problem.f(x, u, p) / X_SCALE])
     fuel = span * problem.g(x, u, p) / COST_SCALE

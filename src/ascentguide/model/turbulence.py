@@ -1,0 +1,127 @@
+"""Vertical turbulence for the truth plant: the Dryden model of MIL-F-8785C, one seeded stream per flight.
+
+The vertical gust ``w`` (m/s) is white noise through the forming filter
+
+    H_w(s) ~ (1 + sqrt(3) T s) / (1 + T s)^2,   T = L_w / V,
+
+scaled to the stationary standard deviation ``sigma_w``. Its autocorrelation
+is the Dryden one, R(tau) = sigma_w^2 (1 - tau / (2 T)) exp(-tau / T)
+(MIL-F-8785C, 3.7.2.1); the tests check it. Above 2000 ft the scale length is
+L_w = 1750 ft, and ``sigma_w`` is the high-altitude intensity for a
+probability of exceedance (MIL-F-8785C, figure 7: light 1e-2, moderate 1e-3,
+severe 1e-5). The figure ends at 80 000 ft; above, its 80 000 ft values are
+held (an assumption: the standard has no data there).
+
+The gust reaches the vehicle as a change of the aerodynamic angle of attack,
+``w / V`` (the thrust stays on the body axis). At this vehicle's speeds a gust
+of metres per second is a few hundredths of a degree.
+
+The filter's two states are advanced exactly over each step (Van Loan's
+discretisation, :func:`scipy.linalg.expm`) with ``T`` at the step's speed, so
+the stream is the same for any step length in distribution.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import cholesky, expm, solve_continuous_lyapunov
+
+FT = 0.3048  # m
+#: MIL-F-8785C's high-altitude scale length of the vertical gust (Dryden, above 2000 ft)
+SCALE_LENGTH_M = 1750.0 * FT
+#: MIL-F-8785C figure 7: sigma_w (ft/s) against altitude (ft), one row per probability of exceedance
+INTENSITY_ALTITUDES_FT = (500, 1750, 3750, 7500, 15000, 25000, 35000, 45000, 55000, 65000, 75000, 80000)
+INTENSITY_FT_S = {
+    2e-1: (3.2, 2.2, 1.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    1e-1: (4.2, 3.6, 3.3, 1.6, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    1e-2: (6.6, 6.9, 7.4, 6.7, 4.6, 2.7, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0),
+    1e-3: (8.6, 9.6, 10.6, 10.1, 8.0, 6.6, 5.0, 4.2, 2.7, 0.0, 0.0, 0.0),
+    1e-4: (11.8, 13.0, 16.0, 15.1, 11.6, 9.7, 8.1, 8.2, 7.9, 4.9, 3.2, 2.1),
+    1e-5: (15.6, 17.6, 23.0, 23.6, 22.1, 20.0, 16.0, 15.1, 12.1, 7.9, 6.2, 5.1),
+    1e-6: (18.7, 21.5, 28.4, 30.2, 30.7, 31.0, 25.2, 23.1, 17.5, 10.7, 8.4, 7.2),
+}
+#: the standard's names for three of the probabilities
+SEVERITY = {"light": 1e-2, "moderate": 1e-3, "severe": 1e-5}
+
+
+def intensity_mps(altitude_m, probability):
+    """MIL-F-8785C's high-altitude ``sigma_w`` (m/s) at ``altitude_m`` for a probability of exceedance."""
+    if probability not in INTENSITY_FT_S:
+        raise ValueError(f"probability of exceedance: one of {sorted(INTENSITY_FT_S)}, not {probability}")
+    altitude_ft = float(altitude_m) / FT
+    return FT * float(np.interp(altitude_ft, INTENSITY_ALTITUDES_FT, INTENSITY_FT_S[probability]))
+
+
+@dataclass(frozen=True)
+class Turbulence:
+    """Vertical Dryden turbulence: its intensity and scale length.
+
+    Attributes
+    ----------
+    probability : float
+        The probability of exceedance whose intensity is flown (MIL-F-8785C figure 7,
+        by altitude); ignored when ``sigma_w_mps`` is given.
+    sigma_w_mps : float or None
+        A fixed intensity at every altitude instead.
+    scale_length_m : float
+        L_w; MIL-F-8785C's 1750 ft by default.
+    """
+
+    probability: float = SEVERITY["moderate"]
+    sigma_w_mps: float | None = None
+    scale_length_m: float = SCALE_LENGTH_M
+
+    def sigma_mps(self, altitude_m):
+        """The intensity flown at ``altitude_m``."""
+        if self.sigma_w_mps is not None:
+            return float(self.sigma_w_mps)
+        return intensity_mps(altitude_m, self.probability)
+
+    def stream(self, seed):
+        """A flight's gusts: a :class:`GustStream` of its own random stream."""
+        return GustStream(self, np.random.default_rng(seed))
+
+
+def _filter(time_constant_s):
+    """``(A, B, C)`` of (1 + sqrt(3) T s) / (1 + T s)^2, and its output's variance under unit white noise."""
+    T = time_constant_s
+    A = np.array([[0.0, 1.0], [-1.0 / T**2, -2.0 / T]])
+    B = np.array([[0.0], [1.0 / T**2]])
+    C = np.array([[1.0, np.sqrt(3.0) * T]])
+    P = solve_continuous_lyapunov(A, -B @ B.T)
+    return A, B, C, (C @ P @ C.T).item()
+
+
+class GustStream:
+    """The vertical gust of one flight, sampled forward in time; the filter's state carries over."""
+
+    def __init__(self, turbulence, rng):
+        self.turbulence, self.rng = turbulence, rng
+        self._state = None  # the filter's states, in units of its stationary standard deviation
+
+    def samples(self, dt_s, count, altitude_m, speed_mps):
+        """The gust (m/s) at ``count`` + 1 instants ``dt_s`` apart, the first the last one given before.
+
+        ``altitude_m`` and ``speed_mps`` set the intensity and T = L_w / V for these steps.
+        """
+        T = self.turbulence.scale_length_m / max(float(speed_mps), 1.0)
+        A, B, C, variance = _filter(T)
+        gain = self.turbulence.sigma_mps(altitude_m) / np.sqrt(variance)
+        if self._state is None:  # start stationary
+            P = solve_continuous_lyapunov(A, -B @ B.T)
+            self._state = cholesky(P, lower=True) @ self.rng.standard_normal(2)
+        n = len(A)
+        van_loan = expm(np.block([[-A, B @ B.T], [np.zeros((n, n)), A.T]]) * dt_s)
+        Ad = van_loan[n:, n:].T
+        Qd = Ad @ van_loan[:n, n:]
+        L = cholesky(0.5 * (Qd + Qd.T) + 1e-300 * np.eye(n), lower=True)
+        out = np.empty(count + 1)
+        x = self._state
+        out[0] = (C @ x).item()
+        for k in range(count):
+            x = Ad @ x + L @ self.rng.standard_normal(n)
+            out[k + 1] = (C @ x).item()
+        self._state = x
+        return gain * out

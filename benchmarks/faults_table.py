@@ -22,6 +22,7 @@ from ascentguide.experiments.flight import fly_case
 from ascentguide.scenario import FaultSpec, PlantSpec, load_scenario
 
 AIR = {"air_data_q_std": 0.01}
+BIAS, SPIKE = "navigation_bias_step", "navigation_spike"
 
 #: (label, faults, [plant] changes, navigation: None perfect, a dict of Navigation fields, or "noisy")
 ROWS = [
@@ -33,7 +34,7 @@ ROWS = [
     ("density shear -1 %/km, air data", [dict(kind="density_shear", per_km=-0.01)], {}, AIR),
     ("density shear +2 %/km, air data", [dict(kind="density_shear", per_km=0.02)], {}, AIR),
     ("density shear -2 %/km, air data", [dict(kind="density_shear", per_km=-0.02)], {}, AIR),
-    ("altitude bias +50 m from 30 s", [dict(kind="navigation_bias_step", time_s=30.0, altitude_m=50.0)], {}, None),
+    ("altitude bias +50 m from 30 s", [dict(kind=BIAS, time_s=30.0, altitude_m=50.0)], {}, None),
     (
         "altitude bias +100 m from 30 s, air data",
         [dict(kind="navigation_bias_step", time_s=30.0, altitude_m=100.0)],
@@ -48,7 +49,7 @@ ROWS = [
     ),
     ("air-data q bias +3 %", [], {}, {**AIR, "air_data_q_bias": 0.03}),
     ("air-data q bias -3 %", [], {}, {**AIR, "air_data_q_bias": -0.03}),
-    ("navigation spike +500 m at 45 s", [dict(kind="navigation_spike", time_s=45.0, altitude_m=500.0)], {}, None),
+    ("navigation spike +500 m at 45 s", [dict(kind=SPIKE, time_s=45.0, altitude_m=500.0)], {}, None),
     ("alpha lag 0.5 s, 5 deg/s", [], dict(alpha_time_constant_s=0.5, alpha_rate_limit_deg_s=5.0), None),
     ("severe turbulence (MIL-F-8785C 1e-5)", [], dict(turbulence="severe"), "noisy"),
     ("turbulence sigma_w 5 m/s", [], dict(turbulence_sigma_mps=5.0), "noisy"),
@@ -92,7 +93,8 @@ def main(argv=None):
         rows.append({"fault": label, **{k: r[k] for k in keys}, "statuses": counts})
     if args.json:
         with open(args.json, "w", encoding="utf-8") as handle:
-            json.dump({"case": "case1", "law": assemble.DEFAULT, "rows": rows}, handle, indent=1, default=_plain)
+            table = {"case": "case1", "law": assemble.DEFAULT, "rows": rows}
+            json.dump(table, handle, indent=1, default=_plain)
 
 
 def _plain(value):

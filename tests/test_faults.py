@@ -54,8 +54,18 @@ def test_noise_and_bias_steps_end_with_a_status(base):
     # alone it fired on noise and this flight ended 2.8 km low (terminal_miss).
     row, statuses = fly_with(base, noisy=True, kind="navigation_noise_step", time_s=40.0, factor=5.0)
     assert row["cycles"] > 300 and row["outcome"] == "pass"
+    # A +100 m altitude step from 40 s: the innovation gate rejects it for gate_reset_cycles (3)
+    # cycles, then takes it (a step the model cannot explain is planned from).
     row, statuses = fly_with(base, kind="navigation_bias_step", time_s=40.0, altitude_m=100.0)
-    assert "navigation_invalid" not in statuses  # 100 m in one step is within a physical rate
+    assert statuses.count("navigation_invalid") == 3
+
+
+def test_the_innovation_gate_rejects_a_spike_a_physical_rate_allows(base):
+    # +500 m at 45 s: within the physical rate (4 km/s vertical, 200 m margin), but 3700 sigma
+    # from the model's one-cycle prediction (measured): rejected for that cycle alone, and the
+    # law does not plan from it (measured: pass, +0.1 m).
+    row, statuses = fly_with(base, kind="navigation_spike", time_s=45.0, altitude_m=500.0)
+    assert statuses.count("navigation_invalid") == 1 and row["outcome"] == "pass"
 
 
 def test_a_thrust_loss_and_a_density_shear_end_with_a_status(base):

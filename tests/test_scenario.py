@@ -131,3 +131,23 @@ def test_a_solve_that_fails_is_one_line_without_traceback(monkeypatch, capsys):
         "40 intervals: Maximum_Iterations_Exceeded after 500 iterations); [optimizer] max_iterations = 500, "
         "tolerance = 1e-10, intervals = 40, reference_intervals = 120\n"
     )
+
+
+def test_the_envelope_disperses_the_plant_and_the_named_cases_keep_theirs():
+    # The default envelope draws the attitude loop's lag and rate limit and the engine's lag per
+    # run and flies every run in severe turbulence; the named cases (Table 2) stay ideal. A plant
+    # distribution beyond [plant]'s range is one line naming it.
+    from ascentguide.assemble import actuators
+    from ascentguide.experiments.campaign import run_scenario
+    from ascentguide.experiments.sampling import draw
+
+    scenario = load_scenario()
+    assert actuators(scenario).ideal and scenario.plant.turbulence == "none"
+    parameters = draw(scenario.dispersions, 3, 77)[2]
+    single, name = run_scenario(scenario, 2, parameters)
+    assert 0.2 <= single.plant.alpha_time_constant_s <= 0.5
+    assert 5.0 <= single.plant.alpha_rate_limit_deg_s <= 10.0
+    assert single.plant.turbulence == "severe" and single.case(name).isp_bias == parameters["isp_bias"]
+    text = default_scenario_text().replace("low = 0.2, high = 0.5}", "low = 0.2, high = 9.0}")
+    with pytest.raises(ScenarioError, match="alpha_time_constant_s: draws from 0.2 to 9 leave the allowed"):
+        parse_scenario(text, "x")

@@ -26,6 +26,7 @@ shortest time to go in any case.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -141,6 +142,19 @@ class FlightOptions:
         If the navigated energy has not risen for this long, fly alpha on its
         lower bound at full throttle (the energy recovery), until the end game
         takes over or E_f.
+    innovation_probability : float
+        The navigation gate: a state whose altitude, speed and flight path
+        depart from the model's one-cycle prediction beyond the chi-square
+        quantile of this tail (3 degrees of freedom) is rejected. The
+        departure is measured in the navigation's declared noise (white and
+        Gauss-Markov) and a model error of ``model_acceleration_mps2``.
+    model_acceleration_mps2 : float
+        The acceleration the model may be wrong by over a cycle (dispersions,
+        lags, gusts, a thrust loss), in the gate's variance.
+    gate_reset_cycles : int
+        After this many states rejected by the gate in a row the next one is
+        taken (a step the model cannot explain, such as a navigation bias, is
+        then planned from).
     end_game_time_to_go_s : float
         Within this time to go under the command in force, the end game's
         predictor-corrector (:mod:`ascentguide.guidance.terminal`) is solved
@@ -176,6 +190,9 @@ class FlightOptions:
     end_game_backstop_s: float = 10.0
     end_game_freeze_s: float = 0.6
     end_game_corrects_plan: bool = True
+    innovation_probability: float = 1e-6
+    model_acceleration_mps2: float = 3.0
+    gate_reset_cycles: int = 3
 
     def __post_init__(self):
         if self.latency_cycles not in (0, 1):
@@ -310,7 +327,7 @@ def fly(
     e_span = truth.ef - energy_of_si(x[0], x[1])
     injected = Faults(faults, o.cycle_s, seed=navigation.seed + 1)
     base_dispersion = plant.dispersion.copy()
-    loop = _Guided(model, law, estimator, o, injected, fallback)
+    loop = _Guided(model, law, estimator, o, injected, fallback, navigation)
     if navigation.air_data:
         loop.air_data = lambda state: navigation.measure_q(plant.dynamic_pressure_pa(state))
         loop.air_data_std = max(navigation.air_data_q_std, 1e-6)
@@ -380,9 +397,11 @@ class _Guided:
     """The guidance side of one flight: navigation in and checked, estimation, latency prediction,
     the law (or the safe law), the freeze."""
 
-    def __init__(self, model, law, estimator, options, faults, fallback):
+    def __init__(self, model, law, estimator, options, faults, fallback, navigation):
         self.model, self.law, self.estimator, self.o = model, law, estimator, options
         self.faults, self.fallback = faults, fallback
+        self.gate = _Gate(navigation, options)
+        self.expected = None  # the model's prediction of this cycle's state, from the last one
         self.p_model = np.asarray(model.dispersion, float)
         self.previous = None  # (navigation state, command flown) at the start of the last cycle
         self.nav = None
@@ -469,6 +488,8 @@ class _Guided:
         why = navigation_invalid(
             nav, None if self.good_nav is None else self.good_nav[1], t - (self.good_nav or (t,))[0]
         )
+        self.expected = self._expected(t)
+        why = why or self.gate.judge(nav, self.expected)
         if why:  # coast on the command in force, on the law's last plan; no estimate from it
             self.nav = None
             self._judge(CycleStatus.NAVIGATION_INVALID)
@@ -478,13 +499,12 @@ class _Guided:
         self.nav, self.good_nav = nav, (t, nav)
         self.energies.append((t, energy_of_si(nav[0], nav[1])))
         w0 = time.perf_counter()
-        if self.estimator is not None and self.previous is not None:
-            before, flown = self.previous
+        if self.estimator is not None and self.previous is not None and self.previous[2]:
+            before, flown, _ = self.previous
             # Integrated as the plant is: an RK4 prediction's error where the plan's alpha leaves
             # its bound (1.35e-7 rad in a cycle, above the estimator's floor) was taken for drag.
-            expected = self.predicted(before, t, flown, self.estimator.p)
-            if expected is not None:
-                p_estimate = self.estimator.update(before, nav, o.cycle_s, flown, expected)
+            if self.expected is not None:
+                p_estimate = self.estimator.update(before, nav, o.cycle_s, flown, self.expected)
                 self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
                 # an anchored law keeps its anchor until the estimate departs from the nominal model
                 self.law.set_model_dispersion(self.p_model, keep_anchor=not self.estimator.departed)
@@ -601,10 +621,72 @@ class _Guided:
             self.in_fallback = False
 
     def flown(self, active, frozen):
-        """Remember the command flown over this cycle, for the next cycle's estimate."""
-        self.previous = (self.nav, active) if not frozen and self.nav is not None else None
+        """Remember where this cycle starts and the command flown over it, for the next cycle's
+        prediction: from the navigation state, or across a rejected one from the prediction."""
+        start = self.nav if self.nav is not None else self.expected
+        self.previous = None if frozen or start is None else (start, active, self.nav is not None)
+
+    def _expected(self, t):
+        """The model's state now, one cycle from the last cycle's start (None on the first cycle).
+
+        With the estimator's parameters where it estimates (its prediction is this one).
+        """
+        if self.previous is None:
+            return None
+        start, flown, _ = self.previous
+        p = self.estimator.p if self.estimator is not None else self.p_model
+        return self.predicted(start, t - self.o.cycle_s, flown, p)
 
 
+class _Gate:
+    """The navigation gate: an innovation test of each state against the model's prediction of it.
+
+    The innovation's variance per state: twice the white noise's (this state's error and the last
+    one's), the Gauss-Markov error's change over a cycle, and the model's error, an acceleration
+    ``model_acceleration_mps2`` over the cycle (1/2 a dt^2 in altitude, a dt in speed, a dt / V in
+    flight path). Where the navigation is noisier than declared (a noise step), the variance is
+    the innovations' own: 1.4826 times their median absolute value over the last
+    :data:`GATE_WINDOW` cycles (a Hampel filter), which one outlier does not move. Mass is judged
+    by the physical rate alone (:func:`.faults.navigation_invalid`).
+    """
+
+    def __init__(self, navigation, options):
+        from scipy.stats import chi2
+
+        dt = options.cycle_s
+        white = np.asarray(navigation.noise_std, float)[:3]
+        sigma = np.asarray(navigation.markov_std, float)[:3]
+        decay = np.exp(-dt / np.asarray(navigation.markov_time_s, float)[:3])
+        a = options.model_acceleration_mps2
+        self._variance = (
+            2 * white**2 + 2 * (1 - decay) * sigma**2 + np.array([(0.5 * a * dt**2) ** 2, (a * dt) ** 2, 0.0])
+        )
+        self._acceleration_dt = a * dt
+        self._limit = chi2.isf(options.innovation_probability, 3)
+        self._reset = options.gate_reset_cycles
+        self._recent = deque(maxlen=GATE_WINDOW)  # the last innovations, rejected ones too
+        self.rejected = 0  # states rejected by the gate in a row
+
+    def judge(self, nav, expected):
+        """Why ``nav`` is inconsistent with ``expected``, or '' (also after ``gate_reset_cycles``)."""
+        if expected is None:
+            return ""
+        innovation = np.asarray(nav[:3]) - expected[:3]
+        self._recent.append(np.abs(innovation))
+        variance = self._variance.copy()
+        variance[2] += (self._acceleration_dt / max(float(expected[1]), 1.0)) ** 2
+        if len(self._recent) == self._recent.maxlen:
+            variance = np.maximum(variance, (1.4826 * np.median(self._recent, axis=0)) ** 2)
+        d2 = float(np.sum(innovation**2 / variance))
+        if d2 <= self._limit or self.rejected >= self._reset:
+            self.rejected = 0
+            return ""
+        self.rejected += 1
+        return f"navigation innovation {np.sqrt(d2):.1f} sigma from the model's prediction"
+
+
+#: the cycles over which the navigation gate measures the innovations' spread
+GATE_WINDOW = 15
 #: the gusts' random stream: spawned from the navigation's seed, apart from its noise (0) and Markov (2) ones
 GUST_STREAM = 3
 AIR_DATA_BLEND = 0.3  # fraction of the gap to the air data's density closed per cycle

@@ -187,6 +187,8 @@ class CaseSpec(_Strict):
 #: The parameters a dispersion envelope may disperse: the fields of a case.
 DISPERSED = ("cl_bias", "cd_bias", "density_bias", "thrust_bias", "isp_bias", "d_altitude_m")
 DISPERSED += ("d_velocity_mps", "d_flight_path_deg", "d_mass_kg")
+#: The plant parameters an envelope may disperse: fields of ``[plant]``.
+PLANT_DISPERSED = ("alpha_time_constant_s", "alpha_rate_limit_deg_s", "throttle_time_constant_s")
 
 
 class Distribution(_Strict):
@@ -217,7 +219,9 @@ class Distribution(_Strict):
 
 
 class DispersionSpec(_Strict):
-    """A Monte Carlo campaign's dispersion envelope: a distribution per case parameter (absent: nominal)."""
+    """A Monte Carlo campaign's dispersion envelope: a distribution per case parameter (absent: nominal),
+    per unmodelled plant parameter of ``[plant]`` (:data:`PLANT_DISPERSED`), and the turbulence every run
+    flies (each in its own stream); the named cases keep the scenario's ``[plant]``."""
 
     cl_bias: Distribution | None = None
     cd_bias: Distribution | None = None
@@ -228,14 +232,19 @@ class DispersionSpec(_Strict):
     d_velocity_mps: Distribution | None = None
     d_flight_path_deg: Distribution | None = None
     d_mass_kg: Distribution | None = None
+    alpha_time_constant_s: Distribution | None = None
+    alpha_rate_limit_deg_s: Distribution | None = None
+    throttle_time_constant_s: Distribution | None = None
+    turbulence: Literal["none", "light", "moderate", "severe"] | None = None
 
     @model_validator(mode="after")
     def _inside_the_case_ranges(self):
-        for name in DISPERSED:
+        for name in DISPERSED + PLANT_DISPERSED:
             d = getattr(self, name)
             if d is None:
                 continue
-            meta = CaseSpec.model_fields[name].metadata
+            spec = CaseSpec if name in DISPERSED else PlantSpec
+            meta = spec.model_fields[name].metadata
             lo = next(m.ge for m in meta if getattr(m, "ge", None) is not None)
             hi = next(m.le for m in meta if getattr(m, "le", None) is not None)
             a, b = d.support
@@ -247,7 +256,8 @@ class DispersionSpec(_Strict):
 
     def parameters(self):
         """``{name: Distribution}`` of the dispersed parameters, in a fixed order."""
-        return {n: getattr(self, n) for n in DISPERSED if getattr(self, n) is not None}
+        names = DISPERSED + PLANT_DISPERSED
+        return {n: getattr(self, n) for n in names if getattr(self, n) is not None}
 
 
 class NavigationStates(_Strict):

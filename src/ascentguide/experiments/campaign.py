@@ -30,7 +30,7 @@ from ..reporting.statistics import (
     upper_tolerance_bound,
     zero_failure_runs,
 )
-from ..scenario import OUTCOMES, REACHED, CaseSpec, ScenarioError
+from ..scenario import OUTCOMES, PLANT_DISPERSED, REACHED, CaseSpec, PlantSpec, ScenarioError
 from ..version import __version__, platform_fingerprint
 from .flight import fly_case
 from .runner import run_on_dask
@@ -61,14 +61,21 @@ COVERAGE, CONFIDENCE = 0.99, 0.9
 
 
 def run_case(scenario, run, parameters):
-    """The case of run ``run``: the drawn parameters as a scenario case."""
-    return CaseSpec(name=f"run{run:05d}", **parameters)
+    """The case of run ``run``: the drawn case parameters as a scenario case."""
+    return CaseSpec(name=f"run{run:05d}", **{k: v for k, v in parameters.items() if k not in PLANT_DISPERSED})
 
 
 def run_scenario(scenario, run, parameters):
-    """``(scenario, case name)``: the scenario with run ``run``'s case as its only case."""
+    """``(scenario, case name)``: the scenario with run ``run``'s case as its only case, and its plant:
+    the drawn plant parameters and the envelope's turbulence over the scenario's ``[plant]``."""
     case = run_case(scenario, run, parameters)
-    return scenario.model_copy(update={"cases": [case]}), case.name
+    plant = {k: v for k, v in parameters.items() if k in PLANT_DISPERSED}
+    if scenario.dispersions.turbulence is not None:
+        plant["turbulence"] = scenario.dispersions.turbulence
+    update = {"cases": [case]}
+    if plant:
+        update["plant"] = PlantSpec(**{**scenario.plant.model_dump(), **plant})
+    return scenario.model_copy(update=update), case.name
 
 
 def fly_drawn(scenario, run, parameters, law, seed, reference, flight_options=None):

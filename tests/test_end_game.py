@@ -10,8 +10,9 @@ from ascentguide.assemble import solve_reference
 from ascentguide.closedloop import fly
 from ascentguide.guidance.estimation import AeroEstimator
 from ascentguide.guidance.terminal import TerminalGuidance
-from ascentguide.model.dynamics import si_from_normalised
+from ascentguide.model.dynamics import energy_of_si, si_from_normalised
 from ascentguide.model.plant import Plant
+from ascentguide.model.schedule import Schedule
 from ascentguide.scenario import load_scenario
 
 
@@ -60,6 +61,21 @@ def test_predicted_landing_agrees_with_an_explicit_re_integration(setup):
     u = np.array([schedule(e) for e in np.linspace(law.e0, nominal.ef, 50)])
     assert np.all(u >= nominal.u_lower) and np.all(u <= nominal.u_upper)
     assert law.lands  # within the residual scales, 100 m and 0.25 deg
+
+
+def test_a_prediction_from_the_final_energy_is_none_never_nan(setup):
+    # Campaign runs 161 and 181 of seed 6101 (default envelope) called the end game from a
+    # latency prediction a hair short of E_f: the landing's Jacobian in theta was NaN (the
+    # schedule's energy fraction divides by E_f - e0) and the least-squares step raised (outcome
+    # error). The predictor now says it has no landing; a finite miss comes with a finite Jacobian.
+    scenario, nominal, reference = setup
+    law = TerminalGuidance(nominal)
+    law.base = Schedule.of(reference, lower=nominal.u_lower, upper=nominal.u_upper)
+    x = np.array([35_015.5, 1999.92, 2.9e-4, 104_477.5])  # run 161's, and its e0 and theta
+    theta = np.array([-9.65786235e-05, -9.65786235e-05, -2.37501531e-01])
+    assert law.predict(x, theta, -0.9625251898256357) == (None, None)
+    miss, jacobian = law.predict(x, np.zeros(3), energy_of_si(x[0], x[1]))
+    assert np.all(np.isfinite(miss)) and np.all(np.isfinite(jacobian))
 
 
 def test_out_of_reach_state_gets_the_fastest_climb_in_energy(setup):

@@ -565,10 +565,21 @@ class _Guided:
         next trial starts afresh from the command in force.
         """
         w0 = time.perf_counter()
+        if not energy_of_si(solve_from[0], solve_from[1]) < self.model.ef:
+            if not trial:  # predicted past E_f: nothing left to correct, the command in force flies
+                record.update(message="terminal: predicted past E_f", accepted=True, wall_ms=0.0)
+                _mark(record, CycleStatus.OK)
+            return None
         self.end_game.set_model_dispersion(self.p_model)
-        schedule = self.end_game.command(solve_from, active, self.o.end_game_corrects_plan)
+        try:
+            schedule = self.end_game.command(solve_from, active, self.o.end_game_corrects_plan)
+        except Exception as exc:  # a guidance exception is a bad cycle, never a lost flight
+            record.update(message=f"exception: {type(exc).__name__}: {exc}", accepted=False)
+            _mark(record, CycleStatus.FALLBACK)
+            return None
+        finally:
+            wall["guidance"] += time.perf_counter() - w0
         dt = time.perf_counter() - w0
-        wall["guidance"] += dt
         if trial and not self.end_game.lands:
             self.end_game.reset()
             return None

@@ -130,6 +130,6 @@ class LandingPredictor:
         miss, reached, jacobian = self._function.outputs(
             x_si, dispersion, theta, self.e0, self.base, self.lower, self.upper
         )
-        if not reached.item() or not np.all(np.isfinite(miss)):
+        if not reached.item() or not (np.all(np.isfinite(miss)) and np.all(np.isfinite(jacobian))):
             return None, None
         return miss.ravel(), jacobian

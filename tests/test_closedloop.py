@@ -402,7 +402,7 @@ def test_a_dispersed_model_releases_the_anchor_once(setup):
     kept = law.snapshot()
     law.set_model_dispersion(nominal.dispersion)  # the anchor's own model: kept
     assert law.anchor is not None
-    law.set_model_dispersion([0.95, 1.05, 1.0, 1.0, 1.0])
+    law.set_model_dispersion([0.95, 1.05, 1.0, 1.0, 1.0, 1.0])
     assert law.anchor is None
     released = law.snapshot()
     law.set_model_dispersion(nominal.dispersion)

@@ -36,7 +36,7 @@ def test_energy_domain_is_time_domain_over_energy_rate():
     # independently as the chain rule of E = V^2/2 - 1/R along the time-domain rates.
     vehicle = ghv()
     dyn = Dynamics(vehicle)
-    p = [0.9, 1.1, 1.0, 1.0, 1.0]
+    p = [0.9, 1.1, 1.0, 1.0, 1.0, 1.0]
     rng = np.random.default_rng(1)
     for h, v, gamma, m, alpha, phi in _random_states(rng, 50):
         x_si = np.array([h, v, np.radians(gamma), m])
@@ -78,13 +78,13 @@ def test_dispersion_is_a_parameter_not_a_new_model():
     dyn = Dynamics(vehicle)
     x = state_from_si(vehicle, 25_000.0, 1_500.0, 2.0, 105_000.0)
     u = [np.radians(4.0), 1.0]
-    nominal = np.asarray(dyn.normalised(x, u, [1, 1, 1, 1, 1])).ravel()
+    nominal = np.asarray(dyn.normalised(x, u, [1, 1, 1, 1, 1, 1])).ravel()
     no_thrust = [0.0, 0.0]  # throttle 0 and alpha 0: only drag acts along the path
-    d1 = np.asarray(dyn.normalised(x, no_thrust, [1, 1, 1, 1, 1])).ravel()
-    d2 = np.asarray(dyn.normalised(x, no_thrust, [1, 1.1, 1, 1, 1])).ravel()
+    d1 = np.asarray(dyn.normalised(x, no_thrust, [1, 1, 1, 1, 1, 1])).ravel()
+    d2 = np.asarray(dyn.normalised(x, no_thrust, [1, 1.1, 1, 1, 1, 1])).ravel()
     gravity = -np.sin(x[2]) / x[0] ** 2
     assert abs((d2[1] - gravity) / (d1[1] - gravity) - 1.1) < 1e-12
-    assert not np.allclose(nominal, np.asarray(dyn.normalised(x, u, [0.9, 1.1, 1, 1, 1])).ravel())
+    assert not np.allclose(nominal, np.asarray(dyn.normalised(x, u, [0.9, 1.1, 1, 1, 1, 1])).ravel())
 
 
 def test_an_isp_bias_changes_the_fuel_flow_alone():
@@ -94,9 +94,9 @@ def test_an_isp_bias_changes_the_fuel_flow_alone():
     dyn = Dynamics(vehicle)
     x_si = [25_000.0, 1_500.0, np.radians(2.0), 105_000.0]
     u = [np.radians(4.0), 0.8]
-    nominal = np.asarray(dyn.time_si(x_si, u, [1, 1, 1, 1, 1])).ravel()
-    isp = np.asarray(dyn.time_si(x_si, u, [1, 1, 1, 1, 1.03])).ravel()
-    thrust = np.asarray(dyn.time_si(x_si, u, [1, 1, 1, 1.03, 1])).ravel()
+    nominal = np.asarray(dyn.time_si(x_si, u, [1, 1, 1, 1, 1, 1])).ravel()
+    isp = np.asarray(dyn.time_si(x_si, u, [1, 1, 1, 1, 1.03, 1])).ravel()
+    thrust = np.asarray(dyn.time_si(x_si, u, [1, 1, 1, 1.03, 1, 1])).ravel()
     assert isp[3] == pytest.approx(nominal[3] / 1.03, rel=1e-14)
     assert np.array_equal(isp[:3], nominal[:3])
     assert thrust[3] == pytest.approx(nominal[3] * 1.03, rel=1e-14)

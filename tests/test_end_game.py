@@ -85,7 +85,7 @@ def test_out_of_reach_state_gets_the_fastest_climb_in_energy(setup):
     # reference's own u(E).
     scenario, nominal, reference = setup
     law = TerminalGuidance(nominal)
-    law.set_model_dispersion([1.0, 1.0, 1.0, 0.01, 1.0])
+    law.set_model_dispersion([1.0, 1.0, 1.0, 0.01, 1.0, 1.0])
     schedule = law.command(_state_before_the_end(nominal, reference, 8.0), reference.control_at_energy)
     for e in (law.e0, nominal.ef):
         assert list(schedule(e)) == [nominal.u_lower[0], nominal.u_upper[1]]

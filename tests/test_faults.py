@@ -123,10 +123,10 @@ def test_a_sheared_flights_recorded_q_is_the_plants():
 
     truth = assemble.problem(load_scenario(), "case1")
     plant = Plant(truth)
-    plant.density_shear_per_km = 0.003
+    plant.dispersion[5] = 1.003  # the density_shear_scale: +0.3 %/km
     x_si = np.array([[20_000.0, 1000.0, 0.0, 110_000.0], [27_000.0, 1500.0, 0.05, 108_000.0]])
     flight = Flight(t_s=np.array([0.0, 30.0]), x_si=x_si, command=np.array([[0.05, 1.0], [0.04, 1.0]]))
-    flight.density_shear_per_km = plant.density_shear_per_km
+    flight.density_shear_per_km = 0.003
     q = flight_record(truth, flight)["q_pa"]
     np.testing.assert_allclose(q, [plant.dynamic_pressure_pa(x) for x in x_si], rtol=1e-12)
     assert q[1] / flight_record(truth, Flight(flight.t_s, x_si, flight.command))["q_pa"][1] == pytest.approx(

@@ -13,7 +13,7 @@ def test_default_scenario_is_the_papers():
     assert (s.initial.altitude_m, s.initial.velocity_mps, s.target.altitude_m) == (20e3, 1e3, 35e3)
     assert [c.d_altitude_m for c in s.cases] == [0, 500, -500, 1000, -1000]
     assert all(c.cl_bias == -0.1 and c.cd_bias == 0.1 for c in s.cases)
-    assert s.case("case4").dispersion == [0.9, 1.1, 1.0, 1.0, 1.0]
+    assert s.case("case4").dispersion == [0.9, 1.1, 1.0, 1.0, 1.0, 1.0]
 
 
 @pytest.mark.parametrize(

@@ -33,6 +33,7 @@ import numpy as np
 
 from .faults import Faults, navigation_invalid
 from .guidance.base import CycleStatus, bounded
+from .guidance.estimation import AirDataDensity
 from .guidance.terminal import TerminalGuidance
 from .model.constants import TIME_UNIT_S
 from .model.dynamics import (
@@ -389,7 +390,7 @@ def fly(
         reached_final_energy=reached,
         wall_time_s=wall,
         failure=failure,
-        density_shear_per_km=plant.density_shear_per_km,
+        density_shear_per_km=float(plant.dispersion[5] - 1.0),
     )
 
 
@@ -413,6 +414,7 @@ class _Guided:
         self.recovering = False
         self.air_data = None  # true state -> measured q (Pa), when the vehicle has air data
         self.air_data_std = 0.0  # its relative noise
+        self.density = None  # the air data's density estimate
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
         #: the model's one-cycle predictions (the estimator's, the latency's), integrated as the plant
         #: is; its dispersion is set before each
@@ -593,26 +595,24 @@ class _Guided:
         return bounded(schedule, self.model.u_lower, self.model.u_upper)
 
     def _density_from_air_data(self, x, nav):
-        """Correct the model's density scale by the measured q against the model's at the navigated state.
-
-        The ratio is blended in like the estimator's (a fading memory of 1 / blend
-        cycles), so that the air data's noise is averaged and a density that
-        changes with altitude is followed.
-        """
+        """The model's density scale and shear from the measured q against the standard atmosphere's
+        at the navigated state (:class:`~.guidance.estimation.AirDataDensity`)."""
+        if self.density is None:
+            self.density = AirDataDensity(self.p_model[2], self.air_data_std)
         q_measured = self.air_data(x)
-        q_model = float(
+        q_standard = float(
             self.model.dynamics.outputs_fast.outputs(
                 normalised_from_si(self.model.vehicle, nav), [0, 0], NOMINAL_DISPERSION
             )[0][0, 0]
         )
+        scale, shear, error = self.density.update(nav[0], q_measured / q_standard)
         p = self.p_model.copy()
-        p[2] += AIR_DATA_BLEND * (q_measured / q_model - p[2])
+        p[2], p[5] = scale, shear
         self.p_model = p
         if self.estimator is not None:
-            self.estimator.p[2] = p[2]
+            self.estimator.p[[2, 5]] = p[[2, 5]]
         if hasattr(self.law, "set_model_dispersion"):  # a law that replans; tracking does not
-            # plan with the density's upper bound: the estimate's own noise, k standard errors
-            error = self.air_data_std * np.sqrt(AIR_DATA_BLEND / (2 - AIR_DATA_BLEND))
+            # plan with the density's upper bound here: the estimate's standard error, k of them
             planned = p.copy()
             planned[2] *= 1 + AIR_DATA_MARGIN_SIGMAS * error
             self.law.set_model_dispersion(planned)
@@ -700,7 +700,6 @@ class _Gate:
 GATE_WINDOW = 15
 #: the gusts' random stream: spawned from the navigation's seed, apart from its noise (0) and Markov (2) ones
 GUST_STREAM = 3
-AIR_DATA_BLEND = 0.3  # fraction of the gap to the air data's density closed per cycle
 #: the law plans with the density this many standard errors of the air data's estimate above it
 AIR_DATA_MARGIN_SIGMAS = 2.0
 

@@ -83,7 +83,7 @@ class Faults:
             if spec.kind == "thrust_loss" and t + 1e-9 >= spec.time_s:
                 p[3] *= 1 - spec.fraction
             elif spec.kind == "density_shear":
-                plant.density_shear_per_km = spec.per_km
+                p[5] = base[5] + spec.per_km
         plant.dispersion[:] = p
 
     def guidance(self, t, law):

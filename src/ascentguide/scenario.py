@@ -172,6 +172,9 @@ class CaseSpec(_Strict):
     density_bias: float = Field(0.0, ge=-0.5, le=0.5)
     thrust_bias: float = Field(0.0, ge=-0.5, le=0.5)
     isp_bias: float = Field(0.0, ge=-0.5, le=0.5)  # the fuel flow T / (Isp g0), apart from the thrust
+    density_shear_per_km: float = Field(
+        0.0, ge=-0.05, le=0.05
+    )  # the density scale's change per km from 20 km
     d_altitude_m: float = Field(0.0, ge=-5_000, le=5_000)
     d_velocity_mps: float = Field(0.0, ge=-200, le=200)
     d_flight_path_deg: float = Field(0.0, ge=-5, le=5)
@@ -181,12 +184,12 @@ class CaseSpec(_Strict):
     def dispersion(self):
         """The plant's dispersion vector ``p``."""
         biases = (self.cl_bias, self.cd_bias, self.density_bias, self.thrust_bias, self.isp_bias)
-        return [1 + b for b in biases]
+        return [1 + b for b in biases] + [1 + self.density_shear_per_km]
 
 
 #: The parameters a dispersion envelope may disperse: the fields of a case.
 DISPERSED = ("cl_bias", "cd_bias", "density_bias", "thrust_bias", "isp_bias", "d_altitude_m")
-DISPERSED += ("d_velocity_mps", "d_flight_path_deg", "d_mass_kg")
+DISPERSED += ("d_velocity_mps", "d_flight_path_deg", "d_mass_kg", "density_shear_per_km")
 #: The plant parameters an envelope may disperse: fields of ``[plant]``.
 PLANT_DISPERSED = ("alpha_time_constant_s", "alpha_rate_limit_deg_s", "throttle_time_constant_s")
 
@@ -228,6 +231,7 @@ class DispersionSpec(_Strict):
     density_bias: Distribution | None = None
     thrust_bias: Distribution | None = None
     isp_bias: Distribution | None = None
+    density_shear_per_km: Distribution | None = None
     d_altitude_m: Distribution | None = None
     d_velocity_mps: Distribution | None = None
     d_flight_path_deg: Distribution | None = None

@@ -10,7 +10,6 @@ import numpy as np
 from .. import assemble
 from ..closedloop import STATUSES, Flight, fly
 from ..model.dynamics import energy_of_si, normalised_from_si
-from ..model.plant import shear_factor
 
 
 def outcome(row, requirements, lower=None, upper=None):
@@ -48,12 +47,9 @@ def flight_record(truth, flight):
     """
     x = np.asarray(normalised_from_si(truth.vehicle, flight.x_si.T))
     n = x.shape[1]
-    q, mach = (
-        np.asarray(v).ravel()
-        for v in truth.dynamics.outputs.map(n)(x, flight.command.T, truth.dispersion)[:2]
-    )
-    if flight.density_shear_per_km:
-        q = q * shear_factor(flight.x_si[:, 0], flight.density_shear_per_km)
+    p = np.array(truth.dispersion, float)
+    p[5] = 1.0 + flight.density_shear_per_km  # the plant's, a fault's included
+    q, mach = (np.asarray(v).ravel() for v in truth.dynamics.outputs.map(n)(x, flight.command.T, p)[:2])
     cycles = flight.cycles
     keys = sorted({k for c in cycles for k, v in c.items() if np.isscalar(v) and not isinstance(v, str)})
     return {

@@ -187,3 +187,67 @@ class AeroEstimator:
         s_inv = np.linalg.inv(jac @ self.cov @ jac.T + self.noise)
         gain = self.cov @ jac.T @ s_inv
         return gain, gain @ residual
+
+
+class AirDataDensity:
+    """The density scale and its change with altitude, from a flush air-data system's q.
+
+    Each cycle the measured q over the standard atmosphere's at the navigated state is one
+    reading of the density factor ``a + b (h - 20 km) / 1 km``: ``a`` the density scale at 20 km,
+    ``b`` its change per km (``p``'s ``density_scale = a`` and ``density_shear_scale = 1 + b / a``).
+    A weighted least-squares fit (an information filter): the readings fade with a memory of
+    ``memory_cycles``, the prior (``a`` the model's, ``b`` 0 within ``shear_prior_per_km``) does
+    not, so ``b`` stays near 0 until the climb has spread the readings in altitude. The fit is
+    slow, for the shear; the scale here follows the readings fast: the fit's value here times
+    the fading mean (``level_blend`` a cycle) of the readings over it, so that a step in the
+    apparent density (a navigated altitude's bias) moves the q the plan holds within a few cycles.
+
+    Parameters
+    ----------
+    prior_scale : float
+        The model's density scale before any reading.
+    noise_std : float
+        The air data's relative noise (1 sigma).
+    memory_cycles : float
+        The readings' fading memory.
+    scale_prior_std, shear_prior_per_km : float
+        The prior's standard deviations of ``a`` and ``b``.
+    level_blend : float
+        The fraction of the readings' departure from the fit the scale here takes a cycle.
+    """
+
+    def __init__(
+        self,
+        prior_scale,
+        noise_std,
+        memory_cycles=60.0,
+        scale_prior_std=0.1,
+        shear_prior_per_km=0.02,
+        level_blend=0.3,
+    ):
+        from ..model.dynamics import SHEAR_BASE_ALTITUDE_M
+
+        self._base_m = SHEAR_BASE_ALTITUDE_M
+        self._prior_information = np.diag([1 / scale_prior_std**2, 1 / shear_prior_per_km**2])
+        self._prior = np.array([float(prior_scale), 0.0])
+        self._information, self._weighted = np.zeros((2, 2)), np.zeros(2)
+        self._fade = float(np.exp(-1.0 / memory_cycles))
+        self._noise = max(float(noise_std), 1e-6)
+        self._blend, self._level = float(level_blend), 1.0
+
+    def update(self, altitude_m, ratio):
+        """Take one reading ``ratio`` (measured q over the standard atmosphere's) at ``altitude_m``.
+
+        Returns ``(density_scale, density_shear_scale, relative standard error here)``.
+        """
+        h = np.array([1.0, (float(altitude_m) - self._base_m) / 1000.0])
+        weight = 1.0 / (self._noise * ratio) ** 2
+        self._information = self._fade * self._information + weight * np.outer(h, h)
+        self._weighted = self._fade * self._weighted + weight * h * ratio
+        information = self._information + self._prior_information
+        covariance = np.linalg.inv(information)
+        a, b = covariance @ (self._weighted + self._prior_information @ self._prior)
+        here = float(h @ np.array([a, b]))
+        self._level += self._blend * (ratio / here - self._level)
+        error = self._noise * np.sqrt(self._blend / (2 - self._blend))  # the fast mean's
+        return float(a * self._level), 1.0 + float(b / a), float(error)

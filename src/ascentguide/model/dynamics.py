@@ -28,8 +28,23 @@ from .atmosphere import density_kgpm3, speed_of_sound_mps
 from .constants import EARTH_RADIUS_M, G0_MPS2, TIME_UNIT_S, VELOCITY_UNIT_MPS
 
 #: Names of the entries of the dispersion vector ``p``; 1.0 each is nominal.
-DISPERSION_NAMES = ("cl_scale", "cd_scale", "density_scale", "thrust_scale", "isp_scale")
+DISPERSION_NAMES = (
+    "cl_scale",
+    "cd_scale",
+    "density_scale",
+    "thrust_scale",
+    "isp_scale",
+    "density_shear_scale",
+)
 NOMINAL_DISPERSION = np.ones(len(DISPERSION_NAMES))
+#: where a density shear leaves the density scale unchanged (m)
+SHEAR_BASE_ALTITUDE_M = 20_000.0
+
+
+def shear_factor(altitude_m, shear_scale):
+    """The density scale's factor at ``altitude_m`` under ``p``'s ``density_shear_scale``:
+    ``1 + (shear_scale - 1)`` per km above :data:`SHEAR_BASE_ALTITUDE_M` (1: no shear)."""
+    return 1.0 + (shear_scale - 1.0) * (altitude_m - SHEAR_BASE_ALTITUDE_M) / 1000.0
 
 
 @dataclass(frozen=True)
@@ -57,7 +72,7 @@ def forces(vehicle, altitude_m, speed_mps, alpha_rad, throttle, p, gust_alpha_ra
     ``gust_alpha_rad``: a vertical gust's change of the angle of attack the
     airframe and the inlet see, w / V (:mod:`.turbulence`); 0 in still air.
     """
-    rho = p[2] * density_kgpm3(altitude_m)
+    rho = p[2] * shear_factor(altitude_m, p[5]) * density_kgpm3(altitude_m)
     mach = speed_mps / speed_of_sound_mps(altitude_m)
     q = 0.5 * rho * speed_mps**2
     aero_alpha = alpha_rad if _is_zero(gust_alpha_rad) else alpha_rad + gust_alpha_rad

@@ -25,7 +25,7 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import make_interp_spline
 
 from .atmosphere import atmosphere_function
-from .dynamics import DISPERSION_NAMES, FastCall, energy_of_si, si_from_normalised
+from .dynamics import DISPERSION_NAMES, FastCall, energy_of_si, shear_factor, si_from_normalised
 from .schedule import Schedule, table_expression
 
 RTOL = 1e-10  # relative tolerance of the plant integrator
@@ -33,14 +33,8 @@ ATOL = np.array([1e-6, 1e-8, 1e-11, 1e-6])  # m, m/s, rad, kg
 STRUCTURAL_Q_FACTOR = 3.0  # a flight beyond this many times q_max has broken the vehicle
 CALLS_PER_SECOND = 20_000  # right-hand-side budget per second flown: a stiff, lost flight stops
 MIN_CALLS_PER_ARC = 1_000  # the budget of a short arc (a normal 0.3 s arc takes about 100)
-SHEAR_BASE_ALTITUDE_M = 20_000.0  # where a density shear leaves the density scale unchanged
 SAMPLE_SPACING_S = 0.075  # the samples of a compiled arc: equal steps in time, at most this far apart
 GUST_SPACING_S = 0.05  # the gust's samples over an arc, at most this far apart: L_w / V is 0.18 to 0.3 s
-
-
-def shear_factor(altitude_m, per_km):
-    """The factor a density shear of ``per_km`` puts on the density scale at ``altitude_m``."""
-    return 1.0 + per_km * (altitude_m - SHEAR_BASE_ALTITUDE_M) / 1000.0
 
 
 @dataclass(frozen=True)
@@ -132,8 +126,6 @@ class Plant:
         self.rtol, self.atol = rtol, atol
         self._rhs = problem.dynamics.time_si_fast
         self._density = FastCall(atmosphere_function)
-        #: a density bias that changes with altitude: the density scale changes by this per km from 20 km
-        self.density_shear_per_km = 0.0
         self.final_energy = problem.ef
         #: fly a :class:`Schedule` in compiled code (False: DOP853 on a Python right-hand side)
         self.compiled = compiled
@@ -162,7 +154,6 @@ class Plant:
         if isinstance(command, Schedule) and self.compiled and command.structure is not None:
             return self._propagate_compiled(x_si, t0_s, duration_s, command)
         p = self.dispersion
-        shear = self.density_shear_per_km
         if self.gusts is not None:
             times, values = self._gust(x_si, duration_s)
             gust = make_interp_spline(times, values, k=3)  # as CasADi's bspline
@@ -174,13 +165,6 @@ class Plant:
             def rhs(_t, x, u, p):
                 return self._rhs(x, u, p)
 
-        def vehicle(t, x, u):
-            if shear:
-                sheared = p.copy()
-                sheared[2] = p[2] * shear_factor(x[0], shear)
-                return rhs(t, x, u, sheared)
-            return rhs(t, x, u, p)
-
         lagged = not self.actuators.ideal
         if lagged:
             if self.controls is None:
@@ -190,13 +174,13 @@ class Plant:
                 x, u = y[:4], y[4:]
                 wanted = command(self.energy(x))
                 return np.concatenate(
-                    [vehicle(t, x, self.actuators.flown(u, wanted)), self.actuators.rate(u, wanted)]
+                    [rhs(t, x, self.actuators.flown(u, wanted), p), self.actuators.rate(u, wanted)]
                 )
 
         else:
 
             def f(t, x):
-                return vehicle(t, x, command(self.energy(x)))
+                return rhs(t, x, command(self.energy(x)), p)
 
         def at_final_energy(_t, x):
             return self.energy(x) - self.final_energy
@@ -263,9 +247,7 @@ class Plant:
                 self.controls = np.asarray(schedule(self.energy(x_si)), float)
             y0 = np.concatenate([y0, self.controls])
         taus = (act.alpha_time_constant_s, act.alpha_rate_limit_rad_s, act.throttle_time_constant_s)
-        base = np.concatenate(
-            [schedule.parameters(), self.dispersion, [self.density_shear_per_km], taus, gust]
-        )
+        base = np.concatenate([schedule.parameters(), self.dispersion, taus, gust])
         budget = max(MIN_CALLS_PER_ARC, CALLS_PER_SECOND * duration_s)
         samples = max(1, int(np.ceil(duration_s / SAMPLE_SPACING_S - 1e-9)))
         ys = arcs.time(y0, np.append(base, duration_s), budget, samples)
@@ -300,7 +282,7 @@ class Plant:
 
     def dynamic_pressure_pa(self, x_si):
         """Dynamic pressure (Pa) of the true vehicle at an SI state, the density shear included."""
-        scale = self.dispersion[2] * shear_factor(x_si[0], self.density_shear_per_km)
+        scale = self.dispersion[2] * shear_factor(x_si[0], self.dispersion[5])
         return 0.5 * scale * float(self._density(x_si[0])[0]) * x_si[1] ** 2
 
 
@@ -320,9 +302,7 @@ class _Arcs:
         x = y[:4]
         e = energy_of_si(x[0], x[1])
         command, schedule = table_expression(structure, e)
-        p = ca.MX.sym("p", len(DISPERSION_NAMES))
-        shear, act = ca.MX.sym("shear"), ca.MX.sym("actuators", 3)
-        sheared = ca.vertcat(p[:2], p[2] * shear_factor(x[0], shear), p[3:])
+        p, act = ca.MX.sym("p", len(DISPERSION_NAMES)), ca.MX.sym("actuators", 3)
         rates = ca.MX(0, 1)
         u = command
         if lagged:  # each channel lagged where its time constant is > 0, alpha's rate limited
@@ -337,14 +317,14 @@ class _Arcs:
         if gust_knots:
             grid = [np.linspace(0.0, 1.0, gust_knots).tolist()]
             gust_time = ca.interpolant("gust", "bspline", grid, 1)(t_sym, gust)  # t: the arc's fraction
-            rhs_time = problem.dynamics.time_si_gust(x, u, sheared, gust_time)
-            rhs_energy = problem.dynamics.time_si_gust(x, u, sheared, gust[-1])
+            rhs_time = problem.dynamics.time_si_gust(x, u, p, gust_time)
+            rhs_energy = problem.dynamics.time_si_gust(x, u, p, gust[-1])
         else:
-            rhs_time = rhs_energy = problem.dynamics.time_si(x, u, sheared)
+            rhs_time = rhs_energy = problem.dynamics.time_si(x, u, p)
         xs = ca.MX.sym("x", 4)
         gradient = ca.Function("dE_dx", [xs], [ca.gradient(energy_of_si(xs[0], xs[1]), xs)])
         scale = ca.MX.sym("scale")  # the arc's duration, or the energy left to E_f
-        params = [schedule, p, shear, act, gust, scale]
+        params = [schedule, p, act, gust, scale]
         ydot, ydot_e = ca.vertcat(rhs_time, rates), ca.vertcat(rhs_energy, rates)
         edot = ca.dot(gradient(x), ydot_e[:4])  # dE/dt along the flight
         none = ca.MX(0, 1)

@@ -27,6 +27,13 @@ BIAS, SPIKE = "navigation_bias_step", "navigation_spike"
 #: (label, faults, [plant] changes, navigation: None perfect, a dict of Navigation fields, or "noisy")
 ROWS = [
     ("none", [], {}, None),
+    ("dropout, 5 cycles from 40 s", [dict(kind="navigation_dropout", time_s=40.0, cycles=5)], {}, None),
+    ("spike +3 km at 40 s", [dict(kind=SPIKE, time_s=40.0, altitude_m=3000.0)], {}, None),
+    ("stale, 4 cycles from 40 s", [dict(kind="navigation_stale", time_s=40.0, cycles=4)], {}, None),
+    ("noise x5 from 40 s", [dict(kind="navigation_noise_step", time_s=40.0, factor=5.0)], {}, "noisy"),
+    ("forced solve failure, 3 cycles", [dict(kind="solve_failure", time_s=40.0, cycles=3)], {}, None),
+    ("guidance exception, 2 cycles", [dict(kind="guidance_exception", time_s=40.0, cycles=2)], {}, None),
+    ("thrust -15 % from 60 s", [dict(kind="thrust_loss", time_s=60.0, fraction=0.15)], {}, None),
     ("thrust -15 % from 80 s", [dict(kind="thrust_loss", time_s=80.0, fraction=0.15)], {}, None),
     ("thrust -15 % from 100 s", [dict(kind="thrust_loss", time_s=100.0, fraction=0.15)], {}, None),
     ("thrust -15 % from 110 s", [dict(kind="thrust_loss", time_s=110.0, fraction=0.15)], {}, None),

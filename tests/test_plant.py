@@ -7,7 +7,7 @@ import pytest
 
 from ascentguide import assemble
 from ascentguide.guidance.base import bounded
-from ascentguide.model.dynamics import si_from_normalised
+from ascentguide.model.dynamics import DISPERSION_NAMES, NOMINAL_DISPERSION, si_from_normalised
 from ascentguide.model.plant import Actuators, Plant
 from ascentguide.model.schedule import Schedule
 from ascentguide.model.turbulence import Turbulence
@@ -99,7 +99,8 @@ def test_compiled_plant_stops_like_dop853(setup, speed_mps, stop):
     # linear interpolation, DOP853 by its event function).
     _, nominal, _ = setup
     dead = assemble.problem(load_scenario())
-    dead.dispersion = np.array([1.0, 1.0, 1.0, 0.0, 1.0])
+    dead.dispersion = NOMINAL_DISPERSION.copy()
+    dead.dispersion[DISPERSION_NAMES.index("thrust_scale")] = 0.0
     x0 = np.array([20_000.0, speed_mps, np.radians(-30.0), 100_000.0])
     schedule = Schedule.constant_command((0.0, 0.0), nominal.u_lower, nominal.u_upper)
     a = Plant(dead).propagate(x0, 0.0, 60.0, schedule)

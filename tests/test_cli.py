@@ -242,3 +242,15 @@ def test_a_bug_exits_4_in_one_line_with_its_traceback_kept():
 def test_a_scheduler_address_is_checked_before_any_work():
     status, _, err, probe = run("montecarlo", "--scheduler", "not-an-address")
     assert status == 2 and "argument --scheduler: must be a scheduler address" in err and probe is None
+
+
+def test_a_command_runs_one_blas_thread_unless_told_otherwise(monkeypatch, capsys):
+    # A flight's linear algebra is tiny: a second OpenBLAS thread doubled a drawn flight's CPU
+    # time (2.55 s for 1.28 s of wall time) and bought nothing. A command sets one thread before
+    # NumPy loads; a value the user set is kept.
+    from ascentguide import cli
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")
+    assert cli.main(["scenario"]) == 0
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "1" and os.environ["OMP_NUM_THREADS"] == "2"

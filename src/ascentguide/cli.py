@@ -403,6 +403,22 @@ def _check_outputs(args):
             check_file(getattr(args, name), option, FIGURE_SUFFIXES if kind == "figure" else None)
 
 
+#: the BLAS and OpenMP thread counts a command sets, unless the user has set them
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def single_threaded_blas():
+    """One BLAS thread per process, before NumPy loads, unless the environment says otherwise.
+
+    A flight's linear algebra is of 2 to 80 unknowns: OpenBLAS's second thread only spins
+    (measured on a drawn flight of the default envelope: 2.55 s of CPU for 1.28 s of wall time,
+    1.28 s with one thread, the same wall time), and a campaign's workers already fill the cores.
+    Local Dask workers inherit it.
+    """
+    for name in BLAS_THREADS:
+        os.environ.setdefault(name, "1")
+
+
 def main(argv=None):
     """Run the command line; returns the exit status.
 
@@ -410,6 +426,7 @@ def main(argv=None):
     heavy module (CasADi, SciPy, Dask) is imported.
     """
     args = parser().parse_args(argv)
+    single_threaded_blas()
     t0 = time.perf_counter()
     try:
         _check_outputs(args)

@@ -404,7 +404,9 @@ class _Guided:
         self.gate = _Gate(navigation, options)
         self.expected = None  # the model's prediction of this cycle's state, from the last one
         self.p_model = np.asarray(model.dispersion, float)
-        self.previous = None  # (navigation state, command flown) at the start of the last cycle
+        #: (the last cycle's start: its navigation state or, where that was rejected, the prediction;
+        #: the command flown from it; whether the start is a navigation state)
+        self.previous = None
         self.nav = None
         self.good_nav = None  # (time, state) of the last navigation state planned from
         self.eta_watch = None  # the law's penalty weight on entering the watch window
@@ -580,8 +582,8 @@ class _Guided:
             _mark(record, CycleStatus.FALLBACK)
             return None
         finally:
-            wall["guidance"] += time.perf_counter() - w0
-        dt = time.perf_counter() - w0
+            dt = time.perf_counter() - w0
+            wall["guidance"] += dt
         if trial and not self.end_game.lands:
             self.end_game.reset()
             return None

@@ -153,16 +153,20 @@ class Plant:
         """
         if isinstance(command, Schedule) and self.compiled and command.structure is not None:
             return self._propagate_compiled(x_si, t0_s, duration_s, command)
+        return self._propagate_dop853(x_si, t0_s, duration_s, command)
+
+    def _propagate_dop853(self, x_si, t0_s, duration_s, command):
+        """:meth:`propagate` for any callable: DOP853 on a Python right-hand side, events located."""
         p = self.dispersion
         if self.gusts is not None:
             times, values = self._gust(x_si, duration_s)
             gust = make_interp_spline(times, values, k=3)  # as CasADi's bspline
 
-            def rhs(t, x, u, p):
+            def rhs(t, x, u):
                 return self._gust_rhs(x, u, p, float(gust(t - t0_s)))
         else:
 
-            def rhs(_t, x, u, p):
+            def rhs(_t, x, u):
                 return self._rhs(x, u, p)
 
         lagged = not self.actuators.ideal
@@ -174,13 +178,13 @@ class Plant:
                 x, u = y[:4], y[4:]
                 wanted = command(self.energy(x))
                 return np.concatenate(
-                    [rhs(t, x, self.actuators.flown(u, wanted), p), self.actuators.rate(u, wanted)]
+                    [rhs(t, x, self.actuators.flown(u, wanted)), self.actuators.rate(u, wanted)]
                 )
 
         else:
 
             def f(t, x):
-                return rhs(t, x, command(self.energy(x)), p)
+                return rhs(t, x, command(self.energy(x)))
 
         def at_final_energy(_t, x):
             return self.energy(x) - self.final_energy
@@ -291,7 +295,7 @@ class _Arcs:
 
     With ``gust_knots``, the vertical gust over a time arc is the not-a-knot cubic spline (CasADi's
     ``bspline`` interpolant) through that many equally spaced values; the energy domain's last
-    piece holds the last of them.
+    piece holds the last of them, which the caller sets to the gust at that piece's start.
     """
 
     def __init__(self, problem, structure, lagged, rtol, gust_knots=0):

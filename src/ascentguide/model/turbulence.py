@@ -85,13 +85,13 @@ class Turbulence:
 
 
 def _filter(time_constant_s):
-    """``(A, B, C)`` of (1 + sqrt(3) T s) / (1 + T s)^2, and its output's variance under unit white noise."""
+    """``(A, B, C)`` of (1 + sqrt(3) T s) / (1 + T s)^2, and its states' stationary covariance under
+    unit white noise."""
     T = time_constant_s
     A = np.array([[0.0, 1.0], [-1.0 / T**2, -2.0 / T]])
     B = np.array([[0.0], [1.0 / T**2]])
     C = np.array([[1.0, np.sqrt(3.0) * T]])
-    P = solve_continuous_lyapunov(A, -B @ B.T)
-    return A, B, C, (C @ P @ C.T).item()
+    return A, B, C, solve_continuous_lyapunov(A, -B @ B.T)
 
 
 class GustStream:
@@ -99,7 +99,7 @@ class GustStream:
 
     def __init__(self, turbulence, rng):
         self.turbulence, self.rng = turbulence, rng
-        self._state = None  # the filter's states, in units of its stationary standard deviation
+        self._state = None  # the filter's states (unit white noise in; the gain is applied to its output)
 
     def samples(self, dt_s, count, altitude_m, speed_mps):
         """The gust (m/s) at ``count`` + 1 instants ``dt_s`` apart, the first the last one given before.
@@ -107,16 +107,15 @@ class GustStream:
         ``altitude_m`` and ``speed_mps`` set the intensity and T = L_w / V for these steps.
         """
         T = self.turbulence.scale_length_m / max(float(speed_mps), 1.0)
-        A, B, C, variance = _filter(T)
-        gain = self.turbulence.sigma_mps(altitude_m) / np.sqrt(variance)
+        A, B, C, P = _filter(T)
+        gain = self.turbulence.sigma_mps(altitude_m) / np.sqrt((C @ P @ C.T).item())
         if self._state is None:  # start stationary
-            P = solve_continuous_lyapunov(A, -B @ B.T)
             self._state = cholesky(P, lower=True) @ self.rng.standard_normal(2)
         n = len(A)
         van_loan = expm(np.block([[-A, B @ B.T], [np.zeros((n, n)), A.T]]) * dt_s)
         Ad = van_loan[n:, n:].T
         Qd = Ad @ van_loan[:n, n:]
-        L = cholesky(0.5 * (Qd + Qd.T) + 1e-300 * np.eye(n), lower=True)
+        L = cholesky(0.5 * (Qd + Qd.T), lower=True)
         out = np.empty(count + 1)
         x = self._state
         out[0] = (C @ x).item()

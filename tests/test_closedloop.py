@@ -413,3 +413,51 @@ def test_a_dispersed_model_releases_the_anchor_once(setup):
     again, _ = assemble.make_law("correction-adaptive", scenario, nominal, reference)
     again.restore(kept)
     assert again.anchor is not None
+
+
+def test_the_estimator_learns_the_aerodynamics_through_a_modelled_actuator_lag(setup):
+    # A 0.45 s alpha lag (6 deg/s) and a 0.25 s throttle lag in the truth, case 1 (CL x 0.9,
+    # CD x 1.1). The guidance whose predictions fly the same lags learns the truth as well as in an
+    # ideal flight (measured 0.900000, 1.099981, 0.999997; lands 0.05 m, 2e-4 deg); one that
+    # assumes the commands are flown at once takes the lag's missing lift and drag for
+    # aerodynamics (measured CD x 1.49, its clip, and a 28 m miss).
+    from ascentguide.model.plant import Actuators
+
+    scenario, nominal, reference = setup
+    truth = assemble.problem(scenario, "case1")
+    lags = Actuators(0.45, np.radians(6.0), 0.25)
+    estimates = {}
+    for model in (None, lags):
+        options = dataclasses.replace(assemble.correction_options(scenario), anchored=False)
+        estimator = AeroEstimator(nominal)
+        flown = dataclasses.replace(assemble.flight_options(scenario), actuator_model=model)
+        flight = fly(
+            truth,
+            nominal,
+            CorrectionGuidance(nominal, reference, options),
+            _initial(reference),
+            flown,
+            estimator=estimator,
+            actuators=lags,
+        )
+        estimates[model is not None] = estimator.p, flight.terminal_errors(truth)
+    p, err = estimates[True]
+    assert np.max(np.abs(p[[0, 1, 3]] - [0.9, 1.1, 1.0])) < 1e-3  # 1e-3: 50 times the measured
+    assert abs(err["dr_f_m"]) <= 10.0 and abs(err["dgamma_f_deg"]) <= 0.02  # as the ideal flight's
+    assert abs(estimates[False][0][1] - 1.1) > 0.1  # without the model the drag estimate is wrong
+
+
+def test_a_campaign_models_the_envelopes_centre_and_a_named_case_its_plant():
+    # The default envelope draws the alpha lag from U(0.2, 0.5) s, its rate limit from U(5, 10)
+    # deg/s and the throttle lag from U(0.1, 0.3) s: the guidance models their centres.
+    scenario = load_scenario()
+    nominal = scenario.dispersions.nominal_plant(scenario.plant)
+    lags = assemble.flight_options(scenario, nominal_plant=nominal).actuator_model
+    assert lags.alpha_time_constant_s == pytest.approx(0.35, abs=1e-12)
+    assert lags.alpha_rate_limit_rad_s == pytest.approx(np.radians(7.5), abs=1e-12)
+    assert lags.throttle_time_constant_s == pytest.approx(0.2, abs=1e-12)
+    assert assemble.flight_options(scenario).actuator_model is None  # Table 2's ideal plant
+    ideal = scenario.model_copy(
+        update={"guidance": scenario.guidance.model_copy(update={"actuator_model": "ideal"})}
+    )
+    assert assemble.flight_options(ideal, nominal_plant=nominal).actuator_model is None

@@ -272,15 +272,21 @@ def law_references(scenario, laws, reference=None):
 
 
 # -- laws -------------------------------------------------------------------------
-def flight_options(scenario, law=DEFAULT):
-    """How the closed loop flies ``law``: cycle, latency, freeze, end game, hand-over to the safe law.
+def flight_options(scenario, law=DEFAULT, nominal_plant=None):
+    """How the closed loop flies ``law``: cycle, latency, freeze, end game, hand-over to the safe law,
+    and the actuators its predictions model.
 
     A law that estimates its model tries the end game from the scenario's
     window; one that plans with the nominal model only within the backstop:
     its end game predicts with the model's error, and flown from 20 s it cost
     the anchored law fuel and accuracy in Table 2 (``docs/robustness.md``).
+    ``nominal_plant``: the :class:`~ascentguide.scenario.PlantSpec` whose lags the guidance
+    models (``[guidance] actuator_model = "nominal"``); the scenario's ``[plant]`` by default.
     """
     g, spec = scenario.guidance, LAWS[law]
+    lags = None
+    if g.actuator_model == "nominal":
+        lags = plant_actuators(nominal_plant or scenario.plant)
     window = 0.0
     if spec.end_game:
         backstop = FlightOptions.end_game_backstop_s
@@ -293,12 +299,17 @@ def flight_options(scenario, law=DEFAULT):
         end_game_corrects_plan=spec.estimator,
         fallback_after_cycles=g.fallback_after_cycles,
         recover_after_cycles=g.recover_after_cycles,
+        actuator_model=None if lags is None or lags.ideal else lags,
     )
 
 
 def actuators(scenario):
     """How the truth's controls follow the commands (the scenario's ``[plant]``; ideal by default)."""
-    p = scenario.plant
+    return plant_actuators(scenario.plant)
+
+
+def plant_actuators(p):
+    """The :class:`Actuators` of a :class:`~ascentguide.scenario.PlantSpec`."""
     return Actuators(
         alpha_time_constant_s=p.alpha_time_constant_s,
         alpha_rate_limit_rad_s=math.radians(p.alpha_rate_limit_deg_s),

@@ -44,7 +44,7 @@ from .model.dynamics import (
     normalised_from_si,
     si_from_normalised,
 )
-from .model.plant import RTOL, Plant
+from .model.plant import RTOL, Actuators, Plant
 from .model.schedule import Schedule, sample
 
 
@@ -173,6 +173,12 @@ class FlightOptions:
     end_game_corrects_plan : bool
         The end game changes the plan it takes over (True), or the constant
         command in force (:meth:`.guidance.terminal.TerminalGuidance.command`).
+    actuator_model : Actuators, optional
+        The attitude loop and engine the guidance's predictions fly (the
+        estimator's, the gate's, the latency's and the end game's): the
+        vehicle's nominal lags, which the guidance knows. Its belief of the
+        true controls is carried from cycle to cycle by these predictions.
+        None: ideal, the commanded controls are flown at once (the paper's).
     """
 
     cycle_s: float = 0.3
@@ -194,6 +200,7 @@ class FlightOptions:
     innovation_probability: float = 1e-6
     model_acceleration_mps2: float = 3.0
     gate_reset_cycles: int = 3
+    actuator_model: Actuators | None = None
 
     def __post_init__(self):
         if self.latency_cycles not in (0, 1):
@@ -420,17 +427,26 @@ class _Guided:
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
         #: the model's one-cycle predictions (the estimator's, the latency's), integrated as the plant
         #: is; its dispersion is set before each
-        self.predictor = Plant(model, compiled=options.plant_integrator == "cvodes")
+        self.predictor = Plant(
+            model, compiled=options.plant_integrator == "cvodes", actuators=options.actuator_model
+        )
+        #: the model's belief of the true (alpha, throttle) now, with lagged actuators (None: unknown,
+        #: a prediction then starts them at its command, as the plant starts its own)
+        self.controls = None
         self.in_end_game = False
 
-    def predicted(self, x_si, t, command, dispersion):
-        """The model's state one cycle after ``x_si`` under ``command`` and ``dispersion``;
-        None where its integrator gives up (the cycle then goes on without the prediction)."""
+    def predicted(self, x_si, t, command, dispersion, controls=None):
+        """``(state, controls)``: the model's state one cycle after ``x_si`` under ``command`` and
+        ``dispersion``, the actuators started at ``controls``, and its controls then (None with ideal
+        actuators); ``(None, None)`` where its integrator gives up (the cycle then goes on without
+        the prediction)."""
         self.predictor.dispersion = np.array(dispersion, float)
+        self.predictor.controls = None if controls is None else np.array(controls, float)
         try:
-            return self.predictor.propagate(x_si, t, self.o.cycle_s, command).final
+            arc = self.predictor.propagate(x_si, t, self.o.cycle_s, command)
         except RuntimeError:
-            return None
+            return None, None
+        return arc.final, self.predictor.controls
 
     def stalling(self, x, t, measure, frozen):
         """True when the navigated energy has not risen over the last ``recovery_after_s``.
@@ -492,7 +508,7 @@ class _Guided:
         why = navigation_invalid(
             nav, None if self.good_nav is None else self.good_nav[1], t - (self.good_nav or (t,))[0]
         )
-        self.expected = self._expected(t)
+        self.expected, self.controls = self._expected(t)
         why = why or self.gate.judge(nav, self.expected)
         if why:  # coast on the command in force, on the law's last plan; no estimate from it
             self.nav = None
@@ -504,11 +520,14 @@ class _Guided:
         self.energies.append((t, energy_of_si(nav[0], nav[1])))
         w0 = time.perf_counter()
         if self.estimator is not None and self.previous is not None and self.previous[2]:
-            before, flown, _ = self.previous
+            before, flown, _, controls = self.previous
             # Integrated as the plant is: an RK4 prediction's error where the plan's alpha leaves
             # its bound (1.35e-7 rad in a cycle, above the estimator's floor) was taken for drag.
             if self.expected is not None:
-                p_estimate = self.estimator.update(before, nav, o.cycle_s, flown, self.expected)
+                u = flown(energy_of_si(before[0], before[1]))
+                if controls is not None:  # the lagged controls the model believes were flown
+                    u = self.predictor.actuators.flown(controls, u)
+                p_estimate = self.estimator.update(before, nav, o.cycle_s, u, self.expected)
                 self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
                 # an anchored law keeps its anchor until the estimate departs from the nominal model
                 self.law.set_model_dispersion(self.p_model, keep_anchor=not self.estimator.departed)
@@ -516,7 +535,7 @@ class _Guided:
             self._density_from_air_data(x, nav)
         solve_from = nav
         if o.latency_cycles == 1:  # where the vehicle will be when the command is flown
-            solve_from = self.predicted(nav, t, active, self.p_model)
+            solve_from, _ = self.predicted(nav, t, active, self.p_model, self.controls)
             solve_from = nav if solve_from is None else solve_from
         wall["prediction"] += time.perf_counter() - w0
         if self.in_end_game:
@@ -637,18 +656,20 @@ class _Guided:
         """Remember where this cycle starts and the command flown over it, for the next cycle's
         prediction: from the navigation state, or across a rejected one from the prediction."""
         start = self.nav if self.nav is not None else self.expected
-        self.previous = None if frozen or start is None else (start, active, self.nav is not None)
+        previous = (start, active, self.nav is not None, self.controls)
+        self.previous = None if frozen or start is None else previous
 
     def _expected(self, t):
-        """The model's state now, one cycle from the last cycle's start (None on the first cycle).
+        """``(state, controls)``: the model's now, one cycle from the last cycle's start (None, None
+        on the first cycle).
 
         With the estimator's parameters where it estimates (its prediction is this one).
         """
         if self.previous is None:
-            return None
-        start, flown, _ = self.previous
+            return None, None
+        start, flown, _, controls = self.previous
         p = self.estimator.p if self.estimator is not None else self.p_model
-        return self.predicted(start, t - self.o.cycle_s, flown, p)
+        return self.predicted(start, t - self.o.cycle_s, flown, p, controls)
 
 
 class _Gate:

@@ -125,6 +125,9 @@ class GuidanceSpec(_Strict):
     recover_after_cycles: int = Field(3, ge=1, le=1000)
     #: the correction laws' cycle: "auto" is compiled C where a C compiler is found
     backend: Literal["auto", "casadi", "c"] = "auto"
+    #: the lags the guidance's predictions fly: "nominal", the vehicle's (``[plant]``'s, or the
+    #: envelope's centre where a campaign disperses them), or "ideal" (the paper's)
+    actuator_model: Literal["nominal", "ideal"] = "nominal"
 
     @model_validator(mode="after")
     def _c_needs_compiler(self):
@@ -214,6 +217,11 @@ class Distribution(_Strict):
         return self
 
     @property
+    def centre(self):
+        """The distribution's centre: its mean (a normal's clip is symmetric)."""
+        return 0.5 * (self.low + self.high) if self.distribution == "uniform" else self.mean
+
+    @property
     def support(self):
         """The smallest and largest value a draw can take."""
         if self.distribution == "uniform":
@@ -257,6 +265,12 @@ class DispersionSpec(_Strict):
                     f"{name}: draws from {a:g} to {b:g} leave the allowed range {lo:g} to {hi:g}"
                 )
         return self
+
+    def nominal_plant(self, plant):
+        """``plant`` (a :class:`PlantSpec`) with each plant parameter this envelope disperses at the
+        distribution's centre: the nominal vehicle that the envelope's draws disperse."""
+        centres = {n: getattr(self, n).centre for n in PLANT_DISPERSED if getattr(self, n) is not None}
+        return plant.model_copy(update=centres)
 
     def parameters(self):
         """``{name: Distribution}`` of the dispersed parameters, in a fixed order."""

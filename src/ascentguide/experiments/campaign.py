@@ -82,7 +82,10 @@ def fly_drawn(scenario, run, parameters, law, seed, reference, flight_options=No
     """Fly run ``run`` of seed ``seed`` (its draw ``parameters`` and its navigation noise) with ``law``."""
     single, name = run_scenario(scenario, run, parameters)
     nav = navigation(scenario, seed, run)
-    return fly_case(single, name, law, reference, navigation=nav, flight_options=flight_options)
+    # the guidance models the nominal vehicle's lags: the envelope's centre, not the run's draw
+    nominal = scenario.dispersions.nominal_plant(scenario.plant)
+    options = flight_options or assemble.flight_options(scenario, law, nominal_plant=nominal)
+    return fly_case(single, name, law, reference, navigation=nav, flight_options=options)
 
 
 def navigation(scenario, seed, run):

@@ -133,15 +133,13 @@ class AeroEstimator:
         self.departed = False
         self._sensitivity = problem.dynamics.sensitivity_fast
 
-    def update(self, x_before, x_after, dt_s, command, predicted):
+    def update(self, x_before, x_after, dt_s, u, predicted):
         """One cycle's update; returns the new dispersion vector.
 
-        ``predicted`` is the model's state after ``dt_s`` from ``x_before``
-        under ``command`` with the current estimate.
+        ``u`` is the (alpha rad, throttle) flown at ``x_before``, where the sensitivity to ``p`` is
+        taken; ``predicted`` is the model's state after ``dt_s`` from ``x_before`` under the command
+        flown, with the current estimate.
         """
-        from ..model.dynamics import energy_of_si
-
-        u = command(energy_of_si(x_before[0], x_before[1]))
         sensitivity = self._sensitivity.outputs(x_before, u, self.p)[0]
         jac = dt_s * sensitivity[np.ix_(MEASURED, self.estimated)]
         residual = (np.asarray(x_after) - np.asarray(predicted))[MEASURED]

@@ -9,6 +9,7 @@ from ascentguide import assemble
 from ascentguide.assemble import solve_reference
 from ascentguide.closedloop import FlightOptions, Navigation, fly
 from ascentguide.experiments.flight import flight_record
+from ascentguide.guidance.base import FixedModel
 from ascentguide.guidance.correction import CorrectionGuidance
 from ascentguide.guidance.estimation import AeroEstimator
 from ascentguide.guidance.tracking import TrackingGuidance
@@ -277,7 +278,7 @@ def test_a_flight_that_stops_gaining_energy_ends_with_a_reason(setup):
 
     scenario, nominal, reference = setup
 
-    class EngineOff:
+    class EngineOff(FixedModel):
         def step(self, x, time_s=None):
             return GuidanceResult(command_schedule(reference, reference.control * [1.0, 0.0]), Status())
 
@@ -354,7 +355,7 @@ def test_an_overrun_is_judged_by_the_steps_processor_time_not_the_wall_clock(set
     scenario, nominal, reference = setup
     options = dataclasses.replace(assemble.flight_options(scenario), max_time_s=3.0)
 
-    class Slow:
+    class Slow(FixedModel):
         def __init__(self, pause):
             self.law, _ = assemble.make_law("tracking", scenario, nominal, reference)
             self.pause, self.calls = pause, 0

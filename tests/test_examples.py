@@ -1,5 +1,6 @@
 """The README's Python example and the examples/ scripts, run as a user runs them."""
 
+import ast
 import re
 import subprocess
 import sys
@@ -82,15 +83,19 @@ def test_the_hard_examples_land_every_case_with_the_default_law(name):
         assert row["outcome"] == "pass", (case.name, row["outcome_reason"])
 
 
-def test_a_law_of_your_own_is_flown_and_named_by_its_registration(tmp_path):
-    # examples/own_law.py: one class and one register_law call; fly_case flies it by name and a
-    # scenario may name it. Measured on case 1: terminal_miss at -139.2 m, -0.28 deg (the example
-    # says it is not a good law); what is asserted is that it flies to E_f by name.
+def test_a_law_of_your_own_flies_a_case_and_a_campaign_by_its_registration(tmp_path):
+    # examples/custom_law.py: one class and one register_law call; fly_case flies it by name, and a
+    # 20-run campaign on two Dask workers, which never ran the script that registered it. Measured
+    # on case 1: terminal_miss at -139.2 m, -0.28 deg (the example says it is not a good law);
+    # what is asserted is that it flies to E_f by name and that all 20 runs are flown, none an error.
     done = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "own_law.py")], capture_output=True, text=True, cwd=tmp_path
+        [sys.executable, str(ROOT / "examples" / "custom_law.py")],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
     )
     assert done.returncode == 0, done.stderr
     lines = done.stdout.strip().splitlines()
-    assert lines[0].startswith("proportional: ") and "reached E_f True" in lines[0]
-    assert lines[1].startswith("tracking: pass")
-    assert lines[2] == "a scenario can name it: proportional"
+    assert lines[0].startswith("case 1: ") and "reached E_f True" in lines[0]
+    outcomes = ast.literal_eval(lines[1].removeprefix("20 runs: "))
+    assert sum(outcomes.values()) == 20 and outcomes["error"] == 0

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from .closedloop import FlightOptions
 from .errors import SolveError
-from .laws import DEFAULT_LAW, LAWS
+from .laws import DEFAULT_LAW, LAWS, LawSpec
 from .laws import TABLE2_LAWS as TABLE2_LAWS  # re-exported: the laws, by name, as a study builds them
 from .laws import correction_options as correction_options
 from .laws import tracking_options as tracking_options
@@ -264,7 +264,7 @@ def law_references(scenario, laws, reference=None):
     """
     reference = reference or solve_reference(scenario)
     flown = {law: reference.trajectory for law in laws}
-    trackers = [law for law in laws if LAWS[law].tracks]
+    trackers = [law for law in laws if law_spec(law)[1].tracks]
     if trackers:
         tracked = solve_tracking_reference(scenario, reference).trajectory
         flown.update(dict.fromkeys(trackers, tracked))
@@ -272,6 +272,28 @@ def law_references(scenario, laws, reference=None):
 
 
 # -- laws -------------------------------------------------------------------------
+def law_spec(law):
+    """``(name, LawSpec)`` of a law given by name, as a :class:`LawSpec`, or as a law object.
+
+    A law object (a :class:`~ascentguide.guidance.base.GuidanceLaw`) is flown as given: no
+    estimator, no end game; its name is its ``name`` attribute or its class's. A LawSpec's name is
+    its ``short`` label.
+
+    Raises
+    ------
+    ValueError
+        For a name that is not registered (:data:`ascentguide.laws.LAWS`).
+    """
+    if isinstance(law, str):
+        if law not in LAWS:
+            raise ValueError(f"unknown guidance law {law!r}; laws are " + ", ".join(LAWS))
+        return law, LAWS[law]
+    if isinstance(law, LawSpec):
+        return law.short, law
+    name = getattr(law, "name", type(law).__name__)
+    return name, LawSpec(f"{name}, flown as given", lambda *_a, **_k: (law, None), name)
+
+
 def flight_options(scenario, law=DEFAULT, nominal_plant=None):
     """How the closed loop flies ``law``: cycle, latency, freeze, end game, hand-over to the safe law,
     and the actuators its predictions model.
@@ -283,7 +305,7 @@ def flight_options(scenario, law=DEFAULT, nominal_plant=None):
     ``nominal_plant``: the :class:`~ascentguide.scenario.PlantSpec` whose lags the guidance
     models (``[guidance] actuator_model = "nominal"``); the scenario's ``[plant]`` by default.
     """
-    g, spec = scenario.guidance, LAWS[law]
+    g, spec = scenario.guidance, law_spec(law)[1]
     lags = None
     if g.actuator_model == "nominal":
         lags = plant_actuators(nominal_plant or scenario.plant)
@@ -332,14 +354,42 @@ def safe_law(scenario, model, reference):
     return law
 
 
-def make_law(name, scenario, model, reference, navigation_std=None, **changes):
-    """A guidance law by name, and the estimator it flies with (or None).
+def make_law(law, scenario, model, reference, navigation_std=None, **changes):
+    """A guidance law, and the estimator it flies with (or None).
 
-    ``model``: the problem the law plans with (usually the nominal one);
-    ``reference``: the trajectory it starts from or tracks;
-    ``navigation_std``: the navigation's white-noise standard deviations
-    (SI, for an estimator); ``changes``: correction options a study varies.
+    Parameters
+    ----------
+    law : str, LawSpec or GuidanceLaw
+        A registered law's name, a :class:`~ascentguide.laws.LawSpec` (built here), or a law
+        object (returned as it is, without an estimator).
+    scenario : Scenario
+        Its tuning (``[guidance]``, ``[tracking]``).
+    model : AscentProblem
+        The problem the law plans with (usually the nominal one).
+    reference : Trajectory
+        The trajectory it starts from or tracks.
+    navigation_std : array_like, optional
+        The navigation's white-noise standard deviations (SI), for an estimator.
+    **changes
+        Correction options a study varies.
+
+    Returns
+    -------
+    (GuidanceLaw, AeroEstimator or None)
+
+    Raises
+    ------
+    ValueError
+        For an unknown name.
+
+    Examples
+    --------
+    >>> import ascentguide as ag
+    >>> scenario = ag.load_scenario()
+    >>> reference = ag.solve_reference(scenario).trajectory
+    >>> law, estimator = ag.make_law("tracking", scenario, ag.problem(scenario), reference)
+    >>> estimator is None
+    True
     """
-    if name not in LAWS:
-        raise ValueError(f"unknown guidance law {name!r}; laws are " + ", ".join(LAWS))
-    return LAWS[name].build(scenario, model, reference, navigation_std=navigation_std, **changes)
+    _, spec = law_spec(law)
+    return spec.build(scenario, model, reference, navigation_std=navigation_std, **changes)

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .faults import Faults, navigation_invalid
-from .guidance.base import CycleStatus, bounded
+from .guidance.base import CycleStatus, GuidanceLaw, bounded
 from .guidance.estimation import AirDataDensity
 from .guidance.terminal import TerminalGuidance
 from .model.constants import TIME_UNIT_S
@@ -318,6 +318,11 @@ def fly(
         Vertical gusts in the truth (:mod:`ascentguide.model.turbulence`), a stream of their own
         seeded by the navigation's seed; still air when omitted.
     """
+    for name, given in (("law", law), ("fallback", fallback)):
+        factory = name == "fallback" and callable(given)  # the safe law, built when first needed
+        if given is not None and not (factory or isinstance(given, GuidanceLaw)):
+            missing = [m for m in ("step", "set_model_dispersion") if not hasattr(given, m)]
+            raise TypeError(f"{name}: a guidance law needs {' and '.join(missing)} (GuidanceLaw)")
     o = options or FlightOptions()
     navigation = navigation or Navigation()
     compiled = o.plant_integrator == "cvodes"
@@ -632,11 +637,10 @@ class _Guided:
         self.p_model = p
         if self.estimator is not None:
             self.estimator.p[[2, 5]] = p[[2, 5]]
-        if hasattr(self.law, "set_model_dispersion"):  # a law that replans; tracking does not
-            # plan with the density's upper bound here: the estimate's standard error, k of them
-            planned = p.copy()
-            planned[2] *= 1 + AIR_DATA_MARGIN_SIGMAS * error
-            self.law.set_model_dispersion(planned)
+        # plan with the density's upper bound here: the estimate's standard error, k of them
+        planned = p.copy()
+        planned[2] *= 1 + AIR_DATA_MARGIN_SIGMAS * error
+        self.law.set_model_dispersion(planned)
 
     def _judge(self, status):
         """Count the primary law's bad and good cycles; hand over to the safe law and back."""

@@ -23,6 +23,7 @@ from pydantic import ValidationError
 from .. import assemble
 from ..closedloop import STATUSES, Navigation
 from ..errors import CampaignError
+from ..laws import LAWS
 from ..reporting.files import write_json
 from ..reporting.statistics import (
     rank_correlations,
@@ -107,8 +108,14 @@ def navigation(scenario, seed, run):
     )
 
 
-def fly_run(scenario, run, parameters, law, seed, references):
-    """One (run, law) of a campaign as its record; an exception becomes the outcome ``error``."""
+def fly_run(scenario, run, parameters, law, seed, references, spec=None):
+    """One (run, law) of a campaign as its record; an exception becomes the outcome ``error``.
+
+    ``spec``: the law's :class:`~ascentguide.laws.LawSpec`, registered here if this process does not
+    know the name (a Dask worker does not run the script that registered a law of one's own).
+    """
+    if spec is not None:
+        LAWS.setdefault(law, spec)
     t0 = time.perf_counter()
     record = {"run": run, "law": law, **parameters}
     try:
@@ -230,6 +237,9 @@ def run_campaign(
     from tqdm import tqdm
 
     laws = tuple(laws or (assemble.DEFAULT, "tracking"))
+    unknown = [law for law in laws if law not in LAWS]
+    if unknown or len(set(laws)) < len(laws):
+        raise CampaignError(f"laws must be registered names, each once ({', '.join(LAWS)}); got {laws}")
     if sampler not in SAMPLERS:
         raise CampaignError(f"--sampler must be one of {', '.join(SAMPLERS)}")
     if not scenario.dispersions.parameters():
@@ -274,7 +284,7 @@ def run_campaign(
         def task(k, law):
             if law == "hindsight":
                 return hindsight_run, (scenario, k, draws[k], nominal, reference_solution)
-            return fly_run, (scenario, k, draws[k], law, seed, references)
+            return fly_run, (scenario, k, draws[k], law, seed, references, LAWS[law])
 
         jobs = [task(k, law) for k, law in missing]
         workers = workers or os.cpu_count() or 1

@@ -112,27 +112,52 @@ class CaseFlight:
 def fly_case(
     scenario, case, law=assemble.DEFAULT, reference=None, progress=None, navigation=None, flight_options=None
 ):
-    """Fly the scenario's ``case`` (a name, or None for the nominal vehicle) with a named law.
+    """Fly the scenario's ``case`` with a guidance law, and judge it against the requirements.
 
-    ``reference``: the trajectory the law starts from or tracks (an
-    :class:`~ascentguide.model.trajectory.Trajectory`); by default the
-    scenario's reference (:func:`ascentguide.assemble.solve_reference`), or
-    the tracking reference for the tracking law. Solving it takes a few
-    seconds: pass it to fly several cases. ``navigation``: a
-    :class:`~ascentguide.closedloop.Navigation` (perfect when omitted);
-    ``flight_options``: other :class:`~ascentguide.closedloop.FlightOptions`
-    than the scenario's. The scenario's ``[[faults]]`` are injected; with
-    ``[guidance] fallback_after_cycles`` a correction law hands over to the
-    tracking law when it keeps failing.
+    The scenario's ``[[faults]]`` are injected and its ``[plant]`` flown; with ``[guidance]
+    fallback_after_cycles`` a law hands over to the tracking law when it keeps failing.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    case : str or None
+        A case's name, or None for the nominal vehicle.
+    law : str, LawSpec or GuidanceLaw
+        A registered law's name (:data:`ascentguide.LAWS`), a :class:`~ascentguide.LawSpec`, or
+        a law object, flown as it is (no estimator, no end game).
+    reference : Trajectory, optional
+        The trajectory the law starts from or tracks; by default the scenario's reference
+        (:func:`ascentguide.solve_reference`), or the tracking reference for a tracking law.
+        Solving it takes a few seconds: pass it to fly several cases.
+    progress : callable, optional
+        Called with the fraction of the energy span flown after each cycle.
+    navigation : Navigation, optional
+        The navigation errors (perfect when omitted).
+    flight_options : FlightOptions, optional
+        Other than the scenario's (:func:`ascentguide.assemble.flight_options`).
+
+    Returns
+    -------
+    CaseFlight
+        The flight, its summary row (terminal errors, fuel, outcome) and its histories.
+
+    Examples
+    --------
+    >>> import ascentguide as ag
+    >>> scenario = ag.load_scenario()
+    >>> flown = ag.fly_case(scenario, "case1", "tracking")
+    >>> flown.outcome
+    'pass'
     """
+    name, spec = assemble.law_spec(law)
     if reference is None:
         reference = assemble.law_references(scenario, (law,))[law]
     model = assemble.problem(scenario)
     truth = assemble.problem(scenario, case)
     noise = None if navigation is None else navigation.noise_std
-    guidance, estimator = assemble.make_law(law, scenario, model, reference, navigation_std=noise)
-    options = flight_options or assemble.flight_options(scenario, law)
-    fallback = None if assemble.LAWS[law].tracks else (lambda: assemble.safe_law(scenario, model, reference))
+    guidance, estimator = assemble.make_law(spec, scenario, model, reference, navigation_std=noise)
+    options = flight_options or assemble.flight_options(scenario, spec)
+    fallback = None if spec.tracks else (lambda: assemble.safe_law(scenario, model, reference))
     flight = fly(
         truth,
         model,
@@ -153,8 +178,8 @@ def fly_case(
     ms = flight.cycle_ms()
     row = {
         "case": case or "nominal",
-        "guidance": law,
-        "law": law,
+        "guidance": name,
+        "law": name,
         **flight.terminal_errors(truth),
         "fuel_kg": flight.fuel_kg,
         "q_max_pa": float(np.max(record["q_pa"])),

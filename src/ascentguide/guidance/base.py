@@ -92,9 +92,29 @@ class GuidanceResult:
 
 @runtime_checkable
 class GuidanceLaw(Protocol):
-    """A guidance law: one cycle from the navigation state ``[h m, v m/s, gamma rad, m kg]``."""
+    """What the closed loop calls of a guidance law (:func:`ascentguide.fly`).
 
-    def step(self, navigation_state_si, time_s=None) -> GuidanceResult: ...
+    A law of one's own implements both methods (``docs/own_law.md``); one that plans with no
+    model, or only the one it was built with, inherits :class:`FixedModel`'s.
+    """
+
+    def step(self, navigation_state_si, time_s=None) -> GuidanceResult:
+        """One cycle: the command from the navigation state ``[h m, v m/s, gamma rad, m kg]``."""
+
+    def set_model_dispersion(self, dispersion, keep_anchor=False) -> None:
+        """Plan with the model's dispersion ``p`` from the next cycle (an in-flight estimate, the air
+        data's density); ``keep_anchor``: the estimate has not yet left the nominal model."""
+
+
+class FixedModel:
+    """The :meth:`GuidanceLaw.set_model_dispersion` of a law that plans with the model it was built with.
+
+    The in-flight estimate and the air data still reach the loop's own predictions (the latency's,
+    the navigation gate's); the law's plan does not take them.
+    """
+
+    def set_model_dispersion(self, dispersion, keep_anchor=False):
+        """Ignored: this law's plan does not take another model."""
 
 
 def within_bounds(u, lower, upper):

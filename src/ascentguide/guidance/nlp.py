@@ -17,7 +17,7 @@ from ..model.dynamics import energy, normalised_from_si
 from ..model.problem import U_SCALE, X_OFFSET, X_SCALE
 from ..model.trajectory import Trajectory, interleave
 from ..offline import WARM_START_OPTIONS, EnergyDomainNLP, ipopt_options
-from .base import CycleStatus, GuidanceResult, Health, Status, within_bounds
+from .base import CycleStatus, FixedModel, GuidanceResult, Health, Status, within_bounds
 
 
 @dataclass
@@ -30,7 +30,7 @@ class NLPStatus(Status):
     fuel_kg: float = 0.0
 
 
-class NLPGuidance:
+class NLPGuidance(FixedModel):
     """Re-optimise eq. (11) on [E_c, E_f] with IPOPT every cycle.
 
     Parameters

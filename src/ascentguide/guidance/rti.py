@@ -34,7 +34,7 @@ import numpy as np
 from ..model.dynamics import energy, normalised_from_si, rk4_step
 from ..model.problem import MIN_ENERGY_RATE, U_SCALE, X_LOWER, X_OFFSET, X_SCALE, X_UPPER
 from ..model.trajectory import Trajectory
-from .base import CycleStatus, GuidanceResult, Health, Status, within_bounds
+from .base import CycleStatus, FixedModel, GuidanceResult, Health, Status, within_bounds
 
 _FUEL_SCALE = X_SCALE[3]  # cost unit, as the off-line NLP's
 
@@ -78,7 +78,7 @@ class RTIOptions:
     control_step: float = 0.2
 
 
-class RTIGuidance:
+class RTIGuidance(FixedModel):
     """One SQP step per cycle (real-time iteration), warm-started by shifting the last plan.
 
     Parameters

@@ -42,7 +42,7 @@ from scipy.integrate import solve_ivp
 from ..model.constants import EARTH_RADIUS_M
 from ..model.dynamics import energy, normalised_from_si
 from ..model.problem import U_SCALE, X_OFFSET, X_SCALE
-from .base import GuidanceResult, Status, command_schedule, within_bounds
+from .base import FixedModel, GuidanceResult, Status, command_schedule, within_bounds
 
 
 @dataclass
@@ -69,7 +69,7 @@ class TrackingOptions:
     gain_hold_s: float = 5.0
 
 
-class TrackingGuidance:
+class TrackingGuidance(FixedModel):
     """Energy-indexed LQR tracking of a fixed reference.
 
     Parameters

@@ -72,9 +72,27 @@ def build_vehicle(scenario):
 def problem(scenario, case=None, vehicle=None, constraints=None):
     """The optimal-control problem: nominal, or a case's hindsight problem.
 
-    The hindsight problem knows the case's dispersions and initial-state
-    error exactly. ``case``: a name or a :class:`CaseSpec`; ``constraints``:
-    other than the scenario's (the tracking reference's, say).
+    Parameters
+    ----------
+    scenario : Scenario
+    case : str or CaseSpec, optional
+        The hindsight problem, which knows the case's dispersions and initial-state error
+        exactly; the nominal problem when omitted.
+    vehicle : PointMassVehicle, optional
+        Other than the scenario's (a vehicle of one's own, built in Python).
+    constraints : ConstraintSpec, optional
+        Other than the scenario's (the tracking reference's, say).
+
+    Returns
+    -------
+    AscentProblem
+
+    Examples
+    --------
+    >>> import ascentguide as ag
+    >>> truth = ag.problem(ag.load_scenario(), "case1")
+    >>> [round(float(v), 2) for v in truth.dispersion[:2]]
+    [0.9, 1.1]
     """
     c, i = constraints or scenario.constraints, scenario.initial
     case = scenario.case(case) if isinstance(case, str) else case
@@ -200,12 +218,36 @@ def _once(key, solve):
 def solve_offline(scenario, case=None, nominal=None, fallback=True):
     """The off-line optimum of the nominal problem, or of a case's hindsight problem.
 
-    The nominal problem starts from ``[optimizer] initial_guess``; a
-    hindsight problem from the nominal optimum (``nominal``, if already
-    solved). Raises :class:`SolveError`, naming what was tried and what the
-    last iterate violates, if no optimum is found. ``fallback=False``: a
-    case's solve is only the warm start from ``nominal`` (a search over
-    seeds, whose other routes do not depend on the seed).
+    Hermite-Simpson collocation in energy, solved by IPOPT, on ``[optimizer] intervals``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    case : str or CaseSpec, optional
+        A case (its dispersions known exactly); the nominal problem when omitted.
+    nominal : OptimalSolution, optional
+        The nominal optimum, if already solved: a case's solve starts from it. The nominal
+        problem starts from ``[optimizer] initial_guess``.
+    fallback : bool
+        False: a case's solve is only the warm start from ``nominal`` (a search over seeds,
+        whose other routes do not depend on the seed).
+
+    Returns
+    -------
+    OptimalSolution
+        ``trajectory``, ``fuel_kg``, ``status``, ``solve_time_s`` and what was tried (``extra``).
+
+    Raises
+    ------
+    SolveError
+        If no optimum is found, naming what was tried and what the last iterate violates.
+
+    Examples
+    --------
+    >>> import ascentguide as ag
+    >>> solution = ag.solve_offline(ag.load_scenario())
+    >>> solution.success
+    True
     """
     n = scenario.optimizer.intervals
     if nominal is None:
@@ -234,7 +276,28 @@ def refine(scenario, seed, case=None):
 def solve_reference(scenario, nominal=None):
     """The reference the guidance laws fly: the nominal optimum on the reference mesh.
 
-    ``nominal``: the nominal optimum on the search mesh, if already solved.
+    Parameters
+    ----------
+    scenario : Scenario
+    nominal : OptimalSolution, optional
+        The nominal optimum on the search mesh (:func:`solve_offline`), if already solved.
+
+    Returns
+    -------
+    OptimalSolution
+        Its ``trajectory`` is what the laws start from or track.
+
+    Raises
+    ------
+    SolveError
+        If the nominal problem has no off-line optimum.
+
+    Examples
+    --------
+    >>> import ascentguide as ag
+    >>> reference = ag.solve_reference(ag.load_scenario()).trajectory
+    >>> reference.energy.shape
+    (241,)
     """
     if nominal is not None:
         return refine(scenario, nominal)

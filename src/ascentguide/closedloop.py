@@ -58,9 +58,22 @@ class Navigation:
     ``markov_time_s``: ``b(t + dt) = exp(-dt/T) b(t) + sqrt(1 - exp(-2 dt/T))
     markov_std w``, started from its stationary distribution, drawn from its
     own stream so that the white noise is the same with or without it.
-    ``air_data_q_std``, ``air_data_q_bias``: with them, a flush air-data
-    system also measures the dynamic pressure, with this relative white noise
-    and relative bias (both 0: no air data).
+
+    Parameters
+    ----------
+    bias : tuple of 4 floats
+        Constant errors (SI).
+    noise_std : tuple of 4 floats
+        White noise's standard deviations, a draw per cycle (SI).
+    seed : int
+        Seed of the noise streams (white, Gauss-Markov, air data, gusts: each its own).
+    air_data_q_std, air_data_q_bias : float
+        A flush air-data system also measures the dynamic pressure, with this relative white
+        noise and relative bias (both 0: no air data).
+    markov_std : tuple of 4 floats
+        The Gauss-Markov errors' stationary standard deviations (SI).
+    markov_time_s : tuple of 4 floats
+        Their correlation times (s).
     """
 
     bias: tuple = (0.0, 0.0, 0.0, 0.0)

@@ -1,6 +1,6 @@
 """The guidance laws by name: each law's builder, and what the rest of the package needs to know of it.
 
-A law of your own is one :func:`register_law` call (``docs/guidance.md``):
+A law of your own is one :func:`register_law` call (``docs/own_law.md``):
 the scenario's ``[guidance] law``, ``reproduce --laws``, ``montecarlo
 --laws`` and every study then know it by name.
 """
@@ -88,9 +88,24 @@ LAWS = {}
 
 
 def register_law(name, spec):
-    """Add a guidance law by ``name`` (a :class:`LawSpec`): the scenario, the CLI and every study see it.
+    """Add a guidance law by ``name``: the scenario, the CLI and every study see it.
 
-    Register it before a scenario naming it is loaded.
+    Register it before a scenario naming it is loaded. A campaign ships the spec to its Dask
+    workers, so a law registered in a script flies there too (``examples/custom_law.py``).
+
+    Parameters
+    ----------
+    name : str
+        What ``[guidance] law``, ``--laws`` and the tables call it.
+    spec : LawSpec
+        Its builder and roles.
+
+    Examples
+    --------
+    >>> import ascentguide as ag
+    >>> ag.register_law("tracking-copy", ag.LawSpec("tracking again", ag.LAWS["tracking"].build, "trk2"))
+    >>> "tracking-copy" in ag.LAWS
+    True
     """
     LAWS[name] = spec
 

@@ -361,7 +361,40 @@ class FaultSpec(_Strict):
 
 
 class Scenario(_Strict):
-    """A whole scenario: vehicle, boundary conditions, constraints, cases, a campaign's envelope."""
+    """A whole scenario: vehicle, boundary conditions, constraints, cases, a campaign's envelope.
+
+    Each attribute is a table of the TOML file (``ascentguide scenario`` prints the default one,
+    every key commented); a scenario is built by :func:`load_scenario` or :func:`parse_scenario`.
+
+    Attributes
+    ----------
+    vehicle : VehicleSpec
+        Aerodynamics, engine, reference area, initial mass.
+    initial, target : StateSpec
+        Altitude, speed and flight path at E0 and E_f.
+    constraints : ConstraintSpec
+        The q limit and the control bounds.
+    optimizer : OptimizerSpec
+        The off-line solves' meshes and IPOPT's settings.
+    guidance : GuidanceSpec
+        The law flown by default and what a user tunes of it.
+    tracking : TrackingSpec
+        The tracking law's weights.
+    requirements : RequirementSpec
+        What a flight must meet to pass.
+    dispersions : DispersionSpec
+        A Monte Carlo campaign's envelope.
+    navigation : NavigationSpec
+        A campaign's navigation errors and air data.
+    plant : PlantSpec
+        The truth's lags and turbulence.
+    faults : list of FaultSpec
+        Faults injected into every flight.
+    cases : list of CaseSpec
+        The named cases (the paper's five by default).
+    source : str
+        Where it was read from (a path, or ``<default>``); not part of the scenario's content.
+    """
 
     vehicle: VehicleSpec = VehicleSpec()
     initial: StateSpec
@@ -455,7 +488,32 @@ def _bounds_of(model, loc):
 
 
 def parse_scenario(text, source="<text>"):
-    """Validate scenario TOML text."""
+    """Validate scenario TOML text.
+
+    Parameters
+    ----------
+    text : str
+        The TOML (the default scenario's keys; an absent table takes its defaults).
+    source : str
+        Its name in error messages and relative file paths (a path, or ``<text>``).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        In one line naming the field, what is wrong and the allowed range.
+
+    Examples
+    --------
+    >>> import ascentguide as ag
+    >>> from ascentguide.scenario import default_scenario_text
+    >>> text = default_scenario_text().replace("q_max_pa = 140000.0", "q_max_pa = 120000.0")
+    >>> ag.parse_scenario(text, "<mine>").constraints.q_max_pa
+    120000.0
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -476,7 +534,28 @@ def parse_scenario(text, source="<text>"):
 
 
 def load_scenario(path=None):
-    """Load and validate a scenario file; the default scenario if ``path`` is None."""
+    """Load and validate a scenario file; the default scenario (the paper's) if ``path`` is None.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A UTF-8 TOML file.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        If the file cannot be read, or in one line naming the field that is not valid.
+
+    Examples
+    --------
+    >>> import ascentguide as ag
+    >>> ag.load_scenario().target.altitude_m
+    35000.0
+    """
     if path is None:
         return parse_scenario(default_scenario_text(), "<default>")
     try:

@@ -226,11 +226,53 @@ def run_campaign(
     show_progress=True,
     verbose=False,
 ):
-    """Fly (or finish) a campaign in ``out_dir``; returns its summary (see :func:`summarise`).
+    """Fly (or finish) a Monte Carlo campaign of the scenario's ``[dispersions]`` in ``out_dir``.
 
-    ``workers``: processes of a local Dask cluster (default: the cores; 1 runs
-    in this process); ``scheduler``: the address of a running Dask scheduler
-    (``tcp://host:port``) to run on instead.
+    Each flight's record is written as it lands (``DIR/records``), so a stopped campaign resumes
+    where it stopped; ``runs.parquet``, ``summary.json`` and the figures follow.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    out_dir : str or Path
+    runs : int
+        Draws of the envelope.
+    seed : int
+        Seed of the draws and of each run's navigation and gust streams.
+    sampler : {"random", "lhs", "sobol"}
+        How the envelope is drawn (``scipy.stats.qmc`` for the last two).
+    laws : sequence of str, optional
+        Registered laws' names, each once (default: the default law and tracking).
+    hindsight : bool
+        Also each run's hindsight optimum and fuel gap.
+    workers : int, optional
+        Processes of a local Dask cluster (default: the cores; 1 runs in this process).
+    scheduler : str, optional
+        The address of a running Dask scheduler (``tcp://host:port``) to run on instead.
+    show_progress : bool
+        A progress bar on a terminal, log lines elsewhere.
+    verbose : bool
+        Also Dask's logs.
+
+    Returns
+    -------
+    dict
+        Per law its outcome counts, the Clopper-Pearson lower bound on the success rate,
+        tolerance bounds and terminal-error quantiles (``summary.json``).
+
+    Raises
+    ------
+    CampaignError
+        If ``out_dir`` holds another campaign, or a law is unknown or named twice.
+    ScenarioError
+        If the scenario has no ``[dispersions]``.
+
+    Examples
+    --------
+    >>> import ascentguide as ag
+    >>> summary = ag.run_campaign(ag.load_scenario(), "campaign", 20, seed=7, laws=["tracking"])
+    >>> sum(summary["laws"]["tracking"]["outcomes"].values())
+    20
     """
     import os
 

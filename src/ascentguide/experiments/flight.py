@@ -88,7 +88,17 @@ def trajectory_series(problem, trajectory):
 
 @dataclass
 class CaseFlight:
-    """A flown case: the closed loop's :class:`Flight`, its table row and its time histories."""
+    """A flown case: the closed loop's :class:`Flight`, its table row and its time histories.
+
+    Parameters
+    ----------
+    flight : Flight
+        What :func:`ascentguide.fly` returned: time, states, commands and the cycles' records.
+    row : dict
+        The summary: terminal errors, fuel, q_max, the cycles' statuses and the ``outcome``.
+    record : dict
+        The time histories (SI, with units in the keys), as ``histories.nc`` keeps them.
+    """
 
     flight: Flight
     row: dict

@@ -146,11 +146,33 @@ def best_hindsight(scenario, case, solution, flown, reference, cache_path, fresh
 
 
 def hindsight_optimum(scenario, case, reference=None, flights=()):
-    """The hindsight optimum of ``case``: its fuel (kg), its time histories (``series``), how it was found.
+    """The hindsight optimum of ``case``: the fuel optimum of the truth, its dispersions known.
 
-    ``reference``: the scenario's reference solution, if already solved;
-    ``flights``: :class:`~ascentguide.experiments.flight.CaseFlight` objects
-    of the case whose trajectories seed the search too.
+    The yardstick of every flight's fuel: a search over seeds (the nominal optimum, the
+    reference, the flights' own trajectories) for the best converged optimum.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    case : str
+        A case's name.
+    reference : OptimalSolution, optional
+        The scenario's reference solution (:func:`solve_reference`), if already solved.
+    flights : sequence of CaseFlight
+        Flights of the case whose trajectories seed the search too.
+
+    Returns
+    -------
+    dict
+        ``fuel_kg`` (NaN if no optimum was found), ``series`` (time histories), and how it was
+        found (seed, mesh, solve times).
+
+    Examples
+    --------
+    >>> import ascentguide as ag
+    >>> best = ag.hindsight_optimum(ag.load_scenario(), "case1")
+    >>> round(best["fuel_kg"])
+    5451
     """
     nominal = assemble.solve_offline(scenario)
     reference = reference or assemble.solve_reference(scenario, nominal)
@@ -164,5 +186,21 @@ def hindsight_optimum(scenario, case, reference=None, flights=()):
 
 
 def gap_percent(fuel_kg, hindsight_fuel_kg):
-    """A flight's fuel above the hindsight optimum, in percent."""
+    """A flight's fuel above the hindsight optimum, in percent.
+
+    Parameters
+    ----------
+    fuel_kg, hindsight_fuel_kg : float
+        The flight's fuel and its hindsight optimum's.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> from ascentguide import gap_percent
+    >>> round(gap_percent(5457.0, 5450.0), 3)
+    0.128
+    """
     return 100 * (fuel_kg / hindsight_fuel_kg - 1)

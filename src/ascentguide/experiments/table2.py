@@ -101,9 +101,36 @@ def reproduce(
 ):
     """Run every case with every law and the hindsight optimum; write Table 2, figures, histories.
 
-    ``workers``: processes of a local Dask cluster, one case each at a time
-    (default: the machine's cores, at most one per case); 1 runs in this
-    process, with a progress bar per flight.
+    Parameters
+    ----------
+    scenario : Scenario
+    out_dir : str or Path
+        Where ``table2.csv``, ``table2.md``, ``summary.json``, ``histories.nc`` and the figures go.
+    laws : sequence of str
+        Registered laws' names.
+    fresh : bool
+        Solve the hindsight optima again instead of reading them from the on-disk cache.
+    show_progress : bool
+        A progress bar (on a terminal) or log lines.
+    workers : int, optional
+        Processes of a local Dask cluster, one case each at a time (default: the machine's
+        cores, at most one per case); 1 runs in this process, with a progress bar per flight.
+    verbose : bool
+        Also Dask's logs.
+
+    Raises
+    ------
+    OutputError
+        If ``out_dir`` cannot be written (checked before any work).
+    SolveError
+        If the nominal problem has no off-line optimum.
+
+    Examples
+    --------
+    >>> import ascentguide as ag
+    >>> summary = ag.reproduce(ag.load_scenario(), "results", laws=("tracking",))
+    >>> summary["passed"]
+    True
 
     Returns
     -------

@@ -34,11 +34,15 @@ class CycleStatus(StrEnum):
 class Health:
     """How the law judges its own last cycle.
 
-    ``step_accepted``: False when the law's correction was rejected (a
-    failed line search, a rejected input). ``penalty_weight``: the exact
-    penalty's weight eta of a correction law, NaN for laws without one; a
-    weight that blows up says the plan has stopped converging. ``status``:
-    the cycle's :class:`CycleStatus`.
+    Parameters
+    ----------
+    step_accepted : bool
+        False when the law's correction was rejected (a failed line search, a rejected input).
+    penalty_weight : float
+        The exact penalty's weight eta of a correction law, NaN for laws without one; a weight
+        that blows up says the plan has stopped converging.
+    status : CycleStatus
+        How the cycle ended; the closed loop counts the bad ones (``docs/robustness.md``).
     """
 
     step_accepted: bool = True
@@ -48,7 +52,13 @@ class Health:
 
 @dataclass
 class Status:
-    """Base of the laws' per-cycle status records: named fields, flattened for the histories."""
+    """Base of the laws' per-cycle status records: named fields, flattened for the histories.
+
+    Parameters
+    ----------
+    time_s : dict
+        Processor time of the cycle's phases (s), by name.
+    """
 
     time_s: dict = field(default_factory=dict)
 
@@ -118,7 +128,26 @@ class FixedModel:
 
 
 def within_bounds(u, lower, upper):
-    """Controls clipped to their bounds; a NaN becomes the bounds' middle, so no law emits one."""
+    """Controls clipped to their bounds; a NaN becomes the bounds' middle, so no law emits one.
+
+    Parameters
+    ----------
+    u : ndarray, shape (n, 2)
+        Controls ``[alpha rad, throttle]``.
+    lower, upper : array_like, shape (2,)
+        Their bounds (:attr:`AscentProblem.u_lower`, :attr:`AscentProblem.u_upper`).
+
+    Returns
+    -------
+    ndarray, shape (n, 2)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from ascentguide import within_bounds
+    >>> within_bounds(np.array([[0.3, np.nan]]), np.array([0.0, 0.0]), np.array([0.2, 1.0]))
+    array([[0.2, 0.5]])
+    """
     u = np.minimum(np.maximum(u, lower), upper)  # NaN passes through the clip
     if np.isnan(u).any():
         u = np.where(np.isnan(u), 0.5 * (lower + upper), u)
@@ -151,7 +180,20 @@ def bounded(schedule, lower, upper):
 
 
 def command_schedule(reference, control):
-    """A command schedule: ``reference``'s grid with other controls."""
+    """A command schedule: ``reference``'s grid with other controls.
+
+    Parameters
+    ----------
+    reference : Trajectory
+        The grid in energy (and the states, kept for the record).
+    control : ndarray, shape (n, 2)
+        The controls at the grid's points, within their bounds (:func:`within_bounds`).
+
+    Returns
+    -------
+    Trajectory
+        What a law returns as :attr:`GuidanceResult.command`; the plant flies u(E) from it.
+    """
     return Trajectory(
         energy=reference.energy,
         state=reference.state,

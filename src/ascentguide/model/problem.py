@@ -54,6 +54,8 @@ class AscentProblem:
 
     Parameters
     ----------
+    vehicle : PointMassVehicle
+        Aerodynamics, engine, reference area and mass (the winged-cone GHV by default).
     initial_altitude_m, initial_velocity_mps, initial_flight_path_deg : float
         The state at E0 (Table 1: 20 km, 1000 m/s, 0 deg).
     initial_mass_kg : float or None
@@ -67,6 +69,15 @@ class AscentProblem:
         Control bounds.
     dispersion : array_like
         Values of ``p`` (see :data:`ascentguide.dynamics.DISPERSION_NAMES`).
+    vehicle_key : str or None
+        A text that identifies the vehicle, for the caches of compiled functions (None: not cached).
+
+    Examples
+    --------
+    >>> from ascentguide import AscentProblem
+    >>> problem = AscentProblem(target_altitude_m=33_000.0, q_max_pa=120_000.0)
+    >>> round(problem.q_max_pa)
+    120000
     """
 
     vehicle: object = field(default_factory=ghv)

@@ -97,6 +97,8 @@ class Trajectory:
         Costate of the energy-domain problem, from the NLP multipliers.
     mass_ref_kg : float
         Mass unit of ``mu``.
+    midpoints : bool
+        The grid alternates interval ends and midpoints (quadratic interpolation).
     """
 
     energy: np.ndarray

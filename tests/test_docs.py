@@ -1,0 +1,103 @@
+"""The documentation: the site builds in strict mode, and every public parameter is documented.
+
+As python-control's docstring test: a parameter of a function or class that ``ascentguide``
+exports and its docstring does not name fails here.
+"""
+
+import doctest
+import inspect
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import ascentguide as ag
+
+ROOT = Path(__file__).parents[1]
+SECTIONS = ("Parameters", "Attributes", "Other Parameters")
+
+
+def documented_names(doc):
+    """The names a numpydoc docstring's Parameters or Attributes sections document."""
+    names, section = set(), None
+    for line in inspect.cleandoc(doc or "").splitlines():
+        if not line.strip() or line.startswith(" ") or re.fullmatch(r"-+", line):
+            continue  # a description, or a section's underline
+        if line in SECTIONS or line in ("Returns", "Raises", "Examples", "Notes", "See Also", "Yields"):
+            section = line
+        elif section in SECTIONS:  # "name : type" or "a, b : type" at the section's indent
+            head = re.match(r"^\**(\w+(?:\s*,\s*\**\w+)*)\s*(?::|$)", line)
+            if head:
+                names.update(n.strip().lstrip("*") for n in head.group(1).split(","))
+    return names
+
+
+def public_signatures():
+    """``(name, parameter names, docstring)`` of each function and class in ``ascentguide.__all__``."""
+    for name in ag.__all__:
+        obj = getattr(ag, name)
+        if not (inspect.isfunction(obj) or inspect.isclass(obj)) or getattr(obj, "_is_protocol", False):
+            continue  # a protocol declares methods, documented each on its own
+        try:
+            signature = inspect.signature(obj)
+        except (TypeError, ValueError):  # an exception class's built-in constructor
+            continue
+        yield name, [p for p in signature.parameters if p != "self"], obj.__doc__
+
+
+def test_every_public_parameter_is_documented():
+    undocumented = {
+        name: missing
+        for name, params, doc in public_signatures()
+        if (missing := [p for p in params if p not in documented_names(doc)])
+    }
+    assert undocumented == {}
+
+
+def test_the_docstring_check_finds_an_undocumented_parameter():
+    def f(documented, forgotten):
+        """What f does.
+
+        Parameters
+        ----------
+        documented : int
+        """
+
+    assert documented_names(f.__doc__) == {"documented"}
+
+
+def test_the_reference_page_covers_every_export():
+    page = (ROOT / "docs" / "reference.md").read_text()
+    shown = {line.rsplit(".", 1)[-1] for line in page.splitlines() if line.startswith("::: ")}
+    assert set(ag.__all__) - {"__version__"} <= shown
+
+
+@pytest.mark.parametrize(
+    "name", ["within_bounds", "gap_percent", "parse_scenario", "load_scenario", "AscentProblem"]
+)
+def test_the_quick_examples_in_the_reference_run(name):
+    obj = getattr(ag, name)
+    tests = doctest.DocTestFinder(recurse=False).find(obj, name, globs={})
+    results = [doctest.DocTestRunner(optionflags=doctest.NORMALIZE_WHITESPACE).run(t) for t in tests]
+    assert tests and all(r.failed == 0 and r.attempted > 0 for r in results)
+
+
+@pytest.mark.skipif(
+    subprocess.run([sys.executable, "-c", "import mkdocs, mkdocstrings"], capture_output=True).returncode,
+    reason="the docs' dependencies are not installed (pip install '.[docs]')",
+)
+def test_the_site_builds_in_strict_mode(tmp_path):
+    # strict: a broken link, a missing page or a docstring mkdocstrings cannot render fails
+    done = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "-q", "-d", str(tmp_path / "site")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
+    )
+    assert done.returncode == 0, done.stderr
+    page = (tmp_path / "site" / "reference" / "index.html").read_text()
+    assert 'id="ascentguide.experiments.flight.fly_case"' in page

@@ -326,8 +326,8 @@ def test_every_flown_command_is_inside_its_bounds(setup):
 def test_air_data_corrects_the_models_density_and_holds_the_q_limit(setup):
     # 5 % denser air (and cl -5 %, cd +5 %): planning with the model's density the default law
     # rides 146.8 kPa; with a flush air-data q measured to 1 % it corrects the model's density,
-    # plans with a margin of two standard errors of that estimate, and stays under the
-    # 140.7 kPa requirement (measured 138.53 kPa, +50.7 kg of fuel).
+    # plans with a margin of three standard errors of that estimate, and stays under the
+    # 140.7 kPa requirement (measured 138.09 kPa, +40.9 kg of fuel).
     from ascentguide import fly_case
     from ascentguide.scenario import CaseSpec
 

@@ -52,3 +52,27 @@ def test_the_air_data_bias_scales_the_measured_q():
     nav = Navigation(air_data_q_bias=0.02, seed=1)
     assert nav.air_data and nav.measure_q(100_000.0) == 102_000.0
     assert not Navigation().air_data
+
+
+def test_the_density_scale_height_is_the_isothermal_layers_closed_form():
+    # Between 11 and 20 km the US 1976 atmosphere is isothermal at 216.65 K, so the density's
+    # scale height in geopotential altitude is R T / g0 = 6341.6 m, and in geometric altitude
+    # that times ((r0 + h) / r0)^2. Tolerance 1e-3: the 100 m finite difference's error.
+    from ascentguide.guidance.estimation import scale_height_m
+
+    r0, h = 6_356_766.0, 15_000.0  # the standard's Earth radius for geopotential altitude
+    closed_form = 287.05287 * 216.65 / 9.80665 * ((r0 + h) / r0) ** 2
+    assert abs(scale_height_m(h) / closed_form - 1) < 1e-3
+
+
+def test_the_air_datas_standard_error_holds_the_navigated_altitudes():
+    # error^2 = b / (2 - b) (sigma_q^2 + (sigma_white / H)^2) + (sigma_markov / H)^2 (the
+    # estimator's docstring): with b = 0.3, 1 %, 10 m and 15 m at 20 km.
+    from ascentguide.guidance.estimation import AirDataDensity, scale_height_m
+
+    density = AirDataDensity(1.0, 0.01, altitude_white_std_m=10.0, altitude_markov_std_m=15.0)
+    _, _, error = density.update(20_000.0, 1.0)
+    H = scale_height_m(20_000.0)
+    expected = np.sqrt(0.3 / 1.7 * (0.01**2 + (10 / H) ** 2) + (15 / H) ** 2)
+    assert abs(error - expected) < 1e-12
+    assert abs(AirDataDensity(1.0, 0.01).update(20_000.0, 1.0)[2] - 0.01 * np.sqrt(0.3 / 1.7)) < 1e-12

@@ -357,6 +357,7 @@ def fly(
     if navigation.air_data:
         loop.air_data = lambda state: navigation.measure_q(plant.dynamic_pressure_pa(state))
         loop.air_data_std = max(navigation.air_data_q_std, 1e-6)
+        loop.air_data_altitude_std_m = (navigation.noise_std[0], navigation.markov_std[0])
 
     def measure(state, time_s):
         return injected.navigation(time_s, navigation.measure(state, time_s), navigation.noise_std)
@@ -441,8 +442,10 @@ class _Guided:
         self.recovering = False
         self.air_data = None  # true state -> measured q (Pa), when the vehicle has air data
         self.air_data_std = 0.0  # its relative noise
+        self.air_data_altitude_std_m = (0.0, 0.0)  # the navigated altitude's white and Gauss-Markov
         self.density = None  # the air data's density estimate
-        self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
+        lags = options.actuator_model
+        self.end_game = TerminalGuidance(model, actuators=lags) if options.end_game_time_to_go_s > 0 else None
         #: the model's one-cycle predictions (the estimator's, the latency's), integrated as the plant
         #: is; its dispersion is set before each
         self.predictor = Plant(
@@ -551,15 +554,15 @@ class _Guided:
                 self.law.set_model_dispersion(self.p_model, keep_anchor=not self.estimator.departed)
         if self.air_data is not None:
             self._density_from_air_data(x, nav)
-        solve_from = nav
+        solve_from, controls = nav, self.controls
         if o.latency_cycles == 1:  # where the vehicle will be when the command is flown
-            solve_from, _ = self.predicted(nav, t, active, self.p_model, self.controls)
-            solve_from = nav if solve_from is None else solve_from
+            solve_from, controls = self.predicted(nav, t, active, self.p_model, self.controls)
+            solve_from, controls = (nav, self.controls) if solve_from is None else (solve_from, controls)
         wall["prediction"] += time.perf_counter() - w0
         if self.in_end_game:
-            return False, self._end_game_cycle(solve_from, active, record, wall)
+            return False, self._end_game_cycle(solve_from, controls, active, record, wall)
         if self.end_game is not None and time_to_go < o.end_game_time_to_go_s:
-            command = self._end_game_cycle(solve_from, active, record, wall, trial=True)
+            command = self._end_game_cycle(solve_from, controls, active, record, wall, trial=True)
             if command is not None:  # its prediction lands: it flies from now on
                 self.in_end_game = True
                 return False, command
@@ -599,8 +602,9 @@ class _Guided:
             return False, None  # a late command is not flown
         return False, bounded(result, model.u_lower, model.u_upper)
 
-    def _end_game_cycle(self, solve_from, active, record, wall, trial=False):
-        """One end-game cycle: the constant controls that land the target (:mod:`.guidance.terminal`).
+    def _end_game_cycle(self, solve_from, controls, active, record, wall, trial=False):
+        """One end-game cycle: the change of the plan that lands the target (:mod:`.guidance.terminal`),
+        predicted from ``solve_from`` with the true controls believed there (``controls``).
 
         A ``trial`` that does not land returns None, records nothing, and the
         next trial starts afresh from the command in force.
@@ -613,7 +617,7 @@ class _Guided:
             return None
         self.end_game.set_model_dispersion(self.p_model)
         try:
-            schedule = self.end_game.command(solve_from, active, self.o.end_game_corrects_plan)
+            schedule = self.end_game.command(solve_from, active, self.o.end_game_corrects_plan, controls)
         except Exception as exc:  # a guidance exception is a bad cycle, never a lost flight
             record.update(message=f"exception: {type(exc).__name__}: {exc}", accepted=False)
             _mark(record, CycleStatus.FALLBACK)
@@ -637,7 +641,10 @@ class _Guided:
         """The model's density scale and shear from the measured q against the standard atmosphere's
         at the navigated state (:class:`~.guidance.estimation.AirDataDensity`)."""
         if self.density is None:
-            self.density = AirDataDensity(self.p_model[2], self.air_data_std)
+            white, markov = self.air_data_altitude_std_m
+            self.density = AirDataDensity(
+                self.p_model[2], self.air_data_std, altitude_white_std_m=white, altitude_markov_std_m=markov
+            )
         q_measured = self.air_data(x)
         q_standard = float(
             self.model.dynamics.outputs_fast.outputs(
@@ -741,7 +748,7 @@ GATE_WINDOW = 15
 #: the gusts' random stream: spawned from the navigation's seed, apart from its noise (0) and Markov (2) ones
 GUST_STREAM = 3
 #: the law plans with the density this many standard errors of the air data's estimate above it
-AIR_DATA_MARGIN_SIGMAS = 2.0
+AIR_DATA_MARGIN_SIGMAS = 3.0
 
 #: the cycle statuses in order: a cycle's ``status_code`` is the index of its status
 STATUSES = tuple(CycleStatus)

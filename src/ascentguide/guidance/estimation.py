@@ -212,6 +212,12 @@ class AirDataDensity:
         The prior's standard deviations of ``a`` and ``b``.
     level_blend : float
         The fraction of the readings' departure from the fit the scale here takes a cycle.
+    altitude_white_std_m, altitude_markov_std_m : float
+        The navigated altitude's declared white and Gauss-Markov errors: a reading compares the
+        measured q with the standard atmosphere's at the navigated altitude, so an altitude error
+        dh is a density error dh / H (H the density's scale height there). The fast mean averages
+        the white part; the Gauss-Markov part, correlated over minutes, it does not. Both are in
+        the standard error :meth:`update` returns.
     """
 
     def __init__(
@@ -222,6 +228,8 @@ class AirDataDensity:
         scale_prior_std=0.1,
         shear_prior_per_km=0.02,
         level_blend=0.3,
+        altitude_white_std_m=0.0,
+        altitude_markov_std_m=0.0,
     ):
         from ..model.dynamics import SHEAR_BASE_ALTITUDE_M
 
@@ -232,6 +240,7 @@ class AirDataDensity:
         self._fade = float(np.exp(-1.0 / memory_cycles))
         self._noise = max(float(noise_std), 1e-6)
         self._blend, self._level = float(level_blend), 1.0
+        self._altitude_std = (float(altitude_white_std_m), float(altitude_markov_std_m))
 
     def update(self, altitude_m, ratio):
         """Take one reading ``ratio`` (measured q over the standard atmosphere's) at ``altitude_m``.
@@ -247,5 +256,15 @@ class AirDataDensity:
         a, b = covariance @ (self._weighted + self._prior_information @ self._prior)
         here = float(h @ np.array([a, b]))
         self._level += self._blend * (ratio / here - self._level)
-        error = self._noise * np.sqrt(self._blend / (2 - self._blend))  # the fast mean's
+        white, markov = np.asarray(self._altitude_std) / scale_height_m(altitude_m)
+        averaged = self._blend / (2 - self._blend)  # the fast mean's variance over a reading's
+        error = np.sqrt(averaged * (self._noise**2 + white**2) + markov**2)
         return float(a * self._level), 1.0 + float(b / a), float(error)
+
+
+def scale_height_m(altitude_m, step_m=100.0):
+    """The standard atmosphere's density scale height -rho / (d rho / dh) at ``altitude_m`` (m)."""
+    from ..model.atmosphere import density_kgpm3
+
+    h = float(altitude_m)
+    return step_m / np.log(float(density_kgpm3(h)) / float(density_kgpm3(h + step_m)))

@@ -331,93 +331,139 @@ def fly(
         Vertical gusts in the truth (:mod:`ascentguide.model.turbulence`), a stream of their own
         seeded by the navigation's seed; still air when omitted.
     """
+    _check_laws(law, fallback)
+    o = options or FlightOptions()
+    navigation = navigation or Navigation()
+    x = np.asarray(si_from_normalised(truth.vehicle, truth.x0) if x0_si is None else x0_si, float)
+    injected = Faults(faults, o.cycle_s, seed=navigation.seed + 1)
+    flying = _Flying(
+        truth,
+        _truth_plant(truth, o, navigation, actuators, turbulence),
+        _Guided(model, law, estimator, o, injected, fallback, navigation),
+        navigation,
+        x,
+        bounded(initial_command, model.u_lower, model.u_upper),
+        progress,
+    )
+    return flying.run()
+
+
+def _check_laws(law, fallback):
+    """A TypeError naming what a law lacks of :class:`GuidanceLaw` (a fallback may be its factory)."""
     for name, given in (("law", law), ("fallback", fallback)):
         factory = name == "fallback" and callable(given)  # the safe law, built when first needed
         if given is not None and not (factory or isinstance(given, GuidanceLaw)):
             missing = [m for m in ("step", "set_model_dispersion") if not hasattr(given, m)]
             raise TypeError(f"{name}: a guidance law needs {' and '.join(missing)} (GuidanceLaw)")
-    o = options or FlightOptions()
-    navigation = navigation or Navigation()
-    compiled = o.plant_integrator == "cvodes"
-    gusts = (
-        None
-        if turbulence is None
-        else turbulence.stream(np.random.SeedSequence(navigation.seed, spawn_key=(GUST_STREAM,)))
-    )
-    plant = Plant(truth, rtol=o.plant_rtol, actuators=actuators, compiled=compiled, gusts=gusts)
-    x = np.asarray(si_from_normalised(truth.vehicle, truth.x0) if x0_si is None else x0_si, float)
-    t, active, frozen = 0.0, bounded(initial_command, model.u_lower, model.u_upper), False
-    ts, xs, cycles = [np.array([t])], [x[:, None]], []
-    us = [np.asarray(active(energy_of_si(x[0], x[1]))).reshape(1, 2)]
-    wall = {"plant": 0.0, "guidance": 0.0, "prediction": 0.0}
-    e_span = truth.ef - energy_of_si(x[0], x[1])
-    injected = Faults(faults, o.cycle_s, seed=navigation.seed + 1)
-    base_dispersion = plant.dispersion.copy()
-    loop = _Guided(model, law, estimator, o, injected, fallback, navigation)
-    if navigation.air_data:
-        loop.air_data = lambda state: navigation.measure_q(plant.dynamic_pressure_pa(state))
-        loop.air_data_std = max(navigation.air_data_q_std, 1e-6)
-        loop.air_data_altitude_std_m = (navigation.noise_std[0], navigation.markov_std[0])
 
-    def measure(state, time_s):
-        return injected.navigation(time_s, navigation.measure(state, time_s), navigation.noise_std)
 
-    reached, failure, stalled = False, "", 0
-    while t < o.max_time_s:
-        e_now = energy_of_si(x[0], x[1])
-        injected.plant(t, plant, base_dispersion)
-        pending = None
+def _truth_plant(truth, options, navigation, actuators, turbulence):
+    """The truth plant: its integrator, lags and gusts (a stream spawned from the navigation's seed)."""
+    gusts = None
+    if turbulence is not None:
+        gusts = turbulence.stream(np.random.SeedSequence(navigation.seed, spawn_key=(GUST_STREAM,)))
+    compiled = options.plant_integrator == "cvodes"
+    return Plant(truth, rtol=options.plant_rtol, actuators=actuators, compiled=compiled, gusts=gusts)
+
+
+class _Flying:
+    """One flight as it is flown: cycle by cycle, the guidance's stage and the plant's, and the histories.
+
+    Each cycle: the faults due act on the plant; the guidance computes (or the energy recovery
+    or a freeze holds) the command; the plant flies the command in force for a cycle; the
+    flight ends at E_f, at a plant stop, when the energy stalls, or at the time limit.
+    """
+
+    def __init__(self, truth, plant, loop, navigation, x, active, progress):
+        self.truth, self.plant, self.loop, self.navigation = truth, plant, loop, navigation
+        self.o, self.injected = loop.o, loop.faults
+        self.t, self.x, self.active, self.frozen, self.stalled = 0.0, x, active, False, 0
+        self.ts, self.xs, self.cycles = [np.array([0.0])], [x[:, None]], []
+        self.us = [np.asarray(active(energy_of_si(x[0], x[1]))).reshape(1, 2)]
+        self.wall = {"plant": 0.0, "guidance": 0.0, "prediction": 0.0}
+        self.progress, self.e_span = progress, truth.ef - energy_of_si(x[0], x[1])
+        self.base_dispersion = plant.dispersion.copy()
+        if navigation.air_data:
+            loop.air_data = lambda state: navigation.measure_q(plant.dynamic_pressure_pa(state))
+            loop.air_data_std = max(navigation.air_data_q_std, 1e-6)
+            loop.air_data_altitude_std_m = (navigation.noise_std[0], navigation.markov_std[0])
+
+    def measure(self, state, time_s):
+        """The navigation state at ``time_s``: the navigation's errors, and the faults' on them."""
+        nav = self.navigation
+        return self.injected.navigation(time_s, nav.measure(state, time_s), nav.noise_std)
+
+    def run(self):
+        """Fly to the end; the :class:`Flight`."""
+        reached, failure = False, ""
+        while self.t < self.o.max_time_s:
+            e_now = energy_of_si(self.x[0], self.x[1])
+            self.injected.plant(self.t, self.plant, self.base_dispersion)
+            pending = self.guide(e_now)
+            self.loop.flown(self.active, self.frozen)
+            end = self.advance(e_now)
+            if end is not None:
+                reached, failure = end
+                break
+            if pending is not None:
+                self.active = pending
+        if not reached and not failure:
+            failure = f"the final energy was not reached in {self.o.max_time_s:g} s"
+        return Flight(
+            t_s=np.concatenate(self.ts),
+            x_si=np.concatenate(self.xs, axis=1).T,
+            command=np.concatenate(self.us, axis=0),
+            cycles=self.cycles,
+            reached_final_energy=reached,
+            wall_time_s=self.wall,
+            failure=failure,
+            density_shear_per_km=float(self.plant.dispersion[5] - 1.0),
+        )
+
+    def guide(self, e_now):
+        """The guidance's stage of a cycle; returns the command that takes effect a cycle later, or None."""
+        loop, x, t = self.loop, self.x, self.t
         if loop.recovering and loop.terminal_due(x):  # the end game takes over from the recovery
-            loop.recovering, loop.in_end_game, frozen = False, True, False
+            loop.recovering, loop.in_end_game, self.frozen = False, True, False
             loop.energies = []  # the stall is over: judge the end game's energy afresh
-        if loop.recovering or loop.stalling(x, t, measure, frozen):
+        if loop.recovering or loop.stalling(x, t, self.measure, self.frozen):
             # The navigated energy has not risen for recovery_after_s: whatever the plan, fly the
             # command that gains energy fastest (alpha on its lower bound, full throttle) to E_f.
-            active, frozen = loop.recovery_command(), True
+            self.active, self.frozen = loop.recovery_command(), True
             if not loop.recovering:
                 loop.recovering = True
-                cycles.append({"t_s": t, "energy": e_now, "wall_ms": 0.0, "message": "energy recovery"})
-                _mark(cycles[-1], CycleStatus.FALLBACK)
-        elif not frozen:
-            frozen, pending = loop.cycle(x, t, measure, active, cycles, wall)
-            if o.latency_cycles == 0 and pending is not None:
-                active, pending = pending, None
-        loop.flown(active, frozen)
+                self.cycles.append({"t_s": t, "energy": e_now, "wall_ms": 0.0, "message": "energy recovery"})
+                _mark(self.cycles[-1], CycleStatus.FALLBACK)
+            return None
+        if self.frozen:
+            return None
+        self.frozen, pending = loop.cycle(x, t, self.measure, self.active, self.cycles, self.wall)
+        if self.o.latency_cycles == 0 and pending is not None:
+            self.active, pending = pending, None
+        return pending
+
+    def advance(self, e_now):
+        """The plant's stage: fly the command in force for a cycle and record it; ``(reached, why)``
+        when the flight ends here, else None."""
         w0 = time.perf_counter()
         try:
-            arc = plant.propagate(x, t, o.cycle_s, active)
+            arc = self.plant.propagate(self.x, self.t, self.o.cycle_s, self.active)
         except RuntimeError as exc:  # the integrator gave up: the flight ends here, recorded
-            failure = str(exc)
-            break
-        wall["plant"] += time.perf_counter() - w0
-        ts.append(arc.t_s[1:])
-        xs.append(arc.x_si[:, 1:])
-        us.append(sample(active, energy_of_si(arc.x_si[0, 1:], arc.x_si[1, 1:])))
-        t, x = float(arc.t_s[-1]), arc.final
-        e_new = energy_of_si(x[0], x[1])
-        if progress is not None:
-            progress(min(1.0, 1 - (truth.ef - e_new) / e_span))
+            return False, str(exc)
+        self.wall["plant"] += time.perf_counter() - w0
+        self.ts.append(arc.t_s[1:])
+        self.xs.append(arc.x_si[:, 1:])
+        self.us.append(sample(self.active, energy_of_si(arc.x_si[0, 1:], arc.x_si[1, 1:])))
+        self.t, self.x = float(arc.t_s[-1]), arc.final
+        e_new = energy_of_si(self.x[0], self.x[1])
+        if self.progress is not None:
+            self.progress(min(1.0, 1 - (self.truth.ef - e_new) / self.e_span))
         if arc.reached_final_energy or arc.stopped:
-            reached, failure = arc.reached_final_energy, arc.stopped
-            break
-        stalled = stalled + 1 if e_new <= e_now else 0
-        if stalled * o.cycle_s >= o.stall_time_s:
-            failure = f"energy stalled for {stalled * o.cycle_s:.1f} s"
-            break
-        if pending is not None:
-            active = pending
-    if not reached and not failure:
-        failure = f"the final energy was not reached in {o.max_time_s:g} s"
-    return Flight(
-        t_s=np.concatenate(ts),
-        x_si=np.concatenate(xs, axis=1).T,
-        command=np.concatenate(us, axis=0),
-        cycles=cycles,
-        reached_final_energy=reached,
-        wall_time_s=wall,
-        failure=failure,
-        density_shear_per_km=float(plant.dispersion[5] - 1.0),
-    )
+            return arc.reached_final_energy, arc.stopped
+        self.stalled = self.stalled + 1 if e_new <= e_now else 0
+        if self.stalled * self.o.cycle_s >= self.o.stall_time_s:
+            return False, f"energy stalled for {self.stalled * self.o.cycle_s:.1f} s"
+        return None
 
 
 class _Guided:
@@ -513,33 +559,58 @@ class _Guided:
         return Schedule.constant_command((lower[0], upper[1]), lower, upper)
 
     def cycle(self, x, t, measure, active, cycles, wall):
-        """One guidance cycle at the true state ``x``; returns ``(frozen, the new command or None)``."""
-        o, model = self.o, self.model
-        e_now = energy_of_si(x[0], x[1])
+        """One guidance cycle at the true state ``x``; returns ``(frozen, the new command or None)``.
+
+        Its stages, in order: the freeze by time to go; the navigation state, checked; the
+        estimates (the aerodynamics', the air data's); the latency prediction; the end game, or
+        its trial; the law's step (or the safe law's) and how it is judged.
+        """
         time_to_go = self.time_to_go(x, active)
         if not self.in_end_game and self.terminal_due(x):
             self.in_end_game = True
-        freeze = o.end_game_freeze_s if self.in_end_game else o.freeze_time_to_go_s
+        freeze = self.o.end_game_freeze_s if self.in_end_game else self.o.freeze_time_to_go_s
         if time_to_go < freeze:
             return True, None
         nav = measure(x, t)
-        record = {"t_s": t, "energy": e_now, "navigation": nav}
+        record = {"t_s": t, "energy": energy_of_si(x[0], x[1]), "navigation": nav}
         record.update(zip(DISPERSION_NAMES, map(float, self.p_model)))  # the model the law plans with
         cycles.append(record)
-        why = navigation_invalid(
-            nav, None if self.good_nav is None else self.good_nav[1], t - (self.good_nav or (t,))[0]
-        )
+        if not self._navigation_taken(nav, t, record):
+            return False, None  # coast on the command in force, on the law's last plan
+        w0 = time.perf_counter()
+        self._estimate(x, nav)
+        solve_from, controls = nav, self.controls
+        if self.o.latency_cycles == 1:  # where the vehicle will be when the command is flown
+            solve_from, controls = self.predicted(nav, t, active, self.p_model, self.controls)
+            solve_from, controls = (nav, self.controls) if solve_from is None else (solve_from, controls)
+        wall["prediction"] += time.perf_counter() - w0
+        if self.in_end_game:
+            return False, self._end_game_cycle(solve_from, controls, active, record, wall)
+        if self.end_game is not None and time_to_go < self.o.end_game_time_to_go_s:
+            command = self._end_game_cycle(solve_from, controls, active, record, wall, trial=True)
+            if command is not None:  # its prediction lands: it flies from now on
+                self.in_end_game = True
+                return False, command
+        return self._law_cycle(solve_from, t, time_to_go, record, wall)
+
+    def _navigation_taken(self, nav, t, record):
+        """Check the navigation state (its physics, then the innovation gate); False if rejected."""
+        good = None if self.good_nav is None else self.good_nav[1]
+        why = navigation_invalid(nav, good, t - (self.good_nav or (t,))[0])
         self.expected, self.controls = self._expected(t)
         why = why or self.gate.judge(nav, self.expected)
-        if why:  # coast on the command in force, on the law's last plan; no estimate from it
+        if why:  # no estimate from it either
             self.nav = None
             self._judge(CycleStatus.NAVIGATION_INVALID)
             record.update(message=f"rejected: {why}", accepted=False, wall_ms=0.0)
             _mark(record, CycleStatus.NAVIGATION_INVALID)
-            return False, None
+            return False
         self.nav, self.good_nav = nav, (t, nav)
         self.energies.append((t, energy_of_si(nav[0], nav[1])))
-        w0 = time.perf_counter()
+        return True
+
+    def _estimate(self, x, nav):
+        """The aerodynamic estimator's update over the last cycle, and the air data's density."""
         if self.estimator is not None and self.previous is not None and self.previous[2]:
             before, flown, _, controls = self.previous
             # Integrated as the plant is: an RK4 prediction's error where the plan's alpha leaves
@@ -548,24 +619,19 @@ class _Guided:
                 u = flown(energy_of_si(before[0], before[1]))
                 if controls is not None:  # the lagged controls the model believes were flown
                     u = self.predictor.actuators.flown(controls, u)
-                p_estimate = self.estimator.update(before, nav, o.cycle_s, u, self.expected)
+                p_estimate = self.estimator.update(before, nav, self.o.cycle_s, u, self.expected)
                 self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
                 # an anchored law keeps its anchor until the estimate departs from the nominal model
                 self.law.set_model_dispersion(self.p_model, keep_anchor=not self.estimator.departed)
         if self.air_data is not None:
             self._density_from_air_data(x, nav)
-        solve_from, controls = nav, self.controls
-        if o.latency_cycles == 1:  # where the vehicle will be when the command is flown
-            solve_from, controls = self.predicted(nav, t, active, self.p_model, self.controls)
-            solve_from, controls = (nav, self.controls) if solve_from is None else (solve_from, controls)
-        wall["prediction"] += time.perf_counter() - w0
-        if self.in_end_game:
-            return False, self._end_game_cycle(solve_from, controls, active, record, wall)
-        if self.end_game is not None and time_to_go < o.end_game_time_to_go_s:
-            command = self._end_game_cycle(solve_from, controls, active, record, wall, trial=True)
-            if command is not None:  # its prediction lands: it flies from now on
-                self.in_end_game = True
-                return False, command
+
+    def _law_cycle(self, solve_from, t, time_to_go, record, wall):
+        """The law's step from ``solve_from``, judged; the safe law's where it flies.
+
+        Returns ``(frozen, the new command or None)``.
+        """
+        o, model = self.o, self.model
         w0, c0 = time.perf_counter(), time.thread_time()
         try:
             self.faults.guidance(t, self.law)

@@ -85,6 +85,9 @@ class Recording:
         self.states.append(np.array(navigation_state_si, float))
         return self.law.step(navigation_state_si, time_s)
 
+    def set_model_dispersion(self, dispersion, keep_anchor=False):
+        self.law.set_model_dispersion(dispersion, keep_anchor)
+
 
 _NOMINAL = {}
 
@@ -264,102 +267,29 @@ def flight_throughput(scenario, case="case1", draws=3, laws=(assemble.DEFAULT, "
 
 
 def run(scenario, case="case4", quick=False, with_c=True, progress=print):
-    """Run the whole benchmark; returns the JSON-ready figures."""
+    """Run the whole benchmark; returns the JSON-ready figures.
+
+    The correction cycle on each backend and the take-away C step, its peers (IPOPT, tracking,
+    RTI) on the same recorded states, whole flights, and the cost's scaling in N.
+    """
     t_start = time.perf_counter()
-    nominal, reference = assemble.problem(scenario), _reference(scenario)
     progress(f"recording the navigation states of a closed-loop {case} flight")
     states = record_states(scenario, case)
     if quick:
         states = states[::40]
     result = {"machine": machine(), "case": case, "cycles": len(states), "nodes": scenario.guidance.nodes}
-
-    def correction(**changes):
-        return CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, **changes))
-
-    backend = "c" if with_c and codegen.compiler() is not None else "casadi"
-    progress(f"(a) correction cycle as the closed loop calls it, backend {backend!r}, {len(states)} cycles")
-    t0 = time.perf_counter()
-    law_a = correction(backend=backend)
-    result["correction_backend"], result["correction_build_s"] = backend, time.perf_counter() - t0
-    ms_a, res_a = replay(law_a, states)
-    result["correction_ms"] = _summary(ms_a)
-    result["correction_phases_ms_median"] = _phase_medians(res_a)
-    progress("(a) the same law on the CasADi path, and the paper's law")
-    ms_v, res_v = replay(correction(backend="casadi"), states)
-    result["correction_casadi_ms"] = _summary(ms_v)
-    result["correction_casadi_phases_ms_median"] = _phase_medians(res_v)
-    # the anchor's offsets cost a little: the paper's law beside it, on the same states
-    ms_p, _ = replay(
-        CorrectionGuidance(nominal, reference, assemble.correction_options(scenario, "paper")), states
-    )
-    result["correction_paper_problem_ms"] = _summary(ms_p)
-    if backend == "c":
-        result["c_backend_matches_casadi_per_cycle_max_relative"] = _per_cycle_match(
-            correction(backend="casadi"), correction(backend="c"), states
-        )
-
+    laws = _Laws(scenario)
+    result.update(_correction_costs(laws, states, with_c, progress))
     if with_c and codegen.compiler() is not None:
-        progress("(b) generating and compiling the take-away C step")
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            files = codegen.generate(tmp, correction(), states[0])
-            library = codegen.compile_shared(files["source"], extra=files["kernels"])
-            result["c_build_s"] = time.perf_counter() - t0
-            compiled = codegen.load_step(library)
-            example = codegen.build_example(tmp, files["kernels"])
-        c_ms, worst = _take_away_replay(correction(), compiled, states)
-        # The C call itself (one casadi.external call) on the law's own inputs, cycle by cycle.
-        result["correction_c_ms"] = _summary(c_ms)
-        result["correction_c_in_c_loop_ms"] = {
-            key: float(example[f"microseconds_per_step{suffix}"][0]) / 1e3
-            for key, suffix in (("median", "_median"), ("mean", ""), ("min", "_min"))
-        }
-        result["c_matches_python_per_cycle_max_relative"] = worst
-
-    progress(f"(c) NLP guidance: IPOPT, N = {scenario.guidance.nodes}, warm-started")
-    ms_c, res_c = replay(NLPGuidance(nominal, reference, scenario.guidance.nodes), states)
-    result["ipopt_ms"] = _summary(ms_c)
-    result["ipopt_success_fraction"] = float(np.mean([r.status.success for r in res_c]))
-    result["ipopt_iterations_median"] = float(np.median([r.status.iterations for r in res_c]))
-
-    progress("(d) tracking law")
-    ms_d, _ = replay(TrackingGuidance(nominal, reference, assemble.tracking_options(scenario)), states)
-    result["tracking_ms"] = _summary(ms_d)
-
-    progress(f"(e) RTI: one SQP step, HPIPM, N = {scenario.guidance.nodes}")
-    ms_e, res_e = replay(RTIGuidance(nominal, reference, RTIOptions(nodes=scenario.guidance.nodes)), states)
-    result["rti_ms"] = _summary(ms_e)
-    result["rti_qp_success_fraction"] = float(np.mean([r.status.success for r in res_e]))
-
-    flat = {
-        "correction_ms_median": result["correction_ms"]["median"],
-        "correction_ms_p99": result["correction_ms"]["p99"],
-        "ipopt_ms_median": result["ipopt_ms"]["median"],
-        "ratio_ipopt_over_correction": result["ipopt_ms"]["median"] / result["correction_ms"]["median"],
-        "rti_ms_median": result["rti_ms"]["median"],
-        "ratio_rti_over_correction": result["rti_ms"]["median"] / result["correction_ms"]["median"],
-        "correction_casadi_ms_median": result["correction_casadi_ms"]["median"],
-        "ratio_ipopt_over_correction_casadi": (
-            result["ipopt_ms"]["median"] / result["correction_casadi_ms"]["median"]
-        ),
-        "ratio_rti_over_correction_casadi": result["rti_ms"]["median"]
-        / result["correction_casadi_ms"]["median"],
-    }
-    if "correction_c_ms" in result:
-        flat["correction_c_ms_median"] = result["correction_c_ms"]["median"]
-        flat["correction_c_loop_ms_median"] = result["correction_c_in_c_loop_ms"]["median"]
-        flat["ratio_ipopt_over_correction_c"] = (
-            result["ipopt_ms"]["median"] / result["correction_c_ms"]["median"]
-        )
-    result.update(flat)
-
+        result.update(_take_away_costs(laws, states, progress))
+    result.update(_peer_costs(scenario, laws, states, progress))
+    result.update(_flat_ratios(result))
     progress("whole flights: case 1 and three envelope draws (quick: case 1), default law and tracking")
     throughput = flight_throughput(scenario, draws=0 if quick else 3)
     result["throughput"] = throughput
     for key in ("flight_s_median", "flights_per_core_second", "ratio_flight_over_tracking_flight"):
         result[key] = throughput[key]
     result["flight_time_shares"] = throughput["time_shares"]
-
     progress("N scaling of one step (Python path), correction and RTI")
     result["n_scaling"] = n_scaling(scenario, nodes=(5, 10) if quick else (5, 10, 20, 40, 80))
     result["rti_n_scaling"] = rti_n_scaling(scenario, nodes=(5, 10) if quick else (5, 10, 20, 40))
@@ -368,6 +298,104 @@ def run(scenario, case="case4", quick=False, with_c=True, progress=print):
         result["closed_loop_wall_time_s"] = closed_loop_breakdown(scenario)
     result["wall_time_s"] = time.perf_counter() - t_start
     return result
+
+
+class _Laws:
+    """The laws the benchmark replays, built on the scenario's nominal problem and reference."""
+
+    def __init__(self, scenario):
+        self.scenario = scenario
+        self.nominal, self.reference = assemble.problem(scenario), _reference(scenario)
+
+    def correction(self, law=assemble.DEFAULT, **changes):
+        options = assemble.correction_options(self.scenario, law, **changes)
+        return CorrectionGuidance(self.nominal, self.reference, options)
+
+
+def _correction_costs(laws, states, with_c, progress):
+    """(a) The correction cycle as the closed loop calls it, on its backend and on CasADi's."""
+    backend = "c" if with_c and codegen.compiler() is not None else "casadi"
+    progress(f"(a) correction cycle as the closed loop calls it, backend {backend!r}, {len(states)} cycles")
+    t0 = time.perf_counter()
+    law = laws.correction(backend=backend)
+    out = {"correction_backend": backend, "correction_build_s": time.perf_counter() - t0}
+    ms, results = replay(law, states)
+    out["correction_ms"], out["correction_phases_ms_median"] = _summary(ms), _phase_medians(results)
+    progress("(a) the same law on the CasADi path, and the paper's law")
+    ms, results = replay(laws.correction(backend="casadi"), states)
+    out["correction_casadi_ms"] = _summary(ms)
+    out["correction_casadi_phases_ms_median"] = _phase_medians(results)
+    # the anchor's offsets cost a little: the paper's law beside it, on the same states
+    out["correction_paper_problem_ms"] = _summary(replay(laws.correction("paper"), states)[0])
+    if backend == "c":
+        out["c_backend_matches_casadi_per_cycle_max_relative"] = _per_cycle_match(
+            laws.correction(backend="casadi"), laws.correction(backend="c"), states
+        )
+    return out
+
+
+def _take_away_costs(laws, states, progress):
+    """(b) The generated take-away C step: built, called from Python, and in a C loop."""
+    progress("(b) generating and compiling the take-away C step")
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        files = codegen.generate(tmp, laws.correction(), states[0])
+        library = codegen.compile_shared(files["source"], extra=files["kernels"])
+        out["c_build_s"] = time.perf_counter() - t0
+        compiled = codegen.load_step(library)
+        example = codegen.build_example(tmp, files["kernels"])
+    c_ms, worst = _take_away_replay(laws.correction(), compiled, states)
+    # The C call itself (one casadi.external call) on the law's own inputs, cycle by cycle.
+    out["correction_c_ms"] = _summary(c_ms)
+    out["correction_c_in_c_loop_ms"] = {
+        key: float(example[f"microseconds_per_step{suffix}"][0]) / 1e3
+        for key, suffix in (("median", "_median"), ("mean", ""), ("min", "_min"))
+    }
+    out["c_matches_python_per_cycle_max_relative"] = worst
+    return out
+
+
+def _peer_costs(scenario, laws, states, progress):
+    """(c) to (e): full re-optimisation by IPOPT, tracking and RTI on the same states."""
+    n, nominal, reference = scenario.guidance.nodes, laws.nominal, laws.reference
+    progress(f"(c) NLP guidance: IPOPT, N = {n}, warm-started")
+    ms, results = replay(NLPGuidance(nominal, reference, n), states)
+    out = {
+        "ipopt_ms": _summary(ms),
+        "ipopt_success_fraction": float(np.mean([r.status.success for r in results])),
+        "ipopt_iterations_median": float(np.median([r.status.iterations for r in results])),
+    }
+    progress("(d) tracking law")
+    out["tracking_ms"] = _summary(
+        replay(TrackingGuidance(nominal, reference, assemble.tracking_options(scenario)), states)[0]
+    )
+    progress(f"(e) RTI: one SQP step, HPIPM, N = {n}")
+    ms, results = replay(RTIGuidance(nominal, reference, RTIOptions(nodes=n)), states)
+    out["rti_ms"] = _summary(ms)
+    out["rti_qp_success_fraction"] = float(np.mean([r.status.success for r in results]))
+    return out
+
+
+def _flat_ratios(result):
+    """The headline medians and ratios, as flat keys, measured side by side in one run."""
+    median = {k: result[k]["median"] for k in ("correction_ms", "correction_casadi_ms", "ipopt_ms", "rti_ms")}
+    flat = {
+        "correction_ms_median": median["correction_ms"],
+        "correction_ms_p99": result["correction_ms"]["p99"],
+        "ipopt_ms_median": median["ipopt_ms"],
+        "ratio_ipopt_over_correction": median["ipopt_ms"] / median["correction_ms"],
+        "rti_ms_median": median["rti_ms"],
+        "ratio_rti_over_correction": median["rti_ms"] / median["correction_ms"],
+        "correction_casadi_ms_median": median["correction_casadi_ms"],
+        "ratio_ipopt_over_correction_casadi": median["ipopt_ms"] / median["correction_casadi_ms"],
+        "ratio_rti_over_correction_casadi": median["rti_ms"] / median["correction_casadi_ms"],
+    }
+    if "correction_c_ms" in result:
+        flat["correction_c_ms_median"] = result["correction_c_ms"]["median"]
+        flat["correction_c_loop_ms_median"] = result["correction_c_in_c_loop_ms"]["median"]
+        flat["ratio_ipopt_over_correction_c"] = median["ipopt_ms"] / result["correction_c_ms"]["median"]
+    return flat
 
 
 def format_report(r):

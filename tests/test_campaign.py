@@ -232,7 +232,7 @@ def test_the_platform_is_recorded_and_a_replay_elsewhere_is_told(local, tmp_path
     assert resumed["platform"] == elsewhere and resumed["resumed_on"] == [here]
 
 
-def test_a_damaged_record_is_named_and_its_run_flown_again(local, tmp_path, caplog):
+def test_a_damaged_record_is_named_moved_aside_and_its_run_flown_again(local, tmp_path, caplog):
     # Records are written atomically; one damaged outside (truncated) is named in one line and
     # its run flown again, to the record it had (the same draw and noise stream).
     out, _, table = local
@@ -243,5 +243,7 @@ def test_a_damaged_record_is_named_and_its_run_flown_again(local, tmp_path, capl
     with caplog.at_level("WARNING"):
         run_campaign(load_scenario(), other, RUNS, seed=5, laws=LAWS, workers=1, show_progress=False)
     assert any(str(damaged) in m and "flown again" in m for m in caplog.messages)
+    aside = damaged.with_name(damaged.name + ".corrupt")  # moved aside, kept as it was found
+    assert aside.read_text() == '{"run": 1, "law": "trac' and damaged.exists()
     again = pd.read_parquet(other / "runs.parquet")
     assert comparable(again).equals(comparable(table))

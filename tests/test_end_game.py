@@ -63,38 +63,6 @@ def test_predicted_landing_agrees_with_an_explicit_re_integration(setup):
     assert law.lands  # within the residual scales, 100 m and 0.25 deg
 
 
-def test_a_lagged_prediction_agrees_with_the_plants_lagged_actuators(setup):
-    # The same check with the envelope's nominal lags (alpha 0.35 s and 7.5 deg/s, throttle
-    # 0.2 s), the true controls started 2 deg and 0.2 of throttle off the command: the RK4
-    # prediction with the lags as states against the plant's lagged actuators on DOP853, 8 s
-    # before E_f. They agree within 0.5 m and 1e-3 deg (measured 0.05 m, 4e-5 deg); without the
-    # lags the prediction is off by 5.8 m and 0.021 deg (asserted: over 10 m or 0.01 deg).
-    from ascentguide.model.plant import Actuators
-
-    scenario, nominal, reference = setup
-    lags = Actuators(0.35, np.radians(7.5), 0.2)
-    x = _state_before_the_end(nominal, reference, 8.0)
-    command = reference.control[-1] + [np.radians(0.5), -0.1]
-    start = command + [np.radians(2.0), 0.2]
-    misses = {}
-    for modelled in (lags, None):
-        law = TerminalGuidance(nominal, actuators=modelled)
-        law.base = Schedule.constant_command(command, nominal.u_lower, nominal.u_upper)
-        law.controls = start if modelled is not None else None
-        miss, _ = law.predict(x, np.zeros(3), energy_of_si(x[0], x[1]))
-        misses[modelled is not None] = miss * np.asarray(law.options.scale)
-    plant = Plant(nominal, actuators=lags, compiled=False)
-    plant.controls = start
-    arc = plant.propagate(x, 0.0, 60.0, law.base)
-    assert arc.reached_final_energy
-    h, _, gamma, _ = arc.final
-    flown = np.array([h - nominal.target_altitude_m, gamma - np.radians(nominal.target_flight_path_deg)])
-    d = flown - misses[True]
-    assert abs(d[0]) < 0.5 and abs(np.degrees(d[1])) < 1e-3
-    d = flown - misses[False]
-    assert abs(d[0]) > 10.0 or abs(np.degrees(d[1])) > 0.01
-
-
 def test_a_prediction_from_the_final_energy_is_none_never_nan(setup):
     # Campaign runs 161 and 181 of seed 6101 (default envelope) called the end game from a
     # latency prediction a hair short of E_f: the landing's Jacobian in theta was NaN (the

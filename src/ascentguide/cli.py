@@ -165,7 +165,7 @@ def _cmd_reproduce(args, scenario):
         args.out,
         laws=args.laws or LAWS,
         fresh=args.fresh,
-        show_progress=not (args.json or args.quiet) and sys.stderr.isatty(),
+        show_progress=not (args.json or args.quiet),
         workers=args.workers,
         verbose=args.verbose,
     )
@@ -260,13 +260,12 @@ def _cmd_montecarlo(args, scenario):
 
 
 def _cmd_bench(args, scenario):
+    import logging
+
     from .experiments.bench import format_report, run
     from .reporting.files import write_json
 
-    def progress(message):
-        if args.verbose or not args.quiet:
-            print(message, file=sys.stderr)
-
+    progress = logging.getLogger("ascentguide.bench").info
     result = run(scenario, quick=args.quick, with_c=not args.no_c, progress=progress)
     _say(args, format_report(result))
     if args.json:
@@ -427,6 +426,7 @@ def main(argv=None):
     """
     args = parser().parse_args(argv)
     single_threaded_blas()
+    _log_to_stderr(args)
     t0 = time.perf_counter()
     try:
         _check_outputs(args)
@@ -449,6 +449,21 @@ def main(argv=None):
         )
         return EXIT_INTERNAL
     return status
+
+
+def _log_to_stderr(args):
+    """The package's logger to stderr, one ``ascentguide: message`` line a record: warnings and
+    progress (INFO) by default, errors only with --quiet, everything with --verbose."""
+    import logging
+
+    logger = logging.getLogger("ascentguide")
+    if not any(getattr(h, "ascentguide_cli", False) for h in logger.handlers):
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("ascentguide: %(message)s"))
+        handler.ascentguide_cli = True
+        logger.addHandler(handler)
+    logger.setLevel(logging.ERROR if args.quiet else logging.DEBUG if args.verbose else logging.INFO)
+    logger.propagate = False
 
 
 def _keep_traceback():

@@ -187,8 +187,8 @@ class FlightOptions:
         The end game changes the plan it takes over (True), or the constant
         command in force (:meth:`.guidance.terminal.TerminalGuidance.command`).
     actuator_model : Actuators, optional
-        The attitude loop and engine the guidance's predictions fly (the
-        estimator's, the gate's, the latency's and the end game's): the
+        The attitude loop and engine the guidance's one-cycle predictions fly
+        (the estimator's, the gate's and the latency's; not the end game's): the
         vehicle's nominal lags, which the guidance knows. Its belief of the
         true controls is carried from cycle to cycle by these predictions.
         None: ideal, the commanded controls are flown at once (the paper's).
@@ -490,8 +490,7 @@ class _Guided:
         self.air_data_std = 0.0  # its relative noise
         self.air_data_altitude_std_m = (0.0, 0.0)  # the navigated altitude's white and Gauss-Markov
         self.density = None  # the air data's density estimate
-        lags = options.actuator_model
-        self.end_game = TerminalGuidance(model, actuators=lags) if options.end_game_time_to_go_s > 0 else None
+        self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
         #: the model's one-cycle predictions (the estimator's, the latency's), integrated as the plant
         #: is; its dispersion is set before each
         self.predictor = Plant(
@@ -579,15 +578,18 @@ class _Guided:
             return False, None  # coast on the command in force, on the law's last plan
         w0 = time.perf_counter()
         self._estimate(x, nav)
-        solve_from, controls = nav, self.controls
+        solve_from = nav
         if self.o.latency_cycles == 1:  # where the vehicle will be when the command is flown
-            solve_from, controls = self.predicted(nav, t, active, self.p_model, self.controls)
-            solve_from, controls = (nav, self.controls) if solve_from is None else (solve_from, controls)
+            # The end game predicts on from here with the commanded controls: its RK4 flown with
+            # the lags (their belief here its start) saturated the controls near E_f, where a
+            # lagged control has no authority left, and stalled the energy (docs/robustness.md).
+            solve_from, _ = self.predicted(nav, t, active, self.p_model, self.controls)
+            solve_from = nav if solve_from is None else solve_from
         wall["prediction"] += time.perf_counter() - w0
         if self.in_end_game:
-            return False, self._end_game_cycle(solve_from, controls, active, record, wall)
+            return False, self._end_game_cycle(solve_from, active, record, wall)
         if self.end_game is not None and time_to_go < self.o.end_game_time_to_go_s:
-            command = self._end_game_cycle(solve_from, controls, active, record, wall, trial=True)
+            command = self._end_game_cycle(solve_from, active, record, wall, trial=True)
             if command is not None:  # its prediction lands: it flies from now on
                 self.in_end_game = True
                 return False, command
@@ -668,9 +670,8 @@ class _Guided:
             return False, None  # a late command is not flown
         return False, bounded(result, model.u_lower, model.u_upper)
 
-    def _end_game_cycle(self, solve_from, controls, active, record, wall, trial=False):
-        """One end-game cycle: the change of the plan that lands the target (:mod:`.guidance.terminal`),
-        predicted from ``solve_from`` with the true controls believed there (``controls``).
+    def _end_game_cycle(self, solve_from, active, record, wall, trial=False):
+        """One end-game cycle: the change of the plan that lands the target (:mod:`.guidance.terminal`).
 
         A ``trial`` that does not land returns None, records nothing, and the
         next trial starts afresh from the command in force.
@@ -683,7 +684,7 @@ class _Guided:
             return None
         self.end_game.set_model_dispersion(self.p_model)
         try:
-            schedule = self.end_game.command(solve_from, active, self.o.end_game_corrects_plan, controls)
+            schedule = self.end_game.command(solve_from, active, self.o.end_game_corrects_plan)
         except Exception as exc:  # a guidance exception is a bad cycle, never a lost flight
             record.update(message=f"exception: {type(exc).__name__}: {exc}", accepted=False)
             _mark(record, CycleStatus.FALLBACK)

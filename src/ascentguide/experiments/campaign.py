@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import logging
-import sys
 import time
 from pathlib import Path
 
@@ -25,6 +24,7 @@ from ..closedloop import STATUSES, Navigation
 from ..errors import CampaignError
 from ..laws import LAWS
 from ..reporting.files import write_json
+from ..reporting.progress import Progress
 from ..reporting.statistics import (
     rank_correlations,
     success_lower_bound,
@@ -175,13 +175,19 @@ def _read_json(path):
 
 
 def _existing_record(path):
-    """The record in ``path``, or None if there is none; a damaged one is named, and its run flown again."""
+    """The record in ``path``, or None if there is none.
+
+    A damaged one (truncated, not JSON) is named in a warning and moved aside to
+    ``<name>.corrupt`` (kept for a look, out of the campaign's way), and its run is flown again.
+    """
     if not path.exists():
         return None
     try:
         return json.loads(path.read_text())
     except (UnicodeDecodeError, json.JSONDecodeError):
-        _log.warning("ascentguide: %s: not a readable record; that run is flown again", path)
+        aside = path.with_name(path.name + ".corrupt")
+        path.replace(aside)
+        _log.warning("%s: not a readable record; moved to %s, and that run is flown again", path, aside.name)
         return None
 
 
@@ -274,69 +280,22 @@ def run_campaign(
     >>> sum(summary["laws"]["tracking"]["outcomes"].values())
     20
     """
-    import os
-
-    from tqdm import tqdm
-
     laws = tuple(laws or (assemble.DEFAULT, "tracking"))
-    unknown = [law for law in laws if law not in LAWS]
-    if unknown or len(set(laws)) < len(laws):
-        raise CampaignError(f"laws must be registered names, each once ({', '.join(LAWS)}); got {laws}")
-    if sampler not in SAMPLERS:
-        raise CampaignError(f"--sampler must be one of {', '.join(SAMPLERS)}")
-    if not scenario.dispersions.parameters():
-        raise ScenarioError(f"{scenario.source}: no [dispersions] to draw from")
+    _check_arguments(scenario, laws, sampler)
     out = Path(out_dir)
-    records = out / "records"
-    identity = _identity(scenario, runs, seed, sampler, laws, hindsight)
-    _check_directory(out, identity)
+    _check_directory(out, _identity(scenario, runs, seed, sampler, laws, hindsight))
     draws = draw(scenario.dispersions, runs, seed, sampler)
     wanted = [(k, law) for k in range(runs) for law in laws + (("hindsight",) if hindsight else ())]
-    found = {key: _existing_record(records / _task_name(*key)) for key in wanted}
+    found = {key: _existing_record(out / "records" / _task_name(*key)) for key in wanted}
     missing = [key for key in wanted if found[key] is None]
     t_start = time.perf_counter()
     if missing:
-        nominal = assemble.solve_offline(scenario)
-        reference_solution = assemble.solve_reference(scenario, nominal)
-        references = assemble.law_references(scenario, laws, reference_solution)
-        # a bar on a terminal; in a log (nohup, a batch job) a line every twentieth of the campaign
-        terminal = sys.stderr.isatty()
-        bar = tqdm(
-            total=len(wanted),
-            initial=len(wanted) - len(missing),
-            unit="flight",
-            disable=not (show_progress and terminal),
-        )
-        failures, every = 0, max(1, len(wanted) // 20)
-
-        def done(record):
-            nonlocal failures
-            write_json(records / _task_name(record["run"], record["law"]), record)
-            failures += record.get("outcome", "pass") != "pass"
-            bar.set_postfix(failures=failures, refresh=False)
-            bar.update(1)
-            if show_progress and not terminal and (bar.n % every == 0 or bar.n == len(wanted)):
-                elapsed = time.perf_counter() - t_start
-                print(
-                    f"ascentguide: {bar.n} of {len(wanted)} flights, {failures} not passed, {elapsed:.0f} s",
-                    file=sys.stderr,
-                    flush=True,
-                )
-
-        def task(k, law):
-            if law == "hindsight":
-                return hindsight_run, (scenario, k, draws[k], nominal, reference_solution)
-            return fly_run, (scenario, k, draws[k], law, seed, references, LAWS[law])
-
-        jobs = [task(k, law) for k, law in missing]
-        workers = workers or os.cpu_count() or 1
-        parallel = scheduler is not None or (workers > 1 and len(jobs) > 1)
-        if not (parallel and run_on_dask(jobs, lambda _, record: done(record), workers, scheduler, verbose)):
-            for function, args in jobs:
-                done(function(*args))
-        bar.close()
+        progress = Progress(len(wanted), len(wanted) - len(missing), show=show_progress)
+        jobs = _jobs(scenario, laws, missing, draws, seed)
+        _fly_jobs(jobs, out / "records", progress, workers, scheduler, verbose)
+        progress.close()
     # each record as read back from its file (flown now, or found above)
-    rows = [found[key] or _read_json(records / _task_name(*key)) for key in wanted]
+    rows = [found[key] or _read_json(out / "records" / _task_name(*key)) for key in wanted]
     table = _table(rows, draws, hindsight)
     _write_parquet(out / "runs.parquet", table)
     summary = summarise(table, laws, runs, seed, sampler, list(scenario.dispersions.parameters()))
@@ -347,6 +306,46 @@ def run_campaign(
 
     plot_campaign(out, table, laws, scenario.requirements, list(scenario.dispersions.parameters()), laws[0])
     return summary
+
+
+def _check_arguments(scenario, laws, sampler):
+    """One-line errors for laws, a sampler or an envelope a campaign cannot fly."""
+    unknown = [law for law in laws if law not in LAWS]
+    if unknown or len(set(laws)) < len(laws):
+        raise CampaignError(f"laws must be registered names, each once ({', '.join(LAWS)}); got {laws}")
+    if sampler not in SAMPLERS:
+        raise CampaignError(f"--sampler must be one of {', '.join(SAMPLERS)}")
+    if not scenario.dispersions.parameters():
+        raise ScenarioError(f"{scenario.source}: no [dispersions] to draw from")
+
+
+def _jobs(scenario, laws, missing, draws, seed):
+    """``(function, args)`` of each missing (run, law): a flight, or a run's hindsight optimum."""
+    nominal = assemble.solve_offline(scenario)
+    reference_solution = assemble.solve_reference(scenario, nominal)
+    references = assemble.law_references(scenario, laws, reference_solution)
+
+    def job(k, law):
+        if law == "hindsight":
+            return hindsight_run, (scenario, k, draws[k], nominal, reference_solution)
+        return fly_run, (scenario, k, draws[k], law, seed, references, LAWS[law])
+
+    return [job(k, law) for k, law in missing]
+
+
+def _fly_jobs(jobs, records, progress, workers, scheduler, verbose):
+    """Run the jobs (on Dask where there are workers), each record written atomically as it lands."""
+    import os
+
+    def done(record):
+        write_json(records / _task_name(record["run"], record["law"]), record)
+        progress.update(failed=record.get("outcome", "pass") != "pass")
+
+    workers = workers or os.cpu_count() or 1
+    parallel = scheduler is not None or (workers > 1 and len(jobs) > 1)
+    if not (parallel and run_on_dask(jobs, lambda _, record: done(record), workers, scheduler, verbose)):
+        for function, args in jobs:
+            done(function(*args))
 
 
 def _table(rows, draws, hindsight):

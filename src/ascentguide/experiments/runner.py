@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
-import sys
 
 from ..errors import UserError
+
+_log = logging.getLogger(__name__)
 
 #: how long to wait for a scheduler given by address before saying it cannot be reached
 CONNECT_TIMEOUT_S = 20
@@ -19,14 +21,32 @@ def run_on_dask(jobs, done, workers=2, scheduler=None, verbose=False):
     With ``scheduler`` (``tcp://host:port``) on that cluster; else on a local
     cluster of ``workers`` processes. Returns False, having run nothing, if
     no local cluster can start (no local sockets, say): the caller runs the
-    jobs itself. Dask's logs are silenced unless ``verbose``; a job's
-    exception is raised here.
+    jobs itself. Dask's logs are silenced while the jobs run unless
+    ``verbose`` (their levels are restored after); a job's exception is raised here.
     """
+    with contextlib.ExitStack() as stack:
+        if not verbose:
+            stack.enter_context(_quiet(DASK_LOGGERS))
+        return _run(jobs, done, workers, scheduler, verbose)
+
+
+@contextlib.contextmanager
+def _quiet(names):
+    """The loggers ``names`` at CRITICAL for the block, their own levels again after it."""
+    loggers = [logging.getLogger(name) for name in names]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for logger, level in zip(loggers, levels):
+            logger.setLevel(level)
+
+
+def _run(jobs, done, workers, scheduler, verbose):
     from dask.distributed import Client, LocalCluster, as_completed
 
-    if not verbose:
-        for name in DASK_LOGGERS:
-            logging.getLogger(name).setLevel(logging.CRITICAL)
     cluster = None
     if scheduler is None:
         try:
@@ -40,7 +60,7 @@ def run_on_dask(jobs, done, workers=2, scheduler=None, verbose=False):
                 silence_logs=logging.INFO if verbose else logging.CRITICAL,
             )
         except (OSError, TimeoutError) as err:
-            print(f"ascentguide: no local Dask cluster ({err}); running in this process", file=sys.stderr)
+            _log.warning("no local Dask cluster (%s); running in this process", err)
             return False
     if cluster is not None:
         client = Client(cluster)

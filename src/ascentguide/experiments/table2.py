@@ -17,6 +17,7 @@ from .. import assemble
 from ..reporting.figures import plot_figures
 from ..reporting.files import write_atomic, write_json
 from ..reporting.netcdf import write_histories
+from ..reporting.progress import Progress
 from ..reporting.tables import table_csv
 from ..scenario import ScenarioError
 from .cache import fingerprint, load_run, save_run
@@ -139,8 +140,6 @@ def reproduce(
         ``hindsight`` (per case), ``default_law``, ``passed`` (every row
         passed), the nominal off-line optimum and the wall time.
     """
-    from tqdm import tqdm
-
     if not scenario.cases:
         raise ScenarioError(f"{scenario.source}: no [[cases]] to fly; reproduce needs at least one")
     unknown = [law for law in laws if law not in assemble.LAWS]
@@ -159,7 +158,7 @@ def reproduce(
     )
     cases = [c.name for c in scenario.cases]
     workers = min(len(cases), workers or os.cpu_count() or 1)
-    bar = tqdm(total=len(cases) * len(laws), unit="flight", disable=not show_progress, leave=False)
+    bar = Progress(len(cases) * len(laws), show=show_progress)
     run = partial(
         reproduce_case,
         scenario,
@@ -174,18 +173,16 @@ def reproduce(
 
     def done(index, result):
         results[index] = result
-        bar.update(len(laws))
+        bar.update(len(laws), failed=sum(row["outcome"] != "pass" for row in result[0]))
 
     if workers > 1 and run_on_dask([(run, (case,)) for case in cases], done, workers, verbose=verbose):
         per_case = [results[i] for i in range(len(cases))]
     if per_case is None:
         per_case = []
         for n, case in enumerate(cases):
-            bar.set_description(case)
 
             def progress(flights, n=n):
-                bar.n = n * len(laws) + flights
-                bar.refresh()
+                bar.update(n * len(laws) + flights - bar.done)
 
             per_case.append(run(case, progress=progress))
     rows = [row for case_rows, _, _ in per_case for row in case_rows]

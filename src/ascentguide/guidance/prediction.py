@@ -5,14 +5,10 @@ a navigated state under ``u(E) = clip(base(E) + change(theta, E))``: the
 schedule taken over, ``base``, sampled at :data:`SAMPLES` energies uniform on
 [e0, E_f] and interpolated linearly (CasADi's parametric interpolant), and
 the change, alpha linear in energy from ``theta[0]`` at e0 to ``theta[1]`` at
-E_f, the throttle by ``theta[2]``. With the vehicle's nominal lags (``lags``:
-alpha's time constant and rate limit, the throttle's time constant; 0 is an
-ideal channel), the true controls are two more states, started at ``u0``,
-following the command as the plant's actuators do. Fixed RK4 steps,
-``mapaccum``-ed over the horizon; the crossing of E_f is interpolated
-linearly in energy. The output is the scaled miss (altitude, flight path) at
-E_f, a flag saying the prediction reached E_f, and the miss's Jacobian in
-``theta`` by AD.
+E_f, the throttle by ``theta[2]``. Fixed RK4 steps, ``mapaccum``-ed over the
+horizon; the crossing of E_f is interpolated linearly in energy. The output
+is the scaled miss (altitude, flight path) at E_f, a flag saying the
+prediction reached E_f, and the miss's Jacobian in ``theta`` by AD.
 
 Compiled to C where a C compiler is found (:func:`.codegen.compiled`), else
 evaluated by CasADi's virtual machine; both are the same function.
@@ -30,7 +26,7 @@ from . import codegen
 #: how many energies the schedule taken over is sampled at, uniform on [e0, E_f]
 SAMPLES = 65
 #: names of the landing function's inputs and outputs
-LANDING_INPUTS = ("x0", "p", "theta", "e0", "base", "lower", "upper", "u0", "lags")
+LANDING_INPUTS = ("x0", "p", "theta", "e0", "base", "lower", "upper")
 LANDING_OUTPUTS = ("miss", "reached", "jacobian")
 
 
@@ -39,12 +35,10 @@ def _energy(x):
 
 
 def landing_function(problem, step_s, horizon_s, scale, samples=SAMPLES):
-    """``(x0, p, theta, e0, base, lower, upper, u0, lags) -> (miss, reached, jacobian)`` of the end game.
+    """``(x0, p, theta, e0, base, lower, upper) -> (miss, reached, jacobian)`` of the end game.
 
     ``base``: the schedule's (alpha, throttle) at the ``samples`` energies,
-    interleaved; ``u0``: the true controls at ``x0``, ``lags``: (alpha's time
-    constant s, its rate limit rad/s, the throttle's time constant s), 0 for
-    an ideal channel; ``miss``: (altitude, flight-path) error at E_f over ``scale``.
+    interleaved; ``miss``: (altitude, flight-path) error at E_f over ``scale``.
     """
     ef = float(problem.ef)
     target = ca.DM([problem.target_altitude_m, np.radians(problem.target_flight_path_deg)])
@@ -52,25 +46,18 @@ def landing_function(problem, step_s, horizon_s, scale, samples=SAMPLES):
     x, p, theta = ca.MX.sym("x", 4), ca.MX.sym("p", len(DISPERSION_NAMES)), ca.MX.sym("theta", 3)
     e0, base = ca.MX.sym("e0"), ca.MX.sym("base", 2 * samples)
     lower, upper = ca.MX.sym("lower", 2), ca.MX.sym("upper", 2)
-    u0, lags = ca.MX.sym("u0", 2), ca.MX.sym("lags", 3)
-    taus = ca.vertcat(lags[0], lags[2])
 
     def f(state):
-        x, controls = state[:4], state[4:]
-        w = ca.fmin(ca.fmax((_energy(x) - e0) / (ef - e0), 0.0), 1.0)
+        w = ca.fmin(ca.fmax((_energy(state) - e0) / (ef - e0), 0.0), 1.0)
         change = ca.vertcat(theta[0] + (theta[1] - theta[0]) * w, theta[2])
         u = table(w, base) + change
         # clipped with the derivative from inside the bounds (a Newton step holds a parameter on its bound)
         u = ca.if_else(u > upper, upper, ca.if_else(u < lower, lower, u))
-        flown = ca.if_else(taus > 0, controls, u)  # a lagged channel flies its state
-        rate = ca.if_else(taus > 0, (u - controls) / ca.fmax(taus, 1e-9), 0)
-        limited = ca.fmin(ca.fmax(rate[0], -lags[1]), lags[1])
-        rate = ca.vertcat(ca.if_else(lags[1] > 0, limited, rate[0]), rate[1])
-        return ca.vertcat(problem.dynamics.time_si(x, flown, p), rate)
+        return problem.dynamics.time_si(state, u, p)
 
-    # one step of the carry [x (4), controls (2), e, done, reached, end (2)]
-    carry = ca.MX.sym("carry", 11)
-    xk, ek, done, end = carry[:6], carry[6], carry[7], carry[9:11]
+    # one step of the carry [x (4), e, done, reached, end (2)]
+    carry = ca.MX.sym("carry", 9)
+    xk, ek, done, end = carry[:4], carry[4], carry[5], carry[7:9]
     x_new = rk4_step(f, xk, step_s)
     e_new = _energy(x_new)
     w = (ef - ek) / (e_new - ek)
@@ -81,18 +68,18 @@ def landing_function(problem, step_s, horizon_s, scale, samples=SAMPLES):
     moved = ca.if_else(
         e_new >= ef, crossed, ca.if_else(ca.logic_and(finite, e_new > ek - 1e-12), going, failed)
     )
-    params = [p, theta, e0, base, lower, upper, u0, lags]
+    params = [p, theta, e0, base, lower, upper]
     # short-circuited: the steps after the crossing cost nothing
     step = ca.Function("landing_step", [carry, *params], [ca.if_else(done, carry, moved, True)])
     steps = int(horizon_s / step_s)
     flown = step.mapaccum("landing_steps", steps)
-    start = ca.vertcat(x, u0, _energy(x), 0, 0, 0, 0)
+    start = ca.vertcat(x, _energy(x), 0, 0, 0, 0)
     last = flown(start, *params)[:, -1]
-    miss = (last[9:11] - target) / ca.DM(scale)
+    miss = (last[7:9] - target) / ca.DM(scale)
     return ca.Function(
         "end_game_landing",
         [x, *params],
-        [miss, last[8], ca.jacobian(miss, theta)],
+        [miss, last[6], ca.jacobian(miss, theta)],
         LANDING_INPUTS,
         LANDING_OUTPUTS,
     )
@@ -138,16 +125,10 @@ class LandingPredictor:
         self.base = np.ravel(sample(base, energies))
         self.e0 = float(e0)
 
-    def miss(self, x_si, dispersion, theta, controls=None, lags=(0.0, 0.0, 0.0)):
-        """``(scaled miss at E_f, its Jacobian in theta)``; ``(None, None)`` if E_f is not reached.
-
-        ``controls``: the true (alpha, throttle) at ``x_si`` under lagged actuators ``lags``
-        (alpha's time constant s, its rate limit rad/s, the throttle's time constant s);
-        unused on an ideal channel.
-        """
-        u0 = np.zeros(2) if controls is None else controls
+    def miss(self, x_si, dispersion, theta):
+        """``(scaled miss at E_f, its Jacobian in theta)``; ``(None, None)`` if E_f is not reached."""
         miss, reached, jacobian = self._function.outputs(
-            x_si, dispersion, theta, self.e0, self.base, self.lower, self.upper, u0, lags
+            x_si, dispersion, theta, self.e0, self.base, self.lower, self.upper
         )
         if not reached.item() or not (np.all(np.isfinite(miss)) and np.all(np.isfinite(jacobian))):
             return None, None

@@ -71,11 +71,9 @@ class TerminalGuidance:
     options : TerminalOptions, optional
     """
 
-    def __init__(self, problem, options=None, actuators=None):
+    def __init__(self, problem, options=None):
         self.problem = problem
         self.options = options or TerminalOptions()
-        self.lags = _lags(actuators, self.options.step_s)
-        self.controls = None  # the true (alpha, throttle) at the state predicted from, if lagged
         self.dispersion = np.asarray(problem.dispersion, float).copy()
         self.lower = np.asarray(problem.u_lower, float)
         self.upper = np.asarray(problem.u_upper, float)
@@ -139,15 +137,10 @@ class TerminalGuidance:
         if self._taken != (self.base, e0):
             self._predictor.take(self.base, e0)
             self._taken = (self.base, e0)
-        if self.controls is None:  # unknown: the command at x_si is what flies
-            return self._predictor.miss(x_si, self.dispersion, theta)
-        return self._predictor.miss(x_si, self.dispersion, theta, self.controls, self.lags)
+        return self._predictor.miss(x_si, self.dispersion, theta)
 
-    def command(self, x_si, base, corrects_plan=True, controls=None):
+    def command(self, x_si, base, corrects_plan=True):
         """``u(E)`` from the navigated ``x_si``: a change of ``base``, the schedule in force.
-
-        ``controls``: the true (alpha, throttle) at ``x_si`` where the actuators lag (the
-        closed loop's belief); the predictions then fly the lags from them.
 
         Where no change of ``base`` lands (a plan that ends on an arc of
         almost no energy rate, say), the first cycle also tries a change of
@@ -157,7 +150,6 @@ class TerminalGuidance:
         now, alpha at E_f, throttle), its predicted miss in :attr:`residual`.
         """
         e0 = energy_of_si(x_si[0], x_si[1])
-        self.controls = None if controls is None or not any(self.lags) else np.asarray(controls, float)
         if self.u is not None:  # the last changes, re-based on this energy
             theta = self.u.copy()
             theta[0] = self._alpha_change(self.u, self.e0, e0)
@@ -202,20 +194,6 @@ class TerminalGuidance:
                 break
         self.u, self.residual = theta, r
         return self.schedule(theta, e0)
-
-
-def _lags(actuators, step_s):
-    """``(alpha's time constant, its rate limit, the throttle's time constant)`` the predictor flies.
-
-    A time constant below 0.4 RK4 steps is flown as ideal: RK4 is unstable on a lag shorter than
-    0.36 steps (|h / tau| > 2.78), and a lag that short is within a step's resolution anyway.
-    """
-    if actuators is None:
-        return (0.0, 0.0, 0.0)
-    shortest = 0.4 * step_s
-    a, t = actuators.alpha_time_constant_s, actuators.throttle_time_constant_s
-    a, t = (a if a >= shortest else 0.0), (t if t >= shortest else 0.0)
-    return (a, actuators.alpha_rate_limit_rad_s if a > 0 else 0.0, t)
 
 
 def _step(jac, r, span, at_lower, at_upper):

@@ -1,0 +1,54 @@
+"""Progress and logs: log lines with an ETA where stderr is not a terminal, the CLI's log levels."""
+
+import logging
+
+import pytest
+
+from ascentguide.cli import _log_to_stderr, parser
+from ascentguide.experiments.runner import DASK_LOGGERS, _quiet
+from ascentguide.reporting.progress import Progress
+
+
+def test_progress_logs_a_line_every_twentieth_with_an_eta(caplog):
+    # pytest's stderr is not a terminal: no bar, INFO lines through the package's logger
+    with caplog.at_level(logging.INFO, logger="ascentguide"):
+        progress = Progress(40, show=True)
+        for k in range(40):
+            progress.update(failed=k % 10 == 0)
+        progress.close()
+    lines = [r.getMessage() for r in caplog.records if r.name == "ascentguide.reporting.progress"]
+    assert len(lines) == 20  # every second flight of 40
+    assert lines[0].startswith("2 of 40 flights, 1 not passed, ") and lines[0].endswith(" s to go")
+    assert lines[-1].startswith("40 of 40 flights, 4 not passed, ") and "to go" not in lines[-1]
+
+
+def test_a_resumed_run_counts_from_where_it_was(caplog):
+    with caplog.at_level(logging.INFO, logger="ascentguide"):
+        progress = Progress(10, done=8, show=True)
+        progress.update()
+        progress.update()
+    assert caplog.records[-1].getMessage().startswith("10 of 10 flights")
+    assert Progress(10, show=False).logging is False  # nothing at all when not shown
+
+
+@pytest.mark.parametrize(
+    ("flags", "level"), [([], logging.INFO), (["-q"], logging.ERROR), (["-v"], logging.DEBUG)]
+)
+def test_quiet_and_verbose_set_the_package_loggers_level(flags, level):
+    args = parser().parse_args(["scenario", *flags])
+    _log_to_stderr(args)
+    logger = logging.getLogger("ascentguide")
+    assert logger.level == level and not logger.propagate
+    _log_to_stderr(args)  # called twice (a test, a second main()): still one handler
+    assert sum(getattr(h, "ascentguide_cli", False) for h in logger.handlers) == 1
+
+
+def test_dask_is_quiet_only_while_the_jobs_run():
+    loggers = [logging.getLogger(name) for name in DASK_LOGGERS]
+    before = [logger.level for logger in loggers]
+    loggers[0].setLevel(logging.WARNING)
+    with _quiet(DASK_LOGGERS):
+        assert all(logger.level == logging.CRITICAL for logger in loggers)
+    assert loggers[0].level == logging.WARNING
+    for logger, level in zip(loggers, before):
+        logger.setLevel(level)

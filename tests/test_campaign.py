@@ -247,3 +247,59 @@ def test_a_damaged_record_is_named_moved_aside_and_its_run_flown_again(local, tm
     assert aside.read_text() == '{"run": 1, "law": "trac' and damaged.exists()
     again = pd.read_parquet(other / "runs.parquet")
     assert comparable(again).equals(comparable(table))
+
+
+def test_the_campaign_writes_a_report_a_person_reads(local):
+    # report.html: one self-contained page (no file beside it is linked) with the summary per
+    # law, the requirements, the worst runs each with its replay command, the failure drivers
+    # (or the sentence that nothing failed) and the campaign's figures embedded as PNG.
+    import base64
+    from html.parser import HTMLParser
+
+    out, summary, table = local
+
+    class Page(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.tables, self.images, self.cells, self.links = {}, [], [], []
+            self._table = None
+
+        def handle_starttag(self, tag, attrs):
+            attrs = dict(attrs)
+            if tag == "table":
+                self._table = attrs["id"]
+                self.tables[self._table] = []
+            elif tag == "tr" and self._table:
+                self.tables[self._table].append([])
+            elif tag == "img":
+                self.images.append(attrs["src"])
+            elif tag in ("a", "link", "script"):
+                self.links.append(attrs)
+
+        def handle_endtag(self, tag):
+            if tag == "table":
+                self._table = None
+
+        def handle_data(self, data):
+            if self._table and self.tables[self._table] and data.strip():
+                self.tables[self._table][-1].append(data.strip())
+
+    page = Page()
+    page.feed((out / "report.html").read_text())
+    assert set(page.tables) >= {"summary", "requirements", "worst"} and not page.links
+    header, *rows = page.tables["summary"]
+    assert [r[0] for r in rows] == list(LAWS)
+    for law, row in zip(LAWS, rows):
+        e = summary["laws"][law]
+        assert row[1:3] == [str(e["flown"]), str(e["outcomes"]["pass"])]
+        assert row[9] == f"{e['success_lower_bound']:.4f}"
+    assert len(page.tables["requirements"]) == 5
+    worst = page.tables["worst"][1:]
+    assert len(worst) == len(table)  # 3 runs a law, fewer than the page's five
+    replays = [r[-1] for r in worst]
+    assert all(r.startswith(f"ascentguide montecarlo replay {out} ") for r in replays)
+    figures = [name for name, _ in __import__("ascentguide.reporting.report").reporting.report.FIGURES]
+    present = [name for name in figures if (out / name).exists()]
+    assert len(page.images) == len(present) >= 3
+    for src in page.images:
+        assert base64.b64decode(src.removeprefix("data:image/png;base64,"))[:8] == b"\x89PNG\r\n\x1a\n"

@@ -303,8 +303,10 @@ def run_campaign(
     summary["wall_time_s"] = time.perf_counter() - t_start
     write_json(out / "summary.json", summary)
     from ..reporting.figures import plot_campaign
+    from ..reporting.report import write_report
 
     plot_campaign(out, table, laws, scenario.requirements, list(scenario.dispersions.parameters()), laws[0])
+    write_report(out, summary, table, scenario.requirements)
     return summary
 
 

@@ -95,19 +95,51 @@ def test_out_of_reach_state_gets_the_fastest_climb_in_energy(setup):
     assert law.u is None and np.all(np.isnan(law.residual))
 
 
-@pytest.mark.slow
-def test_end_game_takes_over_within_its_window_and_lands(setup):
-    # Run 18 of seed 2 of the default envelope (cl +1.8 %, cd -5.5 %, thrust +3.2 %, with the
-    # envelope's navigation noise). It was the end game's first case: with the thrust walk of
-    # 0.3 % a cycle the plan rode alpha's lower bound, bought time with the throttle, the energy
-    # stalled and the flight missed by -0.95 deg without the end game. With the slower walk and
-    # its step test the plan no longer does, and the draw lands either way. Measured (AMD EPYC): no
-    # end game 10.7 m, -0.009 deg; within 10 s, it flies from 11.2 s before the end, 12.2 m, -0.009 deg.
-    scenario, nominal, reference = setup
-    none = _fly_draw(scenario, reference, 40, 2, 18, 0.0)
-    late = _fly_draw(scenario, reference, 40, 2, 18, 10.0)
+def _fly_window(setup, case, window):
+    """Fly ``case`` (a CaseSpec) with the default law, the end game tried within ``window`` s."""
+    from ascentguide import fly_case
+
+    scenario, _, reference = setup
+    single = scenario.model_copy(update={"cases": [case]})
+    options = dataclasses.replace(assemble.flight_options(single), end_game_time_to_go_s=window)
+    flown = fly_case(single, case.name, assemble.DEFAULT, reference, flight_options=options)
+    model = assemble.problem(scenario)
+    commands = flown.flight.command
+    assert np.all(commands >= model.u_lower) and np.all(commands <= model.u_upper)
+    return flown
+
+
+def _first_predicted_miss(flown):
+    """The first end-game cycle's predicted miss (m, deg), from its record's message."""
+    import re
+
+    message = next(
+        c["message"] for c in flown.flight.cycles if str(c.get("message", "")).startswith("terminal")
+    )
+    m = re.match(r"terminal: predicted miss (\S+) m, (\S+) deg", message)
+    return float(m.group(1)), float(m.group(2))
+
+
+def test_the_end_game_takes_over_within_its_window_once_a_trial_lands(setup):
+    # A constructed case (cl +1.8 %, cd -5.5 %, thrust +3.2 %, perfect navigation), once without
+    # the end game and with it tried within 10 s and 30 s of time to go (under the command in
+    # force: the instantaneous rate's, so the first trial comes earlier than the window says).
+    # The mechanism: no window, no end game; within one, it flies from the first trial whose
+    # predicted miss is within the residual scales (100 m, 0.25 deg), and lands. Measured: no
+    # end game 0.0 m; 10 s: from 10.5 s before the end, first predicted miss 0.0 m, 0.000 deg,
+    # lands 0.064 m; 30 s: from 40.2 s, 0.0 m, 0.000 deg, lands 0.066 m.
+    from ascentguide.scenario import CaseSpec
+
+    case = CaseSpec(name="constructed", cl_bias=0.018, cd_bias=-0.055, thrust_bias=0.032)
+    none, late, early = (_fly_window(setup, case, w) for w in (0.0, 10.0, 30.0))
     assert none.outcome == "pass" and _end_game_lead_s(none) is None
     assert late.outcome == "pass" and 8.0 < _end_game_lead_s(late) < 14.0
+    assert early.outcome == "pass" and _end_game_lead_s(early) > 20.0
+    for flown in (late, early):
+        miss_m, miss_deg = _first_predicted_miss(flown)
+        assert abs(miss_m) <= 100.0 and abs(miss_deg) <= 0.25  # it flew once a trial landed
+        errors = flown.terminal_errors  # within half the requirements (110 m, 0.25 deg)
+        assert abs(errors["dr_f_m"]) < 55.0 and abs(errors["dgamma_f_deg"]) < 0.125
 
 
 @pytest.mark.slow
@@ -128,54 +160,11 @@ def test_estimator_learns_the_thrust_factor_when_the_throttle_moves(setup):
     assert abs(estimator.p[0] - 1.0) < 1e-3
 
 
-def _fly_draw(scenario, reference, runs, seed, run, window):
-    """Run ``run`` of a ``runs``-draw campaign of ``seed`` with the end game tried within ``window`` s."""
-    from ascentguide.experiments.campaign import fly_drawn
-    from ascentguide.experiments.sampling import draw
-
-    parameters = draw(scenario.dispersions, runs, seed, "random")[run]
-    options = dataclasses.replace(assemble.flight_options(scenario), end_game_time_to_go_s=window)
-    flown = fly_drawn(scenario, run, parameters, "correction-adaptive", seed, reference, options)
-    commands = flown.flight.command
-    assert np.all(np.isfinite(commands))
-    model = assemble.problem(scenario)
-    assert np.all(commands >= model.u_lower) and np.all(commands <= model.u_upper)
-    return flown
-
-
 def _end_game_lead_s(flown):
     """How long before the end the end game first flew (s), or None."""
     cycles = flown.flight.cycles
     first = next((c["t_s"] for c in cycles if str(c.get("message", "")).startswith("terminal")), None)
     return None if first is None else float(flown.flight.t_s[-1] - first)
-
-
-@pytest.mark.slow
-def test_end_game_tried_from_20_s_takes_over_once_it_lands(setup):
-    # Run 191 of the 230-run campaign of seed 9 (cl +10 %, density +4 %): the optimum (hindsight
-    # 4953.2 kg) ends on alpha's lower bound at full throttle for its last 30 s. With the end game
-    # tried only within 10 s this draw missed by -0.569 deg before the estimator's thrust step
-    # test; now it lands either way. Tried within 20 s of time to go under the command in
-    # force, the end game's first landing trial comes 29.6 s before the end (the time to go is
-    # the instantaneous rate's); within 10 s, 10.6 s. Measured (AMD EPYC, alpha's slope in the end
-    # game): 7.7 m, -0.042 deg and 2.2 m, -0.032 deg, both pass.
-    scenario, nominal, reference = setup
-    late = _fly_draw(scenario, reference, 230, 9, 191, 10.0)
-    early = _fly_draw(scenario, reference, 230, 9, 191, 20.0)
-    assert late.outcome == "pass" and early.outcome == "pass"
-    assert _end_game_lead_s(late) < 13.0 < 20.0 < _end_game_lead_s(early)
-
-
-@pytest.mark.slow
-def test_end_game_flies_only_once_its_prediction_lands(setup):
-    # Run 23 of the 2302-run campaign of seed 10. With the end game taking over 30 s before the
-    # end on the time to go alone (the trigger before the landing gate), its constant control
-    # could not land and it dived: measured -14.9 km, 182 kPa. With the gate, the law flies
-    # until a trial lands: measured 8.0 m, -0.002 deg (pass; AMD EPYC, alpha's slope in the end game).
-    scenario, nominal, reference = setup
-    flown = _fly_draw(scenario, reference, 2302, 10, 23, 30.0)
-    assert flown.outcome == "pass"
-    assert abs(flown.terminal_errors["dr_f_m"]) < 55.0 and abs(flown.terminal_errors["dgamma_f_deg"]) < 0.125
 
 
 @pytest.mark.slow

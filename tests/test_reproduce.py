@@ -33,7 +33,10 @@ def test_correction_guidance_meets_the_papers_table2(result):
         assert abs(r["dv_f_mps"]) <= 0.5
         assert abs(r["dgamma_f_deg"]) <= 0.25
         assert r["q_max_pa"] <= 140_700.0  # measured <= 140.04 kPa
-        assert r["gap_percent"] < 0.3  # the issue's goal; measured +0.257 to +0.297 %
+        # The goal of issue 4: under 0.3 %. Measured +0.249 to +0.289 % (the README's table): the
+        # margin, 0.011 % (0.6 kg), is above the 0.38 kg another CPU moved the default law's fuel
+        # (this law's did not move at all, README "Measured on").
+        assert r["gap_percent"] < 0.3
 
 
 def test_the_papers_law_meets_its_table2_and_is_shown_honestly(result):

@@ -101,3 +101,11 @@ def test_the_site_builds_in_strict_mode(tmp_path):
     assert done.returncode == 0, done.stderr
     page = (tmp_path / "site" / "reference" / "index.html").read_text()
     assert 'id="ascentguide.experiments.flight.fly_case"' in page
+
+
+def test_the_docs_describe_what_is_and_name_no_commit():
+    # History is in CHANGELOG.md; a page that names a commit is a lab notebook's (issue 30's check)
+    hashes = {
+        page.name: re.findall(r"\b[0-9a-f]{7}\b", page.read_text()) for page in (ROOT / "docs").glob("*.md")
+    }
+    assert {k: v for k, v in hashes.items() if v} == {}

@@ -1,6 +1,6 @@
 """The package's version, in one place (``pyproject.toml`` reads it from here), and the platform."""
 
-__version__ = "0.2.0"
+__version__ = "0.5.0.dev0"
 
 
 def platform_fingerprint():

@@ -303,7 +303,7 @@ def parser():
     common.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: the paper's)")
     loud = common.add_mutually_exclusive_group()
     loud.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
-    loud.add_argument("-v", "--verbose", action="store_true", help="also print Dask's logs")
+    loud.add_argument("-v", "--verbose", action="store_true", help="also debug logs and Dask's")
     sub = top.add_subparsers(dest="command", required=True)
 
     def command(name, run, help_text):
@@ -311,14 +311,21 @@ def parser():
         p.set_defaults(run=run, dirs=(), files=())
         return p
 
+    for add in (_optimize_parser, _converge_parser, _reproduce_parser, _montecarlo_parser, _tool_parsers):
+        add(command)
+    return top
+
+
+def _optimize_parser(command):
     p = command("optimize", _cmd_optimize, "solve the off-line fuel-optimal problem")
     p.add_argument("--case", metavar="NAME", help="solve this case's hindsight problem")
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
     p.add_argument("--plot", metavar="FILE", help="draw the optimum against time (.png, .pdf or .svg)")
     p.set_defaults(files=(("--json", "json", None), ("--plot", "plot", "figure")))
-
     command("scenario", _cmd_scenario, "print the scenario (default: the paper's)")
 
+
+def _converge_parser(command):
     p = command("converge", _cmd_converge, "frozen-state convergence of a correction law")
     p.add_argument(
         "--from-case", metavar="NAME", help="start from this case's hindsight optimum (default: the 4th)"
@@ -331,6 +338,8 @@ def parser():
     p.add_argument("--json", metavar="FILE", help="write the iteration records as JSON")
     p.set_defaults(files=(("--json", "json", None),))
 
+
+def _reproduce_parser(command):
     p = command("reproduce", _cmd_reproduce, "Table 2 and Figures 4-8: every case with every law")
     p.add_argument("--out", metavar="DIR", default="results", help="output directory (default results/)")
     p.add_argument("--json", action="store_true", help="print the results as JSON instead of the table")
@@ -345,6 +354,8 @@ def parser():
     )
     p.set_defaults(dirs=(("--out", "out"),))
 
+
+def _montecarlo_parser(command):
     p = command(
         "montecarlo", _cmd_montecarlo, "a Monte Carlo campaign over the scenario's dispersion envelope"
     )
@@ -376,6 +387,8 @@ def parser():
     r.add_argument("--json", action="store_true", help="print the flight's record as JSON")
     r.set_defaults(dirs=())
 
+
+def _tool_parsers(command):
     p = command("bench", _cmd_bench, "cost per guidance cycle: correction (Python, C), IPOPT, tracking")
     p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     p.add_argument(
@@ -383,13 +396,11 @@ def parser():
     )
     p.add_argument("--no-c", action="store_true", help="skip the generated-C step")
     p.set_defaults(files=(("--json", "json", None),))
-
     p = command("codegen", _cmd_codegen, "write the correction step as C, with a header and an example")
     p.add_argument(
         "--out", metavar="DIR", default="ascentguide_c", help="output directory (default ascentguide_c/)"
     )
     p.set_defaults(dirs=(("--out", "out"),))
-    return top
 
 
 def _check_outputs(args):

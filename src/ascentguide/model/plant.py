@@ -157,48 +157,10 @@ class Plant:
 
     def _propagate_dop853(self, x_si, t0_s, duration_s, command):
         """:meth:`propagate` for any callable: DOP853 on a Python right-hand side, events located."""
-        p = self.dispersion
-        if self.gusts is not None:
-            times, values = self._gust(x_si, duration_s)
-            gust = make_interp_spline(times, values, k=3)  # as CasADi's bspline
-
-            def rhs(t, x, u):
-                return self._gust_rhs(x, u, p, float(gust(t - t0_s)))
-        else:
-
-            def rhs(_t, x, u):
-                return self._rhs(x, u, p)
-
         lagged = not self.actuators.ideal
-        if lagged:
-            if self.controls is None:
-                self.controls = np.asarray(command(self.energy(x_si)), float)
-
-            def f(t, y):
-                x, u = y[:4], y[4:]
-                wanted = command(self.energy(x))
-                return np.concatenate(
-                    [rhs(t, x, self.actuators.flown(u, wanted)), self.actuators.rate(u, wanted)]
-                )
-
-        else:
-
-            def f(t, x):
-                return rhs(t, x, command(self.energy(x)))
-
-        def at_final_energy(_t, x):
-            return self.energy(x) - self.final_energy
-
-        q_limit = STRUCTURAL_Q_FACTOR * self.problem.q_max_pa
-
-        def on_ground(_t, x):
-            return x[0]
-
-        def structural_q(_t, x):
-            return q_limit - self.dynamic_pressure_pa(x)
-
-        for event, direction in ((at_final_energy, 1), (on_ground, -1), (structural_q, -1)):
-            event.terminal, event.direction = True, direction
+        if lagged and self.controls is None:
+            self.controls = np.asarray(command(self.energy(x_si)), float)
+        f = self._dop853_rhs(x_si, t0_s, duration_s, command)
         calls = {"n": 0}
         budget = max(MIN_CALLS_PER_ARC, CALLS_PER_SECOND * duration_s)
 
@@ -219,7 +181,7 @@ class Plant:
                 method="DOP853",
                 rtol=self.rtol,
                 atol=atol,
-                events=(at_final_energy, on_ground, structural_q),
+                events=self._events(),
             )
         except _Budget:
             raise RuntimeError(
@@ -238,6 +200,51 @@ class Plant:
             x, u = x[:4], x[4:]
             self.controls = u[:, -1].copy()
         return Arc(t_s=t, x_si=x, reached_final_energy=which == 0, stopped=stopped, u=u)
+
+    def _dop853_rhs(self, x_si, t0_s, duration_s, command):
+        """``f(t, y)`` of the DOP853 path: the gusts' spline over the arc, and the lagged controls
+        as two more states (from :attr:`controls`)."""
+        p = self.dispersion
+        if self.gusts is not None:
+            times, values = self._gust(x_si, duration_s)
+            gust = make_interp_spline(times, values, k=3)  # as CasADi's bspline
+
+            def rhs(t, x, u):
+                return self._gust_rhs(x, u, p, float(gust(t - t0_s)))
+        else:
+
+            def rhs(_t, x, u):
+                return self._rhs(x, u, p)
+
+        if self.actuators.ideal:
+            return lambda t, x: rhs(t, x, command(self.energy(x)))
+
+        def f(t, y):
+            x, u = y[:4], y[4:]
+            wanted = command(self.energy(x))
+            return np.concatenate(
+                [rhs(t, x, self.actuators.flown(u, wanted)), self.actuators.rate(u, wanted)]
+            )
+
+        return f
+
+    def _events(self):
+        """The terminal events of the DOP853 path: E_f reached, the ground, a structural q (in the order
+        of :data:`STOPS`)."""
+        q_limit = STRUCTURAL_Q_FACTOR * self.problem.q_max_pa
+
+        def at_final_energy(_t, x):
+            return self.energy(x) - self.final_energy
+
+        def on_ground(_t, x):
+            return x[0]
+
+        def structural_q(_t, x):
+            return q_limit - self.dynamic_pressure_pa(x)
+
+        for event, direction in ((at_final_energy, 1), (on_ground, -1), (structural_q, -1)):
+            event.terminal, event.direction = True, direction
+        return (at_final_energy, on_ground, structural_q)
 
     def _propagate_compiled(self, x_si, t0_s, duration_s, schedule):
         """:meth:`propagate` for a :class:`Schedule`, in compiled code (see the module's text)."""
@@ -307,24 +314,10 @@ class _Arcs:
         e = energy_of_si(x[0], x[1])
         command, schedule = table_expression(structure, e)
         p, act = ca.MX.sym("p", len(DISPERSION_NAMES)), ca.MX.sym("actuators", 3)
-        rates = ca.MX(0, 1)
-        u = command
-        if lagged:  # each channel lagged where its time constant is > 0, alpha's rate limited
-            tau_a, limit, tau_t = act[0], act[1], act[2]
-            rate_a = ca.if_else(tau_a > 0, (command[0] - y[4]) / ca.fmax(tau_a, 1e-300), 0)
-            rate_a = ca.if_else(limit > 0, ca.fmin(ca.fmax(rate_a, -limit), limit), rate_a)
-            rate_t = ca.if_else(tau_t > 0, (command[1] - y[5]) / ca.fmax(tau_t, 1e-300), 0)
-            u = ca.vertcat(ca.if_else(tau_a > 0, y[4], command[0]), ca.if_else(tau_t > 0, y[5], command[1]))
-            rates = ca.vertcat(rate_a, rate_t)
+        u, rates = _lagged(command, y, act) if lagged else (command, ca.MX(0, 1))
         t_sym, s_sym, z, w = ca.MX.sym("t"), ca.MX.sym("s"), ca.MX.sym("z", 0), ca.MX.sym("u", 0)
         gust = ca.MX.sym("gust", gust_knots)  # m/s, equally spaced over the arc
-        if gust_knots:
-            grid = [np.linspace(0.0, 1.0, gust_knots).tolist()]
-            gust_time = ca.interpolant("gust", "bspline", grid, 1)(t_sym, gust)  # t: the arc's fraction
-            rhs_time = problem.dynamics.time_si_gust(x, u, p, gust_time)
-            rhs_energy = problem.dynamics.time_si_gust(x, u, p, gust[-1])
-        else:
-            rhs_time = rhs_energy = problem.dynamics.time_si(x, u, p)
+        rhs_time, rhs_energy = _gust_rhs(problem.dynamics, x, u, p, t_sym, gust)
         xs = ca.MX.sym("x", 4)
         gradient = ca.Function("dE_dx", [xs], [ca.gradient(energy_of_si(xs[0], xs[1]), xs)])
         scale = ca.MX.sym("scale")  # the arc's duration, or the energy left to E_f
@@ -398,6 +391,33 @@ class _Arcs:
 
 #: the compiled integrators built in this process, by problem, schedule structure, lags and rtol
 _ARCS = {}
+
+
+def _lagged(command, y, act):
+    """``(the true controls, their rates)``: each channel lagged where its time constant (``act``'s
+    first and third entries) is > 0, alpha's rate limited by the second where it is > 0."""
+    import casadi as ca
+
+    tau_a, limit, tau_t = act[0], act[1], act[2]
+    rate_a = ca.if_else(tau_a > 0, (command[0] - y[4]) / ca.fmax(tau_a, 1e-300), 0)
+    rate_a = ca.if_else(limit > 0, ca.fmin(ca.fmax(rate_a, -limit), limit), rate_a)
+    rate_t = ca.if_else(tau_t > 0, (command[1] - y[5]) / ca.fmax(tau_t, 1e-300), 0)
+    u = ca.vertcat(ca.if_else(tau_a > 0, y[4], command[0]), ca.if_else(tau_t > 0, y[5], command[1]))
+    return u, ca.vertcat(rate_a, rate_t)
+
+
+def _gust_rhs(dynamics, x, u, p, t_sym, gust):
+    """``(dx/dt over a time arc, dx/dt over the energy domain's last piece)``: with ``gust`` knots the
+    not-a-knot spline through them in the arc's fraction ``t_sym``, the last knot held on the last
+    piece; still air without."""
+    import casadi as ca
+
+    if not gust.numel():
+        rhs = dynamics.time_si(x, u, p)
+        return rhs, rhs
+    grid = [np.linspace(0.0, 1.0, gust.numel()).tolist()]
+    gust_time = ca.interpolant("gust", "bspline", grid, 1)(t_sym, gust)  # t: the arc's fraction
+    return dynamics.time_si_gust(x, u, p, gust_time), dynamics.time_si_gust(x, u, p, gust[-1])
 
 
 def _compiled_arcs(problem, structure, lagged, rtol, gust_knots):

@@ -526,93 +526,113 @@ def solve_time_domain(
         Initial guess, interpolated in time (a warm start). Without one, a
         cold start built from the boundary conditions (:func:`_cold_guess`).
     """
-    vehicle, p = problem.vehicle, problem.dispersion
-    si_scale = np.array(
-        [
-            X_SCALE[0] * EARTH_RADIUS_M,
-            X_SCALE[1] * VELOCITY_UNIT_MPS,
-            X_SCALE[2],
-            X_SCALE[3] * vehicle.initial_mass_kg,
-        ]
-    )
-    z, w, th = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("tf", 1)
-    x_si = si_scale * z
-    u = U_SCALE * w
-    rhs = problem.dynamics.time_si(x_si, u, p)
-    F = ca.Function("F", [z, w, th], [th * rhs / si_scale])
-    G = ca.Function("G", [z, w, th], [-th * rhs[3] / (si_scale[3])])
-    xn = normalised_from_si(vehicle, x_si)
-    P = ca.Function("P", [z, w, th], [ca.vertcat(problem.c(xn, p), problem.energy_rate(xn, u, p))])
-    n = intervals
-    hs = _HermiteSimpson(F, G, n, 4, 2, ntheta=1)
-    path = ca.horzcat(
-        P.map(n + 1)(hs.z, hs.w, ca.repmat(hs.theta, 1, n + 1)),
-        P.map(n)(hs.zm, hs.wm, ca.repmat(hs.theta, 1, n)),
-    )
-    end = si_scale * hs.z[:, -1]
-    target = np.array(
-        [problem.target_altitude_m, problem.target_velocity_mps, np.radians(problem.target_flight_path_deg)]
-    )
-    g = ca.vertcat(hs.defects, (end[:3] - target) / si_scale[:3], ca.vec(path))
-    n_eq = hs.defects.numel() + 3
-    lbg = np.concatenate([np.zeros(n_eq), np.tile([-np.inf, MIN_ENERGY_RATE], path.shape[1])])
-    ubg = np.concatenate([np.zeros(n_eq), np.tile([0.0, np.inf], path.shape[1])])
-
-    # the energy domain's box on the state, in SI: it keeps iterates where the model is defined
-    box_lo, box_hi = (
-        si_from_normalised(vehicle, X_LOWER) / si_scale,
-        si_from_normalised(vehicle, X_UPPER) / si_scale,
-    )
-    lbz, ubz = np.tile(box_lo[:, None], (1, n + 1)), np.tile(box_hi[:, None], (1, n + 1))
-    lbz[:, 0] = ubz[:, 0] = si_from_normalised(vehicle, problem.x0) / si_scale
-    lbw = np.tile((problem.u_lower / U_SCALE)[:, None], (1, n + 1))
-    ubw = np.tile((problem.u_upper / U_SCALE)[:, None], (1, n + 1))
-    lbx = hs.pack(lbz, lbw, lbz[:, 1:], lbw[:, :n], [1.0])
-    ubx = hs.pack(ubz, ubw, ubz[:, 1:], ubw[:, :n], [1e4])
-
-    cold = guess is None
-    guess = _cold_guess(problem, n) if cold else guess
-    tf_guess = guess.time_s[-1]
-    t_grid = np.linspace(0, tf_guess, 2 * n + 1)
-    e_of_t = np.interp(t_grid, guess.time_s, guess.energy)
-    xg = si_from_normalised(vehicle, guess.state_at(e_of_t).T)
-    zg, wg = xg / si_scale[:, None], guess.control_at(e_of_t).T / U_SCALE[:, None]
-    x_init = np.clip(hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2], [tf_guess]), lbx, ubx)
-
+    n, cold = intervals, guess is None
+    nlp = _TimeDomainNLP(problem, n)
+    x_init = nlp.initial(_cold_guess(problem, n) if cold else guess)
     warm = {} if cold else WARM_START_OPTIONS
     options = ipopt_options(print_level, max_iterations, tolerance, **warm)
-    solver = ca.nlpsol("time_domain", "ipopt", {"x": hs.vars, "f": hs.cost, "g": g}, options)
+    hs = nlp.hs
+    solver = ca.nlpsol("time_domain", "ipopt", {"x": hs.vars, "f": hs.cost, "g": nlp.g}, options)
     t_start = time.perf_counter()
-    sol = solver(x0=x_init, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-    solve_time = time.perf_counter() - t_start
-    stats = solver.stats()
-    zn, wn, zm, wm, tf = hs.unpack(sol["x"])
-    x_si_grid = si_scale[:, None] * interleave(zn, zm)
-    t = np.linspace(0, float(tf[0]), 2 * n + 1)
-    state = normalised_from_si(vehicle, x_si_grid).T
-    e = energy(state.T)
-    traj = Trajectory(
-        energy=e,
-        state=state,
-        control=(U_SCALE[:, None] * interleave(wn, wm)).T,
-        time_s=t,
-        mass_ref_kg=vehicle.initial_mass_kg,
-        midpoints=True,
-    )
-    result = OptimalSolution(
-        trajectory=traj,
-        fuel_kg=float(x_si_grid[3, 0] - x_si_grid[3, -1]),
-        final_time_s=float(tf[0]),
-        solve_time_s=solve_time,
-        iterations=int(stats["iter_count"]),
-        success=bool(stats["success"]),
-        status=str(stats["return_status"]),
-        intervals=n,
-    )
-    gv = np.asarray(sol["g"]).ravel()
-    n_def = hs.defects.numel()
-    pv = gv[n_eq:].reshape(-1, 2)
-    # the altitude and flight-path rows are scaled as the energy domain's W is
-    terminal = gv[n_def : n_def + 3][[0, 2]]
-    result.extra["residuals"] = _residuals(problem, gv[:n_def], terminal, pv[:, 0], pv[:, 1])
-    return result
+    sol = solver(x0=x_init, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+    return nlp.solution(sol, solver.stats(), time.perf_counter() - t_start)
+
+
+class _TimeDomainNLP:
+    """The time-domain Hermite-Simpson NLP of :func:`solve_time_domain`: its constraints and bounds,
+    a guess on its grid, and its solution as the energy domain's :class:`OptimalSolution`."""
+
+    def __init__(self, problem, n):
+        vehicle, p = problem.vehicle, problem.dispersion
+        self.problem, self.n = problem, n
+        si_scale = np.array(
+            [
+                X_SCALE[0] * EARTH_RADIUS_M,
+                X_SCALE[1] * VELOCITY_UNIT_MPS,
+                X_SCALE[2],
+                X_SCALE[3] * vehicle.initial_mass_kg,
+            ]
+        )
+        z, w, th = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("tf", 1)
+        x_si = si_scale * z
+        u = U_SCALE * w
+        rhs = problem.dynamics.time_si(x_si, u, p)
+        F = ca.Function("F", [z, w, th], [th * rhs / si_scale])
+        G = ca.Function("G", [z, w, th], [-th * rhs[3] / (si_scale[3])])
+        xn = normalised_from_si(vehicle, x_si)
+        P = ca.Function("P", [z, w, th], [ca.vertcat(problem.c(xn, p), problem.energy_rate(xn, u, p))])
+        hs = _HermiteSimpson(F, G, n, 4, 2, ntheta=1)
+        path = ca.horzcat(
+            P.map(n + 1)(hs.z, hs.w, ca.repmat(hs.theta, 1, n + 1)),
+            P.map(n)(hs.zm, hs.wm, ca.repmat(hs.theta, 1, n)),
+        )
+        end = si_scale * hs.z[:, -1]
+        target = np.array(
+            [
+                problem.target_altitude_m,
+                problem.target_velocity_mps,
+                np.radians(problem.target_flight_path_deg),
+            ]
+        )
+        self.g = ca.vertcat(hs.defects, (end[:3] - target) / si_scale[:3], ca.vec(path))
+        self.n_eq = n_eq = hs.defects.numel() + 3
+        self.lbg = np.concatenate([np.zeros(n_eq), np.tile([-np.inf, MIN_ENERGY_RATE], path.shape[1])])
+        self.ubg = np.concatenate([np.zeros(n_eq), np.tile([0.0, np.inf], path.shape[1])])
+        # the energy domain's box on the state, in SI: it keeps iterates where the model is defined
+        box_lo, box_hi = (
+            si_from_normalised(vehicle, X_LOWER) / si_scale,
+            si_from_normalised(vehicle, X_UPPER) / si_scale,
+        )
+        lbz, ubz = np.tile(box_lo[:, None], (1, n + 1)), np.tile(box_hi[:, None], (1, n + 1))
+        lbz[:, 0] = ubz[:, 0] = si_from_normalised(vehicle, problem.x0) / si_scale
+        lbw = np.tile((problem.u_lower / U_SCALE)[:, None], (1, n + 1))
+        ubw = np.tile((problem.u_upper / U_SCALE)[:, None], (1, n + 1))
+        self.lbx = hs.pack(lbz, lbw, lbz[:, 1:], lbw[:, :n], [1.0])
+        self.ubx = hs.pack(ubz, ubw, ubz[:, 1:], ubw[:, :n], [1e4])
+        self.hs, self.si_scale = hs, si_scale
+
+    def initial(self, guess):
+        """A trajectory's states, controls and final time on the NLP's uniform grid in time, within bounds."""
+        n, si_scale, vehicle = self.n, self.si_scale, self.problem.vehicle
+        tf_guess = guess.time_s[-1]
+        t_grid = np.linspace(0, tf_guess, 2 * n + 1)
+        e_of_t = np.interp(t_grid, guess.time_s, guess.energy)
+        xg = si_from_normalised(vehicle, guess.state_at(e_of_t).T)
+        zg, wg = xg / si_scale[:, None], guess.control_at(e_of_t).T / U_SCALE[:, None]
+        x_init = self.hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2], [tf_guess])
+        return np.clip(x_init, self.lbx, self.ubx)
+
+    def solution(self, sol, stats, solve_time):
+        """IPOPT's result as an :class:`OptimalSolution` on the energy grid, with its residuals."""
+        problem, n, si_scale, hs = self.problem, self.n, self.si_scale, self.hs
+        vehicle = problem.vehicle
+        zn, wn, zm, wm, tf = hs.unpack(sol["x"])
+        x_si_grid = si_scale[:, None] * interleave(zn, zm)
+        t = np.linspace(0, float(tf[0]), 2 * n + 1)
+        state = normalised_from_si(vehicle, x_si_grid).T
+        e = energy(state.T)
+        traj = Trajectory(
+            energy=e,
+            state=state,
+            control=(U_SCALE[:, None] * interleave(wn, wm)).T,
+            time_s=t,
+            mass_ref_kg=vehicle.initial_mass_kg,
+            midpoints=True,
+        )
+        result = OptimalSolution(
+            trajectory=traj,
+            fuel_kg=float(x_si_grid[3, 0] - x_si_grid[3, -1]),
+            final_time_s=float(tf[0]),
+            solve_time_s=solve_time,
+            iterations=int(stats["iter_count"]),
+            success=bool(stats["success"]),
+            status=str(stats["return_status"]),
+            intervals=n,
+        )
+        gv = np.asarray(sol["g"]).ravel()
+        n_def = hs.defects.numel()
+        pv = gv[self.n_eq :].reshape(-1, 2)
+        # the altitude and flight-path rows are scaled as the energy domain's W is
+        terminal = gv[n_def : n_def + 3][[0, 2]]
+        result.extra["residuals"] = _residuals(problem, gv[:n_def], terminal, pv[:, 0], pv[:, 1])
+        return result

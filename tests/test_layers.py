@@ -137,3 +137,22 @@ def test_a_cycle_is_found(tmp_path):
         "from .plant import Plant\n" + (copy / "model" / "dynamics.py").read_text(encoding="utf-8")
     )
     assert any(v.startswith("import cycle:") for v in violations(copy))
+
+
+def test_no_function_is_over_60_lines():
+    # Issue 30: short functions that say their job. Counted from the def to its last line, less
+    # its docstring (a numpydoc docstring of a public function is long by design).
+
+    long = []
+    for path in (Path(__file__).parents[1] / "src" / "ascentguide").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                first = node.body[0]
+                doc = isinstance(first, ast.Expr) and isinstance(getattr(first, "value", None), ast.Constant)
+                doc_lines = (
+                    first.end_lineno - first.lineno + 1 if doc and isinstance(first.value.value, str) else 0
+                )
+                lines = node.end_lineno - node.lineno + 1 - doc_lines
+                if lines > 60:
+                    long.append(f"{path.name}:{node.lineno} {node.name} ({lines} lines)")
+    assert long == []

@@ -400,6 +400,11 @@ def _flat_ratios(result):
 
 def format_report(r):
     """A short human-readable report of :func:`run`'s figures."""
+    return "\n".join(_cycle_lines(r) + _scaling_and_flight_lines(r))
+
+
+def _cycle_lines(r):
+    """The report's lines of the cost per cycle, law by law, and their ratios."""
 
     def line(name, s):
         return f"  {name:<34} median {s['median']:8.3f}  p99 {s['p99']:8.3f}  max {s['max']:8.3f} ms"
@@ -439,6 +444,12 @@ def format_report(r):
     )
     if "ratio_ipopt_over_correction_c" in r:
         out.append(f"  ratio (c)/(b) = {r['ratio_ipopt_over_correction_c']:.1f}")
+    return out
+
+
+def _scaling_and_flight_lines(r):
+    """The report's lines of the phases, the scaling in N and the whole flights."""
+    out = []
     for name, key in (
         ("(a)", "correction_phases_ms_median"),
         ("CasADi path", "correction_casadi_phases_ms_median"),
@@ -466,4 +477,4 @@ def format_report(r):
     for run_name, t in r.get("closed_loop_wall_time_s", {}).items():
         out.append(f"  {run_name}: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
     out.append(f"  benchmark wall time {r['wall_time_s']:.0f} s")
-    return "\n".join(out)
+    return out

@@ -147,49 +147,29 @@ def reproduce(
         raise ScenarioError(f"unknown law {unknown[0]!r}; laws are " + ", ".join(assemble.LAWS))
     t_start = time.perf_counter()
     out = Path(out_dir)
-    runs_dir = out / "runs" / fingerprint(scenario, laws)
     nominal_solution = assemble.solve_offline(scenario)
     reference_solution = assemble.solve_reference(scenario, nominal_solution)
-    reference = reference_solution.trajectory
     tracking_solution = (
         assemble.solve_tracking_reference(scenario, reference_solution)
         if any(assemble.LAWS[law].tracks for law in laws)
         else None
     )
-    cases = [c.name for c in scenario.cases]
-    workers = min(len(cases), workers or os.cpu_count() or 1)
-    bar = Progress(len(cases) * len(laws), show=show_progress)
     run = partial(
         reproduce_case,
         scenario,
         laws=laws,
         nominal_solution=nominal_solution,
         reference_solution=reference_solution,
-        runs_dir=runs_dir,
+        runs_dir=out / "runs" / fingerprint(scenario, laws),
         fresh=fresh,
         tracking_reference=None if tracking_solution is None else tracking_solution.trajectory,
     )
-    per_case, results = None, {}
-
-    def done(index, result):
-        results[index] = result
-        bar.update(len(laws), failed=sum(row["outcome"] != "pass" for row in result[0]))
-
-    if workers > 1 and run_on_dask([(run, (case,)) for case in cases], done, workers, verbose=verbose):
-        per_case = [results[i] for i in range(len(cases))]
-    if per_case is None:
-        per_case = []
-        for n, case in enumerate(cases):
-
-            def progress(flights, n=n):
-                bar.update(n * len(laws) + flights - bar.done)
-
-            per_case.append(run(case, progress=progress))
+    cases = [c.name for c in scenario.cases]
+    per_case = _fly_cases(run, cases, laws, workers, show_progress, verbose)
     rows = [row for case_rows, _, _ in per_case for row in case_rows]
     records = {(case, law): rec for case, (_, recs, _) in zip(cases, per_case) for law, rec in recs.items()}
     hindsight = {case: h for case, (_, _, h) in zip(cases, per_case)}
     series = {case: h.pop("series", None) for case, h in hindsight.items()}
-    bar.close()
     default = scenario.guidance.law if scenario.guidance.law in laws else laws[0]
     result = {
         "rows": rows,
@@ -197,7 +177,7 @@ def reproduce(
         "default_law": default,
         "passed": all(r["outcome"] == "pass" for r in rows),
         "nominal_offline_fuel_kg": nominal_solution.fuel_kg,
-        "reference_fuel_kg": reference.fuel_kg,
+        "reference_fuel_kg": reference_solution.trajectory.fuel_kg,
         "tracking_reference_fuel_kg": None
         if tracking_solution is None
         else tracking_solution.trajectory.fuel_kg,
@@ -215,3 +195,27 @@ def reproduce(
     )
     result["wall_time_s"] = time.perf_counter() - t_start
     return result
+
+
+def _fly_cases(run, cases, laws, workers, show_progress, verbose):
+    """``run(case)`` for every case: a case a Dask worker (a case's laws in one process), or all here
+    with a progress bar per flight; in the cases' order."""
+    workers = min(len(cases), workers or os.cpu_count() or 1)
+    bar, results = Progress(len(cases) * len(laws), show=show_progress), {}
+
+    def done(index, result):
+        results[index] = result
+        bar.update(len(laws), failed=sum(row["outcome"] != "pass" for row in result[0]))
+
+    if workers > 1 and run_on_dask([(run, (case,)) for case in cases], done, workers, verbose=verbose):
+        bar.close()
+        return [results[i] for i in range(len(cases))]
+    per_case = []
+    for n, case in enumerate(cases):
+
+        def progress(flights, n=n):
+            bar.update(n * len(laws) + flights - bar.done)
+
+        per_case.append(run(case, progress=progress))
+    bar.close()
+    return per_case

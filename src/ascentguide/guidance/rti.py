@@ -93,58 +93,10 @@ class RTIGuidance(FixedModel):
     def __init__(self, problem, reference, options=None):
         self.problem = problem
         self.options = o = options or RTIOptions()
-        n, p = o.nodes, problem.dispersion
-        z, w, d_e = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("d_e")
-        x, u = X_OFFSET + X_SCALE * z, U_SCALE * w
-        rhs = ca.Function(
-            "rhs",
-            [z, w, d_e],
-            [ca.vertcat(d_e * problem.f(x, u, p) / X_SCALE, d_e * problem.g(x, u, p) / _FUEL_SCALE)],
-        )
-        h = 1.0 / (n * o.substeps)
-        y = ca.vertcat(z, 0)  # the state and the fuel integrated alongside
-        for _ in range(o.substeps):
-            y = rk4_step(lambda yy: rhs(yy[:4], w, d_e), y, h)
-        shoot = ca.Function("shoot", [z, w, d_e], [y[:4], y[4]])
-        path = ca.Function("path", [z, w], [ca.vertcat(problem.c(x, p), problem.energy_rate(x, u, p))])
-        end = ca.Function("end", [z], [ca.vertcat(problem.c(x, p), problem.w(x))])
-
-        Z = [ca.MX.sym(f"z{k}", 4) for k in range(n + 1)]
-        W = [ca.MX.sym(f"w{k}", 2) for k in range(n)]
-        theta = ca.MX.sym("d_e")
-        variables, constraints, cost = [], [], 0
-        for k in range(n):
-            z_next, fuel = shoot(Z[k], W[k], theta)
-            variables += [Z[k], W[k]]
-            constraints += [z_next - Z[k + 1], path(Z[k], W[k])]
-            cost += fuel
-        variables.append(Z[n])
-        constraints.append(end(Z[n]))
+        n = o.nodes
         #: the multiple-shooting NLP (``x``, ``f``, ``g``, ``p = E_f - E_c``), for other solvers and tests
-        self.nlp = nlp = {"x": ca.vertcat(*variables), "f": cost, "g": ca.vertcat(*constraints), "p": theta}
-        self.solver = ca.nlpsol(
-            "rti",
-            "sqpmethod",
-            nlp,
-            {
-                "expand": True,
-                "max_iter": 1,
-                "max_iter_ls": 0,
-                "hessian_approximation": "exact",
-                "convexify_strategy": "eigen-clip",
-                "qpsol": o.qp_solver,
-                "qpsol_options": {
-                    "error_on_fail": False,
-                    "inf": 1e4,
-                    "hpipm": {"mode": "robust", "iter_max": 50},
-                },
-                "print_header": False,
-                "print_iteration": False,
-                "print_status": False,
-                "print_time": False,
-                "error_on_fail": False,
-            },
-        )
+        self.nlp = _shooting_nlp(problem, n, o.substeps)
+        self.solver = ca.nlpsol("rti", "sqpmethod", self.nlp, _sqp_options(o.qp_solver))
         lbg, ubg = [], []
         for _ in range(n):
             lbg += [0.0] * 4 + [-np.inf, MIN_ENERGY_RATE]
@@ -234,3 +186,57 @@ class _PiecewiseConstant:
     def __call__(self, energy):
         k = int(np.clip(np.searchsorted(self.grid, energy, side="right") - 1, 0, len(self.controls) - 1))
         return self.controls[k]
+
+
+def _shooting_nlp(problem, n, substeps):
+    """The multiple-shooting NLP on ``n`` stages of RK4 (``substeps`` a stage), in the energy
+    interval's fraction, with the fuel integrated alongside as the cost."""
+    p = problem.dispersion
+    z, w, d_e = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("d_e")
+    x, u = X_OFFSET + X_SCALE * z, U_SCALE * w
+    rhs = ca.Function(
+        "rhs",
+        [z, w, d_e],
+        [ca.vertcat(d_e * problem.f(x, u, p) / X_SCALE, d_e * problem.g(x, u, p) / _FUEL_SCALE)],
+    )
+    h = 1.0 / (n * substeps)
+    y = ca.vertcat(z, 0)  # the state and the fuel integrated alongside
+    for _ in range(substeps):
+        y = rk4_step(lambda yy: rhs(yy[:4], w, d_e), y, h)
+    shoot = ca.Function("shoot", [z, w, d_e], [y[:4], y[4]])
+    path = ca.Function("path", [z, w], [ca.vertcat(problem.c(x, p), problem.energy_rate(x, u, p))])
+    end = ca.Function("end", [z], [ca.vertcat(problem.c(x, p), problem.w(x))])
+    Z = [ca.MX.sym(f"z{k}", 4) for k in range(n + 1)]
+    W = [ca.MX.sym(f"w{k}", 2) for k in range(n)]
+    theta = ca.MX.sym("d_e")
+    variables, constraints, cost = [], [], 0
+    for k in range(n):
+        z_next, fuel = shoot(Z[k], W[k], theta)
+        variables += [Z[k], W[k]]
+        constraints += [z_next - Z[k + 1], path(Z[k], W[k])]
+        cost += fuel
+    variables.append(Z[n])
+    constraints.append(end(Z[n]))
+    return {"x": ca.vertcat(*variables), "f": cost, "g": ca.vertcat(*constraints), "p": theta}
+
+
+def _sqp_options(qp_solver):
+    """One SQP step a cycle: exact Hessian, eigenvalues clipped, no line search, the QP's failures kept."""
+    return {
+        "expand": True,
+        "max_iter": 1,
+        "max_iter_ls": 0,
+        "hessian_approximation": "exact",
+        "convexify_strategy": "eigen-clip",
+        "qpsol": qp_solver,
+        "qpsol_options": {
+            "error_on_fail": False,
+            "inf": 1e4,
+            "hpipm": {"mode": "robust", "iter_max": 50},
+        },
+        "print_header": False,
+        "print_iteration": False,
+        "print_status": False,
+        "print_time": False,
+        "error_on_fail": False,
+    }

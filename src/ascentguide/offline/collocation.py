@@ -402,6 +402,12 @@ def _energy_domain_on_mesh(problem, n, guess, weights, print_level=0, **settings
             break
         x, duals = np.asarray(sol["x"]).ravel(), {"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
 
+    return _energy_domain_solution(problem, n, hs, grid_e, sol, stats, solve_time, iterations)
+
+
+def _energy_domain_solution(problem, n, hs, grid_e, sol, stats, solve_time, iterations):
+    """IPOPT's energy-domain result as an :class:`OptimalSolution`: the trajectory with its time and
+    costate (from the Simpson constraints' multipliers), and the last iterate's residuals."""
     zn, wn, zm, wm, _ = hs.unpack(sol["x"])
     zz, ww = interleave(zn, zm), interleave(wn, wm)
     state = (X_OFFSET[:, None] + X_SCALE[:, None] * zz).T

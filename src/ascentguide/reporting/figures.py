@@ -183,7 +183,31 @@ def plot_campaign(out, table, laws, requirements, parameters, default_law):
     out = Path(out)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     landed = table[table["outcome"].isin(REACHED)]
+    _plot_terminal_errors(plt, out, table, landed, laws, requirements, colours)
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    values = [landed[landed["law"] == law]["q_max_pa"] / 1e3 for law in laws]
+    ax.hist(values, bins=30, label=list(laws), color=colours[: len(laws)], alpha=0.8)
+    ax.axvline(requirements.q_max_pa / 1e3, color="k", lw=1, ls="--", label="requirement")
+    _save(fig, ax, out / "q_max.png", "q_max (kPa)", "flights")
+    key, label = ("gap", "gap to the hindsight optimum (%)") if "gap" in table else ("fuel_kg", "fuel (kg)")
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for i, law in enumerate(laws):
+        v = np.sort(landed[landed["law"] == law][key].to_numpy(float))
+        ax.step(
+            v,
+            np.arange(1, len(v) + 1) / max(1, len(v)),
+            where="post",
+            color=colours[i % len(colours)],
+            label=law,
+        )
+    _save(fig, ax, out / "fuel_ecdf.png", label, "fraction of the flights that reached E_f")
+    if len(parameters) >= 2:
+        _plot_failure_map(plt, out, table[table["law"] == default_law], parameters, default_law)
 
+
+def _plot_terminal_errors(plt, out, table, landed, laws, requirements, colours):
+    """``terminal_errors.png``: altitude against flight-path and speed errors, the requirements' box
+    and each law's dispersion ellipse."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     for ax, (x, y, box) in zip(
         axes,
@@ -206,52 +230,36 @@ def plot_campaign(out, table, laws, requirements, parameters, default_law):
         "of a normal fit",
         fontsize=9,
     )
-    axes[1].set_title("not shown, lost: " + ", ".join(f"{k} {v}" for k, v in lost.items()), fontsize=9)
+    axes[1].set_title(
+        "lost flights (not shown): " + ", ".join(f"{k} {v}" for k, v in lost.items()), fontsize=9
+    )
     axes[1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(out / "terminal_errors.png", dpi=120)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
-    values = [landed[landed["law"] == law]["q_max_pa"] / 1e3 for law in laws]
-    ax.hist(values, bins=30, label=list(laws), color=colours[: len(laws)], alpha=0.8)
-    ax.axvline(requirements.q_max_pa / 1e3, color="k", lw=1, ls="--", label="requirement")
-    _save(fig, ax, out / "q_max.png", "q_max (kPa)", "flights")
 
-    key, label = ("gap", "gap to the hindsight optimum (%)") if "gap" in table else ("fuel_kg", "fuel (kg)")
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
-    for i, law in enumerate(laws):
-        v = np.sort(landed[landed["law"] == law][key].to_numpy(float))
-        ax.step(
-            v,
-            np.arange(1, len(v) + 1) / max(1, len(v)),
-            where="post",
-            color=colours[i % len(colours)],
-            label=law,
-        )
-    _save(fig, ax, out / "fuel_ecdf.png", label, "fraction of the flights that reached E_f")
-
-    mine = table[table["law"] == default_law]
+def _plot_failure_map(plt, out, mine, parameters, default_law):
+    """``failure_map.png``: each pair of dispersed parameters, the default law's outcome per run."""
     n = len(parameters)
-    if n >= 2:
-        fig, axes = plt.subplots(n - 1, n - 1, figsize=(2.1 * (n - 1), 2.1 * (n - 1)), squeeze=False)
-        for i in range(1, n):
-            for j in range(n - 1):
-                ax = axes[i - 1, j]
-                if j >= i:
-                    ax.axis("off")
-                    continue
-                for outcome, colour in OUTCOME_COLOURS.items():
-                    pick = mine[mine["outcome"] == outcome]
-                    size = 4 if outcome == "pass" else 12
-                    ax.scatter(pick[parameters[j]], pick[parameters[i]], s=size, color=colour, label=outcome)
-                if j == 0:
-                    ax.set_ylabel(parameters[i], fontsize=7)
-                if i == n - 1:
-                    ax.set_xlabel(parameters[j], fontsize=7)
-                ax.tick_params(labelsize=6)
-        handles, labels = axes[n - 2, 0].get_legend_handles_labels()
-        axes[0, n - 2].legend(handles, labels, fontsize=7, loc="upper right", title=f"{default_law}: outcome")
-        fig.tight_layout()
-        fig.savefig(out / "failure_map.png", dpi=110)
-        plt.close(fig)
+    fig, axes = plt.subplots(n - 1, n - 1, figsize=(2.1 * (n - 1), 2.1 * (n - 1)), squeeze=False)
+    for i in range(1, n):
+        for j in range(n - 1):
+            ax = axes[i - 1, j]
+            if j >= i:
+                ax.axis("off")
+                continue
+            for outcome, colour in OUTCOME_COLOURS.items():
+                pick = mine[mine["outcome"] == outcome]
+                size = 4 if outcome == "pass" else 12
+                ax.scatter(pick[parameters[j]], pick[parameters[i]], s=size, color=colour, label=outcome)
+            if j == 0:
+                ax.set_ylabel(parameters[i], fontsize=7)
+            if i == n - 1:
+                ax.set_xlabel(parameters[j], fontsize=7)
+            ax.tick_params(labelsize=6)
+    handles, labels = axes[n - 2, 0].get_legend_handles_labels()
+    axes[0, n - 2].legend(handles, labels, fontsize=7, loc="upper right", title=f"{default_law}: outcome")
+    fig.tight_layout()
+    fig.savefig(out / "failure_map.png", dpi=110)
+    plt.close(fig)

@@ -84,19 +84,7 @@ def write_histories(path, records, rows, scenario_json, title="ascentguide close
         else:
             attrs["units"] = units_of(k)
         data[f"cycle_{k}"] = (cdims, values, attrs)
-    outcomes = OUTCOMES
-    code = np.full((len(cases), len(laws)), -1, np.int8)
-    for r in rows:
-        if (r["case"], r["guidance"]) in records:
-            code[cases.index(r["case"]), laws.index(r["guidance"])] = outcomes.index(r["outcome"])
-    attrs = {
-        "long_name": "the flight's outcome against the scenario's requirements",
-        "flag_values": np.arange(len(outcomes), dtype=np.int8),
-        "flag_meanings": " ".join(outcomes),
-    }
-    if (code < 0).any():  # a (case, law) not flown; without one the flags read back as int8
-        attrs["_FillValue"] = np.int8(-1)
-    data["outcome"] = (("case", "law"), code, attrs)
+    data["outcome"] = _outcomes(records, rows, cases, laws)
     time = grid(lambda r: r["time_s"], n_samples)
     ds = xr.Dataset(
         data,
@@ -116,3 +104,19 @@ def write_histories(path, records, rows, scenario_json, title="ascentguide close
         },
     )
     replace_atomic(path, lambda tmp: ds.to_netcdf(tmp, engine="scipy"))
+
+
+def _outcomes(records, rows, cases, laws):
+    """The ``outcome`` variable: each flight's outcome as an int8 CF flag (-1: not flown)."""
+    code = np.full((len(cases), len(laws)), -1, np.int8)
+    for r in rows:
+        if (r["case"], r["guidance"]) in records:
+            code[cases.index(r["case"]), laws.index(r["guidance"])] = OUTCOMES.index(r["outcome"])
+    attrs = {
+        "long_name": "the flight's outcome against the scenario's requirements",
+        "flag_values": np.arange(len(OUTCOMES), dtype=np.int8),
+        "flag_meanings": " ".join(OUTCOMES),
+    }
+    if (code < 0).any():  # a (case, law) not flown; without one the flags read back as int8
+        attrs["_FillValue"] = np.int8(-1)
+    return ("case", "law"), code, attrs

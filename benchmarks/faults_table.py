@@ -6,7 +6,9 @@ Not a test (`tests/test_faults.py` asserts outcomes); prints the table of
     python benchmarks/faults_table.py [--json results/faults_table.json]
 
 "with air data": a flush air-data system measuring q to 1 % (the default
-envelope's), otherwise perfect navigation. Each row is one flight.
+envelope's), otherwise perfect navigation. Each row is one flight. A row with a thrust
+loss also has the hindsight's best landing from the true state at the loss, the loss known
+(weighted miss: sqrt((dh / 100 m)^2 + (dgamma / 0.25 deg)^2)), and the law's against it.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from ascentguide import assemble
 from ascentguide.closedloop import Navigation
 from ascentguide.experiments.campaign import navigation
 from ascentguide.experiments.flight import fly_case
+from ascentguide.experiments.hindsight import best_landing_after
+from ascentguide.offline.landing import weighted_miss
 from ascentguide.scenario import FaultSpec, PlantSpec, load_scenario
 
 AIR = {"air_data_q_std": 0.01}
@@ -83,8 +87,8 @@ def main(argv=None):
     base = load_scenario()
     reference = assemble.solve_reference(base).trajectory
     rows = []
-    print("| fault | outcome | miss at E_f | q max | fuel | cycles not ok |")
-    print("|---|---|---|---|---|---|")
+    print("| fault | outcome | miss at E_f | q max | fuel | cycles not ok | best landing after the fault |")
+    print("|---|---|---|---|---|---|---|")
     for label, faults, plant, nav in ROWS:
         flown = fly_row(base, reference, faults, plant, nav)
         r = flown.row
@@ -95,13 +99,39 @@ def main(argv=None):
             miss = f"not reached: {r['failure']}"
         outcome = r["outcome"] + (f" ({r['outcome_reason']})" if r["outcome"] != "pass" else "")
         line = f"| {label} | {outcome} | {miss} | {r['q_max_pa'] / 1e3:.2f} kPa | {r['fuel_kg']:.1f} kg |"
-        print(f"{line} {', '.join(f'{k} {v}' for k, v in counts.items()) or '-'} |", flush=True)
+        best = _best_after_thrust_loss(base, flown, faults)
+        print(f"{line} {', '.join(f'{k} {v}' for k, v in counts.items()) or '-'} | {best[0]} |", flush=True)
         keys = ("outcome", "outcome_reason", "dr_f_m", "dv_f_mps", "dgamma_f_deg", "q_max_pa", "fuel_kg")
-        rows.append({"fault": label, **{k: r[k] for k in keys}, "statuses": counts})
+        rows.append({"fault": label, **{k: r[k] for k in keys}, "statuses": counts, "best_landing": best[1]})
     if args.json:
         with open(args.json, "w", encoding="utf-8") as handle:
             table = {"case": "case1", "law": assemble.DEFAULT, "rows": rows}
             json.dump(table, handle, indent=1, default=_plain)
+
+
+def _best_after_thrust_loss(base, flown, faults):
+    """``(cell, record)``: the hindsight's best landing from the true state at a thrust loss, the
+    loss known (:func:`ascentguide.experiments.hindsight.best_landing_after`), and the law's weighted
+    miss over it; ``("-", None)`` for a row without a thrust loss."""
+    loss = next((f for f in faults if f["kind"] == "thrust_loss"), None)
+    if loss is None:
+        return "-", None
+    p = assemble.problem(base, "case1").dispersion.copy()
+    p[3] *= 1 - loss["fraction"]
+    best = best_landing_after(base, "case1", flown.record, loss["time_s"], p)
+    r = flown.row
+    law = weighted_miss(r["dr_f_m"], r["dgamma_f_deg"])
+    peak = max(flown.record["altitude_m"]) - base.target.altitude_m
+    record = {**vars(best), "law_weighted_miss": law, "peak_above_target_m": peak}
+    if best.weighted_miss == 0.0:
+        return f"target reachable; the law's weighted miss {law:.2f}", record
+    ratio = law / best.weighted_miss
+    cell = (
+        f"{best.altitude_miss_m:+.1f} m, {best.flight_path_miss_deg:+.3f} deg "
+        f"(weighted {best.weighted_miss:.2f}); "
+        f"the law's {law:.2f}, {ratio:.2f} x; peak {peak:+.0f} m above the target"
+    )
+    return cell, record
 
 
 def _plain(value):

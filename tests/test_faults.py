@@ -132,3 +132,32 @@ def test_a_sheared_flights_recorded_q_is_the_plants():
     assert q[1] / flight_record(truth, Flight(flight.t_s, x_si, flight.command))["q_pa"][1] == pytest.approx(
         1.021, abs=1e-12
     )  # 1 + 0.003 (27 - 20): the shear's factor at 27 km
+
+
+def test_the_best_landing_after_a_late_thrust_loss_bounds_the_laws_miss(base):
+    # Thrust -15 % from 110 s, case 1: the target is out of reach, so the hindsight is the least
+    # weighted miss sqrt((dh / 100 m)^2 + (dgamma / 0.25 deg)^2) from the true state at the loss,
+    # the loss known (best_landing_after). The flight itself reaches E_f from there, so the best is
+    # no worse than the flight's own miss; and the law is within twice it (issue 29). Measured: the
+    # law -82.1 m, -1.297 deg (5.25); the best found -20.3 m, -1.224 deg (4.90).
+    from ascentguide.experiments.hindsight import best_landing_after
+    from ascentguide.offline.landing import weighted_miss
+
+    scenario, reference = base
+
+    def fly_loss(time_s):
+        faulty = scenario.model_copy(
+            update={"faults": [FaultSpec(kind="thrust_loss", time_s=time_s, fraction=0.15)]}
+        )
+        return fly_case(faulty, "case1", assemble.DEFAULT, reference)
+
+    flown = fly_loss(110.0)
+    p = assemble.problem(scenario, "case1").dispersion.copy()
+    p[3] *= 0.85
+    best = best_landing_after(scenario, "case1", flown.record, 110.0, p)
+    law = weighted_miss(flown.row["dr_f_m"], flown.row["dgamma_f_deg"])
+    assert best.success and 1.0 < best.weighted_miss <= law <= 2 * best.weighted_miss
+    # 60 s before the end the target is still reachable: the off-line optimum to it converges
+    early = fly_loss(60.0)
+    assert best_landing_after(scenario, "case1", early.record, 60.0, p).weighted_miss == 0.0
+    assert early.outcome == "pass"

@@ -204,3 +204,54 @@ def gap_percent(fuel_kg, hindsight_fuel_kg):
     0.128
     """
     return 100 * (fuel_kg / hindsight_fuel_kg - 1)
+
+
+def best_landing_after(scenario, case, record, time_s, dispersion, intervals=None):
+    """The best landing that exists from a flight's true state at ``time_s``, its fault known.
+
+    The hindsight of a late fault (a thrust loss, say): from the truth's state at that time
+    (``record``, a flight's histories) with the truth's dispersion ``dispersion`` from then on.
+    First the off-line optimum to the target itself (a miss of 0 where it converges); where the
+    target is out of reach, the least weighted terminal miss any control reaches
+    (:func:`ascentguide.offline.landing.best_landing`). Both start from the flight's own trajectory.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    case : str
+        The case flown.
+    record : dict
+        The flight's histories (:attr:`CaseFlight.record`).
+    time_s : float
+        When the fault came.
+    dispersion : array_like
+        The truth's ``p`` after it (the thrust factor lowered by the loss, say).
+    intervals : int, optional
+        The NLP's mesh (default: ``[optimizer] intervals``).
+
+    Returns
+    -------
+    Landing
+    """
+    import dataclasses
+
+    from ..offline import solve_energy_domain
+    from ..offline.landing import Landing, best_landing
+
+    truth = assemble.problem(scenario, case)
+    k = int(np.searchsorted(np.asarray(record["time_s"]), time_s))
+    after = {key: np.asarray(v)[k:] for key, v in record.items() if key != "cycles"}
+    start = dataclasses.replace(
+        truth,
+        initial_altitude_m=float(after["altitude_m"][0]),
+        initial_velocity_mps=float(after["velocity_mps"][0]),
+        initial_flight_path_deg=float(after["flight_path_deg"][0]),
+        initial_mass_kg=float(after["mass_kg"][0]),
+        dispersion=np.asarray(dispersion, float),
+    )
+    seed = flown_seed(truth, after).trajectory
+    n = intervals or scenario.optimizer.intervals
+    reachable = solve_energy_domain(start, n, guess=seed, fallback=False, **scenario.optimizer.settings)
+    if reachable.success:  # the target itself is still reachable: the best miss is none
+        return Landing(0.0, 0.0, 0.0, True, "target reachable: " + reachable.status)
+    return best_landing(start, n, seed, **scenario.optimizer.settings)

@@ -190,6 +190,8 @@ class EnergyDomainNLP:
         n = intervals
         path = ca.horzcat(P.map(n + 1)(hs.z, hs.w), P.map(n)(hs.zm, hs.wm))
         x_end = X_OFFSET + X_SCALE * hs.z[:, -1]
+        #: the path constraints (q, the energy-rate floor) at every point, and the state at E_f
+        self.path, self.x_end = path, x_end
         self.g = ca.vertcat(hs.defects, problem.w(x_end), ca.vec(path))
         n_def, n_w = hs.defects.numel(), 2
         self.lbg = np.concatenate([np.zeros(n_def + n_w), np.tile([-np.inf, MIN_ENERGY_RATE], path.shape[1])])

@@ -109,3 +109,37 @@ def test_the_docs_describe_what_is_and_name_no_commit():
         page.name: re.findall(r"\b[0-9a-f]{7}\b", page.read_text()) for page in (ROOT / "docs").glob("*.md")
     }
     assert {k: v for k, v in hashes.items() if v} == {}
+
+
+def _readme_table2():
+    """The README's printed Table 2: its fuels ``{law column: [five cases]}``, the default law's gaps."""
+    text = (ROOT / "README.md").read_text()
+    start = text.index("case       dr_f m")
+    rows = [line.split() for line in text[start:].splitlines()[1:6]]
+    fuels = {
+        name: [float(r[k]) for r in rows]
+        for name, k in (("paper", 4), ("corr", 5), ("adapt", 6), ("track", 7))
+    }
+    return fuels, [float(r[11]) for r in rows]
+
+
+def _one(values):
+    return ", ".join(f"{v:.1f}" for v in values)
+
+
+def test_the_readme_and_the_docs_quote_the_same_table2():
+    # docs/closed_loop.md and the README's law table quote figures of the README's Table 2: each
+    # quote is regenerated here from the table and must be found verbatim where it is quoted
+    fuels, gaps = _readme_table2()
+    saved = [t - a for t, a in zip(fuels["track"], fuels["adapt"])]
+    corr = [t - c for t, c in zip(fuels["track"], fuels["corr"])]
+    paper = [p - t for p, t in zip(fuels["paper"], fuels["track"])]
+    more, less = [d for d in paper if d > 0], [-d for d in paper if d <= 0]
+    readme, docs = (ROOT / "README.md").read_text(), (ROOT / "docs" / "closed_loop.md").read_text()
+    docs = " ".join(docs.split())  # a quote may wrap
+    assert f"({min(saved):.1f} to {max(saved):.1f} kg less)" in readme
+    assert f"by {min(corr):.1f} to {max(corr):.1f} kg" in readme
+    assert f"({_one(more)} kg), less in 4 and 5 ({_one(less)} kg)" in readme
+    assert f"by {', '.join(f'{v:.1f}' for v in saved[:-1])} and {saved[-1]:.1f} kg" in docs
+    assert f"within {min(gaps):.3f} to {max(gaps):.3f} %" in docs
+    assert f"({', '.join(f'{v:.1f}' for v in more[:-1])} and {more[-1]:.1f} kg)" in docs

@@ -31,16 +31,27 @@ def test_a_resumed_run_counts_from_where_it_was(caplog):
     assert Progress(10, show=False).logging is False  # nothing at all when not shown
 
 
+@pytest.fixture
+def package_logger():
+    """The package's logger, its level and handlers restored after the test."""
+    logger = logging.getLogger("ascentguide")
+    level, handlers = logger.level, list(logger.handlers)
+    yield logger
+    logger.setLevel(level)
+    logger.handlers[:] = handlers
+
+
 @pytest.mark.parametrize(
     ("flags", "level"), [([], logging.INFO), (["-q"], logging.ERROR), (["-v"], logging.DEBUG)]
 )
-def test_quiet_and_verbose_set_the_package_loggers_level(flags, level):
+def test_quiet_and_verbose_set_the_package_loggers_level(flags, level, package_logger, capsys):
     args = parser().parse_args(["scenario", *flags])
     _log_to_stderr(args)
-    logger = logging.getLogger("ascentguide")
-    assert logger.level == level and not logger.propagate
+    assert package_logger.level == level
     _log_to_stderr(args)  # called twice (a test, a second main()): still one handler
-    assert sum(getattr(h, "ascentguide_cli", False) for h in logger.handlers) == 1
+    assert sum(getattr(h, "ascentguide_cli", False) for h in package_logger.handlers) == 1
+    logging.getLogger("ascentguide.test").error("a record")  # one line on stderr as it is now
+    assert capsys.readouterr().err == "ascentguide: a record\n"
 
 
 def test_dask_is_quiet_only_while_the_jobs_run():

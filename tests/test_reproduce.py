@@ -199,7 +199,7 @@ def test_a_dask_cluster_gives_the_serial_run_to_the_digit(tmp_path):
         assert all(a[k] == b[k] for k in keys)
 
 
-def test_without_a_local_cluster_the_cases_run_in_process(monkeypatch, capsys):
+def test_without_a_local_cluster_the_cases_run_in_process(monkeypatch, caplog):
     # Where no local Dask cluster can start (no sockets, say), the runner says so and returns
     # False, and reproduce runs the cases itself rather than failing.
     import dask.distributed
@@ -210,8 +210,9 @@ def test_without_a_local_cluster_the_cases_run_in_process(monkeypatch, capsys):
         raise OSError("no sockets here")
 
     monkeypatch.setattr(dask.distributed, "LocalCluster", refuse)
-    assert run_on_dask([(str, ("case1",))], lambda i, r: None, 2) is False
-    assert "no sockets here" in capsys.readouterr().err
+    with caplog.at_level("WARNING", logger="ascentguide"):
+        assert run_on_dask([(str, ("case1",))], lambda i, r: None, 2) is False
+    assert any("no sockets here" in m for m in caplog.messages)  # a warning of the package's logger
 
 
 def test_own_scenario_both_laws_land_and_correction_burns_less(tmp_path):

@@ -467,14 +467,25 @@ def _log_to_stderr(args):
     progress (INFO) by default, errors only with --quiet, everything with --verbose."""
     import logging
 
+    class Stderr(logging.StreamHandler):
+        """Writes to ``sys.stderr`` as it is when a record comes (a redirect, a test's capture)."""
+
+        ascentguide_cli = True
+
+        @property
+        def stream(self):
+            return sys.stderr
+
+        @stream.setter
+        def stream(self, _value):
+            pass
+
     logger = logging.getLogger("ascentguide")
     if not any(getattr(h, "ascentguide_cli", False) for h in logger.handlers):
-        handler = logging.StreamHandler(sys.stderr)
+        handler = Stderr()
         handler.setFormatter(logging.Formatter("ascentguide: %(message)s"))
-        handler.ascentguide_cli = True
         logger.addHandler(handler)
     logger.setLevel(logging.ERROR if args.quiet else logging.DEBUG if args.verbose else logging.INFO)
-    logger.propagate = False
 
 
 def _keep_traceback():

@@ -303,3 +303,20 @@ def test_the_campaign_writes_a_report_a_person_reads(local):
     assert len(page.images) == len(present) >= 3
     for src in page.images:
         assert base64.b64decode(src.removeprefix("data:image/png;base64,"))[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_record_keeps_the_flights_q_history_and_the_campaign_its_envelope(local):
+    # q at 51 fractions of each flight's own energy span to E_f (linear interpolation): on a
+    # record where q is 100 kPa times the energy flown the history is exactly 100 f; a flight that
+    # ended short has NaN past its end. The campaign draws the envelope (median, 1 %-99 % band).
+    from ascentguide.experiments.campaign import Q_HISTORY_FRACTIONS, q_history_kpa
+
+    energy = np.linspace(-1.0, -0.5, 7)
+    q = q_history_kpa({"energy": energy, "q_pa": 1e5 * (energy + 1.0) / 0.5}, -0.5)
+    assert np.allclose(q, 100 * Q_HISTORY_FRACTIONS, atol=1e-9)
+    short = q_history_kpa({"energy": energy[:4], "q_pa": np.zeros(4)}, -0.5)  # ended at 50 %
+    assert np.all(np.isnan(short[Q_HISTORY_FRACTIONS > 0.5 + 1e-9])) and not np.isnan(short[25])
+    out, _, table = local
+    records = [json.loads(p.read_text()) for p in sorted((out / "records").glob("*.json"))]
+    assert all(len(r["q_history_kpa"]) == 51 for r in records)
+    assert (out / "q_envelope.png").stat().st_size > 10_000

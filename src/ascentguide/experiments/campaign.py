@@ -302,10 +302,14 @@ def run_campaign(
     summary["default_law"] = assemble.DEFAULT
     summary["wall_time_s"] = time.perf_counter() - t_start
     write_json(out / "summary.json", summary)
-    from ..reporting.figures import plot_campaign
+    from ..reporting.figures import plot_campaign, plot_q_envelope
     from ..reporting.report import write_report
 
     plot_campaign(out, table, laws, scenario.requirements, list(scenario.dispersions.parameters()), laws[0])
+    histories = {
+        law: [r["q_history_kpa"] for r in rows if r["law"] == law and "q_history_kpa" in r] for law in laws
+    }
+    plot_q_envelope(out, histories, scenario.constraints.q_max_pa, scenario.requirements.q_max_pa)
     write_report(out, summary, table, scenario.requirements)
     return summary
 
@@ -498,8 +502,21 @@ def platform_differences(out_dir):
     return {k: (flown_on.get(k), v) for k, v in here.items() if flown_on.get(k) != v}
 
 
+#: the fractions of its energy span to E_f at which a campaign record keeps a flight's q
+Q_HISTORY_FRACTIONS = np.linspace(0.0, 1.0, 51)
+
+
+def q_history_kpa(histories, final_energy):
+    """A flight's q (kPa) at :data:`Q_HISTORY_FRACTIONS` of its own energy span to ``final_energy``;
+    NaN past where it ended (a flight that did not reach E_f)."""
+    energy = np.maximum.accumulate(np.asarray(histories["energy"], float))  # interp wants it sorted
+    q = np.asarray(histories["q_pa"], float) / 1e3
+    at = energy[0] + Q_HISTORY_FRACTIONS * (final_energy - energy[0])
+    return np.where(at <= energy[-1] + 1e-12, np.interp(at, energy, q), np.nan)
+
+
 def fly_record(run, law, parameters, flown):
-    """A flown case as a campaign record (the keys of ``runs.parquet``)."""
+    """A flown case as a campaign record (the keys of ``runs.parquet``, and its q history)."""
     row = flown.row
     record = {"run": run, "law": law, **parameters}
     record.update(
@@ -507,4 +524,6 @@ def fly_record(run, law, parameters, flown):
     )
     record["wall_s"] = sum(row["wall_time_s"].values())
     record.update({f"cycles_{s}": row[f"cycles_{s}"] for s in STATUSES})
+    final = float(flown.record["energy"][-1]) if row["reached_final_energy"] else np.inf
+    record["q_history_kpa"] = [None if np.isnan(v) else float(v) for v in q_history_kpa(flown.record, final)]
     return record

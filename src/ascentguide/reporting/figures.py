@@ -205,6 +205,52 @@ def plot_campaign(out, table, laws, requirements, parameters, default_law):
         _plot_failure_map(plt, out, table[table["law"] == default_law], parameters, default_law)
 
 
+#: axis labels of the dispersed parameters, by name (the failure map's)
+PARAMETER_LABELS = {
+    "cl_bias": "CL bias",
+    "cd_bias": "CD bias",
+    "density_bias": "density bias",
+    "thrust_bias": "thrust bias",
+    "isp_bias": "Isp bias",
+    "density_shear_per_km": "density shear (1/km)",
+    "d_altitude_m": "initial altitude error (m)",
+    "d_velocity_mps": "initial speed error (m/s)",
+    "d_flight_path_deg": "initial flight path error (deg)",
+    "d_mass_kg": "initial mass error (kg)",
+    "alpha_time_constant_s": "alpha lag (s)",
+    "alpha_rate_limit_deg_s": "alpha rate limit (deg/s)",
+    "throttle_time_constant_s": "throttle lag (s)",
+}
+
+
+def plot_q_envelope(out, histories, q_max_pa, q_requirement_pa):
+    """``q_envelope.png``: each law's q across its runs against the energy flown, the median and the
+    1 %-99 % band, with the q limit and the requirement.
+
+    ``histories`` maps a law to its runs' q (kPa) at the energy fractions of
+    :data:`ascentguide.experiments.campaign.Q_HISTORY_FRACTIONS` (None past a flight's end).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for i, (law, runs) in enumerate(histories.items()):
+        if not runs:
+            continue
+        q = np.array(runs, dtype=float)
+        x = 100 * np.linspace(0.0, 1.0, q.shape[1])
+        low, median, high = np.nanpercentile(q, [1, 50, 99], axis=0)
+        colour = colours[i % len(colours)]
+        ax.fill_between(x, low, high, color=colour, alpha=0.25, lw=0, label=f"{law}: 1 %-99 %")
+        ax.plot(x, median, color=colour, lw=1.5, label=f"{law}: median ({len(q)} runs)")
+    ax.axhline(q_max_pa / 1e3, color="k", lw=1, ls=(0, (5, 2, 1, 2)), label="q limit")
+    ax.axhline(q_requirement_pa / 1e3, color="tab:red", lw=1, ls=":", label="q requirement")
+    _save(fig, ax, Path(out) / "q_envelope.png", "energy flown (% of each run's span to E_f)", "q (kPa)")
+
+
 def _plot_terminal_errors(plt, out, table, landed, laws, requirements, colours):
     """``terminal_errors.png``: altitude against flight-path and speed errors, the requirements' box
     and each law's dispersion ellipse."""
@@ -254,9 +300,9 @@ def _plot_failure_map(plt, out, mine, parameters, default_law):
                 size = 4 if outcome == "pass" else 12
                 ax.scatter(pick[parameters[j]], pick[parameters[i]], s=size, color=colour, label=outcome)
             if j == 0:
-                ax.set_ylabel(parameters[i], fontsize=7)
+                ax.set_ylabel(PARAMETER_LABELS.get(parameters[i], parameters[i]), fontsize=7)
             if i == n - 1:
-                ax.set_xlabel(parameters[j], fontsize=7)
+                ax.set_xlabel(PARAMETER_LABELS.get(parameters[j], parameters[j]), fontsize=7)
             ax.tick_params(labelsize=6)
     handles, labels = axes[n - 2, 0].get_legend_handles_labels()
     axes[0, n - 2].legend(handles, labels, fontsize=7, loc="upper right", title=f"{default_law}: outcome")

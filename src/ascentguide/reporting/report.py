@@ -8,12 +8,14 @@ from pathlib import Path
 
 import numpy as np
 
+from .figures import PARAMETER_LABELS
 from .files import write_atomic
 
 #: the campaign figures the page embeds, in order, with their captions
 FIGURES = (
     ("terminal_errors.png", "Terminal errors at E_f; the box is the requirements, the ellipses each law's"),
     ("q_max.png", "Peak dynamic pressure of each flight, against the requirement"),
+    ("q_envelope.png", "Dynamic pressure across the runs against the energy flown: median, 1 %-99 % band"),
     ("fuel_ecdf.png", "Fuel (or gap to the hindsight optimum) of the flights that reached E_f"),
     ("failure_map.png", "Where in the envelope the default law's flights failed"),
 )
@@ -174,7 +176,7 @@ def _drivers_table(summary):
             rows.append(
                 [
                     f"<code>{html.escape(law)}</code>",
-                    html.escape(name),
+                    html.escape(PARAMETER_LABELS.get(name, name)),
                     f"{d['rho']:+.3f}",
                     f"{d['p_value']:.3g}",
                 ]

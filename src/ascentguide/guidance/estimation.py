@@ -38,6 +38,7 @@ on the scenario's noise fired on five times that noise at every cycle).
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 from dataclasses import dataclass
 
@@ -263,8 +264,19 @@ class AirDataDensity:
 
 
 def scale_height_m(altitude_m, step_m=100.0):
-    """The standard atmosphere's density scale height -rho / (d rho / dh) at ``altitude_m`` (m)."""
-    from ..model.atmosphere import density_kgpm3
+    """The standard atmosphere's density scale height -rho / (d rho / dh) at ``altitude_m`` (m).
 
+    Evaluated every air-data cycle: by the atmosphere's CasADi function (2 us a call, the same
+    bits as :func:`~ascentguide.model.atmosphere.density_kgpm3`, which on a float takes 0.4 ms).
+    """
     h = float(altitude_m)
-    return step_m / np.log(float(density_kgpm3(h)) / float(density_kgpm3(h + step_m)))
+    rho = _standard_density()
+    return step_m / np.log(float(rho(h)[0]) / float(rho(h + step_m)[0]))
+
+
+@functools.cache
+def _standard_density():
+    from ..model.atmosphere import atmosphere_function
+    from ..model.dynamics import FastCall
+
+    return FastCall(atmosphere_function)

@@ -16,7 +16,7 @@ import json
 from pathlib import Path
 
 from ascentguide import assemble
-from ascentguide.experiments.campaign import fly_drawn, fly_record
+from ascentguide.experiments.campaign import final_energy, fly_drawn, fly_record
 from ascentguide.experiments.sampling import draw
 from ascentguide.reporting.files import write_json
 from ascentguide.scenario import Scenario
@@ -38,7 +38,7 @@ def main():
         options = dataclasses.replace(assemble.flight_options(scenario, law), end_game_time_to_go_s=window)
         for run in (int(r) for r in args.runs.split(",")):
             flown = fly_drawn(scenario, run, draws[run], law, identity["seed"], reference, options)
-            record = {"window_s": window, **fly_record(run, law, draws[run], flown)}
+            record = {"window_s": window, **fly_record(run, law, draws[run], flown, final_energy(scenario))}
             rows.append(record)
             errors = f"{record['dr_f_m']:9.1f} m  {record['dgamma_f_deg']:7.3f} deg"
             q = f"{record['q_max_pa'] / 1e3:7.2f} kPa"

@@ -23,6 +23,7 @@ from .. import assemble
 from ..closedloop import STATUSES, Navigation
 from ..errors import CampaignError
 from ..laws import LAWS
+from ..model.dynamics import energy_of_si
 from ..reporting.files import write_json
 from ..reporting.progress import Progress
 from ..reporting.statistics import (
@@ -125,7 +126,7 @@ def fly_run(scenario, run, parameters, law, seed, references, spec=None):
         record.update(reason=f"{type(exc).__name__}: {exc}", cycles=0, failed_steps=0)
         record.update({f"cycles_{s}": 0 for s in STATUSES})
     else:
-        record = fly_record(run, law, parameters, flown)
+        record = fly_record(run, law, parameters, flown, final_energy(scenario))
     record["wall_s"] = time.perf_counter() - t0
     return record
 
@@ -286,16 +287,17 @@ def run_campaign(
     _check_directory(out, _identity(scenario, runs, seed, sampler, laws, hindsight))
     draws = draw(scenario.dispersions, runs, seed, sampler)
     wanted = [(k, law) for k in range(runs) for law in laws + (("hindsight",) if hindsight else ())]
-    found = {key: _existing_record(out / "records" / _task_name(*key)) for key in wanted}
+    records = out / "records"
+    found = {key: _existing_record(records / _task_name(*key)) for key in wanted}
     missing = [key for key in wanted if found[key] is None]
     t_start = time.perf_counter()
     if missing:
         progress = Progress(len(wanted), len(wanted) - len(missing), show=show_progress)
         jobs = _jobs(scenario, laws, missing, draws, seed)
-        _fly_jobs(jobs, out / "records", progress, workers, scheduler, verbose)
+        _fly_jobs(jobs, records, progress, workers, scheduler, verbose)
         progress.close()
     # each record as read back from its file (flown now, or found above)
-    rows = [found[key] or _read_json(out / "records" / _task_name(*key)) for key in wanted]
+    rows = [found[key] or _read_json(records / _task_name(*key)) for key in wanted]
     table = _table(rows, draws, hindsight)
     _write_parquet(out / "runs.parquet", table)
     summary = summarise(table, laws, runs, seed, sampler, list(scenario.dispersions.parameters()))
@@ -477,7 +479,7 @@ def replay(out_dir, run, law=None, write=True):
     parameters = draw(scenario.dispersions, identity["runs"], identity["seed"], identity["sampler"])[run]
     reference = assemble.law_references(scenario, (law,))[law]
     flown = fly_drawn(scenario, run, parameters, law, identity["seed"], reference)
-    record = fly_record(run, law, parameters, flown)
+    record = fly_record(run, law, parameters, flown, final_energy(scenario))
     if write:
         stem = out / "replay" / f"run{run:05d}-{law}"
         records = {(flown.row["case"], law): flown.record}
@@ -515,8 +517,14 @@ def q_history_kpa(histories, final_energy):
     return np.where(at <= energy[-1] + 1e-12, np.interp(at, energy, q), np.nan)
 
 
-def fly_record(run, law, parameters, flown):
-    """A flown case as a campaign record (the keys of ``runs.parquet``, and its q history)."""
+def final_energy(scenario):
+    """The scenario's E_f (normalised): its target's altitude and speed fix it."""
+    return float(energy_of_si(scenario.target.altitude_m, scenario.target.velocity_mps))
+
+
+def fly_record(run, law, parameters, flown, ef):
+    """A flown case as a campaign record (the keys of ``runs.parquet``, and its q history against
+    the energy span to ``ef``, the scenario's E_f: :func:`final_energy`)."""
     row = flown.row
     record = {"run": run, "law": law, **parameters}
     record.update(
@@ -524,6 +532,6 @@ def fly_record(run, law, parameters, flown):
     )
     record["wall_s"] = sum(row["wall_time_s"].values())
     record.update({f"cycles_{s}": row[f"cycles_{s}"] for s in STATUSES})
-    final = float(flown.record["energy"][-1]) if row["reached_final_energy"] else np.inf
-    record["q_history_kpa"] = [None if np.isnan(v) else float(v) for v in q_history_kpa(flown.record, final)]
+    history = q_history_kpa(flown.record, ef)
+    record["q_history_kpa"] = [None if np.isnan(v) else float(v) for v in history]
     return record

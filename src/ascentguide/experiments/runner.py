@@ -24,9 +24,7 @@ def run_on_dask(jobs, done, workers=2, scheduler=None, verbose=False):
     jobs itself. Dask's logs are silenced while the jobs run unless
     ``verbose`` (their levels are restored after); a job's exception is raised here.
     """
-    with contextlib.ExitStack() as stack:
-        if not verbose:
-            stack.enter_context(_quiet(DASK_LOGGERS))
+    with contextlib.nullcontext() if verbose else _quiet(DASK_LOGGERS):
         return _run(jobs, done, workers, scheduler, verbose)
 
 

@@ -194,8 +194,11 @@ class EnergyDomainNLP:
         self.path, self.x_end = path, x_end
         self.g = ca.vertcat(hs.defects, problem.w(x_end), ca.vec(path))
         n_def, n_w = hs.defects.numel(), 2
-        self.lbg = np.concatenate([np.zeros(n_def + n_w), np.tile([-np.inf, MIN_ENERGY_RATE], path.shape[1])])
-        self.ubg = np.concatenate([np.zeros(n_def + n_w), np.tile([0.0, np.inf], path.shape[1])])
+        #: the path constraints' bounds: q at most q_max, the energy rate at least its floor
+        self.path_lbg = np.tile([-np.inf, MIN_ENERGY_RATE], path.shape[1])
+        self.path_ubg = np.tile([0.0, np.inf], path.shape[1])
+        self.lbg = np.concatenate([np.zeros(n_def + n_w), self.path_lbg])
+        self.ubg = np.concatenate([np.zeros(n_def + n_w), self.path_ubg])
         self.x = ca.vertcat(ca.vec(hs.z), ca.vec(hs.w), ca.vec(hs.zm), ca.vec(hs.wm))
 
     def solver(self, options):
@@ -216,6 +219,16 @@ class EnergyDomainNLP:
         f = self.hs.cost + rho * ca.sumsqr(self.x - x_ref)
         nlp = {"x": self.x, "f": f, "g": self.g, "p": ca.vertcat(self.hs.theta, rho, x_ref)}
         return ca.nlpsol("energy_domain_proximal", "ipopt", nlp, options)
+
+    def grid(self):
+        """The NLP's energies: interval ends and midpoints, uniform on [E0, E_f]."""
+        problem = self.problem
+        return problem.e0 + (problem.ef - problem.e0) * np.linspace(0, 1, 2 * self.n + 1)
+
+    def pack(self, state, control):
+        """The decision vector of normalised states (4, 2n + 1) and controls (2, 2n + 1) on :meth:`grid`."""
+        zg, wg = (state - X_OFFSET[:, None]) / X_SCALE[:, None], control / U_SCALE[:, None]
+        return self.hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2])
 
     def bounds(self, z0):
         """Variable bounds with the initial scaled state ``z0`` fixed."""
@@ -370,13 +383,12 @@ def _energy_domain_on_mesh(problem, n, guess, weights, print_level=0, **settings
     nlp = EnergyDomainNLP(problem, n)
     hs = nlp.hs
     lbx, ubx = nlp.bounds((problem.x0 - X_OFFSET) / X_SCALE)
-    grid_e = e0 + d_e * np.linspace(0, 1, 2 * n + 1)
+    grid_e = nlp.grid()
     if guess is None:
         _, xg, ug = _cold_start(problem, n)
     else:
         xg, ug = guess.state_at(grid_e).T, guess.control_at(grid_e).T
-    zg, wg = (xg - X_OFFSET[:, None]) / X_SCALE[:, None], ug / U_SCALE[:, None]
-    x = hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2])
+    x = nlp.pack(xg, ug)
 
     # A warm start keeps its active bounds only with a small initial barrier; after the first
     # solve, the duals are warm too. One solver per kind, built once.

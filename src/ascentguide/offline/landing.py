@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from ..model.constants import EARTH_RADIUS_M
-from ..model.problem import MIN_ENERGY_RATE, U_SCALE, X_OFFSET, X_SCALE
+from ..model.problem import X_OFFSET, X_SCALE
 from .collocation import WARM_START_OPTIONS, EnergyDomainNLP, ipopt_options
 
 #: the miss's scales: the end game's, the requirements' order of magnitude (m, deg)
@@ -84,24 +84,21 @@ def best_landing(problem, intervals, guess, scale=SCALE, fuel_weight=FUEL_WEIGHT
     Landing
     """
     nlp = EnergyDomainNLP(problem, intervals)
-    hs, n = nlp.hs, intervals
+    hs = nlp.hs
     w = problem.w(nlp.x_end)
     miss_m = w[0] * X_SCALE[0] * EARTH_RADIUS_M
     miss_deg = w[1] * X_SCALE[2] * 180.0 / np.pi
     cost = (miss_m / scale[0]) ** 2 + (miss_deg / scale[1]) ** 2 + fuel_weight * hs.cost
     g = ca.vertcat(hs.defects, ca.vec(nlp.path))
-    n_def = hs.defects.numel()
-    lbg = np.concatenate([np.zeros(n_def), np.tile([-np.inf, MIN_ENERGY_RATE], nlp.path.shape[1])])
-    ubg = np.concatenate([np.zeros(n_def), np.tile([0.0, np.inf], nlp.path.shape[1])])
+    lbg = np.concatenate([np.zeros(hs.defects.numel()), nlp.path_lbg])
+    ubg = np.concatenate([np.zeros(hs.defects.numel()), nlp.path_ubg])
     # warm from a trajectory that reaches E_f (a flight's own): the terminal conditions, moved into
     # the cost, no longer hold the iterates, and from a cold start IPOPT wanders
     options = ipopt_options(print_level, **settings, **WARM_START_OPTIONS)
     solver = ca.nlpsol("best_landing", "ipopt", {"x": nlp.x, "f": cost, "g": g, "p": hs.theta}, options)
     lbx, ubx = nlp.bounds((problem.x0 - X_OFFSET) / X_SCALE)
-    grid_e = problem.e0 + (problem.ef - problem.e0) * np.linspace(0, 1, 2 * n + 1)
-    zg = (guess.state_at(grid_e).T - X_OFFSET[:, None]) / X_SCALE[:, None]
-    wg = guess.control_at(grid_e).T / U_SCALE[:, None]
-    x0 = np.clip(hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2]), lbx, ubx)
+    grid_e = nlp.grid()
+    x0 = np.clip(nlp.pack(guess.state_at(grid_e).T, guess.control_at(grid_e).T), lbx, ubx)
     sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=problem.ef - problem.e0)
     stats = solver.stats()
     misses = ca.Function("misses", [nlp.x], [miss_m, miss_deg])(sol["x"])

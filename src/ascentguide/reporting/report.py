@@ -100,7 +100,7 @@ def _table(name, header, rows):
     return f'<table id="{name}"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
 
 
-def _figures(value, digits):
+def _number(value, digits):
     return "nan" if value is None or not np.isfinite(value) else f"{value:.{digits}f}"
 
 
@@ -132,7 +132,7 @@ def _summary_table(summary):
                 str(e["excused"]),
                 f"{e['success_lower_bound']:.4f}",
             ]
-            + [_figures(v, d) for v, d in zip(bounds, (1, 3, 3, 2))]
+            + [_number(v, d) for v, d in zip(bounds, (1, 3, 3, 2))]
         )
     return _table("summary", header, rows)
 
@@ -154,10 +154,10 @@ def _worst_table(out, table, requirements, command):
                     f"<code>{html.escape(str(r['law']))}</code>",
                     str(int(r["run"])),
                     outcome if r["outcome"] == "pass" else f'<span class="fail">{outcome}</span>',
-                    _figures(r["dr_f_m"], 1),
-                    _figures(r["dv_f_mps"], 3),
-                    _figures(r["dgamma_f_deg"], 3),
-                    _figures(r["q_max_pa"] / 1e3, 2),
+                    _number(r["dr_f_m"], 1),
+                    _number(r["dv_f_mps"], 3),
+                    _number(r["dgamma_f_deg"], 3),
+                    _number(r["q_max_pa"] / 1e3, 2),
                     f"<code>{html.escape(replay)}</code>",
                 ]
             )

@@ -140,39 +140,75 @@ def free_port():
         return s.getsockname()[1]
 
 
-def test_a_real_scheduler_and_two_workers_give_the_local_records(local, tmp_path):
+@pytest.fixture
+def scheduler():
+    """A running ``dask scheduler`` with two one-thread ``dask worker`` processes (no nanny, so
+    killing one loses it): ``(address, workers)``, torn down after the test."""
     dask = str(Path(sys.executable).parent / "dask")
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    scheduler = subprocess.Popen(
-        [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env=env,
-    )
-    workers = [
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "env": env}
+    processes = [
         subprocess.Popen(
-            [dask, "worker", address, "--nthreads", "1", "--no-dashboard"],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            env=env,
+            [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], **quiet
         )
-        for _ in range(2)
     ]
+    worker = [dask, "worker", address, "--nthreads", "1", "--no-dashboard", "--no-nanny"]
+    workers = [subprocess.Popen(worker, **quiet) for _ in range(2)]
+    processes += workers
     try:
         from dask.distributed import Client
 
         with Client(address, timeout=60) as client:
             client.wait_for_workers(2, timeout=120)
-        out = tmp_path / "distributed"
-        run_campaign(load_scenario(), out, RUNS, seed=5, laws=LAWS, scheduler=address, show_progress=False)
+        yield address, workers
     finally:
-        for p in (*workers, scheduler):
+        for p in reversed(processes):  # the workers first, then their scheduler
             p.terminate()
-        for p in (*workers, scheduler):
-            p.wait(timeout=60)
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=30)
+
+
+def test_a_real_scheduler_and_two_workers_give_the_local_records(local, scheduler, tmp_path):
+    out = tmp_path / "distributed"
+    run_campaign(load_scenario(), out, RUNS, seed=5, laws=LAWS, scheduler=scheduler[0], show_progress=False)
     pd.testing.assert_frame_equal(comparable(pd.read_parquet(out / "runs.parquet")), comparable(local[2]))
+
+
+def test_a_lost_worker_recomputes_nothing_already_handed_over(scheduler, tmp_path):
+    """Issue 30: losing a worker made the scheduler fly again records already on disk. Each job
+    logs its index and process when it finishes; the worker that finished the third job is
+    killed as that result is handed over. Every job handed over before the kill ran exactly
+    once (a result still held by the client would be recomputed when its worker is lost)."""
+    from ascentguide.experiments.runner import run_on_dask
+
+    address, workers = scheduler
+    log = tmp_path / "log"
+
+    def job(k):
+        time.sleep(0.4)
+        with open(log, "a") as f:
+            f.write(f"{k} {os.getpid()}\n")
+        return k, os.getpid()
+
+    handed, before_kill = [], []
+
+    def done(_, result):
+        k, pid = result
+        handed.append(k)
+        if len(handed) == 3:
+            before_kill.extend(handed)
+            os.kill(pid, signal.SIGKILL)
+
+    run_on_dask([(job, (k,)) for k in range(12)], done, scheduler=address)
+    assert sorted(handed) == list(range(12))
+    assert [w.poll() for w in workers].count(-signal.SIGKILL) == 1  # one worker was lost
+    runs = [int(line.split()[0]) for line in log.read_text().splitlines()]
+    assert [runs.count(k) for k in before_kill] == [1, 1, 1]
 
 
 def test_hindsight_adds_the_gap(tmp_path):

@@ -188,7 +188,7 @@ def plot_campaign(out, table, laws, requirements, parameters, default_law):
     values = [landed[landed["law"] == law]["q_max_pa"] / 1e3 for law in laws]
     ax.hist(values, bins=30, label=list(laws), color=colours[: len(laws)], alpha=0.8)
     ax.axvline(requirements.q_max_pa / 1e3, color="k", lw=1, ls="--", label="requirement")
-    _save(fig, ax, out / "q_max.png", "q_max (kPa)", "flights")
+    _save(fig, ax, out / "q_max.png", "largest dynamic pressure (kPa)", "flights")
     key, label = ("gap", "gap to the hindsight optimum (%)") if "gap" in table else ("fuel_kg", "fuel (kg)")
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     for i, law in enumerate(laws):

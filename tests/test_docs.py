@@ -111,8 +111,9 @@ def test_the_docs_describe_what_is_and_name_no_commit():
     assert {k: v for k, v in hashes.items() if v} == {}
 
 
-def _readme_table2():
-    """The README's printed Table 2: its fuels ``{law column: [five cases]}``, the default law's gaps."""
+def _readme_table2(all_gaps=False):
+    """The README's printed Table 2: its fuels ``{law column: [five cases]}``, the default law's gaps
+    (every law's, by column, with ``all_gaps``)."""
     text = (ROOT / "README.md").read_text()
     start = text.index("case       dr_f m")
     rows = [line.split() for line in text[start:].splitlines()[1:6]]
@@ -120,7 +121,22 @@ def _readme_table2():
         name: [float(r[k]) for r in rows]
         for name, k in (("paper", 4), ("corr", 5), ("adapt", 6), ("track", 7))
     }
+    if all_gaps:
+        return {name: [float(r[k]) for r in rows] for name, k in zip(fuels, range(9, 13))}
     return fuels, [float(r[11]) for r in rows]
+
+
+def test_the_guidance_page_quotes_table2s_gaps():
+    gaps = _readme_table2(all_gaps=True)
+    page = (ROOT / "docs" / "guidance.md").read_text()
+    for name, law in (
+        ("paper", "`paper`"),
+        ("corr", "`correction`"),
+        ("adapt", "`correction-adaptive`"),
+        ("track", "`tracking`"),
+    ):
+        rows = [line for line in page.splitlines() if line.startswith(f"| {law} ") and " kPa |" in line]
+        assert len(rows) == 1 and f"| {min(gaps[name]):+.3f} to {max(gaps[name]):+.3f} % |" in rows[0], law
 
 
 def _one(values):
@@ -143,3 +159,46 @@ def test_the_readme_and_the_docs_quote_the_same_table2():
     assert f"by {', '.join(f'{v:.1f}' for v in saved[:-1])} and {saved[-1]:.1f} kg" in docs
     assert f"within {min(gaps):.3f} to {max(gaps):.3f} %" in docs
     assert f"({', '.join(f'{v:.1f}' for v in more[:-1])} and {more[-1]:.1f} kg)" in docs
+    assert f"within {max(gaps):.2f} % of the hindsight optimum" in readme
+
+
+#: numbers the README quotes that no page of docs/ states, each with the test that checks it
+README_ONLY = {
+    "1.8": "test_the_readme_and_the_docs_quote_the_same_table2 (from the README's Table 2)",
+    "20.2": "the same",
+    "0.14": "the same",
+    "0.059": "test_examples: the README example's printed output",
+    "0.117": "the same",
+}
+NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?![\w.])")
+
+
+def _numbers(text):
+    return {m.group().lstrip("+-") for m in NUMBER.finditer(text)}
+
+
+def test_every_number_the_readme_quotes_is_stated_in_the_docs():
+    # Issue 30: the README and the docs agree on every number both quote. Each figure of the
+    # README's prose (a decimal, or three digits or more; its code blocks are the generated Table 2
+    # and commands) must be stated in docs/, where its table names the command that made it, in
+    # the README's Table 2, or be checked by a test named in README_ONLY.
+    text = (ROOT / "README.md").read_text()
+    readme = re.sub(r"```.*?```", "", text, flags=re.S)
+    readme = readme.replace("casadi>=3.8,<3.9", "")  # the pin, not a figure
+    table2 = text[text.index("case       dr_f m") :].split("```")[0]  # generated, checked above
+    docs = " ".join(p.read_text() for p in (ROOT / "docs").glob("*.md")) + table2
+    quoted = {n for n in _numbers(readme) if "." in n or len(n) >= 3}
+    missing = quoted - _numbers(docs) - set(README_ONLY)
+    assert not missing, f"README numbers no page of docs/ states: {sorted(missing)}"
+    assert len(quoted) > 20  # the check reads the prose
+
+
+def test_the_readme_example_gap_is_its_fuel_against_table2s_hindsight():
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    fuel, gap = map(float, re.search(r"`fuel ([\d.]+) kg, \+([\d.]+) % above", readme).groups())
+    hindsight, quoted = map(float, re.search(r"finds ([\d.]+) kg, \+([\d.]+) %", readme).groups())
+    table = (ROOT / "README.md").read_text()
+    row = table[table.index("case1 ") :].split()[:11]
+    assert float(row[8]) == hindsight  # the hindsight column of Table 2's case 1
+    assert abs(100 * (fuel / hindsight - 1) - quoted) < 1e-3  # the fuels are printed to 0.01 kg
+    assert gap < quoted  # the example's own hindsight is searched from its one flight

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ascentguide.assemble import turbulence
-from ascentguide.model.turbulence import SCALE_LENGTH_M, SEVERITY, Turbulence, intensity_mps
+from ascentguide.model.turbulence import SCALE_LENGTH_M, SEVERITY, Turbulence, discretised, intensity_mps
 from ascentguide.scenario import ScenarioError, default_scenario_text, load_scenario, parse_scenario
 
 
@@ -36,6 +36,30 @@ def test_the_gust_has_drydens_correlation_function():
         measured = np.mean(w[: len(w) - lag] * w[lag:])
         dryden = sigma**2 * (1 - tau / (2 * T)) * np.exp(-tau / T)
         assert abs(measured - dryden) < 0.04 * sigma**2
+
+
+def test_the_closed_form_discretisation_is_van_loans():
+    # Independent result: Van Loan's matrix exponential of [[-A, B B'], [0, A']] h gives the exact
+    # transition exp(A h) and the noise covariance over the step (C. F. Van Loan, 1978), here with
+    # SciPy's expm, for T and h across four decades of h / T up to 1 (the plant's steps are T / 6
+    # or less). To 1e-10 relative (measured: 1.3e-14 at most): the closed form's incomplete gamma
+    # keeps short steps exact where 1 - e^(-b) (1 + b) would cancel. Longer steps are checked
+    # against the stationary covariance instead: Van Loan's product of e^(A h) and e^(-A h) blocks
+    # itself loses 1e-8 at h = 5 T.
+    from scipy.linalg import expm, solve_continuous_lyapunov
+
+    for T in (0.05, 0.27, 3.0):
+        a = 1.0 / T
+        A, B = np.array([[0.0, 1.0], [-(a**2), -2.0 * a]]), np.array([[0.0], [a**2]])
+        for h in T * np.array([1e-4, 1e-2, 0.2, 1.0]):
+            van_loan = expm(np.block([[-A, B @ B.T], [np.zeros((2, 2)), A.T]]) * h)
+            Ad, Qd = discretised(T, h)
+            np.testing.assert_allclose(Ad, van_loan[2:, 2:].T, rtol=1e-10, atol=1e-14)
+            np.testing.assert_allclose(Qd, van_loan[2:, 2:].T @ van_loan[:2, 2:], rtol=1e-10, atol=0)
+        stationary = solve_continuous_lyapunov(A, -B @ B.T)  # the long step's limit, diag(a/4, a^3/4)
+        np.testing.assert_allclose(discretised(T, 60 * T)[1], stationary, rtol=1e-10, atol=1e-12 * a**3)
+        C = np.array([1.0, np.sqrt(3.0) * T])
+        assert C @ stationary @ C == pytest.approx(a, rel=1e-12)
 
 
 def test_a_stream_is_continuous_across_calls_and_repeatable():

@@ -348,11 +348,12 @@ class _Arcs:
             ca.dyn_in(),
             ca.dyn_out(),
         )
-        # Evaluated by CasADi's virtual machine: compiled, they took 5 to 10 s each to build (with
-        # the Jacobian CVODES' set-up asks for) for a flight 1.5 times faster (0.19 s against 0.28 s
-        # of plant in a case-1 flight), and every schedule structure needs its own.
+        # Expanded to SX and evaluated by CasADi's virtual machine: the same operations, so the
+        # same bits, at two thirds of a drawn flight's CPU time of the MX graph (whose every node is
+        # a call). Compiled, they took 5 to 10 s each to build (with the Jacobian CVODES' set-up
+        # asks for), and every schedule structure needs its own.
         self.nx, self.rtol = nx, rtol
-        self._dae = {"time": time_dae, "energy": energy_dae}
+        self._dae = {"time": time_dae.expand(), "energy": energy_dae.expand()}
         self._integrators = {}
 
     def _integrator(self, kind, budget, samples=1):

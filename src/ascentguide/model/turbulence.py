@@ -16,9 +16,12 @@ The gust reaches the vehicle as a change of the aerodynamic angle of attack,
 ``w / V`` (the thrust stays on the body axis). At this vehicle's speeds a gust
 of metres per second is a few hundredths of a degree.
 
-The filter's two states are advanced exactly over each step (Van Loan's
-discretisation, :func:`scipy.linalg.expm`) with ``T`` at the step's speed, so
-the stream is the same for any step length in distribution.
+The filter's two states are advanced exactly over each step, with ``T`` at the
+step's speed, so the stream is the same for any step length in distribution:
+its double pole gives the transition matrix and the discrete noise's
+covariance in closed form (the latter through the regularised incomplete gamma
+function, exact for short steps too; the tests check both against Van Loan's
+matrix exponential).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import cholesky, expm, solve_continuous_lyapunov
+from scipy.special import gammainc
 
 FT = 0.3048  # m
 #: MIL-F-8785C's high-altitude scale length of the vertical gust (Dryden, above 2000 ft)
@@ -84,14 +87,31 @@ class Turbulence:
         return GustStream(self, np.random.default_rng(seed))
 
 
-def _filter(time_constant_s):
-    """``(A, B, C)`` of (1 + sqrt(3) T s) / (1 + T s)^2, and its states' stationary covariance under
-    unit white noise."""
-    T = time_constant_s
-    A = np.array([[0.0, 1.0], [-1.0 / T**2, -2.0 / T]])
-    B = np.array([[0.0], [1.0 / T**2]])
-    C = np.array([[1.0, np.sqrt(3.0) * T]])
-    return A, B, C, solve_continuous_lyapunov(A, -B @ B.T)
+def discretised(time_constant_s, dt_s):
+    """``(Ad, Qd)``: the filter's states (unit white noise in) advanced exactly over ``dt_s``.
+
+    The filter x' = A x + B n, A = [[0, 1], [-a^2, -2a]], B = [0, a^2], a = 1 / T, has a double
+    pole at -a: exp(A h) = e^(-a h) [[1 + a h, h], [-a^2 h, 1 - a h]], and the noise's covariance
+    over the step is a^4 times the integrals I_k = int_0^h s^k e^(-2 a s) ds of its entries,
+    I_k = k! P(k + 1, 2 a h) / (2 a)^(k + 1) (P the regularised lower incomplete gamma function).
+    The output is C x, C = [1, sqrt(3) T], with stationary variance C P C' = a.
+    """
+    a, h = 1.0 / time_constant_s, float(dt_s)
+    decay = np.exp(-a * h)
+    Ad = decay * np.array([[1.0 + a * h, h], [-(a**2) * h, 1.0 - a * h]])
+    i0, i1, i2 = (
+        gammainc([1.0, 2.0, 3.0], 2.0 * a * h) * np.array([1.0, 1.0, 2.0]) / (2.0 * a) ** np.arange(1, 4)
+    )
+    q12 = i1 - a * i2
+    Qd = a**4 * np.array([[i2, q12], [q12, i0 - 2.0 * a * i1 + a**2 * i2]])
+    return Ad, Qd
+
+
+def _cholesky(m):
+    """The lower Cholesky factor of a 2 x 2 positive-definite matrix."""
+    l11 = np.sqrt(m[0, 0])
+    l21 = m[1, 0] / l11
+    return np.array([[l11, 0.0], [l21, np.sqrt(max(m[1, 1] - l21**2, 0.0))]])
 
 
 class GustStream:
@@ -107,20 +127,19 @@ class GustStream:
         ``altitude_m`` and ``speed_mps`` set the intensity and T = L_w / V for these steps.
         """
         T = self.turbulence.scale_length_m / max(float(speed_mps), 1.0)
-        A, B, C, P = _filter(T)
-        gain = self.turbulence.sigma_mps(altitude_m) / np.sqrt((C @ P @ C.T).item())
-        if self._state is None:  # start stationary
-            self._state = cholesky(P, lower=True) @ self.rng.standard_normal(2)
-        n = len(A)
-        van_loan = expm(np.block([[-A, B @ B.T], [np.zeros((n, n)), A.T]]) * dt_s)
-        Ad = van_loan[n:, n:].T
-        Qd = Ad @ van_loan[:n, n:]
-        L = cholesky(0.5 * (Qd + Qd.T), lower=True)
+        a = 1.0 / T
+        gain = self.turbulence.sigma_mps(altitude_m) / np.sqrt(a)  # C P C' = a
+        if self._state is None:  # start stationary: P = diag(a / 4, a^3 / 4)
+            self._state = np.sqrt([a / 4, a**3 / 4]) * self.rng.standard_normal(2)
+        Ad, Qd = discretised(T, dt_s)
+        L = _cholesky(Qd)
+        c = np.array([1.0, np.sqrt(3.0) * T])
+        noise = self.rng.standard_normal((count, 2)) @ L.T  # the same draws as one pair a step
         out = np.empty(count + 1)
         x = self._state
-        out[0] = (C @ x).item()
+        out[0] = c @ x
         for k in range(count):
-            x = Ad @ x + L @ self.rng.standard_normal(n)
-            out[k + 1] = (C @ x).item()
+            x = Ad @ x + noise[k]
+            out[k + 1] = c @ x
         self._state = x
         return gain * out

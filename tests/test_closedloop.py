@@ -78,6 +78,25 @@ def test_tracking_reaches_the_target_on_a_nominal_flight(setup):
     assert 0 < flight.fuel_kg / reference.fuel_kg - 1 < 2e-4
 
 
+def test_tracking_gains_are_built_once_a_reference_and_options(setup, monkeypatch):
+    # A campaign builds a tracking law a flight on one reference: its gain table (0.6 s of
+    # Riccati integration) is kept by problem, reference and options. Kept, it is the table a
+    # fresh build gives to the bit; other weights or another reference get their own.
+    from ascentguide.guidance import tracking
+    from ascentguide.guidance.tracking import TrackingOptions
+
+    _, nominal, reference = setup
+    monkeypatch.setattr(tracking, "_GAINS", {})
+    first, second = TrackingGuidance(nominal, reference), TrackingGuidance(nominal, reference)
+    assert second.gains is first.gains and len(tracking._GAINS) == 1
+    monkeypatch.setattr(tracking, "_GAINS", {})
+    np.testing.assert_array_equal(TrackingGuidance(nominal, reference).gains, first.gains)
+    other = TrackingGuidance(nominal, reference, TrackingOptions(state=(10.0, 0.01)))
+    assert not np.allclose(other.gains, first.gains) and len(tracking._GAINS) == 2
+    shifted = dataclasses.replace(reference, state=reference.state * (1 + 1e-9))
+    assert TrackingGuidance(nominal, shifted).gains is not first.gains and len(tracking._GAINS) == 3
+
+
 @pytest.mark.slow
 def test_correction_guidance_closed_loop_case4(setup):
     # Case 4 (CL -10 %, CD +10 %, +1000 m), one-cycle latency, 0.3 s cycle.

@@ -32,6 +32,7 @@ bound the law has no authority left to pull the path down.
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass
 
@@ -88,6 +89,22 @@ class TrackingGuidance(FixedModel):
         self.reference = reference
         self.options = options or TrackingOptions()
         self.span = problem.ef - problem.e0
+        key = _gains_key(problem, reference, self.options, gain_points)
+        if key is None or key not in _GAINS:
+            self._linearise(gain_points)
+            built = (self.s, self._A, self._B, self._riccati())
+            if key is None:
+                self.s, self._A, self._B, self.gains = built
+            else:
+                _GAINS[key] = built
+        if key is not None:
+            self.s, self._A, self._B, self.gains = _GAINS[key]
+        end = reference.time_s[-1] - self.options.gain_hold_s
+        self.hold_s = np.interp(end, reference.time_s, reference.energy) / self.span
+
+    def _linearise(self, gain_points):
+        """The R and gamma error dynamics along the reference, on the gain grid ``self.s``."""
+        problem, reference = self.problem, self.reference
         z, w = ca.SX.sym("z", 4), ca.SX.sym("w", 2)
         x, u = X_OFFSET + X_SCALE * z, U_SCALE * w
         rhs = self.span * problem.f(x, u, problem.dispersion) / X_SCALE
@@ -104,9 +121,6 @@ class TrackingGuidance(FixedModel):
         c = -X_SCALE[0] / (X_SCALE[1] * x_ref[:, 1] * x_ref[:, 0] ** 2)
         self._A = np.stack([A[:, rows, 0] + A[:, rows, 1] * c[:, None], A[:, rows, 2]], axis=-1)
         self._B = B.reshape(4, gain_points)[rows].T[:, :, None]  # (n, 2, 1)
-        self.gains = self._riccati()
-        end = reference.time_s[-1] - self.options.gain_hold_s
-        self.hold_s = np.interp(end, reference.time_s, reference.energy) / self.span
 
     def _riccati(self):
         """K(s) on the gain grid, from dP/ds = -(A'P + PA - PBR^-1B'P + Q)."""
@@ -156,3 +170,19 @@ class TrackingGuidance(FixedModel):
             time_s={"total": time.perf_counter() - t0},
         )
         return GuidanceResult(command=command_schedule(ref, control), status=status)
+
+
+#: the gain tables built in this process, by problem, reference and options: a campaign builds a
+#: tracking law for every flight, on the same reference (0.6 s of Riccati integration each)
+_GAINS = {}
+
+
+def _gains_key(problem, reference, options, gain_points):
+    """What the gains depend on, hashable; None where the problem has no signature."""
+    signature = problem.signature()
+    if signature is None:
+        return None
+    digest = hashlib.sha256()
+    for values in (reference.energy, reference.state, reference.control, reference.time_s):
+        digest.update(np.ascontiguousarray(values, float).tobytes())
+    return (signature, tuple(map(float, problem.dispersion)), digest.hexdigest(), repr(options), gain_points)

@@ -228,7 +228,8 @@ class FastCall:
             buffer.set_arg(i, memoryview(a))
         for i, r in enumerate(outs):
             buffer.set_res(i, memoryview(r))
-        self._local.state = (args, outs, buffer, evaluate)  # the buffer must outlive its evaluator
+        shapes = [f.size_out(i) for i in range(f.n_out())]
+        self._local.state = (args, outs, buffer, evaluate, shapes)  # the buffer outlives its evaluator
         return self._local.state
 
     def __call__(self, *args):
@@ -247,8 +248,7 @@ class FastCall:
         state[3]()
         if state[2].ret():
             raise RuntimeError(f"{self._function.name()} returned {state[2].ret()}")
-        f = self._function
-        return [r.reshape(f.size_out(i), order="F").copy() for i, r in enumerate(state[1])]
+        return [r.reshape(shape, order="F").copy() for r, shape in zip(state[1], state[4])]
 
 
 class Dynamics:

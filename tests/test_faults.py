@@ -161,3 +161,41 @@ def test_the_best_landing_after_a_late_thrust_loss_bounds_the_laws_miss(base):
     early = fly_loss(60.0)
     assert best_landing_after(scenario, "case1", early.record, 60.0, p).weighted_miss == 0.0
     assert early.outcome == "pass"
+
+
+def test_a_stall_mid_climb_is_recovered_by_steering_and_handed_back(base, monkeypatch):
+    # Constructed from the 2302-run campaign's two gross misses (seed 7001, runs 686 and 1047):
+    # there the plan pulled alpha up mid-climb until the energy stopped rising. Here the law's
+    # command is replaced by alpha 8.6 deg at full throttle from 60 to 63 s of case 1. The
+    # recovery engages 3 s after the energy stops rising; far from the end the safe law steers
+    # the path back while the law keeps planning, and hands back once the energy rises and the
+    # law's steps are accepted again. Measured: it lands (0.07 m, 0.000 deg). Flown as before
+    # (alpha on its bound at full throttle until the end game), the same stall is a ballistic arc
+    # that reaches E_f 10.4 km low: asserted below as more than 5 km.
+    import dataclasses
+
+    from ascentguide import closedloop
+    from ascentguide.guidance.correction import CorrectionGuidance
+    from ascentguide.model.schedule import Schedule
+
+    step = CorrectionGuidance.step
+
+    def stuck(self, x, time_s=None):
+        result = step(self, x, time_s)
+        if time_s is not None and 60.0 <= time_s < 63.0:
+            pr = self.problem
+            pull_up = Schedule.constant_command((np.radians(8.6), 1.0), pr.u_lower, pr.u_upper)
+            result = dataclasses.replace(result, schedule=pull_up)
+        return result
+
+    monkeypatch.setattr(CorrectionGuidance, "step", stuck)
+    scenario, reference = base
+    flown = fly_case(scenario, "case1", assemble.DEFAULT, reference)
+    messages = [(c["t_s"], c.get("message")) for c in flown.flight.cycles]
+    engaged = [t for t, m in messages if m == "energy recovery"]
+    handed = [t for t, m in messages if m == "energy recovered"]
+    assert len(engaged) == 1 and 60.0 < engaged[0] < 64.0 and len(handed) == 1 and handed[0] > engaged[0]
+    assert flown.outcome == "pass"
+    monkeypatch.setattr(closedloop._Guided, "recovery", lambda self, *_: self.recovery_command())
+    ballistic = fly_case(scenario, "case1", assemble.DEFAULT, reference)
+    assert ballistic.terminal_errors["dr_f_m"] < -5000.0

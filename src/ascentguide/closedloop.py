@@ -153,9 +153,14 @@ class FlightOptions:
         ``docs/robustness.md``), and good cycles of the primary law after which
         it flies again.
     recovery_after_s : float
-        If the navigated energy has not risen for this long, fly alpha on its
-        lower bound at full throttle (the energy recovery), until the end game
-        takes over or E_f.
+        If the navigated energy has not risen for this long, regain energy (the
+        energy recovery): with more than ``end_game_time_to_go_s`` left, the
+        safe law steers back to the reference; nearer the end, alpha on its
+        lower bound at full throttle, until the end game takes over or E_f.
+    recovery_handbacks : int
+        How many times a flight's recovery flown by the safe law hands back to
+        the law once the navigated energy has risen for ``recovery_after_s``
+        (0: it flies to the end game).
     innovation_probability : float
         The navigation gate: a state whose altitude, speed and flight path
         depart from the model's one-cycle prediction beyond the chi-square
@@ -206,6 +211,7 @@ class FlightOptions:
     fallback_after_cycles: int = 0
     recover_after_cycles: int = 3
     recovery_after_s: float = 3.0
+    recovery_handbacks: int = 1
     end_game_time_to_go_s: float = 0.0
     end_game_backstop_s: float = 10.0
     end_game_freeze_s: float = 0.6
@@ -426,12 +432,16 @@ class _Flying:
         if loop.recovering and loop.terminal_due(x):  # the end game takes over from the recovery
             loop.recovering, loop.in_end_game, self.frozen = False, True, False
             loop.energies = []  # the stall is over: judge the end game's energy afresh
+        elif loop.recovering and loop.recovered(t):  # the energy rises again: the law flies again
+            loop.recovering, self.frozen, loop.energies = False, False, []
+            self.cycles.append({"t_s": t, "energy": e_now, "wall_ms": 0.0, "message": "energy recovered"})
+            _mark(self.cycles[-1], CycleStatus.FALLBACK)
         if loop.recovering or loop.stalling(x, t, self.measure, self.frozen):
-            # The navigated energy has not risen for recovery_after_s: whatever the plan, fly the
-            # command that gains energy fastest (alpha on its lower bound, full throttle) to E_f.
-            self.active, self.frozen = loop.recovery_command(), True
+            # The navigated energy has not risen for recovery_after_s: whatever the plan, regain
+            # energy (the safe law far from the end, else the fastest climb in energy) to E_f.
+            self.active, self.frozen = loop.recovery(x, t, self.measure, self.active), True
             if not loop.recovering:
-                loop.recovering = True
+                loop.recovering, loop.energies, loop.recovery_good = True, [], 0  # judged afresh
                 self.cycles.append({"t_s": t, "energy": e_now, "wall_ms": 0.0, "message": "energy recovery"})
                 _mark(self.cycles[-1], CycleStatus.FALLBACK)
             return None
@@ -486,6 +496,9 @@ class _Guided:
         self.in_fallback = False
         self.energies = []  # (time, navigated energy) of the last valid navigation states
         self.recovering = False
+        self.recovery_steers = False  # the recovery is the safe law's (far from the end)
+        self.handbacks = 0  # recoveries handed back to the law
+        self.recovery_good = 0  # the law's accepted steps in a row while the recovery flies
         self.air_data = None  # true state -> measured q (Pa), when the vehicle has air data
         self.air_data_std = 0.0  # its relative noise
         self.air_data_altitude_std_m = (0.0, 0.0)  # the navigated altitude's white and Gauss-Markov
@@ -525,15 +538,34 @@ class _Guided:
             nav = measure(x, t)
             if not navigation_invalid(nav, None, 0.0):
                 self.energies.append((t, energy_of_si(nav[0], nav[1])))
+        slope = self._energy_slope(t)
+        return slope is not None and slope <= 0.0
+
+    def recovered(self, t):
+        """True when a recovery flown by the safe law may hand back to the law: the navigated energy
+        has risen over the last ``recovery_after_s`` and the law's last ``recover_after_cycles``
+        steps were accepted, at most ``recovery_handbacks`` times a flight."""
+        if not self.recovery_steers or self.handbacks >= self.o.recovery_handbacks:
+            return False
+        if self.recovery_good < self.o.recover_after_cycles:
+            return False
+        slope = self._energy_slope(t)
+        if slope is None or slope <= 0.0:
+            return False
+        self.handbacks += 1
+        return True
+
+    def _energy_slope(self, t):
+        """The sign of the least-squares slope of the valid navigated energies over the last
+        ``recovery_after_s`` (their centred times' dot product with them); None with too few."""
         window = [
             (ti, e) for ti, e in self.energies if ti >= t - self.o.recovery_after_s - self.o.cycle_s - 1e-9
         ]
         self.energies = window
         if len(window) < 3 or window[-1][0] - window[0][0] < self.o.recovery_after_s - 1e-9:
-            return False
+            return None
         times, values = np.array(window).T
-        centred = times - times.mean()  # the least-squares slope has the sign of this sum
-        return float(centred @ (values - values.mean())) <= 0.0
+        return float((times - times.mean()) @ (values - values.mean()))
 
     def time_to_go(self, x, active):
         """The model's time to go (s) from the true state ``x`` under the command in force."""
@@ -551,6 +583,31 @@ class _Guided:
             return False
         backstop = min(self.o.end_game_backstop_s, self.o.end_game_time_to_go_s)
         return self.time_to_go(x, self.recovery_command()) < backstop
+
+    def recovery(self, x, t, measure, active):
+        """The energy recovery's command this cycle.
+
+        With more than the end game's window left under the fastest climb, the safe law (tracking
+        the reference) steers the path back to it: alpha on its lower bound from mid-climb is a
+        ballistic arc that ends kilometres low. Nearer the end, or without a safe law, the fastest
+        climb in energy, :meth:`recovery_command`. A rejected navigation state keeps ``active``.
+        """
+        far = self.time_to_go(x, self.recovery_command()) > self.o.end_game_time_to_go_s
+        self.recovery_steers = far and self.fallback is not None
+        if not self.recovery_steers:
+            return self.recovery_command()
+        nav = measure(x, t)
+        if navigation_invalid(nav, None, 0.0):
+            return active
+        self.energies.append((t, energy_of_si(nav[0], nav[1])))
+        if not hasattr(self.fallback, "step"):  # a factory: the safe law is built when first needed
+            self.fallback = self.fallback()
+        try:  # the law keeps planning from the navigated states, to fly again once it converges
+            status = self.law.step(nav, t).health.status
+        except Exception:  # a guidance exception: not a good cycle
+            status = CycleStatus.FALLBACK
+        self.recovery_good = self.recovery_good + 1 if status == CycleStatus.OK else 0
+        return bounded(self.fallback.step(nav, t), self.model.u_lower, self.model.u_upper)
 
     def recovery_command(self):
         """u(E) of the energy recovery: alpha on its lower bound, full throttle."""

@@ -63,3 +63,25 @@ def test_dask_is_quiet_only_while_the_jobs_run():
     assert loggers[0].level == logging.WARNING
     for logger, level in zip(loggers, before):
         logger.setLevel(level)
+
+
+@pytest.mark.parametrize(("flags", "shown"), [(["--json"], True), (["--json", "-q"], False), ([], True)])
+def test_a_campaign_shows_its_progress_on_stderr_with_json_too(flags, shown, tmp_path, monkeypatch, capsys):
+    # --json keeps stdout for the summary; the progress goes to stderr (a nohup log) unless -q
+    import json
+
+    from ascentguide import cli
+    from ascentguide.experiments import campaign
+
+    seen = {}
+
+    def fake(*args, show_progress, verbose):
+        seen["show_progress"] = show_progress
+        return {"wall_time_s": 0.0}
+
+    monkeypatch.setattr(campaign, "run_campaign", fake)
+    monkeypatch.setattr(cli, "format_campaign", lambda summary: "table")
+    assert cli.main(["montecarlo", "--out", str(tmp_path / "c"), *flags]) == 0
+    assert seen["show_progress"] is shown
+    if "--json" in flags:
+        assert json.loads(capsys.readouterr().out) == {"wall_time_s": 0.0}

@@ -165,7 +165,7 @@ def _cmd_reproduce(args, scenario):
         args.out,
         laws=args.laws or LAWS,
         fresh=args.fresh,
-        show_progress=not (args.json or args.quiet),
+        show_progress=not args.quiet,  # on stderr: --json keeps stdout for the JSON
         workers=args.workers,
         verbose=args.verbose,
     )
@@ -247,7 +247,7 @@ def _cmd_montecarlo(args, scenario):
         args.hindsight,
         args.workers,
         args.scheduler,
-        show_progress=not (args.json or args.quiet),
+        show_progress=not args.quiet,  # on stderr: --json keeps stdout for the JSON
         verbose=args.verbose,
     )
     _emit(

@@ -582,7 +582,11 @@ class _Guided:
         if self.end_game is None:
             return False
         backstop = min(self.o.end_game_backstop_s, self.o.end_game_time_to_go_s)
-        return self.time_to_go(x, self.recovery_command()) < backstop
+        return self.shortest_time_to_go(x) < backstop
+
+    def shortest_time_to_go(self, x):
+        """The model's time to go (s) from ``x`` under the fastest climb in energy."""
+        return self.time_to_go(x, self.recovery_command())
 
     def recovery(self, x, t, measure, active):
         """The energy recovery's command this cycle.
@@ -592,7 +596,7 @@ class _Guided:
         ballistic arc that ends kilometres low. Nearer the end, or without a safe law, the fastest
         climb in energy, :meth:`recovery_command`. A rejected navigation state keeps ``active``.
         """
-        far = self.time_to_go(x, self.recovery_command()) > self.o.end_game_time_to_go_s
+        far = self.shortest_time_to_go(x) > self.o.end_game_time_to_go_s
         self.recovery_steers = far and self.fallback is not None
         if not self.recovery_steers:
             return self.recovery_command()

@@ -90,15 +90,13 @@ class TrackingGuidance(FixedModel):
         self.options = options or TrackingOptions()
         self.span = problem.ef - problem.e0
         key = _gains_key(problem, reference, self.options, gain_points)
-        if key is None or key not in _GAINS:
+        built = _GAINS.get(key) if key is not None else None
+        if built is None:
             self._linearise(gain_points)
             built = (self.s, self._A, self._B, self._riccati())
-            if key is None:
-                self.s, self._A, self._B, self.gains = built
-            else:
+            if key is not None:
                 _GAINS[key] = built
-        if key is not None:
-            self.s, self._A, self._B, self.gains = _GAINS[key]
+        self.s, self._A, self._B, self.gains = built
         end = reference.time_s[-1] - self.options.gain_hold_s
         self.hold_s = np.interp(end, reference.time_s, reference.energy) / self.span
 

@@ -63,21 +63,10 @@ def reproduce_case(
     rows, records, paths = [], {}, []
     for k, law_name in enumerate(laws):
         path = runs_dir / f"{case}-{law_name}.json"
-        if path.exists() and not fresh:
-            row, record = load_run(path)
-        else:
-            on_flight = None if progress is None else (lambda fraction, k=k: progress(k + fraction))
-            own = (
-                tracking_reference
-                if assemble.LAWS[law_name].tracks and tracking_reference is not None
-                else reference
-            )
-            flown = fly_case(scenario, case, law_name, own, on_flight)
-            row, record = flown.row, flown.record
-            row["hindsight_fuel_kg"] = provisional
-            save_run(path, row, record)  # saved at once; its optimum on equal terms follows
-        if progress is not None:
-            progress(k + 1)
+        own = reference
+        if assemble.LAWS[law_name].tracks and tracking_reference is not None:
+            own = tracking_reference
+        row, record = _flown_or_cached(scenario, case, law_name, own, path, fresh, provisional, progress, k)
         rows.append(row)
         paths.append(path)
         records[law_name] = record
@@ -97,6 +86,22 @@ def reproduce_case(
     return rows, records, hindsight
 
 
+def _flown_or_cached(scenario, case, law_name, reference, path, fresh, provisional, progress, k):
+    """``(row, record)`` of one flight of the case: from ``path`` where it was flown before (and not
+    ``fresh``), else flown and saved there at once (its optimum on equal terms follows)."""
+    if path.exists() and not fresh:
+        row, record = load_run(path)
+    else:
+        on_flight = None if progress is None else (lambda fraction: progress(k + fraction))
+        flown = fly_case(scenario, case, law_name, reference, on_flight)
+        row, record = flown.row, flown.record
+        row["hindsight_fuel_kg"] = provisional
+        save_run(path, row, record)
+    if progress is not None:
+        progress(k + 1)
+    return row, record
+
+
 def reproduce(
     scenario, out_dir="results", laws=LAWS, fresh=False, show_progress=True, workers=None, verbose=False
 ):
@@ -111,13 +116,16 @@ def reproduce(
         Registered laws' names.
     fresh : bool
         Solve the hindsight optima again instead of reading them from the on-disk cache.
-    show_progress : bool
-        A progress bar (on a terminal) or log lines.
     workers : int, optional
-        Processes of a local Dask cluster, one case each at a time (default: the machine's
-        cores, at most one per case); 1 runs in this process, with a progress bar per flight.
-    verbose : bool
-        Also Dask's logs.
+        Local Dask processes, a case each (default: the cores, at most one a case); 1: here.
+    show_progress, verbose : bool
+        Progress (a bar on a terminal, else log lines); Dask's logs too.
+
+    Returns
+    -------
+    dict
+        ``rows`` (a case and law each, with its ``outcome``), ``hindsight`` (per case),
+        ``default_law``, ``passed`` (every row), the nominal optimum's fuel, the wall time.
 
     Raises
     ------
@@ -133,39 +141,50 @@ def reproduce(
     >>> summary["passed"]
     True
 
-    Returns
-    -------
-    dict
-        ``rows`` (one per case and law, each with its ``outcome``),
-        ``hindsight`` (per case), ``default_law``, ``passed`` (every row
-        passed), the nominal off-line optimum and the wall time.
     """
+    _check(scenario, laws)
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    nominal, reference, tracking = _solutions(scenario, laws)
+    run = partial(
+        reproduce_case,
+        scenario,
+        laws=laws,
+        nominal_solution=nominal,
+        reference_solution=reference,
+        runs_dir=out / "runs" / fingerprint(scenario, laws),
+        fresh=fresh,
+        tracking_reference=None if tracking is None else tracking.trajectory,
+    )
+    cases = [c.name for c in scenario.cases]
+    per_case = _fly_cases(run, cases, laws, workers, show_progress, verbose)
+    result = _write_results(out, scenario, laws, cases, per_case, (nominal, reference, tracking))
+    result["wall_time_s"] = time.perf_counter() - t_start
+    return result
+
+
+def _check(scenario, laws):
+    """A one-line ScenarioError where there is nothing to fly or a law is not registered."""
     if not scenario.cases:
         raise ScenarioError(f"{scenario.source}: no [[cases]] to fly; reproduce needs at least one")
     unknown = [law for law in laws if law not in assemble.LAWS]
     if unknown:
         raise ScenarioError(f"unknown law {unknown[0]!r}; laws are " + ", ".join(assemble.LAWS))
-    t_start = time.perf_counter()
-    out = Path(out_dir)
-    nominal_solution = assemble.solve_offline(scenario)
-    reference_solution = assemble.solve_reference(scenario, nominal_solution)
-    tracking_solution = (
-        assemble.solve_tracking_reference(scenario, reference_solution)
-        if any(assemble.LAWS[law].tracks for law in laws)
-        else None
-    )
-    run = partial(
-        reproduce_case,
-        scenario,
-        laws=laws,
-        nominal_solution=nominal_solution,
-        reference_solution=reference_solution,
-        runs_dir=out / "runs" / fingerprint(scenario, laws),
-        fresh=fresh,
-        tracking_reference=None if tracking_solution is None else tracking_solution.trajectory,
-    )
-    cases = [c.name for c in scenario.cases]
-    per_case = _fly_cases(run, cases, laws, workers, show_progress, verbose)
+
+
+def _solutions(scenario, laws):
+    """The nominal off-line optimum, the reference the laws fly, and the tracking law's own (None
+    unless a tracking law flies)."""
+    nominal = assemble.solve_offline(scenario)
+    reference = assemble.solve_reference(scenario, nominal)
+    tracks = any(assemble.LAWS[law].tracks for law in laws)
+    return nominal, reference, assemble.solve_tracking_reference(scenario, reference) if tracks else None
+
+
+def _write_results(out, scenario, laws, cases, per_case, solutions):
+    """Table 2's result (the rows, the hindsight optima, the solutions' fuel, the requirements),
+    written with the histories and Figures 4 to 8 into ``out``; returned."""
+    nominal, reference, tracking = solutions
     rows = [row for case_rows, _, _ in per_case for row in case_rows]
     records = {(case, law): rec for case, (_, recs, _) in zip(cases, per_case) for law, rec in recs.items()}
     hindsight = {case: h for case, (_, _, h) in zip(cases, per_case)}
@@ -176,11 +195,9 @@ def reproduce(
         "hindsight": hindsight,
         "default_law": default,
         "passed": all(r["outcome"] == "pass" for r in rows),
-        "nominal_offline_fuel_kg": nominal_solution.fuel_kg,
-        "reference_fuel_kg": reference_solution.trajectory.fuel_kg,
-        "tracking_reference_fuel_kg": None
-        if tracking_solution is None
-        else tracking_solution.trajectory.fuel_kg,
+        "nominal_offline_fuel_kg": nominal.fuel_kg,
+        "reference_fuel_kg": reference.trajectory.fuel_kg,
+        "tracking_reference_fuel_kg": None if tracking is None else tracking.trajectory.fuel_kg,
         "q_limit_pa": scenario.constraints.q_max_pa,
         "requirements": scenario.requirements.model_dump(),
         "latency_cycles": scenario.guidance.latency_cycles,
@@ -193,7 +210,6 @@ def reproduce(
     plot_figures(
         out, records, rows, series, scenario.constraints.q_max_pa, default, scenario.requirements.q_max_pa
     )
-    result["wall_time_s"] = time.perf_counter() - t_start
     return result
 
 

@@ -70,7 +70,6 @@ def plot_figures(out, records, rows, hindsight, q_max_pa, default_law, q_require
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
 
     cases = list(dict.fromkeys(case for case, _ in records))
     laws = list(dict.fromkeys(law for _, law in records))
@@ -100,19 +99,8 @@ def plot_figures(out, records, rows, hindsight, q_max_pa, default_law, q_require
         ax.set_xlabel("time (s)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-        handles = [
-            Line2D([], [], color=colours[i % len(colours)], lw=2, label=c) for i, c in enumerate(cases)
-        ]
-        handles += [Line2D([], [], color="k", ls=style[law], label=law) for law in laws]
-        handles.append(Line2D([], [], color="k", lw=5, alpha=0.2, label="hindsight optimum"))
-        if any(v != "pass" for v in outcome.values()):
-            handles.append(
-                Line2D([], [], color="k", ls="", marker="x", mew=2, label="failed its requirements")
-            )
-        if key == "q_pa":
-            handles.append(Line2D([], [], color="k", lw=1, ls=(0, (5, 2, 1, 2)), label="q limit"))
-            if q_requirement_pa is not None:
-                handles.append(Line2D([], [], color="tab:red", lw=1, ls=":", label="q requirement"))
+        any_failed = any(v != "pass" for v in outcome.values())
+        handles = _figure_legend(cases, laws, colours, style, any_failed, key == "q_pa", q_requirement_pa)
         ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
         fig.tight_layout()
         fig.savefig(Path(out) / name, dpi=120)
@@ -130,6 +118,23 @@ def _save(fig, ax, path, xlabel, ylabel):
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def _figure_legend(cases, laws, colours, style, failed, q_figure, q_requirement_pa):
+    """A Figure 4-8 legend's handles: the cases' colours, the laws' styles, the hindsight band, the
+    failure marker where a flight failed, and on the q figure its limit and requirement lines."""
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=colours[i % len(colours)], lw=2, label=c) for i, c in enumerate(cases)]
+    handles += [Line2D([], [], color="k", ls=style[law], label=law) for law in laws]
+    handles.append(Line2D([], [], color="k", lw=5, alpha=0.2, label="hindsight optimum"))
+    if failed:
+        handles.append(Line2D([], [], color="k", ls="", marker="x", mew=2, label="failed its requirements"))
+    if q_figure:
+        handles.append(Line2D([], [], color="k", lw=1, ls=(0, (5, 2, 1, 2)), label="q limit"))
+        if q_requirement_pa is not None:
+            handles.append(Line2D([], [], color="tab:red", lw=1, ls=":", label="q requirement"))
+    return handles
 
 
 #: axis labels of the campaign figures, by column

@@ -569,14 +569,7 @@ class LinearTPBVP:
         Lam, zc = ca.MX.sym("Lam", nz, N + 1), ca.MX.sym("zc", nz)
         p, s, eta_prev = ca.MX.sym("p", self.np_), ca.MX.sym("s", N + 1), ca.MX.sym("eta_prev")
         T, shift = ca.MX.sym("tilt", nz + nw, 2 * N + 1), ca.MX.sym("shift", nz, N + 1)
-        linearise = self.linearise if mapper is plain_map else self._linearise_function(mapper)
-        # inlined: its output is then the step's own work, not copied out of a call
-        blocks, _ = linearise.call([Z, Wp, Lam, p, s, T], True, False)
-        A_seg, w_jac, b = self._assembly(mapper, blocks, Z, zc, s, shift)
-        if solver == "lu":
-            X = self._pieces_solve_function()(A_seg, w_jac, b)
-        else:
-            X = ca.solve(self._entries(A_seg, w_jac), b, solver)
+        blocks, X = self._solved(solver, mapper, Z, Wp, Lam, zc, p, s, T, shift)
         fault = ca.MX.sym("fault", 2) if faults else ca.MX.zeros(2)
         if faults:  # a forced singular system: what the LU gives for one, a NaN direction
             X = ca.if_else(fault[0], ca.MX(ca.DM.nan(*X.shape)), X)
@@ -590,12 +583,7 @@ class LinearTPBVP:
         penalty = cost + eta * violation
         delta_p = dcost - eta * violation
         descent = ca.logic_and(delta_p < 0, finite)
-        if mapper is plain_map:
-            merit, peak = self.merit, self.peak
-        else:
-            merit = self._merit_function(mapper)
-            peak = None if self.peak is None else self._peak_function(mapper)
-        search = self._line_search_function(options, merit, peak)
+        search = self._line_search_function(options, *self._merits(mapper))
         chosen = search(Z, Wp, dz, dw, zc, p, s, T, shift, eta, penalty, delta_p, descent)
         if faults:  # a forced failed line search: every trial rejected
             chosen = ca.if_else(ca.logic_and(fault[1], descent), ca.vertcat(0.0, penalty, 0.0), chosen)
@@ -614,6 +602,22 @@ class LinearTPBVP:
             names,
             ["Z_new", "Wp_new", "Lam_new", "stats"],
         )
+
+    def _solved(self, solver, mapper, Z, Wp, Lam, zc, p, s, T, shift):
+        """``(blocks, X)``: the step's linearisation (inlined, so its output is the step's own work,
+        not copied out of a call) and the linear TPBVP's solution by ``solver``."""
+        linearise = self.linearise if mapper is plain_map else self._linearise_function(mapper)
+        blocks, _ = linearise.call([Z, Wp, Lam, p, s, T], True, False)
+        A_seg, w_jac, b = self._assembly(mapper, blocks, Z, zc, s, shift)
+        if solver == "lu":
+            return blocks, self._pieces_solve_function()(A_seg, w_jac, b)
+        return blocks, ca.solve(self._entries(A_seg, w_jac), b, solver)
+
+    def _merits(self, mapper):
+        """``(merit, peak)``: the line search's merit and q-filter functions, mapped by ``mapper``."""
+        if mapper is plain_map:
+            return self.merit, self.peak
+        return self._merit_function(mapper), None if self.peak is None else self._peak_function(mapper)
 
     def _line_search_function(self, options, merit, peak):
         """The step's line search as a function of its own inputs (the direction among them).

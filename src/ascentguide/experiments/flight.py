@@ -119,6 +119,55 @@ class CaseFlight:
         return self.row["fuel_kg"]
 
 
+def _fly_law(scenario, spec, truth, model, reference, options, navigation, progress):
+    """The closed loop of ``spec``'s law (and its estimator) from ``reference``, with the scenario's
+    faults, plant and safe law (the tracking law, for a law that does not track itself)."""
+    noise = None if navigation is None else navigation.noise_std
+    guidance, estimator = assemble.make_law(spec, scenario, model, reference, navigation_std=noise)
+    fallback = None if spec.tracks else (lambda: assemble.safe_law(scenario, model, reference))
+    return fly(
+        truth,
+        model,
+        guidance,
+        reference,
+        options,
+        navigation=navigation,
+        estimator=estimator,
+        progress=progress,
+        faults=scenario.faults,
+        fallback=fallback,
+        actuators=assemble.actuators(scenario),
+        turbulence=assemble.turbulence(scenario),
+    )
+
+
+def _summary_row(case, name, truth, flight, record, recording_s):
+    """A flight's row: its terminal errors, fuel, q_max, control extremes, cycles by status and
+    wall times (the outcome is judged from it)."""
+    ms = flight.cycle_ms()
+    return {
+        "case": case or "nominal",
+        "guidance": name,
+        "law": name,
+        **flight.terminal_errors(truth),
+        "fuel_kg": flight.fuel_kg,
+        "q_max_pa": float(np.max(record["q_pa"])),
+        "alpha_min_deg": float(np.min(record["alpha_deg"])),
+        "alpha_max_deg": float(np.max(record["alpha_deg"])),
+        "throttle_min": float(np.min(record["throttle"])),
+        "throttle_max": float(np.max(record["throttle"])),
+        "final_time_s": float(flight.t_s[-1]),
+        "reached_final_energy": flight.reached_final_energy,
+        "failure": flight.failure,
+        "cycles": len(flight.cycles),
+        "failed_steps": sum(1 for c in flight.cycles if c.get("accepted", True) is False),
+        **{f"cycles_{s}": sum(1 for c in flight.cycles if c.get("status") == s) for s in STATUSES},
+        "cycle_ms_median": float(np.median(ms)) if len(ms) else 0.0,
+        "cycle_ms_max": float(np.max(ms)) if len(ms) else 0.0,
+        "wall_time_s": {**{k: float(v) for k, v in flight.wall_time_s.items()}, "recording": recording_s},
+    }
+
+
 def fly_case(
     scenario, case, law=assemble.DEFAULT, reference=None, progress=None, navigation=None, flight_options=None
 ):
@@ -164,48 +213,10 @@ def fly_case(
         reference = assemble.law_references(scenario, (law,))[law]
     model = assemble.problem(scenario)
     truth = assemble.problem(scenario, case)
-    noise = None if navigation is None else navigation.noise_std
-    guidance, estimator = assemble.make_law(spec, scenario, model, reference, navigation_std=noise)
     options = flight_options or assemble.flight_options(scenario, spec)
-    fallback = None if spec.tracks else (lambda: assemble.safe_law(scenario, model, reference))
-    flight = fly(
-        truth,
-        model,
-        guidance,
-        reference,
-        options,
-        navigation=navigation,
-        estimator=estimator,
-        progress=progress,
-        faults=scenario.faults,
-        fallback=fallback,
-        actuators=assemble.actuators(scenario),
-        turbulence=assemble.turbulence(scenario),
-    )
+    flight = _fly_law(scenario, spec, truth, model, reference, options, navigation, progress)
     t0 = time.perf_counter()
     record = flight_record(truth, flight)
-    recording_s = time.perf_counter() - t0
-    ms = flight.cycle_ms()
-    row = {
-        "case": case or "nominal",
-        "guidance": name,
-        "law": name,
-        **flight.terminal_errors(truth),
-        "fuel_kg": flight.fuel_kg,
-        "q_max_pa": float(np.max(record["q_pa"])),
-        "alpha_min_deg": float(np.min(record["alpha_deg"])),
-        "alpha_max_deg": float(np.max(record["alpha_deg"])),
-        "throttle_min": float(np.min(record["throttle"])),
-        "throttle_max": float(np.max(record["throttle"])),
-        "final_time_s": float(flight.t_s[-1]),
-        "reached_final_energy": flight.reached_final_energy,
-        "failure": flight.failure,
-        "cycles": len(flight.cycles),
-        "failed_steps": sum(1 for c in flight.cycles if c.get("accepted", True) is False),
-        **{f"cycles_{s}": sum(1 for c in flight.cycles if c.get("status") == s) for s in STATUSES},
-        "cycle_ms_median": float(np.median(ms)) if len(ms) else 0.0,
-        "cycle_ms_max": float(np.max(ms)) if len(ms) else 0.0,
-        "wall_time_s": {**{k: float(v) for k, v in flight.wall_time_s.items()}, "recording": recording_s},
-    }
+    row = _summary_row(case, name, truth, flight, record, time.perf_counter() - t0)
     row["outcome"], row["outcome_reason"] = outcome(row, scenario.requirements, model.u_lower, model.u_upper)
     return CaseFlight(flight=flight, row=row, record=record)

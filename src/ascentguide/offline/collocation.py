@@ -302,28 +302,40 @@ def solve_energy_domain(
         ``extra["attempts"]``: every solve made, seeds included.
     """
     settings = {"max_iterations": max_iterations, "tolerance": tolerance}
-    if guess is not None:
-        result = _energy_domain_on_mesh(problem, intervals, guess, (0.0,), print_level, **settings)
-        attempts = [_attempt("energy domain, warm from the guess", result)]
-        if fallback and not result.success:
-            result = _proximal_continuation(
-                problem, intervals, guess, "the guess", attempts, print_level, **settings
-            )
-    else:
-        result = _energy_domain_continuation(problem, intervals, print_level, **settings)
-        attempts = result.extra["attempts"]
+    result, attempts = _energy_domain_route(problem, intervals, guess, fallback, print_level, settings)
     spent = sum(a["solve_time_s"] for a in attempts)
-    if result.success or (guess is not None and not fallback):
-        result.solve_time_s, result.extra["attempts"] = spent, attempts
-        return result
-    cold = None  # the cold time-domain solve, refined for each mesh
+    if not (result.success or (guess is not None and not fallback)):
+        result, more_s = _time_domain_route(problem, intervals, attempts, print_level, settings)
+        spent += more_s
+    result.solve_time_s, result.extra["attempts"] = spent, attempts
+    return result
+
+
+def _energy_domain_route(problem, intervals, guess, fallback, print_level, settings):
+    """Steps 1 and 2 of :func:`solve_energy_domain`: ``(result, attempts)``, warm from ``guess``
+    (then proximal solves from it, with ``fallback``), or the energy domain's own cold start."""
+    if guess is None:
+        result = _energy_domain_continuation(problem, intervals, print_level, **settings)
+        return result, result.extra["attempts"]
+    result = _energy_domain_on_mesh(problem, intervals, guess, (0.0,), print_level, **settings)
+    attempts = [_attempt("energy domain, warm from the guess", result)]
+    if fallback and not result.success:
+        result = _proximal_continuation(
+            problem, intervals, guess, "the guess", attempts, print_level, **settings
+        )
+    return result, attempts
+
+
+def _time_domain_route(problem, intervals, attempts, print_level, settings):
+    """Steps 3 and 4: ``(result, solve time)``: the time domain's cold start, then proximal solves
+    of the energy domain from it, on the mesh asked for and then a finer one; ``attempts`` grows."""
+    spent, cold = 0.0, None  # the cold time-domain solve, refined for each mesh
     for n in dict.fromkeys([intervals, min(400, FINER_MESH_FACTOR * intervals)]):
         seed = time_domain_seed(problem, n, print_level, cold=cold, **settings)
         attempts += seed.extra["attempts"]
         spent += seed.solve_time_s
         if not seed.success:  # the cold start failed: a finer mesh starts from the same one
-            result = seed
-            break
+            return seed, spent
         cold = seed.extra["cold"]
         result = _proximal_continuation(
             problem, n, seed.trajectory, "the time domain", attempts, print_level, **settings
@@ -331,8 +343,7 @@ def solve_energy_domain(
         spent += result.solve_time_s
         if result.success:
             break
-    result.solve_time_s, result.extra["attempts"] = spent, attempts
-    return result
+    return result, spent
 
 
 def _proximal_continuation(problem, n, seed, source, attempts, print_level=0, **settings):

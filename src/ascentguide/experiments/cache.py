@@ -39,13 +39,13 @@ def fingerprint(scenario, laws):
 
 
 def save_run(path, row, record):
-    """Write one flight's row and histories to ``path`` (JSON, atomically)."""
+    """Write one flight's row and histories to ``path`` (compact JSON, atomically)."""
     data = {
         "row": row,
         "record": {k: v for k, v in record.items() if k != "cycles"},
         "cycles": record["cycles"],
     }
-    write_json(path, data)
+    write_json(path, data, indent=None)
 
 
 def load_run(path):

@@ -168,6 +168,28 @@ def _cold_guess(problem, n):
     )
 
 
+#: the energy-domain NLPs built in this process, by problem and mesh (at most ``_NLPS_KEPT``)
+_NLPS, _NLPS_KEPT = {}, 16
+
+
+def energy_domain_nlp(problem, intervals):
+    """The :class:`EnergyDomainNLP` of ``problem`` on ``intervals``, built once per process.
+
+    A hindsight search solves one problem from many seeds; the NLP (its dispersion is a
+    constant of it) and its solvers serve them all. Built afresh for a problem without a
+    :meth:`~ascentguide.model.problem.AscentProblem.signature`.
+    """
+    signature = problem.signature()
+    if signature is None:
+        return EnergyDomainNLP(problem, intervals)
+    key = (signature, tuple(float(v) for v in problem.dispersion), intervals)
+    if key not in _NLPS:
+        if len(_NLPS) >= _NLPS_KEPT:
+            _NLPS.pop(next(iter(_NLPS)))
+        _NLPS[key] = EnergyDomainNLP(problem, intervals)
+    return _NLPS[key]
+
+
 class EnergyDomainNLP:
     """The Hermite-Simpson NLP of eq. (11) on [E_c, E_f], built once.
 
@@ -200,11 +222,25 @@ class EnergyDomainNLP:
         self.lbg = np.concatenate([np.zeros(n_def + n_w), self.path_lbg])
         self.ubg = np.concatenate([np.zeros(n_def + n_w), self.path_ubg])
         self.x = ca.vertcat(ca.vec(hs.z), ca.vec(hs.w), ca.vec(hs.zm), ca.vec(hs.wm))
+        self._solvers = {}  # by kind and options: IPOPT's set-up is 50 ms a solver
 
     def solver(self, options):
         """An IPOPT solver of the NLP; call it with ``p = E_f - E_c``."""
-        nlp = {"x": self.x, "f": self.hs.cost, "g": self.g, "p": self.hs.theta}
-        return ca.nlpsol("energy_domain", "ipopt", nlp, options)
+        return self._solver("plain", options)
+
+    def _solver(self, kind, options):
+        """The solver of ``kind`` with ``options``, built once: it keeps nothing from one call to the next."""
+        key = (kind, repr(sorted(options.items())))
+        if key not in self._solvers:
+            if kind == "plain":
+                nlp = {"x": self.x, "f": self.hs.cost, "g": self.g, "p": self.hs.theta}
+            else:
+                rho, x_ref = ca.MX.sym("rho"), ca.MX.sym("x_ref", self.x.numel())
+                f = self.hs.cost + rho * ca.sumsqr(self.x - x_ref)
+                nlp = {"x": self.x, "f": f, "g": self.g, "p": ca.vertcat(self.hs.theta, rho, x_ref)}
+            name = "energy_domain" if kind == "plain" else "energy_domain_proximal"
+            self._solvers[key] = ca.nlpsol(name, "ipopt", nlp, options)
+        return self._solvers[key]
 
     def proximal_solver(self, options):
         """The NLP with a proximal term ``rho |x - x_ref|^2``; call it with ``p = [E_f - E_c, rho, x_ref]``.
@@ -215,10 +251,7 @@ class EnergyDomainNLP:
         indefinite, while a few proximal solves, warm primal and dual, walk to
         the optimum with multipliers that the last, plain solve can start from.
         """
-        rho, x_ref = ca.MX.sym("rho"), ca.MX.sym("x_ref", self.x.numel())
-        f = self.hs.cost + rho * ca.sumsqr(self.x - x_ref)
-        nlp = {"x": self.x, "f": f, "g": self.g, "p": ca.vertcat(self.hs.theta, rho, x_ref)}
-        return ca.nlpsol("energy_domain_proximal", "ipopt", nlp, options)
+        return self._solver("proximal", options)
 
     def grid(self):
         """The NLP's energies: interval ends and midpoints, uniform on [E0, E_f]."""
@@ -391,7 +424,7 @@ def _energy_domain_on_mesh(problem, n, guess, weights, print_level=0, **settings
     """
     e0, ef = problem.e0, problem.ef
     d_e = ef - e0
-    nlp = EnergyDomainNLP(problem, n)
+    nlp = energy_domain_nlp(problem, n)
     hs = nlp.hs
     lbx, ubx = nlp.bounds((problem.x0 - X_OFFSET) / X_SCALE)
     grid_e = nlp.grid()

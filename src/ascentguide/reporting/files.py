@@ -81,12 +81,15 @@ def plain(value):
     if isinstance(value, (list, tuple)):
         return [plain(v) for v in value]
     if isinstance(value, np.ndarray):
+        if value.dtype.kind == "f":  # vectorised: a flight's histories are thousands of numbers
+            return np.where(np.isfinite(value), value, None).tolist()
         return plain(value.tolist())
     if isinstance(value, (np.floating, np.integer, np.bool_)):
         return value.item()
     return value
 
 
-def write_json(path, data):
-    """Write ``data`` as indented JSON, atomically."""
-    write_atomic(path, json.dumps(plain(data), indent=2) + "\n")
+def write_json(path, data, indent=2):
+    """Write ``data`` as JSON, atomically: indented for a person, or compact (``indent=None``) for a
+    machine's record, which Python's JSON encoder writes in a third of the time."""
+    write_atomic(path, json.dumps(plain(data), indent=indent) + "\n")

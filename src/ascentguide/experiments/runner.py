@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+from dataclasses import dataclass
 
 from ..errors import UserError
 
@@ -15,8 +16,26 @@ CONNECT_TIMEOUT_S = 20
 DASK_LOGGERS = ("distributed", "distributed.nanny", "distributed.scheduler", "distributed.worker")
 
 
+@dataclass(frozen=True)
+class After:
+    """A job's argument that is the result of the earlier job ``index``: the job waits for it."""
+
+    index: int
+
+
+def run_here(jobs, done):
+    """Run ``jobs`` in this process, in order, as :func:`run_on_dask` does on a cluster."""
+    results = []
+    for i, (function, args) in enumerate(jobs):
+        results.append(function(*(results[a.index] if isinstance(a, After) else a for a in args)))
+        done(i, results[-1])
+
+
 def run_on_dask(jobs, done, workers=2, scheduler=None, verbose=False):
     """Run ``jobs`` (``(function, args)`` pairs), calling ``done(index, result)`` as each arrives.
+
+    An argument :class:`After` ``(i)`` is job ``i``'s result (``i`` before the job): the job
+    runs once that one has, on whichever worker, its result sent there.
 
     With ``scheduler`` (``tcp://host:port``) on that cluster; else on a local
     cluster of ``workers`` processes. Returns False, having run nothing, if
@@ -71,7 +90,12 @@ def _run(jobs, done, workers, scheduler, verbose):
                 f"({type(err).__name__}: {err}); give a running Dask scheduler as tcp://host:port"
             ) from None
     try:
-        futures = {client.submit(function, *args, pure=False): i for i, (function, args) in enumerate(jobs)}
+        futures, submitted = {}, []
+        for i, (function, args) in enumerate(jobs):
+            inputs = (submitted[a.index] if isinstance(a, After) else a for a in args)
+            submitted.append(client.submit(function, *inputs, pure=False))
+            futures[submitted[-1]] = i
+        del submitted  # the scheduler keeps each job's inputs while a job waits for them
         for future in as_completed(list(futures)):
             done(futures.pop(future), future.result())
             # released once handed over (written to disk by ``done``): a worker lost later

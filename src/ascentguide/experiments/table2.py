@@ -2,15 +2,15 @@
 
 :func:`reproduce` flies every case of a scenario with every law, finds each
 case's hindsight optimum and each flight's optimum on its own terms, and
-writes the table, the histories and the figures. Flights are cached
-(:mod:`.cache`), so an interrupted run resumes.
+writes the table, the histories and the figures. Each flight and each optimum is
+a job of its own, after the jobs that seed it, so that two workers share five cases
+evenly. Flights are cached (:mod:`.cache`), so an interrupted run resumes.
 """
 
 from __future__ import annotations
 
 import os
 import time
-from functools import partial
 from pathlib import Path
 
 from .. import assemble
@@ -23,83 +23,50 @@ from ..scenario import ScenarioError
 from .cache import fingerprint, load_run, save_run
 from .flight import fly_case
 from .hindsight import best_hindsight, equal_terms, flown_seed, gap_percent
-from .runner import run_on_dask
+from .runner import After, run_here, run_on_dask
 
 LAWS = assemble.TABLE2_LAWS
 
 
-def reproduce_case(
-    scenario,
-    case,
-    laws,
-    nominal_solution,
-    reference_solution,
-    runs_dir,
-    fresh,
-    progress=None,
-    tracking_reference=None,
-):
-    """One case: every law's flight, the hindsight optimum and each flight's equal-terms optimum.
-
-    ``tracking_reference``: the trajectory the tracking law follows, if not
-    the reference (``[tracking] alpha_margin_deg``).
-
-    Each flight is cached in ``runs_dir`` as soon as it is flown. ``progress``
-    is called with the number of flights done (a float, within a flight).
-
-    Returns
-    -------
-    rows : list of dict
-    records : dict
-        Time histories by law.
-    hindsight : dict
-    """
-    reference = reference_solution.trajectory
+def _nominal_seeded(scenario, case, nominal):
+    """The case's hindsight optimum from the nominal optimum; None where IPOPT fails from there (the
+    flights and the reference seed the hindsight then)."""
     try:
-        h = assemble.solve_offline(scenario, case, nominal=nominal_solution)
+        return assemble.solve_offline(scenario, case, nominal=nominal)
     except assemble.SolveError:
-        h = None  # the flights and the reference seed the hindsight below
-    provisional = float("nan") if h is None else h.fuel_kg
-    rows, records, paths = [], {}, []
-    for k, law_name in enumerate(laws):
-        path = runs_dir / f"{case}-{law_name}.json"
-        own = reference
-        if assemble.LAWS[law_name].tracks and tracking_reference is not None:
-            own = tracking_reference
-        row, record = _flown_or_cached(scenario, case, law_name, own, path, fresh, provisional, progress, k)
-        rows.append(row)
-        paths.append(path)
-        records[law_name] = record
-    # IPOPT finds local optima; every flight of the case seeds both optima below
-    truth = assemble.problem(scenario, case)
-    flown = {law: flown_seed(truth, records[law]) for law in laws}
-    hindsight = best_hindsight(
-        scenario, case, h, flown, reference_solution, runs_dir / f"{case}-hindsight.json", fresh
-    )
-    seeds = tuple(x for x in (h, nominal_solution, *flown.values()) if x is not None)
-    for path, row, law_name in zip(paths, rows, laws):
-        if "equal_terms_fuel_kg" not in row:
-            row.update(equal_terms(scenario, case, row, seeds))
-            save_run(path, row, records[law_name])
-        row["hindsight_fuel_kg"] = hindsight["fuel_kg"]
-        row["gap_percent"] = gap_percent(row["fuel_kg"], row["hindsight_fuel_kg"])
-    return rows, records, hindsight
+        return None
 
 
-def _flown_or_cached(scenario, case, law_name, reference, path, fresh, provisional, progress, k):
+def _flown_or_cached(scenario, case, law_name, reference, path, fresh):
     """``(row, record)`` of one flight of the case: from ``path`` where it was flown before (and not
     ``fresh``), else flown and saved there at once (its optimum on equal terms follows)."""
     if path.exists() and not fresh:
-        row, record = load_run(path)
-    else:
-        on_flight = None if progress is None else (lambda fraction: progress(k + fraction))
-        flown = fly_case(scenario, case, law_name, reference, on_flight)
-        row, record = flown.row, flown.record
-        row["hindsight_fuel_kg"] = provisional
+        return load_run(path)
+    flown = fly_case(scenario, case, law_name, reference)
+    save_run(path, flown.row, flown.record)
+    return flown.row, flown.record
+
+
+def _seeds(scenario, case, flights):
+    """The case's flights as seeds of its optima (:func:`.hindsight.flown_seed`), by law."""
+    truth = assemble.problem(scenario, case)
+    return {row["law"]: flown_seed(truth, record) for row, record in flights}
+
+
+def _equal_terms_of(scenario, case, k, path, nominal, h, *flights):
+    """Flight ``k`` of the case's row with its optimum on equal terms, seeded by the case's hindsight
+    optimum ``h``, the nominal one and every flight of the case; saved with it to ``path``."""
+    row, record = flights[k]
+    if "equal_terms_fuel_kg" not in row:
+        seeds = tuple(x for x in (h, nominal, *_seeds(scenario, case, flights).values()) if x is not None)
+        row = {**row, **equal_terms(scenario, case, row, seeds)}
         save_run(path, row, record)
-    if progress is not None:
-        progress(k + 1)
-    return row, record
+    return row
+
+
+def _hindsight_of(scenario, case, reference, path, fresh, h, *flights):
+    """The case's hindsight optimum: the lowest from ``h``, every flight and the reference (cached)."""
+    return best_hindsight(scenario, case, h, _seeds(scenario, case, flights), reference, path, fresh)
 
 
 def reproduce(
@@ -115,9 +82,9 @@ def reproduce(
     laws : sequence of str
         Registered laws' names.
     fresh : bool
-        Solve the hindsight optima again instead of reading them from the on-disk cache.
+        Fly again and solve the optima again instead of reading them from the on-disk cache.
     workers : int, optional
-        Local Dask processes, a case each (default: the cores, at most one a case); 1: here.
+        Local Dask processes sharing the flights and the optima (default: the cores); 1: here.
     show_progress, verbose : bool
         Progress (a bar on a terminal, else log lines); Dask's logs too.
 
@@ -146,21 +113,71 @@ def reproduce(
     t_start = time.perf_counter()
     out = Path(out_dir)
     nominal, reference, tracking = _solutions(scenario, laws)
-    run = partial(
-        reproduce_case,
-        scenario,
-        laws=laws,
-        nominal_solution=nominal,
-        reference_solution=reference,
-        runs_dir=out / "runs" / fingerprint(scenario, laws),
-        fresh=fresh,
-        tracking_reference=None if tracking is None else tracking.trajectory,
-    )
+    runs = out / "runs" / fingerprint(scenario, laws)
     cases = [c.name for c in scenario.cases]
-    per_case = _fly_cases(run, cases, laws, workers, show_progress, verbose)
+    jobs, at = _jobs(scenario, cases, laws, (nominal, reference, tracking), runs, fresh)
+    results = _run_jobs(jobs, at, laws, workers, show_progress, verbose)
+    per_case = []
+    for case in cases:
+        hindsight = results[at["hindsight", case]]
+        rows = [results[at["terms", case, law]] for law in laws]
+        for row in rows:
+            row["hindsight_fuel_kg"] = hindsight["fuel_kg"]
+            row["gap_percent"] = gap_percent(row["fuel_kg"], row["hindsight_fuel_kg"])
+        records = {law: results[at["flight", case, law]][1] for law in laws}
+        per_case.append((rows, records, hindsight))
     result = _write_results(out, scenario, laws, cases, per_case, (nominal, reference, tracking))
     result["wall_time_s"] = time.perf_counter() - t_start
     return result
+
+
+def _jobs(scenario, cases, laws, solutions, runs, fresh):
+    """Table 2's jobs, each after the jobs it needs (:class:`.runner.After`), and where each is.
+
+    Every case's nominal-seeded optimum and flights first; then each flight's optimum on equal
+    terms and each case's hindsight optimum, seeded by them. Small jobs, so that two workers
+    share five cases evenly. ``at[kind, case(, law)]``: a job's index.
+    """
+    nominal, reference, tracking = solutions
+    runs.mkdir(parents=True, exist_ok=True)
+    jobs, at = [], {}
+
+    def add(key, function, *args):
+        at[key] = len(jobs)
+        jobs.append((function, args))
+
+    for case in cases:
+        add(("seed", case), _nominal_seeded, scenario, case, nominal)
+        for law in laws:
+            own = tracking.trajectory if assemble.LAWS[law].tracks and tracking is not None else None
+            path = runs / f"{case}-{law}.json"
+            add(
+                ("flight", case, law),
+                _flown_or_cached,
+                scenario,
+                case,
+                law,
+                own or reference.trajectory,
+                path,
+                fresh,
+            )
+    for case in cases:
+        h, flights = After(at["seed", case]), [After(at["flight", case, law]) for law in laws]
+        for k, law in enumerate(laws):
+            add(
+                ("terms", case, law),
+                _equal_terms_of,
+                scenario,
+                case,
+                k,
+                runs / f"{case}-{law}.json",
+                nominal,
+                h,
+                *flights,
+            )
+        path = runs / f"{case}-hindsight.json"
+        add(("hindsight", case), _hindsight_of, scenario, case, reference, path, fresh, h, *flights)
+    return jobs, at
 
 
 def _check(scenario, laws):
@@ -213,25 +230,19 @@ def _write_results(out, scenario, laws, cases, per_case, solutions):
     return result
 
 
-def _fly_cases(run, cases, laws, workers, show_progress, verbose):
-    """``run(case)`` for every case: a case a Dask worker (a case's laws in one process), or all here
-    with a progress bar per flight; in the cases' order."""
-    workers = min(len(cases), workers or os.cpu_count() or 1)
-    bar, results = Progress(len(cases) * len(laws), show=show_progress), {}
+def _run_jobs(jobs, at, laws, workers, show_progress, verbose):
+    """Every job's result, by index: on a local Dask cluster of ``workers`` processes (default: the
+    cores), else here in order; with a progress bar over the jobs, a flight that does not pass
+    counted as it lands."""
+    flights = {i for key, i in at.items() if key[0] == "flight"}
+    bar, results = Progress(len(jobs), unit="job", show=show_progress), {}
 
     def done(index, result):
         results[index] = result
-        bar.update(len(laws), failed=sum(row["outcome"] != "pass" for row in result[0]))
+        bar.update(1, failed=int(index in flights and result[0]["outcome"] != "pass"))
 
-    if workers > 1 and run_on_dask([(run, (case,)) for case in cases], done, workers, verbose=verbose):
-        bar.close()
-        return [results[i] for i in range(len(cases))]
-    per_case = []
-    for n, case in enumerate(cases):
-
-        def progress(flights, n=n):
-            bar.update(n * len(laws) + flights - bar.done)
-
-        per_case.append(run(case, progress=progress))
+    workers = workers or os.cpu_count() or 1
+    if workers == 1 or not run_on_dask(jobs, done, workers, verbose=verbose):
+        run_here(jobs, done)
     bar.close()
-    return per_case
+    return results

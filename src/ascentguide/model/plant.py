@@ -7,7 +7,8 @@ vector.
 
 A command given as data (a :class:`~.schedule.Schedule`) is flown in
 compiled code: SUNDIALS' CVODES (Adams, rtol 1e-10) through CasADi, on a
-CasADi right-hand side with the schedule's numbers as parameters;
+CasADi right-hand side with the schedule's numbers as parameters (generated C
+where a C compiler is found, a library per schedule structure, cached on disk);
 the arc's samples are equal steps in time (:data:`SAMPLE_SPACING_S` at most), and the
 last piece before E_f is integrated in the energy domain (eq. 7 divided by
 dE/dt), so that the flight ends exactly at E_f. A ground or structural-q
@@ -24,6 +25,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.interpolate import make_interp_spline
 
+from ..native import compiler, external
 from .atmosphere import atmosphere_function
 from .dynamics import DISPERSION_NAMES, FastCall, energy_of_si, shear_factor, si_from_normalised
 from .schedule import Schedule, table_expression
@@ -35,6 +37,8 @@ CALLS_PER_SECOND = 20_000  # right-hand-side budget per second flown: a stiff, l
 MIN_CALLS_PER_ARC = 1_000  # the budget of a short arc (a normal 0.3 s arc takes about 100)
 SAMPLE_SPACING_S = 0.075  # the samples of a compiled arc: equal steps in time, at most this far apart
 GUST_SPACING_S = 0.05  # the gust's samples over an arc, at most this far apart: L_w / V is 0.18 to 0.3 s
+#: the C compiler's flags for a time arc's right-hand side: -O3 takes twice as long to build for little
+PLANT_CFLAGS = ("-O1", "-ffp-contract=off")
 
 
 @dataclass(frozen=True)
@@ -348,10 +352,8 @@ class _Arcs:
             ca.dyn_in(),
             ca.dyn_out(),
         )
-        # Expanded to SX and evaluated by CasADi's virtual machine: the same operations, so the
-        # same bits, at two thirds of a drawn flight's CPU time of the MX graph (whose every node is
-        # a call). Compiled, they took 5 to 10 s each to build (with the Jacobian CVODES' set-up
-        # asks for), and every schedule structure needs its own.
+        # Expanded to SX: the same operations, so the same bits, at two thirds of a drawn flight's
+        # CPU time of the MX graph (whose every node is a call); a time arc's is then compiled.
         self.nx, self.rtol = nx, rtol
         self._dae = {"time": time_dae.expand(), "energy": energy_dae.expand()}
         self._integrators = {}
@@ -369,9 +371,18 @@ class _Arcs:
                 "nonlinear_solver_iteration": "functional",
                 "max_num_steps": int(budget),
             }
-            function = ca.integrator(f"plant_{kind}", "cvodes", self._dae[kind], 0.0, grid, options)
+            rhs = self._right_hand_side(kind)
+            function = ca.integrator(f"plant_{kind}", "cvodes", rhs, 0.0, grid, options)
             self._integrators[key] = FastCall(function)
         return self._integrators[key]
+
+    def _right_hand_side(self, kind):
+        """The DAE of ``kind``: a time arc's as generated C where a C compiler is found (built once a
+        machine, with the Jacobian CVODES' set-up asks for), the same bits at half the time of
+        CasADi's virtual machine; the energy domain's last piece, once a flight, in the machine."""
+        if kind == "time" and compiler() is not None:
+            return external(self._dae[kind], jacobian=True, flags=PLANT_CFLAGS)
+        return self._dae[kind]
 
     def _run(self, integrator, y0, params):
         """The integrator's states at its grid; CVODES' failure as a one-line RuntimeError."""

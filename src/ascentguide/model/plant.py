@@ -267,28 +267,27 @@ class Plant:
         samples = max(1, int(np.ceil(duration_s / SAMPLE_SPACING_S - 1e-9)))
         ys = arcs.time(y0, np.append(base, duration_s), budget, samples)
         ys = np.column_stack([y0, ys])
-        t = t0_s + duration_s * np.linspace(0.0, 1.0, samples + 1)
+        t = t0_s + duration_s * _fractions(samples)
         reached, stopped = False, ""
-        q_limit = STRUCTURAL_Q_FACTOR * self.problem.q_max_pa
-        for k in range(1, ys.shape[1]):
-            e_k = self.energy(ys[:, k])
-            if e_k >= self.final_energy:  # the last piece in the energy domain, to E_f exactly
-                span = self.final_energy - self.energy(ys[:, k - 1])
-                if len(gust):  # the gust over this last piece (< one sample) is held at its start
-                    spline = make_interp_spline(gust_times, gust, k=3)
-                    base[-1] = float(spline(t[k - 1] - t0_s))
-                y_f, dt = arcs.energy(ys[:, k - 1], np.append(base, span), budget)
-                ys, t, reached = np.column_stack([ys[:, :k], y_f]), np.append(t[:k], t[k - 1] + dt), True
-                break
-            margins = (ys[0, k], q_limit - self.dynamic_pressure_pa(ys[:, k]))
-            if min(margins) < 0:  # on the ground or broken: located by linear interpolation
-                before = (ys[0, k - 1], q_limit - self.dynamic_pressure_pa(ys[:, k - 1]))
-                which = 0 if margins[0] < 0 else 1
-                w = before[which] / (before[which] - margins[which])
-                y_stop = (1 - w) * ys[:, k - 1] + w * ys[:, k]
-                ys, t = np.column_stack([ys[:, :k], y_stop]), np.append(t[:k], (1 - w) * t[k - 1] + w * t[k])
-                stopped = STOPS[which + 1]
-                break
+        # every sample's energy and margins at once: the first at E_f, the first on the ground or broken
+        at_end = np.flatnonzero(energy_of_si(ys[0, 1:], ys[1, 1:]) >= self.final_energy)
+        margins = np.stack([ys[0], STRUCTURAL_Q_FACTOR * self.problem.q_max_pa - self._q_pa(ys)])
+        down = np.flatnonzero(margins[:, 1:].min(axis=0) < 0)
+        k = 1 + min(at_end[0] if at_end.size else samples, down[0] if down.size else samples)
+        if at_end.size and k == 1 + at_end[0]:  # the last piece in the energy domain, to E_f exactly
+            span = self.final_energy - self.energy(ys[:, k - 1])
+            if len(gust):  # the gust over this last piece (< one sample) is held at its start
+                spline = make_interp_spline(gust_times, gust, k=3)
+                base[-1] = float(spline(t[k - 1] - t0_s))
+            y_f, dt = arcs.energy(ys[:, k - 1], np.append(base, span), budget)
+            ys, t, reached = np.column_stack([ys[:, :k], y_f]), np.append(t[:k], t[k - 1] + dt), True
+        elif down.size:  # on the ground or broken: located by linear interpolation
+            before, after = margins[:, k - 1], margins[:, k]
+            which = 0 if after[0] < 0 else 1
+            w = before[which] / (before[which] - after[which])
+            y_stop = (1 - w) * ys[:, k - 1] + w * ys[:, k]
+            ys, t = np.column_stack([ys[:, :k], y_stop]), np.append(t[:k], (1 - w) * t[k - 1] + w * t[k])
+            stopped = STOPS[which + 1]
         u = None
         if lagged:
             ys, u = ys[:4], ys[4:]
@@ -299,6 +298,14 @@ class Plant:
         """Dynamic pressure (Pa) of the true vehicle at an SI state, the density shear included."""
         scale = self.dispersion[2] * shear_factor(x_si[0], self.dispersion[5])
         return 0.5 * scale * float(self._density(x_si[0])[0]) * x_si[1] ** 2
+
+    def _q_pa(self, ys):
+        """:meth:`dynamic_pressure_pa` of each column of ``ys``, at once (the same numbers)."""
+        n = ys.shape[1]
+        if n not in _DENSITIES:
+            _DENSITIES[n] = FastCall(atmosphere_function.map(n))
+        scale = self.dispersion[2] * shear_factor(ys[0], self.dispersion[5])
+        return 0.5 * scale * _DENSITIES[n](ys[0]) * ys[1] ** 2
 
 
 class _Arcs:
@@ -403,6 +410,15 @@ class _Arcs:
 
 #: the compiled integrators built in this process, by problem, schedule structure, lags and rtol
 _ARCS = {}
+#: the atmosphere's density mapped over n altitudes, by n; the fractions of an arc's samples, by n
+_DENSITIES, _FRACTIONS = {}, {}
+
+
+def _fractions(samples):
+    """``np.linspace(0, 1, samples + 1)``, made once."""
+    if samples not in _FRACTIONS:
+        _FRACTIONS[samples] = np.linspace(0.0, 1.0, samples + 1)
+    return _FRACTIONS[samples]
 
 
 def _lagged(command, y, act):

@@ -111,10 +111,16 @@ class Schedule:
         return tuple((len(t.energy), bool(t.midpoints)) for t in self.tables), self.change is not None
 
     def parameters(self):
-        """Its numbers, in the order of :func:`table_expression`'s ``parameters``."""
+        """Its numbers, in the order of :func:`table_expression`'s ``parameters`` (read-only)."""
+        return self._parameters
+
+    @cached_property
+    def _parameters(self):
         parts = [np.concatenate([t.energy[[0, -1]], np.ravel(t.control)]) for t in self.tables]
         change = self.change if self.change is not None else ()
-        return np.concatenate([*parts, self.constant, self.lower, self.upper, change])
+        numbers = np.concatenate([*parts, self.constant, self.lower, self.upper, change])
+        numbers.flags.writeable = False  # a schedule is flown cycle after cycle: made once
+        return numbers
 
 
 def sample(command, energies):

@@ -8,7 +8,9 @@ the change, alpha linear in energy from ``theta[0]`` at e0 to ``theta[1]`` at
 E_f, the throttle by ``theta[2]``. Fixed RK4 steps, ``mapaccum``-ed over the
 horizon; the crossing of E_f is interpolated linearly in energy. The output
 is the scaled miss (altitude, flight path) at E_f, a flag saying the
-prediction reached E_f, and the miss's Jacobian in ``theta`` by AD.
+prediction reached E_f, and the miss's Jacobian in ``theta`` by AD. The
+Jacobian costs five times the miss, so a second function gives the miss alone
+(a trial of a Newton step needs no more).
 
 Compiled to C where a C compiler is found (:func:`.codegen.compiled`), else
 evaluated by CasADi's virtual machine; both are the same function.
@@ -85,6 +87,13 @@ def landing_function(problem, step_s, horizon_s, scale, samples=SAMPLES):
     )
 
 
+def miss_function(landing):
+    """``landing`` (:func:`landing_function`) without its Jacobian: ``(x0, ...) -> (miss, reached)``."""
+    inputs = landing.mx_in()
+    miss, reached, _ = landing.call(inputs)
+    return ca.Function("end_game_miss", inputs, [miss, reached], LANDING_INPUTS, LANDING_OUTPUTS[:2])
+
+
 #: the landing functions built in this process, by the problem's vehicle and the predictor's settings
 _BUILT = {}
 
@@ -111,10 +120,14 @@ class LandingPredictor:
         signature = problem.signature()
         key = (signature, step_s, horizon_s, tuple(scale), backend)
         if signature is None or key not in _BUILT:
-            function = landing_function(problem, step_s, horizon_s, tuple(scale))
+            landing = landing_function(problem, step_s, horizon_s, tuple(scale))
             flags = ("-O1", "-ffp-contract=off")  # compiles in a third of -O3's time
-            _BUILT[key] = codegen.compiled(function, flags=flags) if backend == "c" else FastCall(function)
-        self._function = _BUILT[key]
+            functions = (landing, miss_function(landing))
+            if backend == "c":
+                _BUILT[key] = tuple(codegen.compiled(f, flags=flags) for f in functions)
+            else:
+                _BUILT[key] = tuple(FastCall(f) for f in functions)
+        self._function, self._miss = _BUILT[key]
         self.lower = np.asarray(problem.u_lower, float)
         self.upper = np.asarray(problem.u_upper, float)
         self.base, self.e0 = None, None
@@ -125,11 +138,16 @@ class LandingPredictor:
         self.base = np.ravel(sample(base, energies))
         self.e0 = float(e0)
 
-    def miss(self, x_si, dispersion, theta):
-        """``(scaled miss at E_f, its Jacobian in theta)``; ``(None, None)`` if E_f is not reached."""
-        miss, reached, jacobian = self._function.outputs(
-            x_si, dispersion, theta, self.e0, self.base, self.lower, self.upper
-        )
-        if not reached.item() or not (np.all(np.isfinite(miss)) and np.all(np.isfinite(jacobian))):
+    def miss(self, x_si, dispersion, theta, jacobian=True):
+        """``(scaled miss at E_f, its Jacobian in theta)``; ``(None, None)`` if E_f is not reached.
+
+        ``jacobian=False``: the miss alone (the Jacobian None), a sixth of the work.
+        """
+        args = (x_si, dispersion, theta, self.e0, self.base, self.lower, self.upper)
+        if not jacobian:
+            miss, reached = self._miss.outputs(*args)
+            return (miss.ravel(), None) if reached.item() and np.all(np.isfinite(miss)) else (None, None)
+        miss, reached, jac = self._function.outputs(*args)
+        if not reached.item() or not (np.all(np.isfinite(miss)) and np.all(np.isfinite(jac))):
             return None, None
-        return miss.ravel(), jacobian
+        return miss.ravel(), jac

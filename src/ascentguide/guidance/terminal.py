@@ -131,13 +131,14 @@ class TerminalGuidance:
         """Predict with another model ``p`` (an in-flight estimate)."""
         self.dispersion = np.asarray(dispersion, float).copy()
 
-    def predict(self, x_si, theta, e0):
+    def predict(self, x_si, theta, e0, jacobian=True):
         """Scaled altitude and flight-path errors at E_f under the change ``theta`` of :attr:`base`
-        from ``e0``, and their Jacobian in ``theta``; ``(None, None)`` short of E_f."""
+        from ``e0``, and their Jacobian in ``theta`` (None unless ``jacobian``); ``(None, None)``
+        short of E_f."""
         if self._taken != (self.base, e0):
             self._predictor.take(self.base, e0)
             self._taken = (self.base, e0)
-        return self._predictor.miss(x_si, self.dispersion, theta)
+        return self._predictor.miss(x_si, self.dispersion, theta, jacobian)
 
     def command(self, x_si, base, corrects_plan=True):
         """``u(E)`` from the navigated ``x_si``: a change of ``base``, the schedule in force.
@@ -182,13 +183,17 @@ class TerminalGuidance:
                 return self.schedule(theta, e0)
         span = self._range
         for _ in range(self.options.iterations):
+            if jac is None:  # at the step accepted last: only an iteration that follows one needs it
+                _, jac = self.predict(x_si, theta, e0)
+                if jac is None:
+                    break
             step = _step(jac, r, span, theta <= lower + 1e-12 * span, theta >= upper - 1e-12 * span)
             accepted = False
             for fraction in (1.0, 0.5, 0.25):  # a damped step that lowers the residual
                 trial = np.clip(theta + fraction * step, lower, upper)
-                rt, jt = self.predict(x_si, trial, e0)
+                rt, _ = self.predict(x_si, trial, e0, jacobian=False)
                 if rt is not None and rt @ rt < r @ r:
-                    theta, r, jac, accepted = trial, rt, jt, True
+                    theta, r, jac, accepted = trial, rt, None, True
                     break
             if not (accepted and r @ r > 1e-6):
                 break

@@ -35,26 +35,26 @@ def require_compiler():
     return cc
 
 
-#: the object file of each source compiled in this process, by (path, size, mtime, flags)
-_OBJECTS = {}
-
-
 def compile_objects(sources, flags):
-    """Each C source compiled to a position-independent object beside it, once per process.
+    """Each C source compiled to a position-independent object beside it.
 
     The shared library and the example program of one generated step link
     the same objects: generated C of the unrolled step takes about a minute
-    to compile at -O3.
+    to compile at -O3. Each object is kept in :data:`CACHE_DIR` by the hash of
+    its source, the flags and the compiler, so it is compiled once a machine.
     """
     cc, objects = require_compiler(), []
     for source in map(Path, sources):
-        status = source.stat()
-        key = (str(source.resolve()), status.st_size, status.st_mtime_ns, tuple(flags))
-        if key not in _OBJECTS or not Path(_OBJECTS[key]).exists():
-            target = source.with_suffix(".o")
-            subprocess.run([cc, *flags, "-fPIC", "-c", "-o", str(target), str(source)], check=True)
-            _OBJECTS[key] = target
-        objects.append(str(_OBJECTS[key]))
+        key = text_key(source.read_text() + repr(tuple(flags)) + cc)
+        target = source.with_suffix(".o")
+
+        def build(tmp, source=source):
+            built = tmp / "object.o"
+            subprocess.run([cc, *flags, "-fPIC", "-c", "-o", str(built), str(source)], check=True)
+            return built
+
+        shutil.copyfile(cached_file(f"objects/{source.stem}_{key}.o", build), target)
+        objects.append(str(target))
     return objects
 
 
@@ -78,11 +78,10 @@ def text_key(text):
 
 def cached_file(name, build, cache_dir=None):
     """``cache/name``, made by ``build(path)`` once, atomically, if it is not there yet."""
-    cache = Path(cache_dir or CACHE_DIR)
-    target = cache / name
+    target = Path(cache_dir or CACHE_DIR) / name
     if not target.exists():
-        cache.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=cache) as tmp:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
             os.replace(build(Path(tmp)), target)
     return target
 

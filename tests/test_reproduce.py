@@ -215,25 +215,31 @@ def test_without_a_local_cluster_the_cases_run_in_process(monkeypatch, caplog):
     assert any("no sockets here" in m for m in caplog.messages)  # a warning of the package's logger
 
 
-def test_own_scenario_both_laws_land_and_correction_burns_less(tmp_path):
+def test_own_scenario_both_laws_land_and_correction_burns_less():
     # examples/other_cases.toml (cl +10 %, cd -10 %; speed -30 m/s; gamma +1 deg; density,
-    # thrust and drag), the tracking law with its 1 deg alpha margin. Measured: tracking
-    # <= 32.8 m, 0.159 m/s, 0.186 deg; correction <= 18.6 m, 0.090 m/s, 0.098 deg; the
-    # correction burns 8.29, 15.86, 8.75 and 18.77 kg less.
+    # thrust and drag), the tracking law with its 1 deg alpha margin, each case flown as
+    # reproduce flies it (fly_case on each law's reference; reproduce's own path is the
+    # fixture's). Measured: tracking <= 32.8 m, 0.159 m/s, 0.186 deg; correction <= 18.6 m,
+    # 0.090 m/s, 0.098 deg; the correction burns 8.29, 15.86, 8.75 and 18.77 kg less.
     from pathlib import Path
 
+    from ascentguide.experiments.flight import fly_case
+
     scenario = load_scenario(Path(__file__).parents[1] / "examples" / "other_cases.toml")
-    out = reproduce(scenario, tmp_path, laws=("correction", "tracking"), show_progress=False)
-    rows = {(r["case"], r["guidance"]): r for r in out["rows"]}
+    reference = assemble.solve_reference(scenario)
+    flown = assemble.law_references(scenario, ("correction", "tracking"), reference)
     for case in [c.name for c in scenario.cases]:
+        fuel = {}
         for law in ("correction", "tracking"):
-            r = rows[(case, law)]
+            r = fly_case(scenario, case, law, flown[law]).row
             assert r["reached_final_energy"]
             assert abs(r["dr_f_m"]) <= 110.0
             assert abs(r["dv_f_mps"]) <= 0.5
             assert abs(r["dgamma_f_deg"]) <= 0.25
-        assert rows[(case, "correction")]["fuel_kg"] < rows[(case, "tracking")]["fuel_kg"]
-    assert out["tracking_reference_fuel_kg"] > out["reference_fuel_kg"] + 10.0  # measured +16.2 kg
+            fuel[law] = r["fuel_kg"]
+        assert fuel["correction"] < fuel["tracking"]
+    tracking_fuel = assemble.solve_tracking_reference(scenario, reference).trajectory.fuel_kg
+    assert tracking_fuel > reference.trajectory.fuel_kg + 10.0  # measured +16.2 kg
 
 
 def test_a_failed_nominal_seeded_hindsight_leaves_the_other_seeds(tmp_path, monkeypatch):

@@ -231,3 +231,50 @@ def test_the_q_filter_cuts_the_step_where_the_plan_would_cross_the_limit(peak_no
     found = backtrack(x, -2.0 * x, lambda l: (x - l) ** 2, o, admissible)
     symbolic = ca.Function("search", [x], [found])(1.0)
     np.testing.assert_allclose(np.asarray(symbolic).ravel(), expected, atol=1e-15)
+
+
+def test_a_plan_that_stops_converging_is_replanned_from_the_navigated_state():
+    # A plan knocked off its solution (scaled states +0.2: violation 4.2) whose steps are forced
+    # to fail keeps its violation above replan_violation (3 here: above the undisturbed plan's
+    # 2.1 at this state); at the 20th such cycle the law solves eq. (11) from the navigated state
+    # and flies its optimum: the plan's fuel is that of solve_energy_domain from the same state
+    # on the same 10 intervals (to 1e-6 relative: only the grids' rounding differs), its violation
+    # in the law's own eq. (53) is below the threshold (measured 0.33), and the paper's law,
+    # which never re-plans, keeps the knocked-off plan.
+    import dataclasses
+
+    from ascentguide.guidance.correction import PAPER, CorrectionGuidance, CorrectionOptions
+    from ascentguide.model.dynamics import si_from_normalised
+    from ascentguide.offline.collocation import solve_energy_domain
+
+    scenario = load_scenario()
+    model = assemble.problem(scenario)
+    reference = assemble.solve_reference(scenario).trajectory
+    k = len(reference.energy) // 3
+    x = np.asarray(si_from_normalised(model.vehicle, reference.state[k]), float).ravel()
+    messages = {}
+    for name, options in (
+        ("replans", CorrectionOptions(anchored=False, replan_violation=3.0)),
+        ("paper", CorrectionOptions(**{**PAPER, "replan_violation": 3.0})),
+    ):
+        law = CorrectionGuidance(model, reference, options)
+        assert law.step(x).status.violation < 3.0
+        (s, Z, Wp, Lam), *rest = law.snapshot()
+        law.restore(((s, Z + 0.2, Wp, Lam), None, None, *rest[2:]))
+        law.inject("line_search_failed", 25)
+        messages[name] = [law.step(x).status for _ in range(22)]
+    replans = [st.message for st in messages["replans"]]
+    assert replans[:19] == ["line search failed"] * 19 and replans[19] == "re-planned"
+    assert all(st.violation > 3.0 for st in messages["replans"][:20])
+    assert messages["replans"][20].violation < 3.0 and replans[20:] == ["line search failed"] * 2
+    assert "re-planned" not in [st.message for st in messages["paper"]]
+    here = dataclasses.replace(
+        model,
+        initial_altitude_m=x[0],
+        initial_velocity_mps=x[1],
+        initial_flight_path_deg=float(np.degrees(x[2])),
+        initial_mass_kg=x[3],
+    )
+    optimum = solve_energy_domain(here, 10, guess=reference, fallback=False)
+    assert optimum.success
+    assert messages["replans"][19].fuel_kg == pytest.approx(optimum.fuel_kg, rel=1e-6)

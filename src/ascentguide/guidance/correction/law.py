@@ -23,6 +23,7 @@ shows as a non-finite direction.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -33,6 +34,7 @@ from ...model.dynamics import energy, normalised_from_si
 from ...model.problem import U_SCALE, X_OFFSET, X_SCALE
 from ...model.schedule import Schedule
 from ...model.trajectory import Trajectory, interleave, time_along_energy
+from ...offline.collocation import solve_energy_domain
 from .. import codegen
 from ..base import CycleStatus, GuidanceResult, Health, Status, command_schedule, within_bounds
 from .anchor import Anchor
@@ -87,6 +89,7 @@ STATUS_OF = {
     "singular system": CycleStatus.SINGULAR_SYSTEM,
     "no descent direction": CycleStatus.STEP_REJECTED,
     "line search failed": CycleStatus.LINE_SEARCH_FAILED,
+    "re-planned": CycleStatus.OK,
 }
 #: faults a test or a campaign may force on the next cycles (:meth:`CorrectionGuidance.inject`)
 FAULTS = ("singular_system", "line_search_failed")
@@ -124,6 +127,9 @@ class CorrectionGuidance:
         self._anchor_plan = None  # the anchor sampled on the current grid
         self._offsets = self.tpbvp.no_offsets()  # (tilt, shift)
         self._forced = {}  # fault -> cycles left (fault injection)
+        self._first_reference = reference  # a re-plan's initial guess
+        self.replans = 0  # full re-plans made (see CorrectionOptions.replan_after_cycles)
+        self._violated = 0  # cycles in a row whose plan violates more than replan_violation
         self._set_plan_from(reference, reference.energy[0])
         #: the cycle's steps 2 to 4 as one function (:func:`.compiled.cycle`)
         self._cycle = cycle(self.smoothed, problem, self.options, self.options.backend)
@@ -164,11 +170,13 @@ class CorrectionGuidance:
     def snapshot(self):
         """The law's state between cycles; :meth:`restore` returns to it (replays, forensics)."""
         anchored = self.anchor is not None
-        return (self._plan, self._plan_trajectory, self._last, self.eta, self.dispersion.copy(), anchored)
+        counts = (self.replans, self._violated)
+        return self._plan, self._plan_trajectory, self._last, self.eta, self.dispersion.copy(), anchored, counts
 
     def restore(self, snapshot):
         """Return to a state taken by :meth:`snapshot` (of this law or of one built alike)."""
-        self._plan, self._plan_trajectory, self._last, self.eta, p, anchored = snapshot
+        self._plan, self._plan_trajectory, self._last, self.eta, p, anchored, counts = snapshot
+        self.replans, self._violated = counts
         if not anchored:
             self.release_anchor()
         self.set_model_dispersion(p)
@@ -244,7 +252,38 @@ class CorrectionGuidance:
         plan = self.plan()
         status = self._status(times, z_c, energy_c, plan, q, **record)
         self._last = (z_c, plan, energy_c)  # eq. (30) compares the next cycle with this one
+        if self._replan_due(status.violation) and self._replan(x_si, energy_c):
+            plan, self._last = self.plan(), None
+            status = dataclasses.replace(status, message="re-planned", accepted=True, fuel_kg=plan.fuel_kg)
         return self._result(plan, status)
+
+    def _replan_due(self, violation):
+        """Count the cycles in a row whose plan violates more than ``replan_violation``; True when a
+        re-plan is due (``replan_after_cycles`` of them, re-plans left)."""
+        o = self.options
+        self._violated = self._violated + 1 if violation > o.replan_violation else 0
+        return 0 < o.replan_after_cycles <= self._violated and self.replans < o.max_replans
+
+    def _replan(self, x_si, energy_c):
+        """Re-plan from the navigated state ``x_si``: eq. (11) solved on the N nodes with the model the
+        law plans with, warm from the first reference; True where IPOPT converged (the plan is then
+        its optimum, with its costates, unanchored), False where the plan stays."""
+        self.replans, self._violated = self.replans + 1, 0
+        here = dataclasses.replace(
+            self.problem,
+            initial_altitude_m=float(x_si[0]),
+            initial_velocity_mps=float(x_si[1]),
+            initial_flight_path_deg=float(np.degrees(x_si[2])),
+            initial_mass_kg=float(x_si[3]),
+            dispersion=self.dispersion.copy(),
+        )
+        solution = solve_energy_domain(here, self.options.nodes, guess=self._first_reference, fallback=False)
+        if not solution.success:
+            return False
+        self.release_anchor()  # the plan is no longer the off-line optimum plus a change
+        s = self._grid(energy_c)
+        self._plan, self.eta = (s, *scaled_samples(solution.trajectory, s, self.span)), 0.0
+        return True
 
     def _result(self, plan, status):
         pr = self.problem

@@ -76,6 +76,16 @@ class CorrectionOptions:
         The penalty holds q only inside its cost, and an accepted step that
         lifts the plan through the limit is how the envelope's q overshoots
         begin (``docs/robustness.md``).
+    replan_violation, replan_after_cycles, max_replans : float, int, int
+        Beyond the paper: a plan whose constraint violation (defects, terminal
+        conditions, initial state; scaled) stays above ``replan_violation`` for
+        ``replan_after_cycles`` cycles in a row has left the region where one
+        correction a cycle converges: it is re-planned from the navigated
+        state by a full solve of eq. (11) on the N nodes (IPOPT, warm from the
+        first reference), at most ``max_replans`` times (0 cycles: never). A
+        converging plan's violation stays below 2 (measured: median 0.05, at
+        most 1.81 over eight envelope flights); one that never converged held
+        4.4 for a minute and ended 900 m low (``docs/robustness.md``).
     """
 
     nodes: int = 10
@@ -98,6 +108,9 @@ class CorrectionOptions:
     condition_number: bool = False
     energy_rate_floor: bool = True
     q_filter: bool = True
+    replan_violation: float = 2.0
+    replan_after_cycles: int = 20
+    max_replans: int = 3
     backend: str = "auto"
 
 
@@ -108,4 +121,5 @@ PAPER = {
     "anchored": False,
     "energy_rate_floor": False,
     "q_filter": False,
+    "replan_after_cycles": 0,
 }

@@ -171,7 +171,8 @@ class CorrectionGuidance:
         """The law's state between cycles; :meth:`restore` returns to it (replays, forensics)."""
         anchored = self.anchor is not None
         counts = (self.replans, self._violated)
-        return self._plan, self._plan_trajectory, self._last, self.eta, self.dispersion.copy(), anchored, counts
+        p = self.dispersion.copy()
+        return self._plan, self._plan_trajectory, self._last, self.eta, p, anchored, counts
 
     def restore(self, snapshot):
         """Return to a state taken by :meth:`snapshot` (of this law or of one built alike)."""

@@ -278,7 +278,10 @@ class CorrectionGuidance:
             initial_mass_kg=float(x_si[3]),
             dispersion=self.dispersion.copy(),
         )
-        solution = solve_energy_domain(here, self.options.nodes, guess=self._first_reference, fallback=False)
+        o = self.options
+        solution = solve_energy_domain(
+            here, o.nodes, guess=self._first_reference, max_iterations=o.replan_iterations, fallback=False
+        )
         if not solution.success:
             return False
         self.release_anchor()  # the plan is no longer the off-line optimum plus a change

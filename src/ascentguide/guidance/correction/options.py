@@ -76,13 +76,15 @@ class CorrectionOptions:
         The penalty holds q only inside its cost, and an accepted step that
         lifts the plan through the limit is how the envelope's q overshoots
         begin (``docs/robustness.md``).
-    replan_violation, replan_after_cycles, max_replans : float, int, int
+    replan_violation, replan_after_cycles, max_replans, replan_iterations : float, int, int, int
         Beyond the paper: a plan whose constraint violation (defects, terminal
         conditions, initial state; scaled) stays above ``replan_violation`` for
         ``replan_after_cycles`` cycles in a row has left the region where one
         correction a cycle converges: it is re-planned from the navigated
         state by a full solve of eq. (11) on the N nodes (IPOPT, warm from the
-        first reference), at most ``max_replans`` times (0 cycles: never). A
+        first reference, at most ``replan_iterations`` iterations so that it
+        fits in a cycle: 13 to 25 where it converged in the campaigns, about
+        0.15 s), at most ``max_replans`` times (0 cycles: never). A
         converging plan's violation stays below 2 (measured: median 0.05, at
         most 1.81 over eight envelope flights); one that never converged held
         4.4 for a minute and ended 900 m low (``docs/robustness.md``).
@@ -111,6 +113,7 @@ class CorrectionOptions:
     replan_violation: float = 2.0
     replan_after_cycles: int = 20
     max_replans: int = 3
+    replan_iterations: int = 30
     backend: str = "auto"
 
 

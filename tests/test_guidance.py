@@ -241,8 +241,6 @@ def test_a_plan_that_stops_converging_is_replanned_from_the_navigated_state():
     # on the same 10 intervals (to 1e-6 relative: only the grids' rounding differs), its violation
     # in the law's own eq. (53) is below the threshold (measured 0.33), and the paper's law,
     # which never re-plans, keeps the knocked-off plan.
-    import dataclasses
-
     from ascentguide.guidance.correction import PAPER, CorrectionGuidance, CorrectionOptions
     from ascentguide.model.dynamics import si_from_normalised
     from ascentguide.offline.collocation import solve_energy_domain
@@ -268,13 +266,7 @@ def test_a_plan_that_stops_converging_is_replanned_from_the_navigated_state():
     assert all(st.violation > 3.0 for st in messages["replans"][:20])
     assert messages["replans"][20].violation < 3.0 and replans[20:] == ["line search failed"] * 2
     assert "re-planned" not in [st.message for st in messages["paper"]]
-    here = dataclasses.replace(
-        model,
-        initial_altitude_m=x[0],
-        initial_velocity_mps=x[1],
-        initial_flight_path_deg=float(np.degrees(x[2])),
-        initial_mass_kg=x[3],
-    )
+    here = model.starting_at(x[0], x[1], np.degrees(x[2]), x[3], model.dispersion)
     optimum = solve_energy_domain(here, 10, guess=reference, fallback=False)
     assert optimum.success
     assert messages["replans"][19].fuel_kg == pytest.approx(optimum.fuel_kg, rel=1e-6)

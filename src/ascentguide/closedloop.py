@@ -307,51 +307,41 @@ def fly(
     truth : AscentProblem
         The true vehicle: its dispersion and initial state drive the plant.
     model : AscentProblem
-        What the guidance believes (the nominal problem); used to predict
-        over the latency.
+        What the guidance believes (the nominal problem); it predicts over the latency.
     law : GuidanceLaw
         ``law.step(x_si, time_s)`` returns a :class:`~ascentguide.guidance.base.GuidanceResult`.
     initial_command : Trajectory, Schedule or callable
-        ``u(E)`` flown before the first update takes effect (the off-line
-        reference); a trajectory's or a schedule's is flown in compiled code.
+        ``u(E)`` flown before the first update takes effect (the off-line reference); a
+        trajectory's or a schedule's is flown in compiled code.
     options : FlightOptions, optional
     navigation : Navigation, optional
         Perfect when omitted.
     x0_si : array_like, optional
         Initial true state; ``truth``'s initial state by default.
     estimator : AeroEstimator, optional
-        Learns the model's aerodynamic scale factors in flight; the law
-        (``set_model_dispersion``) and the latency prediction then use its estimate.
+        Learns the model's aerodynamic scale factors in flight, for the law and the predictions.
     progress : callable, optional
         Called with the fraction of the energy span flown after each cycle.
     faults : sequence, optional
         Faults to inject (the scenario's ``[[faults]]``, :mod:`ascentguide.faults`).
     fallback : GuidanceLaw or callable, optional
-        The safe law the loop hands over to after ``fallback_after_cycles`` bad
-        cycles in a row, until the primary law has ``recover_after_cycles``
-        good ones (a callable builds it when first needed).
+        The safe law the loop hands over to after ``fallback_after_cycles`` bad cycles in a row,
+        until the law has ``recover_after_cycles`` good ones (a callable builds it when needed).
     actuators : Actuators, optional
         How the true controls follow the commands (:class:`~ascentguide.model.plant.Actuators`);
         ideal when omitted. The histories keep the commands.
     turbulence : Turbulence, optional
-        Vertical gusts in the truth (:mod:`ascentguide.model.turbulence`), a stream of their own
-        seeded by the navigation's seed; still air when omitted.
+        Vertical gusts in the truth (:mod:`ascentguide.model.turbulence`), a stream seeded by the
+        navigation's seed; still air when omitted.
     """
     _check_laws(law, fallback)
-    o = options or FlightOptions()
-    navigation = navigation or Navigation()
+    o, navigation = options or FlightOptions(), navigation or Navigation()
     x = np.asarray(si_from_normalised(truth.vehicle, truth.x0) if x0_si is None else x0_si, float)
+    plant = _truth_plant(truth, o, navigation, actuators, turbulence)
     injected = Faults(faults, o.cycle_s, seed=navigation.seed + 1)
-    flying = _Flying(
-        truth,
-        _truth_plant(truth, o, navigation, actuators, turbulence),
-        _Guided(model, law, estimator, o, injected, fallback, navigation),
-        navigation,
-        x,
-        bounded(initial_command, model.u_lower, model.u_upper),
-        progress,
-    )
-    return flying.run()
+    guided = _Guided(model, law, estimator, o, injected, fallback, navigation)
+    command = bounded(initial_command, model.u_lower, model.u_upper)
+    return _Flying(truth, plant, guided, navigation, x, command, progress).run()
 
 
 def _check_laws(law, fallback):

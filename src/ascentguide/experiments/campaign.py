@@ -235,31 +235,26 @@ def run_campaign(
 ):
     """Fly (or finish) a Monte Carlo campaign of the scenario's ``[dispersions]`` in ``out_dir``.
 
-    Each flight's record is written as it lands (``DIR/records``), so a stopped campaign resumes
-    where it stopped; ``runs.parquet``, ``summary.json`` and the figures follow.
+    Each record is written as it lands (``DIR/records``), so a stopped campaign resumes; then
+    ``runs.parquet``, ``summary.json``, the figures and ``report.html``.
 
     Parameters
     ----------
     scenario : Scenario
     out_dir : str or Path
-    runs : int
-        Draws of the envelope.
-    seed : int
-        Seed of the draws and of each run's navigation and gust streams.
+    runs, seed : int
+        Draws of the envelope; the seed of the draws and of each run's navigation and gusts.
     sampler : {"random", "lhs", "sobol"}
         How the envelope is drawn (``scipy.stats.qmc`` for the last two).
     laws : sequence of str, optional
         Registered laws' names, each once (default: the default law and tracking).
     hindsight : bool
         Also each run's hindsight optimum and fuel gap.
-    workers : int, optional
-        Processes of a local Dask cluster (default: the cores; 1 runs in this process).
-    scheduler : str, optional
-        The address of a running Dask scheduler (``tcp://host:port``) to run on instead.
-    show_progress : bool
-        A progress bar on a terminal, log lines elsewhere.
-    verbose : bool
-        Also Dask's logs.
+    workers, scheduler : int, str, optional
+        Processes of a local Dask cluster (default: the cores; 1 runs in this process), or
+        the address of a running Dask scheduler (``tcp://host:port``) to run on instead.
+    show_progress, verbose : bool
+        A progress bar on a terminal (log lines elsewhere); Dask's logs too.
 
     Returns
     -------
@@ -287,23 +282,42 @@ def run_campaign(
     _check_directory(out, _identity(scenario, runs, seed, sampler, laws, hindsight))
     draws = draw(scenario.dispersions, runs, seed, sampler)
     wanted = [(k, law) for k in range(runs) for law in laws + (("hindsight",) if hindsight else ())]
-    records = out / "records"
+    runner = (workers, scheduler, verbose)
+    rows, t_start = _flown_records(out, scenario, laws, wanted, (draws, seed), show_progress, runner)
+    table = _table(rows, draws, hindsight)
+    summary = _write_summary(out, table, scenario, laws, (runs, seed, sampler), t_start)
+    _write_figures(out, scenario, laws, rows, table, summary)
+    return summary
+
+
+def _flown_records(out, scenario, laws, wanted, drawn, show_progress, runner):
+    """Every wanted (run, law)'s record, in order: read from ``out/records`` where it was written
+    before, else flown there now (``drawn``: the draws and their seed); and when the flying began
+    (``time.perf_counter``)."""
+    records, (draws, seed) = out / "records", drawn
     found = {key: _existing_record(records / _task_name(*key)) for key in wanted}
     missing = [key for key in wanted if found[key] is None]
     t_start = time.perf_counter()
     if missing:
         progress = Progress(len(wanted), len(wanted) - len(missing), show=show_progress)
-        jobs = _jobs(scenario, laws, missing, draws, seed)
-        _fly_jobs(jobs, records, progress, workers, scheduler, verbose)
+        _fly_jobs(_jobs(scenario, laws, missing, draws, seed), records, progress, *runner)
         progress.close()
     # each record as read back from its file (flown now, or found above)
     rows = [found[key] or _read_json(records / _task_name(*key)) for key in wanted]
-    table = _table(rows, draws, hindsight)
+    return rows, t_start
+
+
+def _write_summary(out, table, scenario, laws, campaign, t_start):
+    """``runs.parquet`` and ``summary.json`` (``campaign``: runs, seed, sampler); the summary."""
     _write_parquet(out / "runs.parquet", table)
-    summary = summarise(table, laws, runs, seed, sampler, list(scenario.dispersions.parameters()))
-    summary["default_law"] = assemble.DEFAULT
-    summary["wall_time_s"] = time.perf_counter() - t_start
+    summary = summarise(table, laws, *campaign, list(scenario.dispersions.parameters()))
+    summary["default_law"], summary["wall_time_s"] = assemble.DEFAULT, time.perf_counter() - t_start
     write_json(out / "summary.json", summary)
+    return summary
+
+
+def _write_figures(out, scenario, laws, rows, table, summary):
+    """The campaign's figures (outcomes, q envelopes) and ``report.html``, into ``out``."""
     from ..reporting.figures import plot_campaign, plot_q_envelope
     from ..reporting.report import write_report
 
@@ -313,7 +327,6 @@ def run_campaign(
     }
     plot_q_envelope(out, histories, scenario.constraints.q_max_pa, scenario.requirements.q_max_pa)
     write_report(out, summary, table, scenario.requirements)
-    return summary
 
 
 def _check_arguments(scenario, laws, sampler):

@@ -233,22 +233,14 @@ def best_landing_after(scenario, case, record, time_s, dispersion, intervals=Non
     -------
     Landing
     """
-    import dataclasses
-
     from ..offline import solve_energy_domain
     from ..offline.landing import Landing, best_landing
 
     truth = assemble.problem(scenario, case)
     k = int(np.searchsorted(np.asarray(record["time_s"]), time_s))
     after = {key: np.asarray(v)[k:] for key, v in record.items() if key != "cycles"}
-    start = dataclasses.replace(
-        truth,
-        initial_altitude_m=float(after["altitude_m"][0]),
-        initial_velocity_mps=float(after["velocity_mps"][0]),
-        initial_flight_path_deg=float(after["flight_path_deg"][0]),
-        initial_mass_kg=float(after["mass_kg"][0]),
-        dispersion=np.asarray(dispersion, float),
-    )
+    first = [after[key][0] for key in ("altitude_m", "velocity_mps", "flight_path_deg", "mass_kg")]
+    start = truth.starting_at(*first, dispersion)
     seed = flown_seed(truth, after).trajectory
     n = intervals or scenario.optimizer.intervals
     reachable = solve_energy_domain(start, n, guess=seed, fallback=False, **scenario.optimizer.settings)

@@ -19,7 +19,7 @@ The problem also owns the scaling that every solver uses: ``z = (x - x_offset)
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import casadi as ca
 import numpy as np
@@ -131,6 +131,18 @@ class AscentProblem:
             return None
         names = [f.name for f in fields(self) if f.name not in ("vehicle", "dispersion", "vehicle_key")]
         return (self.vehicle_key, *(float(getattr(self, n)) for n in names))
+
+    def starting_at(self, altitude_m, velocity_mps, flight_path_deg, mass_kg, dispersion):
+        """This problem flown from another initial state with another ``p``: the problem a re-plan
+        or a hindsight from mid-flight solves."""
+        return replace(
+            self,
+            initial_altitude_m=float(altitude_m),
+            initial_velocity_mps=float(velocity_mps),
+            initial_flight_path_deg=float(flight_path_deg),
+            initial_mass_kg=float(mass_kg),
+            dispersion=np.array(dispersion, float),  # a copy: the caller's may change
+        )
 
     # -- boundary values ---------------------------------------------------
     @property

@@ -23,9 +23,8 @@ shows as a non-finite direction.
 
 from __future__ import annotations
 
-import dataclasses
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -255,7 +254,7 @@ class CorrectionGuidance:
         self._last = (z_c, plan, energy_c)  # eq. (30) compares the next cycle with this one
         if self._replan_due(status.violation) and self._replan(x_si, energy_c):
             plan, self._last = self.plan(), None
-            status = dataclasses.replace(status, message="re-planned", accepted=True, fuel_kg=plan.fuel_kg)
+            status = replace(status, message="re-planned", accepted=True, fuel_kg=plan.fuel_kg)
         return self._result(plan, status)
 
     def _replan_due(self, violation):
@@ -270,14 +269,7 @@ class CorrectionGuidance:
         law plans with, warm from the first reference; True where IPOPT converged (the plan is then
         its optimum, with its costates, unanchored), False where the plan stays."""
         self.replans, self._violated = self.replans + 1, 0
-        here = dataclasses.replace(
-            self.problem,
-            initial_altitude_m=float(x_si[0]),
-            initial_velocity_mps=float(x_si[1]),
-            initial_flight_path_deg=float(np.degrees(x_si[2])),
-            initial_mass_kg=float(x_si[3]),
-            dispersion=self.dispersion.copy(),
-        )
+        here = self.problem.starting_at(x_si[0], x_si[1], np.degrees(x_si[2]), x_si[3], self.dispersion)
         o = self.options
         solution = solve_energy_domain(
             here, o.nodes, guess=self._first_reference, max_iterations=o.replan_iterations, fallback=False

@@ -122,7 +122,8 @@ def _best_after_thrust_loss(base, flown, faults):
     r = flown.row
     law = weighted_miss(r["dr_f_m"], r["dgamma_f_deg"])
     peak = max(flown.record["altitude_m"]) - base.target.altitude_m
-    record = {**vars(best), "law_weighted_miss": law, "peak_above_target_m": peak}
+    found = {k: v for k, v in vars(best).items() if k != "trajectory"}
+    record = {**found, "law_weighted_miss": law, "peak_above_target_m": peak}
     if best.weighted_miss == 0.0:
         return f"target reachable; the law's weighted miss {law:.2f}", record
     ratio = law / best.weighted_miss

@@ -163,6 +163,32 @@ def test_the_best_landing_after_a_late_thrust_loss_bounds_the_laws_miss(base):
     assert early.outcome == "pass"
 
 
+def test_a_thrust_loss_that_puts_the_target_out_of_reach_is_landed_at_the_least_miss(base):
+    # Thrust -15 % from 80 s, case 1 (issue 29): the estimate moves beyond 10 %, the law re-plans
+    # 5 cycles later, finds no optimum to the target and a least weighted miss beyond the
+    # requirements' scales, and flies that landing, corrected by the end game's predictor, to
+    # the end. The hindsight from the true state at the loss, the loss known, bounds it: the law
+    # within twice the best found (issue 29's criterion). Measured: the law -1296 m, -2.451 deg
+    # (weighted 16.25); the best found -1274 m, -2.167 deg (15.41); peak 335 m below the target.
+    # Before the least-miss landing the law chased the target and ended -3894 m, -4.419 deg (42.8).
+    from ascentguide.experiments.hindsight import best_landing_after
+    from ascentguide.offline.landing import weighted_miss
+
+    scenario, reference = base
+    faulty = scenario.model_copy(
+        update={"faults": [FaultSpec(kind="thrust_loss", time_s=80.0, fraction=0.15)]}
+    )
+    flown = fly_case(faulty, "case1", assemble.DEFAULT, reference)
+    messages = [c.get("message", "") for c in flown.flight.cycles]
+    assert any(m.startswith("out of reach") for m in messages)
+    p = assemble.problem(scenario, "case1").dispersion.copy()
+    p[3] *= 0.85
+    best = best_landing_after(scenario, "case1", flown.record, 80.0, p)
+    law = weighted_miss(flown.row["dr_f_m"], flown.row["dgamma_f_deg"])
+    assert best.success and 1.0 < best.weighted_miss and law <= 2 * best.weighted_miss
+    assert max(flown.record["altitude_m"]) < scenario.target.altitude_m + 1000.0  # no overshoot
+
+
 def test_a_stall_mid_climb_is_recovered_by_steering_and_handed_back(base, monkeypatch):
     # Constructed from the 2302-run campaign's two gross misses (seed 7001, runs 686 and 1047):
     # there the plan pulled alpha up mid-climb until the energy stopped rising. Here the law's

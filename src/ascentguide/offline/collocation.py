@@ -463,25 +463,30 @@ def _energy_domain_on_mesh(problem, n, guess, weights, print_level=0, **settings
     return _energy_domain_solution(problem, n, hs, grid_e, sol, stats, solve_time, iterations)
 
 
-def _energy_domain_solution(problem, n, hs, grid_e, sol, stats, solve_time, iterations):
-    """IPOPT's energy-domain result as an :class:`OptimalSolution`: the trajectory with its time and
-    costate (from the Simpson constraints' multipliers), and the last iterate's residuals."""
+def energy_domain_trajectory(problem, hs, grid_e, sol):
+    """An energy-domain NLP's solution ``sol`` (IPOPT's ``x`` and ``lam_g``) as a :class:`Trajectory`
+    on ``grid_e``: its time along energy, its costate from the Simpson constraints' multipliers
+    (the first rows of ``g`` in every NLP built on :class:`_HermiteSimpson`)."""
     zn, wn, zm, wm, _ = hs.unpack(sol["x"])
-    zz, ww = interleave(zn, zm), interleave(wn, wm)
-    state = (X_OFFSET[:, None] + X_SCALE[:, None] * zz).T
-    control = (U_SCALE[:, None] * ww).T
+    state = (X_OFFSET[:, None] + X_SCALE[:, None] * interleave(zn, zm)).T
+    control = (U_SCALE[:, None] * interleave(wn, wm)).T
     lam = np.asarray(sol["lam_g"]).ravel()
-    costate = _costate_from_multipliers(lam[: hs.n_simpson].reshape(4, n, order="F"))
-    time_s = time_along_energy(problem, grid_e, state, control)
-    traj = Trajectory(
+    return Trajectory(
         energy=grid_e,
         state=state,
         control=control,
-        time_s=time_s,
+        time_s=time_along_energy(problem, grid_e, state, control),
         mass_ref_kg=problem.vehicle.initial_mass_kg,
-        costate=costate,
+        costate=_costate_from_multipliers(lam[: hs.n_simpson].reshape(4, hs.n, order="F")),
         midpoints=True,
     )
+
+
+def _energy_domain_solution(problem, n, hs, grid_e, sol, stats, solve_time, iterations):
+    """IPOPT's energy-domain result as an :class:`OptimalSolution`: the trajectory with its time and
+    costate (from the Simpson constraints' multipliers), and the last iterate's residuals."""
+    traj = energy_domain_trajectory(problem, hs, grid_e, sol)
+    time_s = traj.time_s
     result = OptimalSolution(
         trajectory=traj,
         fuel_kg=traj.fuel_kg,

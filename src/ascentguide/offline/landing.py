@@ -22,7 +22,8 @@ import numpy as np
 
 from ..model.constants import EARTH_RADIUS_M
 from ..model.problem import X_OFFSET, X_SCALE
-from .collocation import WARM_START_OPTIONS, EnergyDomainNLP, ipopt_options
+from ..model.trajectory import Trajectory
+from .collocation import WARM_START_OPTIONS, EnergyDomainNLP, energy_domain_trajectory, ipopt_options
 
 #: the miss's scales: the end game's, the requirements' order of magnitude (m, deg)
 SCALE = (100.0, 0.25)
@@ -44,6 +45,9 @@ class Landing:
         IPOPT converged.
     status : str
         IPOPT's return status.
+    trajectory : Trajectory or None
+        The landing's trajectory on the NLP's grid (its last iterate where IPOPT did not converge),
+        costates from the multipliers; None where no NLP was solved.
     """
 
     altitude_miss_m: float
@@ -51,6 +55,7 @@ class Landing:
     weighted_miss: float
     success: bool
     status: str
+    trajectory: Trajectory | None = None
 
 
 def weighted_miss(altitude_miss_m, flight_path_miss_deg, scale=SCALE):
@@ -104,4 +109,5 @@ def best_landing(problem, intervals, guess, scale=SCALE, fuel_weight=FUEL_WEIGHT
     misses = ca.Function("misses", [nlp.x], [miss_m, miss_deg])(sol["x"])
     dh, dgamma = float(misses[0]), float(misses[1])
     miss = weighted_miss(dh, dgamma, scale)
-    return Landing(dh, dgamma, miss, bool(stats["success"]), str(stats["return_status"]))
+    trajectory = energy_domain_trajectory(problem, hs, grid_e, sol)
+    return Landing(dh, dgamma, miss, bool(stats["success"]), str(stats["return_status"]), trajectory)

@@ -29,13 +29,15 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from ...model.dynamics import energy, normalised_from_si
+from ...model.dynamics import DISPERSION_NAMES, energy, normalised_from_si
 from ...model.problem import U_SCALE, X_OFFSET, X_SCALE
 from ...model.schedule import Schedule
 from ...model.trajectory import Trajectory, interleave, time_along_energy
 from ...offline.collocation import solve_energy_domain
+from ...offline.landing import best_landing
 from .. import codegen
 from ..base import CycleStatus, GuidanceResult, Health, Status, command_schedule, within_bounds
+from ..terminal import TerminalGuidance, TerminalOptions
 from .anchor import Anchor
 from .compiled import cycle
 from .options import CorrectionOptions
@@ -90,6 +92,10 @@ STATUS_OF = {
     "line search failed": CycleStatus.LINE_SEARCH_FAILED,
     "re-planned": CycleStatus.OK,
 }
+#: the model's thrust factor, the one a re-plan watches (CorrectionOptions.replan_thrust_change)
+THRUST = DISPERSION_NAMES.index("thrust_scale")
+#: IPOPT's tolerance of the least-miss NLP flown out of reach: its solution is the end game's start
+LANDING_TOLERANCE = 1e-6
 #: faults a test or a campaign may force on the next cycles (:meth:`CorrectionGuidance.inject`)
 FAULTS = ("singular_system", "line_search_failed")
 
@@ -129,6 +135,11 @@ class CorrectionGuidance:
         self._first_reference = reference  # a re-plan's initial guess
         self.replans = 0  # full re-plans made (see CorrectionOptions.replan_after_cycles)
         self._violated = 0  # cycles in a row whose plan violates more than replan_violation
+        self._planned_thrust = float(self.dispersion[THRUST])  # the thrust the plan was made with
+        self._moved = 0  # cycles in a row the thrust has moved beyond replan_thrust_change from it
+        #: where the target is out of reach: the least-miss landing (its command schedule, the end
+        #: game that corrects it); None while the target is the law's
+        self.landing = None
         self._set_plan_from(reference, reference.energy[0])
         #: the cycle's steps 2 to 4 as one function (:func:`.compiled.cycle`)
         self._cycle = cycle(self.smoothed, problem, self.options, self.options.backend)
@@ -169,14 +180,15 @@ class CorrectionGuidance:
     def snapshot(self):
         """The law's state between cycles; :meth:`restore` returns to it (replays, forensics)."""
         anchored = self.anchor is not None
-        counts = (self.replans, self._violated)
+        counts = (self.replans, self._violated, self._planned_thrust, self._moved, self._landing_state())
         p = self.dispersion.copy()
         return self._plan, self._plan_trajectory, self._last, self.eta, p, anchored, counts
 
     def restore(self, snapshot):
         """Return to a state taken by :meth:`snapshot` (of this law or of one built alike)."""
         self._plan, self._plan_trajectory, self._last, self.eta, p, anchored, counts = snapshot
-        self.replans, self._violated = counts
+        self.replans, self._violated, self._planned_thrust, self._moved, landing = counts
+        self._restore_landing(landing)
         if not anchored:
             self.release_anchor()
         self.set_model_dispersion(p)
@@ -246,40 +258,120 @@ class CorrectionGuidance:
         z_c, energy_c = self.scaled_state(x_si)
         if not energy_c < self.problem.ef - 1e-9 * abs(self.problem.ef):
             return self._hold("rejected: at or past the final energy", times)
+        if self.landing is not None:
+            return self._least_miss(x_si, times)
         self.rebase(energy_c)
         times["rebase"] = time.perf_counter() - t0
         record, q = self._correct(z_c, times)
         plan = self.plan()
         status = self._status(times, z_c, energy_c, plan, q, **record)
         self._last = (z_c, plan, energy_c)  # eq. (30) compares the next cycle with this one
-        if self._replan_due(status.violation) and self._replan(x_si, energy_c):
-            plan, self._last = self.plan(), None
-            status = replace(status, message="re-planned", accepted=True, fuel_kg=plan.fuel_kg)
+        if self._replan_due(status.violation):
+            replanned = self._replan(x_si, energy_c)
+            if replanned == "out of reach":
+                return self._least_miss(x_si, times)
+            if replanned:
+                plan, self._last = self.plan(), None
+                status = replace(status, message="re-planned", accepted=True, fuel_kg=plan.fuel_kg)
         return self._result(plan, status)
 
     def _replan_due(self, violation):
-        """Count the cycles in a row whose plan violates more than ``replan_violation``; True when a
-        re-plan is due (``replan_after_cycles`` of them, re-plans left)."""
+        """Count the cycles in a row whose plan violates more than ``replan_violation`` and those whose
+        thrust has moved beyond ``replan_thrust_change`` from the plan's; True when a re-plan is due
+        (``replan_after_cycles`` of the first, or ``replan_settle_cycles`` of the second, and
+        re-plans left)."""
         o = self.options
         self._violated = self._violated + 1 if violation > o.replan_violation else 0
-        return 0 < o.replan_after_cycles <= self._violated and self.replans < o.max_replans
+        change = abs(float(self.dispersion[THRUST]) / self._planned_thrust - 1.0)
+        self._moved = self._moved + 1 if 0 < o.replan_thrust_change < change else 0
+        stopped = 0 < o.replan_after_cycles <= self._violated
+        faulted = self._moved > o.replan_settle_cycles
+        return (stopped or faulted) and self.replans < o.max_replans
 
     def _replan(self, x_si, energy_c):
         """Re-plan from the navigated state ``x_si``: eq. (11) solved on the N nodes with the model the
-        law plans with, warm from the first reference; True where IPOPT converged (the plan is then
-        its optimum, with its costates, unanchored), False where the plan stays."""
-        self.replans, self._violated = self.replans + 1, 0
-        here = self.problem.starting_at(x_si[0], x_si[1], np.degrees(x_si[2]), x_si[3], self.dispersion)
+        law plans with, warm from the first reference.
+
+        Returns "re-planned" where IPOPT converged (the plan is then its optimum, with its
+        costates, unanchored); after a thrust fault, "out of reach" where it did not and the
+        target is out of reach (:meth:`_out_of_reach`); None where the plan stays.
+        """
         o = self.options
+        faulted = self._moved > o.replan_settle_cycles
+        self.replans, self._violated, self._moved = self.replans + 1, 0, 0
+        self._planned_thrust = float(self.dispersion[THRUST])
+        here = self.problem.starting_at(x_si[0], x_si[1], np.degrees(x_si[2]), x_si[3], self.dispersion)
         solution = solve_energy_domain(
             here, o.nodes, guess=self._first_reference, max_iterations=o.replan_iterations, fallback=False
         )
-        if not solution.success:
+        if solution.success:
+            self.release_anchor()  # the plan is no longer the off-line optimum plus a change
+            s = self._grid(energy_c)
+            self._plan, self.eta = (s, *scaled_samples(solution.trajectory, s, self.span)), 0.0
+            return "re-planned"
+        if faulted and self._out_of_reach(here, x_si):
+            return "out of reach"
+        return None
+
+    # -- out of reach: the least-miss landing ------------------------------------
+    def _out_of_reach(self, here, x_si):
+        """True where the least weighted miss found from ``x_si`` is beyond the requirements' scales;
+        :attr:`landing` is then the schedule that reaches it, and its end game.
+
+        The candidates: the least-miss NLP's solution from ``here`` (:func:`best_landing`, on
+        twice the N nodes, capped like the re-plan; its last iterate where it did not converge)
+        and the plan; each corrected by the end game's Newton iterations under the model, its
+        miss predicted to E_f; the smaller miss is kept.
+        """
+        o, pr = self.options, self.problem
+        landing = best_landing(
+            here, 2 * o.nodes, self.plan(), max_iterations=o.replan_iterations, tolerance=LANDING_TOLERANCE
+        )
+        reference = self._first_reference.time_s
+        horizon_s = 60.0 * np.ceil((reference[-1] - reference[0]) / 60.0)  # the whole ascent, in minutes
+        end_game = TerminalGuidance(pr, TerminalOptions(horizon_s=horizon_s))
+        end_game.set_model_dispersion(self.dispersion)
+        best = (np.inf, None)
+        for trajectory in (landing.trajectory, self.plan()):
+            command = command_schedule(trajectory, within_bounds(trajectory.control, pr.u_lower, pr.u_upper))
+            end_game.reset()
+            end_game.command(x_si, Schedule.of(command, lower=pr.u_lower, upper=pr.u_upper))
+            miss = float(np.hypot(*end_game.residual))
+            if miss < best[0]:  # a NaN or an unreachable E_f (inf) is never kept
+                best = (miss, (trajectory, command, end_game, _end_game_state(end_game)))
+        if not best[0] > 1.0:
             return False
-        self.release_anchor()  # the plan is no longer the off-line optimum plus a change
-        s = self._grid(energy_c)
-        self._plan, self.eta = (s, *scaled_samples(solution.trajectory, s, self.span)), 0.0
+        trajectory, command, end_game, state = best[1]
+        _set_end_game_state(end_game, state)
+        self.landing = (trajectory, command, end_game)
         return True
+
+    def _landing_state(self):
+        return None if self.landing is None else (self.landing, _end_game_state(self.landing[2]))
+
+    def _restore_landing(self, state):
+        self.landing = None if state is None else state[0]
+        if state is not None:
+            _set_end_game_state(self.landing[2], state[1])
+
+    def _least_miss(self, x_si, times):
+        """One cycle out of reach: the landing's schedule changed to the least weighted miss at E_f
+        from ``x_si``, by the end game's predictor under the model the law plans with."""
+        t0 = time.perf_counter()
+        trajectory, command, end_game = self.landing
+        end_game.set_model_dispersion(self.dispersion)
+        pr = self.problem
+        schedule = end_game.command(x_si, Schedule.of(command, lower=pr.u_lower, upper=pr.u_upper))
+        times["least_miss"] = time.perf_counter() - t0
+        miss = end_game.residual * np.asarray(end_game.options.scale)
+        message = f"out of reach: predicted miss {miss[0]:.1f} m, {np.degrees(miss[1]):.3f} deg"
+        status = StepStatus(
+            message=message, accepted=True, eta=self.eta, fuel_kg=trajectory.fuel_kg, time_s=dict(times)
+        )
+        health = Health(step_accepted=True, penalty_weight=self.eta, status=CycleStatus.OK)
+        return GuidanceResult(
+            command=command, status=status, health=health, plan=trajectory, schedule=schedule
+        )
 
     def _result(self, plan, status):
         pr = self.problem
@@ -419,3 +511,12 @@ class CorrectionGuidance:
             costate=(lam_all * COST_SCALE / X_SCALE[:, None]).T,
             midpoints=True,
         )
+
+
+def _end_game_state(end_game):
+    """What an end game carries from one cycle to the next (its schedule, changes, energy, miss)."""
+    return end_game.base, end_game.u, end_game.e0, end_game.residual
+
+
+def _set_end_game_state(end_game, state):
+    end_game.base, end_game.u, end_game.e0, end_game.residual = state

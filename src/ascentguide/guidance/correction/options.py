@@ -88,6 +88,18 @@ class CorrectionOptions:
         converging plan's violation stays below 2 (measured: median 0.05, at
         most 1.81 over eight envelope flights); one that never converged held
         4.4 for a minute and ended 900 m low (``docs/robustness.md``).
+    replan_thrust_change, replan_settle_cycles : float, int
+        Beyond the paper: a thrust the law plans with (the in-flight estimate) that has moved by
+        more than the fraction ``replan_thrust_change`` from the thrust of its plan's model is an
+        engine fault, not a dispersion one correction a cycle absorbs (the default envelope's is
+        +-5 %): ``replan_settle_cycles`` cycles later, the estimate settled, the plan is re-planned
+        as above (0: never). Where that finds no optimum and the least weighted miss from the
+        navigated state (:func:`ascentguide.offline.landing.best_landing`, the same model and
+        nodes) misses by more than the requirements' scales, the target is out of reach: the law
+        flies that landing from then on, corrected each cycle by the end game's predictor to the
+        least weighted miss ``sqrt((dh / 100 m)^2 + (dgamma / 0.25 deg)^2)``
+        (:class:`~ascentguide.guidance.terminal.TerminalGuidance`, its horizon the first
+        reference's duration rounded up to a minute).
     """
 
     nodes: int = 10
@@ -114,6 +126,8 @@ class CorrectionOptions:
     replan_after_cycles: int = 20
     max_replans: int = 3
     replan_iterations: int = 30
+    replan_thrust_change: float = 0.1
+    replan_settle_cycles: int = 5
     backend: str = "auto"
 
 
@@ -125,4 +139,5 @@ PAPER = {
     "energy_rate_floor": False,
     "q_filter": False,
     "replan_after_cycles": 0,
+    "replan_thrust_change": 0.0,
 }

@@ -189,6 +189,24 @@ def test_a_thrust_loss_that_puts_the_target_out_of_reach_is_landed_at_the_least_
     assert max(flown.record["altitude_m"]) < scenario.target.altitude_m + 1000.0  # no overshoot
 
 
+def test_a_thrust_estimate_that_trades_thrust_for_drag_is_not_taken_for_a_fault(base):
+    # Case 1 with air data (q to 1 %) and otherwise perfect navigation, no fault: the estimate
+    # trades thrust for drag by more than 10 % (measured: up to 17.6 %), while the net force,
+    # and so the model's energy rate, moves by 5 % at most. The law's fault trigger asks for
+    # both (CorrectionOptions.replan_energy_rate_change): it neither re-plans nor goes out of reach.
+    from ascentguide.closedloop import Navigation
+
+    scenario, reference = base
+    flown = fly_case(
+        scenario, "case1", assemble.DEFAULT, reference, navigation=Navigation(seed=1, air_data_q_std=0.01)
+    )
+    thrust = np.array([c["thrust_scale"] for c in flown.flight.cycles if "thrust_scale" in c])
+    assert np.abs(thrust - 1.0).max() > 0.1  # the swing the trigger must not take for a fault
+    messages = [c.get("message", "") for c in flown.flight.cycles]
+    assert not any(m == "re-planned" or m.startswith("out of reach") for m in messages)
+    assert flown.outcome == "pass"
+
+
 def test_a_stall_mid_climb_is_recovered_by_steering_and_handed_back(base, monkeypatch):
     # Constructed from the 2302-run campaign's two gross misses (seed 7001, runs 686 and 1047):
     # there the plan pulled alpha up mid-climb until the energy stopped rising. Here the law's

@@ -213,7 +213,8 @@ def best_landing_after(scenario, case, record, time_s, dispersion, intervals=Non
     (``record``, a flight's histories) with the truth's dispersion ``dispersion`` from then on.
     First the off-line optimum to the target itself (a miss of 0 where it converges); where the
     target is out of reach, the least weighted terminal miss any control reaches
-    (:func:`ascentguide.offline.landing.best_landing`). Both start from the flight's own trajectory.
+    (:func:`ascentguide.offline.landing.best_landing`), the least converged one on the mesh and on
+    half and twice it. All start from the flight's own trajectory.
 
     Parameters
     ----------
@@ -246,4 +247,10 @@ def best_landing_after(scenario, case, record, time_s, dispersion, intervals=Non
     reachable = solve_energy_domain(start, n, guess=seed, fallback=False, **scenario.optimizer.settings)
     if reachable.success:  # the target itself is still reachable: the best miss is none
         return Landing(0.0, 0.0, 0.0, True, "target reachable: " + reachable.status)
-    return best_landing(start, n, seed, **scenario.optimizer.settings)
+    # IPOPT finds local optima, and from a flight's own trajectory it may not converge on one
+    # mesh while it does on others (thrust -15 % from 100 s: 40 intervals ran out of iterations
+    # at a 53 weighted miss, 20 and 80 converged at 8.0): the least converged miss of three meshes
+    found = [
+        best_landing(start, m, seed, **scenario.optimizer.settings) for m in dict.fromkeys((n, n // 2, 2 * n))
+    ]
+    return min([f for f in found if f.success] or found, key=lambda f: f.weighted_miss)

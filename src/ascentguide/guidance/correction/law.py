@@ -24,6 +24,7 @@ shows as a non-finite direction.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -94,6 +95,8 @@ STATUS_OF = {
 }
 #: the model's thrust factor, the one a re-plan watches (CorrectionOptions.replan_thrust_change)
 THRUST = DISPERSION_NAMES.index("thrust_scale")
+#: the cycles over which a thrust fault's step in the model's energy rate is judged (6 s at 0.3 s)
+FAULT_WINDOW_CYCLES = 20
 #: IPOPT's tolerance of the least-miss NLP flown out of reach: its solution is the end game's start
 LANDING_TOLERANCE = 1e-6
 #: faults a test or a campaign may force on the next cycles (:meth:`CorrectionGuidance.inject`)
@@ -136,7 +139,8 @@ class CorrectionGuidance:
         self.replans = 0  # full re-plans made (see CorrectionOptions.replan_after_cycles)
         self._violated = 0  # cycles in a row whose plan violates more than replan_violation
         self._planned_thrust = float(self.dispersion[THRUST])  # the thrust the plan was made with
-        self._moved = 0  # cycles in a row the thrust has moved beyond replan_thrust_change from it
+        self._moved = 0  # cycles in a row of a thrust fault (_thrust_fault)
+        self._models = deque(maxlen=FAULT_WINDOW_CYCLES + 1)  # the model p of the last cycles
         #: where the target is out of reach: the least-miss landing (its command schedule, the end
         #: game that corrects it); None while the target is the law's
         self.landing = None
@@ -266,7 +270,7 @@ class CorrectionGuidance:
         plan = self.plan()
         status = self._status(times, z_c, energy_c, plan, q, **record)
         self._last = (z_c, plan, energy_c)  # eq. (30) compares the next cycle with this one
-        if self._replan_due(status.violation):
+        if self._replan_due(status.violation, x_si):
             replanned = self._replan(x_si, energy_c)
             if replanned == "out of reach":
                 return self._least_miss(x_si, times)
@@ -275,18 +279,34 @@ class CorrectionGuidance:
                 status = replace(status, message="re-planned", accepted=True, fuel_kg=plan.fuel_kg)
         return self._result(plan, status)
 
-    def _replan_due(self, violation):
-        """Count the cycles in a row whose plan violates more than ``replan_violation`` and those whose
-        thrust has moved beyond ``replan_thrust_change`` from the plan's; True when a re-plan is due
-        (``replan_after_cycles`` of the first, or ``replan_settle_cycles`` of the second, and
-        re-plans left)."""
+    def _replan_due(self, violation, x_si):
+        """Count the cycles in a row whose plan violates more than ``replan_violation`` and those of a
+        thrust fault (:meth:`_thrust_fault`); True when a re-plan is due (``replan_after_cycles`` of
+        the first, or ``replan_settle_cycles`` of the second, and re-plans left)."""
         o = self.options
         self._violated = self._violated + 1 if violation > o.replan_violation else 0
-        change = abs(float(self.dispersion[THRUST]) / self._planned_thrust - 1.0)
-        self._moved = self._moved + 1 if 0 < o.replan_thrust_change < change else 0
+        self._models.append(self.dispersion.copy())
+        self._moved = self._moved + 1 if self._thrust_fault(x_si) else 0
         stopped = 0 < o.replan_after_cycles <= self._violated
         faulted = self._moved > o.replan_settle_cycles
         return (stopped or faulted) and self.replans < o.max_replans
+
+    def _thrust_fault(self, x_si):
+        """True where the model's thrust has moved beyond ``replan_thrust_change`` from the plan's and
+        the model's energy rate here, under the plan's command, has moved beyond
+        ``replan_energy_rate_change`` from the model's :data:`FAULT_WINDOW_CYCLES` cycles ago: a step
+        in the net force. The thrust alone is not enough: where thrust and drag act alike, the
+        estimate may trade one for the other by 10 % and more (measured: air data on a perfect
+        navigation) while the net force, and so the energy rate, stays within 5 %."""
+        o = self.options
+        change = abs(float(self.dispersion[THRUST]) / self._planned_thrust - 1.0)
+        if not 0 < o.replan_thrust_change < change:
+            return False
+        x = normalised_from_si(self.problem.vehicle, x_si)
+        u = U_SCALE * self._plan[2][:, 0]
+        outputs = self.problem.dynamics.outputs_fast.outputs
+        now, before = (float(outputs(x, u, p)[2][0, 0]) for p in (self.dispersion, self._models[0]))
+        return abs(now / before - 1.0) > o.replan_energy_rate_change
 
     def _replan(self, x_si, energy_c):
         """Re-plan from the navigated state ``x_si``: eq. (11) solved on the N nodes with the model the

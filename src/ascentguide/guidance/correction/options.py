@@ -88,16 +88,20 @@ class CorrectionOptions:
         converging plan's violation stays below 2 (measured: median 0.05, at
         most 1.81 over eight envelope flights); one that never converged held
         4.4 for a minute and ended 900 m low (``docs/robustness.md``).
-    replan_thrust_change, replan_settle_cycles : float, int
-        Beyond the paper: a thrust the law plans with (the in-flight estimate) that has moved by
-        more than the fraction ``replan_thrust_change`` from the thrust of its plan's model is an
-        engine fault, not a dispersion one correction a cycle absorbs (the default envelope's is
-        +-5 %): ``replan_settle_cycles`` cycles later, the estimate settled, the plan is re-planned
-        as above (0: never). Where that finds no optimum and the least weighted miss from the
-        navigated state (:func:`ascentguide.offline.landing.best_landing`, the same model and
-        nodes) misses by more than the requirements' scales, the target is out of reach: the law
-        flies that landing from then on, corrected each cycle by the end game's predictor to the
-        least weighted miss ``sqrt((dh / 100 m)^2 + (dgamma / 0.25 deg)^2)``
+    replan_thrust_change, replan_energy_rate_change, replan_settle_cycles : float, float, int
+        Beyond the paper: an engine fault. Where the thrust the law plans with (the in-flight
+        estimate) has moved by more than the fraction ``replan_thrust_change`` from the thrust of
+        its plan's model (beyond the dispersions one correction a cycle absorbs: the default
+        envelope's is +-5 %) and the model's energy rate at the navigated state has moved by more
+        than ``replan_energy_rate_change`` within the last 20 cycles (a step in the net force, not
+        the estimate trading thrust for drag), for ``replan_settle_cycles`` cycles in a row (the
+        estimate settles), the plan is re-planned as above (0: never). Measured: thrust -15 %
+        moves the energy rate by 15 to 17 %; a thrust estimate 10 to 17 % off under air data,
+        by 5 % at most (``docs/robustness.md``). Where the re-plan finds no optimum and the least
+        weighted miss from the navigated state (:func:`ascentguide.offline.landing.best_landing`,
+        the same model) misses by more than the requirements' scales, the target is out of
+        reach: the law flies that landing from then on, corrected each cycle by the end game's
+        predictor to the least weighted miss ``sqrt((dh / 100 m)^2 + (dgamma / 0.25 deg)^2)``
         (:class:`~ascentguide.guidance.terminal.TerminalGuidance`, its horizon the first
         reference's duration rounded up to a minute).
     """
@@ -127,6 +131,7 @@ class CorrectionOptions:
     max_replans: int = 3
     replan_iterations: int = 30
     replan_thrust_change: float = 0.1
+    replan_energy_rate_change: float = 0.1
     replan_settle_cycles: int = 5
     backend: str = "auto"
 

@@ -237,7 +237,8 @@ class Flight:
     state and the law's status. ``failure`` says why a flight stopped short
     of E_f, if the plant could not go on (a vehicle lost far off its path).
     ``density_shear_per_km``: the plant's density shear (a fault), which the
-    true vehicle's q includes.
+    true vehicle's q includes. ``thrust_losses``: the thrust-loss faults as flown,
+    ``(time_s, fraction)`` each (a time drawn per flight included).
     """
 
     t_s: np.ndarray
@@ -248,6 +249,7 @@ class Flight:
     wall_time_s: dict = field(default_factory=dict)
     failure: str = ""
     density_shear_per_km: float = 0.0
+    thrust_losses: tuple = ()
 
     @property
     def final(self):
@@ -414,6 +416,7 @@ class _Flying:
             wall_time_s=self.wall,
             failure=failure,
             density_shear_per_km=float(self.plant.dispersion[5] - 1.0),
+            thrust_losses=self.injected.thrust_losses(),
         )
 
     def guide(self, e_now):

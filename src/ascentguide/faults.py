@@ -86,6 +86,10 @@ class Faults:
                 p[5] = base[5] + spec.per_km
         plant.dispersion[:] = p
 
+    def thrust_losses(self):
+        """``(time_s, fraction)`` of each thrust loss, at its time as flown (drawn or not)."""
+        return tuple((s.time_s, s.fraction) for s in self.specs if s.kind == "thrust_loss")
+
     def guidance(self, t, law):
         """Apply the guidance faults at ``t``: force the law's failures, or raise."""
         for spec in self.specs:

@@ -57,6 +57,8 @@ RECORD_KEYS = (
     "failed_steps",
     "wall_s",
 )
+#: a flight's fault-known hindsight (:func:`fault_hindsight`), in ``runs.parquet`` with ``--hindsight``
+FAULT_KEYS = ("fault_reachable", "fault_best_weighted_miss", "law_weighted_miss")
 _log = logging.getLogger(__name__)
 TERMINAL = ("dr_f_m", "dv_f_mps", "dgamma_f_deg")
 COVERAGE, CONFIDENCE = 0.99, 0.9
@@ -109,11 +111,13 @@ def navigation(scenario, seed, run):
     )
 
 
-def fly_run(scenario, run, parameters, law, seed, references, spec=None):
+def fly_run(scenario, run, parameters, law, seed, references, spec=None, hindsight=False):
     """One (run, law) of a campaign as its record; an exception becomes the outcome ``error``.
 
     ``spec``: the law's :class:`~ascentguide.laws.LawSpec`, registered here if this process does not
     know the name (a Dask worker does not run the script that registered a law of one's own).
+    ``hindsight``: a flight that lost thrust and did not pass also gets its fault-known hindsight
+    (:func:`fault_hindsight`).
     """
     if spec is not None:
         LAWS.setdefault(law, spec)
@@ -127,8 +131,35 @@ def fly_run(scenario, run, parameters, law, seed, references, spec=None):
         record.update({f"cycles_{s}": 0 for s in STATUSES})
     else:
         record = fly_record(run, law, parameters, flown, final_energy(scenario))
+        if hindsight and flown.outcome != "pass" and flown.flight.thrust_losses:
+            record.update(fault_hindsight(*run_scenario(scenario, run, parameters), flown))
     record["wall_s"] = time.perf_counter() - t0
     return record
+
+
+def fault_hindsight(scenario, case, flown):
+    """The hindsight of a flight after its first thrust loss: from the truth's state then, the loss
+    (and the flight's density shear) known (:func:`.hindsight.best_landing_after`).
+
+    Returns ``fault_reachable`` (the off-line optimum to the target converged from there),
+    ``fault_best_weighted_miss`` (0 where reachable, else the least weighted miss found) and
+    ``law_weighted_miss`` (the flight's own); empty where the loss came after the flight ended.
+    """
+    from ..offline.landing import weighted_miss
+    from .hindsight import best_landing_after
+
+    time_s, fraction = flown.flight.thrust_losses[0]
+    if not time_s < flown.flight.t_s[-1]:
+        return {}
+    p = assemble.problem(scenario, case).dispersion.copy()
+    p[3] *= 1 - fraction
+    p[5] = 1 + flown.flight.density_shear_per_km
+    best = best_landing_after(scenario, case, flown.record, time_s, p)
+    return {
+        "fault_reachable": best.weighted_miss == 0.0,
+        "fault_best_weighted_miss": best.weighted_miss,
+        "law_weighted_miss": weighted_miss(flown.row["dr_f_m"], flown.row["dgamma_f_deg"]),
+    }
 
 
 def hindsight_run(scenario, run, parameters, nominal, reference):
@@ -300,7 +331,9 @@ def _flown_records(out, scenario, laws, wanted, drawn, show_progress, runner):
     t_start = time.perf_counter()
     if missing:
         progress = Progress(len(wanted), len(wanted) - len(missing), show=show_progress)
-        _fly_jobs(_jobs(scenario, laws, missing, draws, seed), records, progress, *runner)
+        with_hindsight = any(law == "hindsight" for _, law in wanted)
+        jobs = _jobs(scenario, laws, missing, draws, seed, with_hindsight)
+        _fly_jobs(jobs, records, progress, *runner)
         progress.close()
     # each record as read back from its file (flown now, or found above)
     rows = [found[key] or _read_json(records / _task_name(*key)) for key in wanted]
@@ -340,8 +373,9 @@ def _check_arguments(scenario, laws, sampler):
         raise ScenarioError(f"{scenario.source}: no [dispersions] to draw from")
 
 
-def _jobs(scenario, laws, missing, draws, seed):
-    """``(function, args)`` of each missing (run, law): a flight, or a run's hindsight optimum."""
+def _jobs(scenario, laws, missing, draws, seed, hindsight=False):
+    """``(function, args)`` of each missing (run, law): a flight, or a run's hindsight optimum
+    (``hindsight``: a flight's fault-known hindsight too, :func:`fault_hindsight`)."""
     nominal = assemble.solve_offline(scenario)
     reference_solution = assemble.solve_reference(scenario, nominal)
     references = assemble.law_references(scenario, laws, reference_solution)
@@ -349,7 +383,7 @@ def _jobs(scenario, laws, missing, draws, seed):
     def job(k, law):
         if law == "hindsight":
             return hindsight_run, (scenario, k, draws[k], nominal, reference_solution)
-        return fly_run, (scenario, k, draws[k], law, seed, references, LAWS[law])
+        return fly_run, (scenario, k, draws[k], law, seed, references, LAWS[law], hindsight)
 
     return [job(k, law) for k, law in missing]
 
@@ -383,6 +417,10 @@ def _table(rows, draws, hindsight):
         ]
         flights = flights.merge(best, on="run", how="left")
         flights["gap"] = 100 * (flights["fuel_kg"] / flights["hindsight_fuel_kg"] - 1)
+        fault = pd.DataFrame([{k: r.get(k) for k in FAULT_KEYS} for r in rows if r["law"] != "hindsight"])
+        for key in FAULT_KEYS:  # a flight's fault-known hindsight, where it has one
+            flights[key] = fault[key].to_numpy()
+        flights["fault_reachable"] = flights["fault_reachable"].astype("boolean")
     return flights.sort_values(["run", "law"], kind="stable").reset_index(drop=True)
 
 
@@ -424,9 +462,14 @@ def summarise(table, laws, runs, seed, sampler, parameters):
     }
     for law in laws:
         mine = table[table["law"] == law]
-        # a run whose hindsight problem has no solution is counted apart
-        feasible = "hindsight_feasible" in mine
-        excused = mine["hindsight_feasible"].eq(False).to_numpy() if feasible else np.zeros(len(mine), bool)
+        # a run whose hindsight problem has no solution is counted apart: the run's case, or the
+        # flight after its thrust loss (the fault known) where the target was out of reach
+        excused = np.zeros(len(mine), bool)
+        if "hindsight_feasible" in mine:
+            excused |= mine["hindsight_feasible"].eq(False).to_numpy()
+        out_of_reach = mine["fault_reachable"].eq(False).fillna(False) if "fault_reachable" in mine else None
+        if out_of_reach is not None:
+            excused |= out_of_reach.to_numpy()
         judged = mine[~excused]
         passed = int((judged["outcome"] == "pass").sum())
         landed = mine["outcome"].isin(REACHED)
@@ -448,6 +491,10 @@ def summarise(table, laws, runs, seed, sampler, parameters):
             entry["tolerance_bounds"][key] = {"bound": bound, "order_statistic": k}
         if "gap" in mine:
             entry["gap_percent"] = _quantiles(reached["gap"])
+        if out_of_reach is not None:  # the law against the best landing found after the loss
+            beyond = mine[out_of_reach]
+            ratio = beyond["law_weighted_miss"] / beyond["fault_best_weighted_miss"]
+            entry["out_of_reach"] = {"runs": int(len(beyond)), "within_twice_best": int((ratio <= 2).sum())}
         failed = (mine["outcome"] != "pass").to_numpy(float)
         by_class = {"any": failed} | {o: (mine["outcome"] == o).to_numpy(float) for o in OUTCOMES[1:]}
         entry["drivers"] = {

@@ -135,7 +135,8 @@ class TerminalGuidance:
         """Scaled altitude and flight-path errors at E_f under the change ``theta`` of :attr:`base`
         from ``e0``, and their Jacobian in ``theta`` (None unless ``jacobian``); ``(None, None)``
         short of E_f."""
-        if self._taken != (self.base, e0):
+        # by identity: schedules of tables of different lengths do not compare by value
+        if self._taken is None or self._taken[0] is not self.base or self._taken[1] != e0:
             self._predictor.take(self.base, e0)
             self._taken = (self.base, e0)
         return self._predictor.miss(x_si, self.dispersion, theta, jacobian)

@@ -24,7 +24,6 @@ shows as a non-finite direction.
 from __future__ import annotations
 
 import time
-from collections import deque
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -95,8 +94,15 @@ STATUS_OF = {
 }
 #: the model's thrust factor, the one a re-plan watches (CorrectionOptions.replan_thrust_change)
 THRUST = DISPERSION_NAMES.index("thrust_scale")
-#: the cycles over which a thrust fault's step in the model's energy rate is judged (6 s at 0.3 s)
-FAULT_WINDOW_CYCLES = 20
+#: the least weighted miss found beyond which the target is out of reach: three requirement scales.
+#: Far from the end the end game's change of a schedule (alpha linear in energy, a constant
+#: throttle) is a narrow family: after thrust -15 % at 26 s its least miss was 1.4 while the law
+#: landed; after a late loss it is 7 to 15 (docs/robustness.md)
+OUT_OF_REACH_MISS = 3.0
+#: how many cycles' Newton iterations of the end game the decision may take from each candidate
+DECISION_CYCLES = 5
+#: the largest q / q_max of a least-miss landing flown by the end game, which does not hold q
+LEAST_MISS_Q_FRACTION = 0.9
 #: IPOPT's tolerance of the least-miss NLP flown out of reach: its solution is the end game's start
 LANDING_TOLERANCE = 1e-6
 #: faults a test or a campaign may force on the next cycles (:meth:`CorrectionGuidance.inject`)
@@ -140,7 +146,7 @@ class CorrectionGuidance:
         self._violated = 0  # cycles in a row whose plan violates more than replan_violation
         self._planned_thrust = float(self.dispersion[THRUST])  # the thrust the plan was made with
         self._moved = 0  # cycles in a row of a thrust fault (_thrust_fault)
-        self._models = deque(maxlen=FAULT_WINDOW_CYCLES + 1)  # the model p of the last cycles
+        self._before_fault = self.dispersion.copy()  # the last model whose thrust was near the plan's
         #: where the target is out of reach: the least-miss landing (its command schedule, the end
         #: game that corrects it); None while the target is the law's
         self.landing = None
@@ -184,14 +190,16 @@ class CorrectionGuidance:
     def snapshot(self):
         """The law's state between cycles; :meth:`restore` returns to it (replays, forensics)."""
         anchored = self.anchor is not None
-        counts = (self.replans, self._violated, self._planned_thrust, self._moved, self._landing_state())
+        counts = (self.replans, self._violated, self._planned_thrust, self._moved, self._before_fault.copy())
+        counts += (self._landing_state(),)
         p = self.dispersion.copy()
         return self._plan, self._plan_trajectory, self._last, self.eta, p, anchored, counts
 
     def restore(self, snapshot):
         """Return to a state taken by :meth:`snapshot` (of this law or of one built alike)."""
         self._plan, self._plan_trajectory, self._last, self.eta, p, anchored, counts = snapshot
-        self.replans, self._violated, self._planned_thrust, self._moved, landing = counts
+        self.replans, self._violated, self._planned_thrust, self._moved, before, landing = counts
+        self._before_fault = before.copy()
         self._restore_landing(landing)
         if not anchored:
             self.release_anchor()
@@ -285,7 +293,6 @@ class CorrectionGuidance:
         the first, or ``replan_settle_cycles`` of the second, and re-plans left)."""
         o = self.options
         self._violated = self._violated + 1 if violation > o.replan_violation else 0
-        self._models.append(self.dispersion.copy())
         self._moved = self._moved + 1 if self._thrust_fault(x_si) else 0
         stopped = 0 < o.replan_after_cycles <= self._violated
         faulted = self._moved > o.replan_settle_cycles
@@ -294,18 +301,20 @@ class CorrectionGuidance:
     def _thrust_fault(self, x_si):
         """True where the model's thrust has moved beyond ``replan_thrust_change`` from the plan's and
         the model's energy rate here, under the plan's command, has moved beyond
-        ``replan_energy_rate_change`` from the model's :data:`FAULT_WINDOW_CYCLES` cycles ago: a step
-        in the net force. The thrust alone is not enough: where thrust and drag act alike, the
-        estimate may trade one for the other by 10 % and more (measured: air data on a perfect
+        ``replan_energy_rate_change`` from the last model whose thrust was within half that change:
+        a step in the net force. The thrust alone is not enough: where thrust and drag act alike,
+        the estimate may trade one for the other by 10 % and more (measured: air data on a perfect
         navigation) while the net force, and so the energy rate, stays within 5 %."""
         o = self.options
         change = abs(float(self.dispersion[THRUST]) / self._planned_thrust - 1.0)
+        if change <= 0.5 * o.replan_thrust_change:
+            self._before_fault = self.dispersion.copy()
         if not 0 < o.replan_thrust_change < change:
             return False
         x = normalised_from_si(self.problem.vehicle, x_si)
         u = U_SCALE * self._plan[2][:, 0]
         outputs = self.problem.dynamics.outputs_fast.outputs
-        now, before = (float(outputs(x, u, p)[2][0, 0]) for p in (self.dispersion, self._models[0]))
+        now, before = (float(outputs(x, u, p)[2][0, 0]) for p in (self.dispersion, self._before_fault))
         return abs(now / before - 1.0) > o.replan_energy_rate_change
 
     def _replan(self, x_si, energy_c):
@@ -319,7 +328,7 @@ class CorrectionGuidance:
         o = self.options
         faulted = self._moved > o.replan_settle_cycles
         self.replans, self._violated, self._moved = self.replans + 1, 0, 0
-        self._planned_thrust = float(self.dispersion[THRUST])
+        self._planned_thrust, self._before_fault = float(self.dispersion[THRUST]), self.dispersion.copy()
         here = self.problem.starting_at(x_si[0], x_si[1], np.degrees(x_si[2]), x_si[3], self.dispersion)
         solution = solve_energy_domain(
             here, o.nodes, guess=self._first_reference, max_iterations=o.replan_iterations, fallback=False
@@ -335,13 +344,17 @@ class CorrectionGuidance:
 
     # -- out of reach: the least-miss landing ------------------------------------
     def _out_of_reach(self, here, x_si):
-        """True where the least weighted miss found from ``x_si`` is beyond the requirements' scales;
+        """True where the least weighted miss found from ``x_si`` is beyond :data:`OUT_OF_REACH_MISS`;
         :attr:`landing` is then the schedule that reaches it, and its end game.
 
         The candidates: the least-miss NLP's solution from ``here`` (:func:`best_landing`, on
         twice the N nodes, capped like the re-plan; its last iterate where it did not converge)
         and the plan; each corrected by the end game's Newton iterations under the model, its
-        miss predicted to E_f; the smaller miss is kept.
+        miss predicted to E_f; the smaller miss is kept. The end game does not hold q: a candidate
+        whose own q peak is above :data:`LEAST_MISS_Q_FRACTION` of q_max (a loss before or on
+        the q-limited arc) is not flown, and with none the law goes on as before (thrust -15 %
+        at 26 s in the stress envelope: out of reach declared from a failed re-plan, the least
+        miss flown at 19 km to 176 kPa and -13.6 km; the law alone passed).
         """
         o, pr = self.options, self.problem
         landing = best_landing(
@@ -353,18 +366,34 @@ class CorrectionGuidance:
         end_game.set_model_dispersion(self.dispersion)
         best = (np.inf, None)
         for trajectory in (landing.trajectory, self.plan()):
+            if self._q_peak(trajectory) > LEAST_MISS_Q_FRACTION:
+                continue
             command = command_schedule(trajectory, within_bounds(trajectory.control, pr.u_lower, pr.u_upper))
             end_game.reset()
-            end_game.command(x_si, Schedule.of(command, lower=pr.u_lower, upper=pr.u_upper))
-            miss = float(np.hypot(*end_game.residual))
+            base = Schedule.of(command, lower=pr.u_lower, upper=pr.u_upper)
+            miss = np.inf
+            for _ in range(DECISION_CYCLES):  # a cycle's Newton iterations, again while they help
+                end_game.command(x_si, base)
+                improved, miss = (
+                    float(np.hypot(*end_game.residual)) < miss - 1e-3,
+                    float(np.hypot(*end_game.residual)),
+                )
+                if not improved:
+                    break
             if miss < best[0]:  # a NaN or an unreachable E_f (inf) is never kept
                 best = (miss, (trajectory, command, end_game, _end_game_state(end_game)))
-        if not best[0] > 1.0:
+        if not best[0] > OUT_OF_REACH_MISS:
             return False
         trajectory, command, end_game, state = best[1]
         _set_end_game_state(end_game, state)
         self.landing = (trajectory, command, end_game)
         return True
+
+    def _q_peak(self, trajectory):
+        """The largest q / q_max on ``trajectory``'s points under the model the law plans with."""
+        x = np.asarray(trajectory.state, float).T
+        q = self.problem.c.map(x.shape[1])(x, self.dispersion)
+        return 1.0 + float(np.max(np.asarray(q)))
 
     def _landing_state(self):
         return None if self.landing is None else (self.landing, _end_game_state(self.landing[2]))

@@ -164,15 +164,15 @@ def test_the_best_landing_after_a_late_thrust_loss_bounds_the_laws_miss(base):
 
 
 def test_a_thrust_loss_that_puts_the_target_out_of_reach_is_landed_at_the_least_miss(base):
-    # Thrust -15 % from 80 s, case 1 (issue 29): the estimate moves beyond 10 %, the law re-plans
-    # 5 cycles later, finds no optimum to the target and a least weighted miss beyond the
-    # requirements' scales, and flies that landing, corrected by the end game's predictor, to
-    # the end. The hindsight from the true state at the loss, the loss known, bounds it: the law
-    # within twice the best found (issue 29's criterion). Measured: the law -1296 m, -2.451 deg
-    # (weighted 16.25); the best found -1274 m, -2.167 deg (15.41); peak 335 m below the target.
+    # Thrust -15 % from 80 s, case 1 (issue 29): the estimate moves beyond 10 % and the model's
+    # energy rate steps by 15 %; the law re-plans 5 cycles later, finds no optimum to the target
+    # and a least weighted miss beyond three requirement scales, and flies that landing, corrected
+    # by the end game's predictor, to the end. The hindsight from the true state at the loss, the
+    # loss known (a campaign's fault_hindsight, as --hindsight records it), bounds it: the law
+    # within twice the best found (issue 29's criterion). Measured: the law -1303 m, -2.430 deg
+    # (weighted 16.26); the best found -1257 m, -2.206 deg (15.36); peak 877 m below the target.
     # Before the least-miss landing the law chased the target and ended -3894 m, -4.419 deg (42.8).
-    from ascentguide.experiments.hindsight import best_landing_after
-    from ascentguide.offline.landing import weighted_miss
+    from ascentguide.experiments.campaign import fault_hindsight
 
     scenario, reference = base
     faulty = scenario.model_copy(
@@ -181,11 +181,10 @@ def test_a_thrust_loss_that_puts_the_target_out_of_reach_is_landed_at_the_least_
     flown = fly_case(faulty, "case1", assemble.DEFAULT, reference)
     messages = [c.get("message", "") for c in flown.flight.cycles]
     assert any(m.startswith("out of reach") for m in messages)
-    p = assemble.problem(scenario, "case1").dispersion.copy()
-    p[3] *= 0.85
-    best = best_landing_after(scenario, "case1", flown.record, 80.0, p)
-    law = weighted_miss(flown.row["dr_f_m"], flown.row["dgamma_f_deg"])
-    assert best.success and 1.0 < best.weighted_miss and law <= 2 * best.weighted_miss
+    assert flown.flight.thrust_losses == ((80.0, 0.15),)
+    found = fault_hindsight(faulty, "case1", flown)
+    best, law = found["fault_best_weighted_miss"], found["law_weighted_miss"]
+    assert not found["fault_reachable"] and 3.0 < best <= law <= 2 * best
     assert max(flown.record["altitude_m"]) < scenario.target.altitude_m + 1000.0  # no overshoot
 
 

@@ -93,14 +93,15 @@ class CorrectionOptions:
         estimate) has moved by more than the fraction ``replan_thrust_change`` from the thrust of
         its plan's model (beyond the dispersions one correction a cycle absorbs: the default
         envelope's is +-5 %) and the model's energy rate at the navigated state has moved by more
-        than ``replan_energy_rate_change`` within the last 20 cycles (a step in the net force, not
-        the estimate trading thrust for drag), for ``replan_settle_cycles`` cycles in a row (the
-        estimate settles), the plan is re-planned as above (0: never). Measured: thrust -15 %
-        moves the energy rate by 15 to 17 %; a thrust estimate 10 to 17 % off under air data,
-        by 5 % at most (``docs/robustness.md``). Where the re-plan finds no optimum and the least
-        weighted miss from the navigated state (:func:`ascentguide.offline.landing.best_landing`,
-        the same model) misses by more than the requirements' scales, the target is out of
-        reach: the law flies that landing from then on, corrected each cycle by the end game's
+        than ``replan_energy_rate_change`` from the last model whose thrust was within half that
+        change (a step in the net force, not the estimate trading thrust for drag), for
+        ``replan_settle_cycles`` cycles in a row (the estimate settles), the plan is re-planned as
+        above (0: never). Measured: thrust -15 % moves the energy rate by 15 to 17 %; a thrust
+        estimate 10 to 17 % off under air data, by 5 % at most (``docs/robustness.md``). Where the
+        re-plan finds no optimum and the least weighted miss from the navigated state
+        (:func:`ascentguide.offline.landing.best_landing`, the same model) is beyond three
+        requirement scales, the target is out of reach: the law flies that landing from then on
+        (where its q stays below 0.9 q_max), corrected each cycle by the end game's
         predictor to the least weighted miss ``sqrt((dh / 100 m)^2 + (dgamma / 0.25 deg)^2)``
         (:class:`~ascentguide.guidance.terminal.TerminalGuidance`, its horizon the first
         reference's duration rounded up to a minute).

@@ -322,8 +322,12 @@ class CorrectionGuidance:
         law plans with, warm from the first reference.
 
         Returns "re-planned" where IPOPT converged (the plan is then its optimum, with its
-        costates, unanchored); after a thrust fault, "out of reach" where it did not and the
-        target is out of reach (:meth:`_out_of_reach`); None where the plan stays.
+        costates, unanchored); after a thrust fault past the q-limited arc (the plan's q below
+        :data:`LEAST_MISS_Q_FRACTION` of q_max), "out of reach" where it did not and the target
+        is out of reach (:meth:`_out_of_reach`); None where the plan stays. Stress envelope run
+        136 of seed 6202 lost 14 % of its thrust at 31 s: declared out of reach at 33 s (a
+        predicted least miss of 116 scales from the end game's family), it stalled; the law
+        alone lands it.
         """
         o = self.options
         faulted = self._moved > o.replan_settle_cycles
@@ -338,7 +342,10 @@ class CorrectionGuidance:
             s = self._grid(energy_c)
             self._plan, self.eta = (s, *scaled_samples(solution.trajectory, s, self.span)), 0.0
             return "re-planned"
-        if faulted and self._out_of_reach(here, x_si):
+        # before or on the q-limited arc (the plan's q still peaks near q_max) the end game's family
+        # is too narrow to tell a target out of reach, and it does not hold q: the law goes on
+        late = self._q_peak(self.plan()) <= LEAST_MISS_Q_FRACTION
+        if faulted and late and self._out_of_reach(here, x_si):
             return "out of reach"
         return None
 

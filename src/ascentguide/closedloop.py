@@ -118,6 +118,11 @@ class Navigation:
         return q_pa * (1 + self.air_data_q_bias + self.air_data_q_std * self._rng.standard_normal())
 
 
+#: a steered recovery's progress: a new high of the navigated energy by this much (normalised
+#: energy, 64 m of energy height: above the envelope's navigation noise)
+STEER_PROGRESS = 1e-5
+
+
 @dataclass
 class FlightOptions:
     """How the closed loop is flown.
@@ -161,6 +166,10 @@ class FlightOptions:
         How many times a flight's recovery flown by the safe law hands back to
         the law once the navigated energy has risen for ``recovery_after_s``
         (0: it flies to the end game).
+    recovery_steer_limit_s : float
+        A recovery the safe law steers whose navigated energy has made no new high (by
+        :data:`STEER_PROGRESS`) for this long gives way to the fastest climb for the rest of that
+        recovery (a vehicle that lost thrust high cannot gain energy on the reference).
     innovation_probability : float
         The navigation gate: a state whose altitude, speed and flight path
         depart from the model's one-cycle prediction beyond the chi-square
@@ -212,6 +221,7 @@ class FlightOptions:
     recover_after_cycles: int = 3
     recovery_after_s: float = 3.0
     recovery_handbacks: int = 1
+    recovery_steer_limit_s: float = 30.0
     end_game_time_to_go_s: float = 0.0
     end_game_backstop_s: float = 10.0
     end_game_freeze_s: float = 0.6
@@ -435,6 +445,7 @@ class _Flying:
             self.active, self.frozen = loop.recovery(x, t, self.measure, self.active), True
             if not loop.recovering:
                 loop.recovering, loop.energies, loop.recovery_good = True, [], 0  # judged afresh
+                loop.steered_from, loop.steering_stalled = None, False
                 self.cycles.append({"t_s": t, "energy": e_now, "wall_ms": 0.0, "message": "energy recovery"})
                 _mark(self.cycles[-1], CycleStatus.FALLBACK)
             return None
@@ -492,6 +503,8 @@ class _Guided:
         self.recovery_steers = False  # the recovery is the safe law's (far from the end)
         self.handbacks = 0  # recoveries handed back to the law
         self.recovery_good = 0  # the law's accepted steps in a row while the recovery flies
+        self.steered_from = None  # (time, navigated energy) of the steering's highest energy yet
+        self.steering_stalled = False  # the steering did not raise the energy (recovery_steer_limit_s)
         self.air_data = None  # true state -> measured q (Pa), when the vehicle has air data
         self.air_data_std = 0.0  # its relative noise
         self.air_data_altitude_std_m = (0.0, 0.0)  # the navigated altitude's white and Gauss-Markov
@@ -589,14 +602,25 @@ class _Guided:
         ballistic arc that ends kilometres low. Nearer the end, or without a safe law, the fastest
         climb in energy, :meth:`recovery_command`. A rejected navigation state keeps ``active``.
         """
-        far = self.shortest_time_to_go(x) > self.o.end_game_time_to_go_s
-        self.recovery_steers = far and self.fallback is not None
+        # Where even the fastest climb cannot raise the energy here (its time to go infinite:
+        # high, after a thrust loss), or the steering has not raised it to a new high in
+        # recovery_steer_limit_s,
+        # the fastest climb flies: it dives to where the energy rises. The safe law steering back
+        # to the reference from there held stress-envelope flights near 30 km for 500 s.
+        to_go = self.shortest_time_to_go(x)
+        far = np.isfinite(to_go) and to_go > self.o.end_game_time_to_go_s
+        self.recovery_steers = far and self.fallback is not None and not self.steering_stalled
         if not self.recovery_steers:
             return self.recovery_command()
         nav = measure(x, t)
         if navigation_invalid(nav, None, 0.0):
             return active
-        self.energies.append((t, energy_of_si(nav[0], nav[1])))
+        e_nav = energy_of_si(nav[0], nav[1])
+        self.energies.append((t, e_nav))
+        if self.steered_from is None or e_nav > self.steered_from[1] + STEER_PROGRESS:
+            self.steered_from = (t, e_nav)  # the steering's highest energy yet, and when
+        elif t - self.steered_from[0] >= self.o.recovery_steer_limit_s:
+            self.steering_stalled = True
         if not hasattr(self.fallback, "step"):  # a factory: the safe law is built when first needed
             self.fallback = self.fallback()
         try:  # the law keeps planning from the navigated states, to fly again once it converges

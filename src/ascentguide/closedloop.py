@@ -603,10 +603,9 @@ class _Guided:
         climb in energy, :meth:`recovery_command`. A rejected navigation state keeps ``active``.
         """
         # Where even the fastest climb cannot raise the energy here (its time to go infinite:
-        # high, after a thrust loss), or the steering has not raised it to a new high in
-        # recovery_steer_limit_s,
-        # the fastest climb flies: it dives to where the energy rises. The safe law steering back
-        # to the reference from there held stress-envelope flights near 30 km for 500 s.
+        # high, after a thrust loss), or the steering has made no new high of it for
+        # recovery_steer_limit_s, the fastest climb flies: it dives to where the energy rises. The
+        # safe law steering back to the reference held stress-envelope flights near 30 km for 500 s.
         to_go = self.shortest_time_to_go(x)
         far = np.isfinite(to_go) and to_go > self.o.end_game_time_to_go_s
         self.recovery_steers = far and self.fallback is not None and not self.steering_stalled

@@ -280,7 +280,7 @@ def run_campaign(
     laws : sequence of str, optional
         Registered laws' names, each once (default: the default law and tracking).
     hindsight : bool
-        Also each run's hindsight optimum and fuel gap.
+        Also each run's hindsight optimum and fuel gap, and a failed flight's after its thrust loss.
     workers, scheduler : int, str, optional
         Processes of a local Dask cluster (default: the cores; 1 runs in this process), or
         the address of a running Dask scheduler (``tcp://host:port``) to run on instead.
@@ -307,18 +307,24 @@ def run_campaign(
     >>> sum(summary["laws"]["tracking"]["outcomes"].values())
     20
     """
-    laws = tuple(laws or (assemble.DEFAULT, "tracking"))
-    _check_arguments(scenario, laws, sampler)
-    out = Path(out_dir)
-    _check_directory(out, _identity(scenario, runs, seed, sampler, laws, hindsight))
-    draws = draw(scenario.dispersions, runs, seed, sampler)
-    wanted = [(k, law) for k in range(runs) for law in laws + (("hindsight",) if hindsight else ())]
+    laws, out = tuple(laws or (assemble.DEFAULT, "tracking")), Path(out_dir)
+    draws, wanted = _planned(scenario, out, (runs, seed, sampler), laws, hindsight)
     runner = (workers, scheduler, verbose)
     rows, t_start = _flown_records(out, scenario, laws, wanted, (draws, seed), show_progress, runner)
     table = _table(rows, draws, hindsight)
     summary = _write_summary(out, table, scenario, laws, (runs, seed, sampler), t_start)
     _write_figures(out, scenario, laws, rows, table, summary)
     return summary
+
+
+def _planned(scenario, out, campaign, laws, hindsight):
+    """``(draws, wanted)``: the campaign (runs, seed, sampler) checked, its directory checked
+    against it before any work, the envelope's draws and every (run, law) it flies."""
+    runs, seed, sampler = campaign
+    _check_arguments(scenario, laws, sampler)
+    _check_directory(out, _identity(scenario, runs, seed, sampler, laws, hindsight))
+    draws = draw(scenario.dispersions, runs, seed, sampler)
+    return draws, [(k, law) for k in range(runs) for law in laws + (("hindsight",) if hindsight else ())]
 
 
 def _flown_records(out, scenario, laws, wanted, drawn, show_progress, runner):
@@ -446,7 +452,8 @@ def summarise(table, laws, runs, seed, sampler, parameters):
     upper bounds that cover 99 % at 90 % (a lost flight counts as infinite),
     median and P95 fuel (and gap), and the rank correlation of each parameter
     with failing. Runs whose hindsight problem has no solution are counted
-    apart (``excused``) and left out of the bound.
+    apart (``excused``) and left out of the bound; with fault-known hindsights,
+    how many out-of-reach runs the law lands within twice the best found.
     """
     out = {
         "runs": runs,
@@ -461,49 +468,64 @@ def summarise(table, laws, runs, seed, sampler, parameters):
         "laws": {},
     }
     for law in laws:
-        mine = table[table["law"] == law]
-        # a run whose hindsight problem has no solution is counted apart: the run's case, or the
-        # flight after its thrust loss (the fault known) where the target was out of reach
-        excused = np.zeros(len(mine), bool)
-        if "hindsight_feasible" in mine:
-            excused |= mine["hindsight_feasible"].eq(False).to_numpy()
-        out_of_reach = mine["fault_reachable"].eq(False).fillna(False) if "fault_reachable" in mine else None
-        if out_of_reach is not None:
-            excused |= out_of_reach.to_numpy()
-        judged = mine[~excused]
-        passed = int((judged["outcome"] == "pass").sum())
-        landed = mine["outcome"].isin(REACHED)
-        reached = mine[landed]
-        entry = {
-            "flown": int(len(mine)),
-            "passed": passed,
-            "excused": int(excused.sum()),
-            "outcomes": {o: int((mine["outcome"] == o).sum()) for o in OUTCOMES},
-            "success_lower_bound": success_lower_bound(passed, len(judged), CONFIDENCE),
-            "worst": {k: float(reached[k].abs().max()) if len(reached) else float("nan") for k in TERMINAL}
-            | {"q_max_pa": float(reached["q_max_pa"].max()) if len(reached) else float("nan")},
-            "tolerance_bounds": {},
-            "fuel_kg": _quantiles(reached["fuel_kg"]),
-        }
-        for key in (*TERMINAL, "q_max_pa"):
-            values = np.where(landed, mine[key].abs(), np.inf)
-            bound, k = upper_tolerance_bound(values, COVERAGE, CONFIDENCE)
-            entry["tolerance_bounds"][key] = {"bound": bound, "order_statistic": k}
-        if "gap" in mine:
-            entry["gap_percent"] = _quantiles(reached["gap"])
-        if out_of_reach is not None:  # the law against the best landing found after the loss
-            beyond = mine[out_of_reach]
-            ratio = beyond["law_weighted_miss"] / beyond["fault_best_weighted_miss"]
-            entry["out_of_reach"] = {"runs": int(len(beyond)), "within_twice_best": int((ratio <= 2).sum())}
-        failed = (mine["outcome"] != "pass").to_numpy(float)
-        by_class = {"any": failed} | {o: (mine["outcome"] == o).to_numpy(float) for o in OUTCOMES[1:]}
-        entry["drivers"] = {
-            name: rank_correlations({p: mine[p].to_numpy() for p in parameters}, indicator)
-            for name, indicator in by_class.items()
-            if indicator.any() and parameters
-        }
-        out["laws"][law] = entry
+        out["laws"][law] = _law_summary(table[table["law"] == law], parameters)
     return out
+
+
+def _law_summary(mine, parameters):
+    """:func:`summarise`'s entry of one law, from its rows ``mine``."""
+    excused, out_of_reach = _excused(mine)
+    judged = mine[~excused]
+    passed = int((judged["outcome"] == "pass").sum())
+    landed = mine["outcome"].isin(REACHED)
+    reached = mine[landed]
+    entry = {
+        "flown": int(len(mine)),
+        "passed": passed,
+        "excused": int(excused.sum()),
+        "outcomes": {o: int((mine["outcome"] == o).sum()) for o in OUTCOMES},
+        "success_lower_bound": success_lower_bound(passed, len(judged), CONFIDENCE),
+        "worst": {k: float(reached[k].abs().max()) if len(reached) else float("nan") for k in TERMINAL}
+        | {"q_max_pa": float(reached["q_max_pa"].max()) if len(reached) else float("nan")},
+        "tolerance_bounds": {},
+        "fuel_kg": _quantiles(reached["fuel_kg"]),
+    }
+    for key in (*TERMINAL, "q_max_pa"):
+        values = np.where(landed, mine[key].abs(), np.inf)
+        bound, k = upper_tolerance_bound(values, COVERAGE, CONFIDENCE)
+        entry["tolerance_bounds"][key] = {"bound": bound, "order_statistic": k}
+    if "gap" in mine:
+        entry["gap_percent"] = _quantiles(reached["gap"])
+    if out_of_reach is not None:  # the law against the best landing found after the loss
+        beyond = mine[out_of_reach]
+        ratio = beyond["law_weighted_miss"] / beyond["fault_best_weighted_miss"]
+        entry["out_of_reach"] = {"runs": int(len(beyond)), "within_twice_best": int((ratio <= 2).sum())}
+    entry["drivers"] = _drivers(mine, parameters)
+    return entry
+
+
+def _excused(mine):
+    """``(excused, out_of_reach)``: the runs whose hindsight problem has no solution, counted apart
+    (the run's case, or the flight after its thrust loss, the fault known, where the target was
+    out of reach), and the second alone (None without fault-known hindsights)."""
+    excused = np.zeros(len(mine), bool)
+    if "hindsight_feasible" in mine:
+        excused |= mine["hindsight_feasible"].eq(False).to_numpy()
+    out_of_reach = mine["fault_reachable"].eq(False).fillna(False) if "fault_reachable" in mine else None
+    if out_of_reach is not None:
+        excused |= out_of_reach.to_numpy()
+    return excused, out_of_reach
+
+
+def _drivers(mine, parameters):
+    """Spearman's rank correlation of each parameter with failing, and with each failure class."""
+    failed = (mine["outcome"] != "pass").to_numpy(float)
+    by_class = {"any": failed} | {o: (mine["outcome"] == o).to_numpy(float) for o in OUTCOMES[1:]}
+    return {
+        name: rank_correlations({p: mine[p].to_numpy() for p in parameters}, indicator)
+        for name, indicator in by_class.items()
+        if indicator.any() and parameters
+    }
 
 
 def replay(out_dir, run, law=None, write=True):

@@ -94,7 +94,16 @@ class TerminalGuidance:
 
     def reset(self):
         """Forget the last solution and the schedule taken over: the next :meth:`command` starts afresh."""
-        self.base, self.u, self.e0, self.residual = None, None, None, np.full(2, np.nan)
+        self.set_state((None, None, None, np.full(2, np.nan)))
+
+    def state(self):
+        """What one cycle carries to the next: the schedule taken over, its changes, their energy,
+        the predicted miss; :meth:`set_state` returns to it (a law's snapshot, a choice among starts)."""
+        return self.base, self.u, self.e0, self.residual
+
+    def set_state(self, state):
+        """Return to a :meth:`state`."""
+        self.base, self.u, self.e0, self.residual = state
 
     def _alpha_change(self, theta, e0, energy):
         """Alpha's change at ``energy`` under ``theta`` solved from ``e0``: linear in energy to E_f."""

@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from ...model.dynamics import DISPERSION_NAMES, energy, normalised_from_si
+from ...model.dynamics import energy, normalised_from_si
 from ...model.problem import U_SCALE, X_OFFSET, X_SCALE
 from ...model.schedule import Schedule
 from ...model.trajectory import Trajectory, interleave, time_along_energy
@@ -37,6 +37,7 @@ from ...offline.collocation import solve_energy_domain
 from ...offline.landing import best_landing
 from .. import codegen
 from ..base import CycleStatus, GuidanceResult, Health, Status, command_schedule, within_bounds
+from ..estimation import THRUST
 from ..terminal import TerminalGuidance, TerminalOptions
 from .anchor import Anchor
 from .compiled import cycle
@@ -92,8 +93,6 @@ STATUS_OF = {
     "line search failed": CycleStatus.LINE_SEARCH_FAILED,
     "re-planned": CycleStatus.OK,
 }
-#: the model's thrust factor, the one a re-plan watches (CorrectionOptions.replan_thrust_change)
-THRUST = DISPERSION_NAMES.index("thrust_scale")
 #: the least weighted miss found beyond which the target is out of reach: three requirement scales.
 #: Far from the end the end game's change of a schedule (alpha linear in energy, a constant
 #: throttle) is a narrow family: after thrust -15 % at 26 s its least miss was 1.4 while the law
@@ -381,18 +380,15 @@ class CorrectionGuidance:
             miss = np.inf
             for _ in range(DECISION_CYCLES):  # a cycle's Newton iterations, again while they help
                 end_game.command(x_si, base)
-                improved, miss = (
-                    float(np.hypot(*end_game.residual)) < miss - 1e-3,
-                    float(np.hypot(*end_game.residual)),
-                )
-                if not improved:
+                last, miss = miss, float(np.hypot(*end_game.residual))
+                if not miss < last - 1e-3:
                     break
             if miss < best[0]:  # a NaN or an unreachable E_f (inf) is never kept
-                best = (miss, (trajectory, command, end_game, _end_game_state(end_game)))
+                best = (miss, (trajectory, command, end_game.state()))
         if not best[0] > OUT_OF_REACH_MISS:
             return False
-        trajectory, command, end_game, state = best[1]
-        _set_end_game_state(end_game, state)
+        trajectory, command, state = best[1]
+        end_game.set_state(state)
         self.landing = (trajectory, command, end_game)
         return True
 
@@ -403,12 +399,12 @@ class CorrectionGuidance:
         return 1.0 + float(np.max(np.asarray(q)))
 
     def _landing_state(self):
-        return None if self.landing is None else (self.landing, _end_game_state(self.landing[2]))
+        return None if self.landing is None else (self.landing, self.landing[2].state())
 
     def _restore_landing(self, state):
         self.landing = None if state is None else state[0]
         if state is not None:
-            _set_end_game_state(self.landing[2], state[1])
+            self.landing[2].set_state(state[1])
 
     def _least_miss(self, x_si, times):
         """One cycle out of reach: the landing's schedule changed to the least weighted miss at E_f
@@ -416,8 +412,7 @@ class CorrectionGuidance:
         t0 = time.perf_counter()
         trajectory, command, end_game = self.landing
         end_game.set_model_dispersion(self.dispersion)
-        pr = self.problem
-        schedule = end_game.command(x_si, Schedule.of(command, lower=pr.u_lower, upper=pr.u_upper))
+        schedule = end_game.command(x_si, end_game.base)  # it goes on from the changes it chose
         times["least_miss"] = time.perf_counter() - t0
         miss = end_game.residual * np.asarray(end_game.options.scale)
         message = f"out of reach: predicted miss {miss[0]:.1f} m, {np.degrees(miss[1]):.3f} deg"
@@ -567,12 +562,3 @@ class CorrectionGuidance:
             costate=(lam_all * COST_SCALE / X_SCALE[:, None]).T,
             midpoints=True,
         )
-
-
-def _end_game_state(end_game):
-    """What an end game carries from one cycle to the next (its schedule, changes, energy, miss)."""
-    return end_game.base, end_game.u, end_game.e0, end_game.residual
-
-
-def _set_end_game_state(end_game, state):
-    end_game.base, end_game.u, end_game.e0, end_game.residual = state

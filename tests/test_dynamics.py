@@ -14,6 +14,7 @@ from ascentguide.model.dynamics import (
     state_from_si,
 )
 from ascentguide.model.vehicle import ghv
+from ascentguide.scenario import load_scenario
 
 
 def _random_states(rng, n):
@@ -142,3 +143,21 @@ def test_fast_call_is_safe_across_threads():
 
     with ThreadPoolExecutor(4) as pool:
         assert all(pool.map(run, range(4)))
+
+
+def test_the_q_limit_sees_the_density_shear_the_forces_see():
+    # The path constraint C = q / q_max - 1 (eq. 43's q) and the forces' q are one density:
+    # scale x (1 + (shear - 1) per km above 20 km) x US 1976. Oracle: ambiance's density at
+    # 25 km, shear -2 %/km (factor 0.90), scale 1.03. Found missing from C: a plan under an
+    # estimated shear held q against the unsheared density and flew 1.1 % above q_max.
+    import ambiance
+
+    problem = assemble.problem(load_scenario())
+    x = state_from_si(problem.vehicle, 25_000.0, 1_500.0, 2.0, 105_000.0)
+    p = [1.0, 1.0, 1.03, 1.0, 1.0, 0.98]
+    rho = float(ambiance.Atmosphere(25_000.0).density[0]) * 1.03 * (1 - 0.02 * 5)
+    expected = 0.5 * rho * 1_500.0**2
+    q_constraint = (float(problem.c(x, p)) + 1.0) * problem.q_max_pa
+    q_forces = float(problem.dynamics.outputs(x, [0.05, 1.0], p)[0])
+    assert q_constraint == pytest.approx(expected, rel=1e-4)  # the atmosphere's own bound against ambiance
+    assert q_forces == pytest.approx(q_constraint, rel=1e-14)

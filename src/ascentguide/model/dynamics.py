@@ -174,9 +174,13 @@ def energy_rhs(vehicle, x, u, p):
 
 
 def dynamic_pressure_pa(vehicle, x, p):
-    """Dynamic pressure (Pa) at a normalised state."""
+    """Dynamic pressure (Pa) at a normalised state: the density of :func:`forces`, its shear included.
+
+    The shear's factor multiplies last, so that without a shear (a factor of exactly 1) the value and
+    its derivatives are the bits they were before the factor was added.
+    """
     x_si = si_from_normalised(vehicle, x)
-    return 0.5 * p[2] * density_kgpm3(x_si[0]) * x_si[1] ** 2
+    return 0.5 * p[2] * density_kgpm3(x_si[0]) * x_si[1] ** 2 * shear_factor(x_si[0], p[5])
 
 
 def state_from_si(vehicle, altitude_m, velocity_mps, flight_path_deg, mass_kg):

@@ -509,6 +509,7 @@ class _Guided:
         self.air_data_std = 0.0  # its relative noise
         self.air_data_altitude_std_m = (0.0, 0.0)  # the navigated altitude's white and Gauss-Markov
         self.density = None  # the air data's density estimate
+        self.density_std = 0.0  # its relative standard error, as the last prediction used it
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
         #: the model's one-cycle predictions (the estimator's, the latency's), integrated as the plant
         #: is; its dispersion is set before each
@@ -698,7 +699,9 @@ class _Guided:
                 u = flown(energy_of_si(before[0], before[1]))
                 if controls is not None:  # the lagged controls the model believes were flown
                     u = self.predictor.actuators.flown(controls, u)
-                p_estimate = self.estimator.update(before, nav, self.o.cycle_s, u, self.expected)
+                p_estimate = self.estimator.update(
+                    before, nav, self.o.cycle_s, u, self.expected, density_std=self.density_std
+                )
                 self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
                 # an anchored law keeps its anchor until the estimate departs from the nominal model
                 self.law.set_model_dispersion(self.p_model, keep_anchor=not self.estimator.departed)
@@ -796,6 +799,7 @@ class _Guided:
             )[0][0, 0]
         )
         scale, shear, error = self.density.update(nav[0], q_measured / q_standard)
+        self.density_std = error
         p = self.p_model.copy()
         p[2], p[5] = scale, shear
         self.p_model = p

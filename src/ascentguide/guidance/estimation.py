@@ -47,6 +47,7 @@ from scipy.stats import chi2
 
 MEASURED = [1, 2]  # speed and flight-path angle
 AERO = [0, 1]  # lift and drag scale factors
+DENSITY = 2  # density scale factor: the air data's, not estimated here
 THRUST = 3  # thrust scale factor
 
 
@@ -134,25 +135,29 @@ class AeroEstimator:
         self.departed = False
         self._sensitivity = problem.dynamics.sensitivity_fast
 
-    def update(self, x_before, x_after, dt_s, u, predicted):
+    def update(self, x_before, x_after, dt_s, u, predicted, density_std=0.0):
         """One cycle's update; returns the new dispersion vector.
 
         ``u`` is the (alpha rad, throttle) flown at ``x_before``, where the sensitivity to ``p`` is
         taken; ``predicted`` is the model's state after ``dt_s`` from ``x_before`` under the command
-        flown, with the current estimate.
+        flown, with the current estimate. ``density_std`` is the relative standard error of the
+        density that prediction used (the air data's estimate): its error moves the prediction as
+        measurement noise does, and is not a lift, drag or thrust bias (a consider parameter).
         """
         sensitivity = self._sensitivity.outputs(x_before, u, self.p)[0]
         jac = dt_s * sensitivity[np.ix_(MEASURED, self.estimated)]
         residual = (np.asarray(x_after) - np.asarray(predicted))[MEASURED]
+        density = dt_s * sensitivity[MEASURED, DENSITY] * self.p[DENSITY] * density_std
+        considered = np.outer(density, density)  # the density's error in this cycle's prediction
         if THRUST in self.estimated:  # the thrust may drift: a random walk between cycles
             self.cov[-1, -1] += self.options.thrust_drift_std**2
-        gain, step = self._kalman(jac, residual)
+        gain, step = self._kalman(jac, residual, considered)
         if not (np.all(np.isfinite(step)) and np.all(np.isfinite(gain))):
             return self.p.copy()  # a non-finite update is dropped: the estimate stays as it was
-        if THRUST in self.estimated and self.options.fault_window and self.thrust_step(residual):
+        if THRUST in self.estimated and self.options.fault_window and self.thrust_step(residual, considered):
             self.cov[-1, :] = self.cov[:, -1] = 0.0  # a step in the thrust: relearn it
             self.cov[-1, -1] = self.options.thrust_prior_std**2
-            gain, step = self._kalman(jac, residual)
+            gain, step = self._kalman(jac, residual, considered)
         self.p[self.estimated] += step
         self.cov = (np.eye(len(self.estimated)) - gain @ jac) @ self.cov
         self.p[self.estimated] = np.clip(self.p[self.estimated], 0.5, 1.5)  # beyond 50 % is not a bias
@@ -161,11 +166,13 @@ class AeroEstimator:
             self.departed = bool(d @ np.linalg.solve(self.cov, d) > self._departure_limit)
         return self.p.copy()
 
-    def thrust_step(self, residual):
+    def thrust_step(self, residual, considered=None):
         """Feed one innovation (speed, flight path) to the step test; True when it fires.
 
         It fires when the last ``fault_window`` innovations sum beyond their
-        quantile, and then starts a new window.
+        quantile, and then starts a new window. ``considered``: the covariance of this cycle's
+        prediction error from an uncertain input (the density); such errors do not telescope,
+        so the sum's variance grows by the window's count of them.
         """
         o, recent = self.options, self.innovations
         recent.append(residual)
@@ -176,14 +183,16 @@ class AeroEstimator:
             return False
         # the sum telescopes to two navigation errors, 2 sigma^2; never below the scenario's
         variance = np.maximum(np.diag(self.noise), self.differences / 3.0)
+        if considered is not None:
+            variance = variance + o.fault_window * np.diag(considered)
         if float(np.sum(np.sum(recent, axis=0) ** 2 / variance)) <= self._step_limit:
             return False
         recent.clear()  # the next test waits for a window of innovations after the reset
         return True
 
-    def _kalman(self, jac, residual):
-        """The Kalman gain and step under the current covariance."""
-        s_inv = np.linalg.inv(jac @ self.cov @ jac.T + self.noise)
+    def _kalman(self, jac, residual, considered=0.0):
+        """The Kalman gain and step under the current covariance, ``considered`` added to the noise."""
+        s_inv = np.linalg.inv(jac @ self.cov @ jac.T + self.noise + considered)
         gain = self.cov @ jac.T @ s_inv
         return gain, gain @ residual
 

@@ -189,21 +189,56 @@ def test_a_thrust_loss_that_puts_the_target_out_of_reach_is_landed_at_the_least_
 
 
 def test_a_thrust_estimate_that_trades_thrust_for_drag_is_not_taken_for_a_fault(base):
-    # Case 1 with air data (q to 1 %) and otherwise perfect navigation, no fault: the estimate
-    # trades thrust for drag by more than 10 % (measured: up to 17.6 %), while the net force,
-    # and so the model's energy rate, moves by 5 % at most. The law's fault trigger asks for
-    # both (CorrectionOptions.replan_energy_rate_change): it neither re-plans nor goes out of reach.
-    from ascentguide.closedloop import Navigation
+    # The law's fault trigger asks for a step in the thrust it plans with (beyond
+    # replan_thrust_change, 10 %) and in the model's energy rate (replan_energy_rate_change):
+    # where thrust and drag act alike an estimate may trade one for the other by 10 % and more
+    # (measured before the air data's density was a considered input of the estimator: 17.6 %,
+    # case 1, q to 1 %, perfect navigation). Stepped along the reference from 70 s: thrust +15 %
+    # with the drag that leaves dE/dt as it was (dE/dt is affine in the drag factor: solved
+    # exactly from two evaluations) is not a fault over 12 cycles; thrust -15 % alone re-plans
+    # after replan_settle_cycles (5) + 1 cycles (from 70 s the target is out of reach: it says so).
+    from ascentguide.guidance.correction import CorrectionGuidance
+    from ascentguide.model.dynamics import normalised_from_si
 
     scenario, reference = base
-    flown = fly_case(
-        scenario, "case1", assemble.DEFAULT, reference, navigation=Navigation(seed=1, air_data_q_std=0.01)
-    )
-    thrust = np.array([c["thrust_scale"] for c in flown.flight.cycles if "thrust_scale" in c])
-    assert np.abs(thrust - 1.0).max() > 0.1  # the swing the trigger must not take for a fault
-    messages = [c.get("message", "") for c in flown.flight.cycles]
-    assert not any(m == "re-planned" or m.startswith("out of reach") for m in messages)
-    assert flown.outcome == "pass"
+    model = assemble.problem(scenario)
+    options = assemble.correction_options(scenario)
+    t = np.asarray(reference.time_s)
+    k = int(np.searchsorted(t, 70.0))
+    states = [si_state(model, reference.state[j]) for j in range(k, k + 12)]
+
+    def messages(p):
+        law = CorrectionGuidance(model, reference, options)
+        for x in states[:2]:
+            law.step(x)
+        law.set_model_dispersion(p)
+        return [law.step(x).status.message for x in states[2:]]
+
+    x = normalised_from_si(model.vehicle, states[2])
+    u = reference.control[k + 2]
+    rate = model.dynamics.outputs_fast.outputs
+
+    def energy_rate(p):
+        return float(rate(x, u, p)[2][0, 0])
+
+    traded = model.dispersion.copy()
+    traded[3] *= 1.15
+    nominal_rate, at_1 = energy_rate(model.dispersion), energy_rate(traded)
+    at_2 = energy_rate(traded * [1, 2, 1, 1, 1, 1])  # the drag factor doubled
+    traded[1] += (nominal_rate - at_1) / (at_2 - at_1) * traded[1]  # the drag that keeps dE/dt
+    assert energy_rate(traded) == pytest.approx(nominal_rate, rel=1e-9)
+    assert "re-planned" not in messages(traded)
+    lost = model.dispersion.copy()
+    lost[3] *= 0.85
+    acted = [m == "re-planned" or m.startswith("out of reach") for m in messages(lost)]
+    assert acted.index(True) == options.replan_settle_cycles  # here: out of reach (-1415 m)
+
+
+def si_state(model, state):
+    """A reference point's normalised state in SI (the law's navigation input)."""
+    from ascentguide.model.dynamics import si_from_normalised
+
+    return np.asarray(si_from_normalised(model.vehicle, np.asarray(state, float))).ravel()
 
 
 def test_a_stall_mid_climb_is_recovered_by_steering_and_handed_back(base, monkeypatch):

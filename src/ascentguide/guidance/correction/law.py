@@ -141,6 +141,9 @@ class CorrectionGuidance:
         self._offsets = self.tpbvp.no_offsets()  # (tilt, shift)
         self._forced = {}  # fault -> cycles left (fault injection)
         self._first_reference = reference  # a re-plan's initial guess
+        #: the energy where the first reference leaves the q-limited arc for good (its last point
+        #: above LEAST_MISS_Q_FRACTION of q_max; -inf where it has none): no least-miss landing before
+        self._q_arc_end = _q_arc_end(problem, reference)
         self.replans = 0  # full re-plans made (see CorrectionOptions.replan_after_cycles)
         self._violated = 0  # cycles in a row whose plan violates more than replan_violation
         self._planned_thrust = float(self.dispersion[THRUST])  # the thrust the plan was made with
@@ -343,7 +346,7 @@ class CorrectionGuidance:
             return "re-planned"
         # before or on the q-limited arc (the plan's q still peaks near q_max) the end game's family
         # is too narrow to tell a target out of reach, and it does not hold q: the law goes on
-        late = self._q_peak(self.plan()) <= LEAST_MISS_Q_FRACTION
+        late = energy_c > self._q_arc_end and self._q_peak(self.plan()) <= LEAST_MISS_Q_FRACTION
         if faulted and late and self._out_of_reach(here, x_si):
             return "out of reach"
         return None
@@ -394,9 +397,7 @@ class CorrectionGuidance:
 
     def _q_peak(self, trajectory):
         """The largest q / q_max on ``trajectory``'s points under the model the law plans with."""
-        x = np.asarray(trajectory.state, float).T
-        q = self.problem.c.map(x.shape[1])(x, self.dispersion)
-        return 1.0 + float(np.max(np.asarray(q)))
+        return float(np.max(_q_ratios(self.problem, trajectory, self.dispersion)))
 
     def _landing_state(self):
         return None if self.landing is None else (self.landing, self.landing[2].state())
@@ -562,3 +563,18 @@ class CorrectionGuidance:
             costate=(lam_all * COST_SCALE / X_SCALE[:, None]).T,
             midpoints=True,
         )
+
+
+def _q_ratios(problem, trajectory, dispersion):
+    """q / q_max at each of ``trajectory``'s points under ``dispersion``."""
+    x = np.asarray(trajectory.state, float).T
+    return 1.0 + np.asarray(problem.c.map(x.shape[1])(x, dispersion)).ravel()
+
+
+def _q_arc_end(problem, reference):
+    """The energy of ``reference``'s last point above :data:`LEAST_MISS_Q_FRACTION` of q_max under
+    the problem's model; -inf where none is. A plan that has not converged may keep q low early on
+    (shear -2 %/km with air data: a failed re-plan at 16.5 s judged past the arc by its plan's q,
+    the least miss flown to 160 kPa), so the law's own reference says where the arc ends."""
+    above = np.flatnonzero(_q_ratios(problem, reference, problem.dispersion) > LEAST_MISS_Q_FRACTION)
+    return float(np.asarray(reference.energy)[above[-1]]) if above.size else -np.inf

@@ -365,6 +365,25 @@ def test_air_data_corrects_the_models_density_and_holds_the_q_limit(setup):
     assert tracked.outcome in ("pass", "terminal_miss", "q_exceeded")
 
 
+def test_the_air_datas_density_noise_is_not_taken_for_lift_drag_or_thrust(setup):
+    # Case 1 (CL -10 %, CD +10 %, thrust nominal) with air data (q to 1 %) on a perfect
+    # navigation: the density the estimator's prediction uses carries the air data's noise
+    # (0.5 % a cycle), far above the estimator's noise floor (1e-7 rad). Taken as a considered
+    # input (its standard error through the density's sensitivity), the thrust estimate stays
+    # within 5 % of the truth and moves by at most 2 % a cycle. Measured: 0.972 to 1.013, steps
+    # of 0.8 % at most (CD 1.00 to 1.14); before, 0.843 to 1.183, steps of 20.5 % (CD 0.60 to 1.44).
+    from ascentguide import fly_case
+
+    scenario, _, reference = setup
+    flown = fly_case(
+        scenario, "case1", assemble.DEFAULT, reference, navigation=Navigation(air_data_q_std=0.01, seed=1)
+    )
+    thrust = np.array([c["thrust_scale"] for c in flown.flight.cycles if "thrust_scale" in c])
+    assert np.abs(thrust - 1.0).max() < 0.05
+    assert np.abs(np.diff(thrust)).max() < 0.02
+    assert flown.outcome == "pass"
+
+
 def test_an_overrun_is_judged_by_the_steps_processor_time_not_the_wall_clock(setup):
     # A cycle is late when its step uses more processor time than the 0.3 s cycle. A step that
     # waits 0.5 s (a loaded machine's other work, here a sleep) is not late; one that computes

@@ -460,7 +460,6 @@ class _Flying:
         """The plant's stage: fly the command in force for a cycle and record it; ``(reached, why)``
         when the flight ends here, else None."""
         w0 = time.perf_counter()
-        self.plant.energy_offset = self.loop.energy_error  # the computer reads u(E) at its navigated E
         try:
             arc = self.plant.propagate(self.x, self.t, self.o.cycle_s, self.active)
         except RuntimeError as exc:  # the integrator gave up: the flight ends here, recorded
@@ -468,9 +467,7 @@ class _Flying:
         self.wall["plant"] += time.perf_counter() - w0
         self.ts.append(arc.t_s[1:])
         self.xs.append(arc.x_si[:, 1:])
-        self.us.append(
-            sample(self.active, energy_of_si(arc.x_si[0, 1:], arc.x_si[1, 1:]) + self.loop.energy_error)
-        )
+        self.us.append(sample(self.active, energy_of_si(arc.x_si[0, 1:], arc.x_si[1, 1:])))
         self.t, self.x = float(arc.t_s[-1]), arc.final
         e_new = energy_of_si(self.x[0], self.x[1])
         if self.progress is not None:
@@ -513,9 +510,6 @@ class _Guided:
         self.air_data_altitude_std_m = (0.0, 0.0)  # the navigated altitude's white and Gauss-Markov
         self.density = None  # the air data's density estimate
         self.density_std = 0.0  # its relative standard error, as the last prediction used it
-        #: the last navigation state taken, its energy less the true energy: the vehicle's computer
-        #: reads the command u(E) at the navigated energy, so the plant flies it there
-        self.energy_error = 0.0
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
         #: the model's one-cycle predictions (the estimator's, the latency's), integrated as the plant
         #: is; its dispersion is set before each
@@ -692,7 +686,6 @@ class _Guided:
             _mark(record, CycleStatus.NAVIGATION_INVALID)
             return False
         self.nav, self.good_nav = nav, (t, nav)
-        self.energy_error = energy_of_si(nav[0], nav[1]) - record["energy"]  # the true energy now
         self.energies.append((t, energy_of_si(nav[0], nav[1])))
         return True
 

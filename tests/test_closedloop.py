@@ -346,7 +346,7 @@ def test_air_data_corrects_the_models_density_and_holds_the_q_limit(setup):
     # 5 % denser air (and cl -5 %, cd +5 %): planning with the model's density the default law
     # rides 146.8 kPa; with a flush air-data q measured to 1 % it corrects the model's density,
     # plans with a margin of three standard errors of that estimate, and stays under the
-    # 140.7 kPa requirement (measured 138.09 kPa, +40.9 kg of fuel).
+    # 140.7 kPa requirement (measured 138.70 kPa, +35.8 kg of fuel).
     from ascentguide import fly_case
     from ascentguide.scenario import CaseSpec
 

@@ -148,3 +148,24 @@ def test_compiled_plant_in_turbulence_agrees_with_dop853(setup):
     d = ends[0] - ends[1]
     assert abs(d[0]) < 0.1 and abs(d[1]) < 1e-3 and abs(np.degrees(d[2])) < 1e-5
     assert abs(ends[0][0] - ends[2][0]) > 0.3  # m: the gusts' effect
+
+
+def test_the_command_is_read_at_the_navigated_energy(setup):
+    # The vehicle's computer reads u(E) at its navigated energy: with the navigation's energy
+    # error d (Plant.energy_offset) the compiled plant flies the schedule at E + d. Case 1 open
+    # loop, d = 100 m of energy height (an altitude bias of +100 m): the compiled plant with the
+    # offset lands where DOP853 lands flying the function e -> schedule(e + d) (issue 28's bounds;
+    # measured 1.9 mm), and the offset moves the landing by more than a hundred times them (39.5 m).
+    scenario, nominal, reference = setup
+    truth = assemble.problem(scenario, "case1")
+    x0 = si_from_normalised(truth.vehicle, truth.x0)
+    schedule = Schedule.of(reference, lower=nominal.u_lower, upper=nominal.u_upper)
+    plant = Plant(truth)
+    d = plant.energy(x0 + [100.0, 0.0, 0.0, 0.0]) - plant.energy(x0)
+    plant.energy_offset = d
+    offset, _ = _fly(plant, x0, schedule)
+    shifted, _ = _fly(Plant(truth, compiled=False), x0, lambda e: schedule(e + d))
+    as_is, _ = _fly(Plant(truth), x0, schedule)
+    delta = offset.final - shifted.final
+    assert abs(delta[0]) < 0.1 and abs(delta[1]) < 1e-3 and abs(np.degrees(delta[2])) < 1e-5
+    assert abs(offset.final[0] - as_is.final[0]) > 10.0  # m

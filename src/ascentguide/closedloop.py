@@ -108,6 +108,12 @@ class Navigation:
         self._markov_t = time_s if time_s is not None else self._markov_t
         return self._markov
 
+    def correlated_error(self):
+        """The report's error that persists from one report to the next: the bias and the
+        Gauss-Markov error as last drawn (the white noise averages out between reports)."""
+        markov = 0.0 if self._markov is None else self._markov
+        return np.asarray(self.bias, float) + markov
+
     @property
     def air_data(self):
         """True if a flush air-data system measures q."""
@@ -456,10 +462,21 @@ class _Flying:
             self.active, pending = pending, None
         return pending
 
+    def energy_error(self):
+        """The navigated energy less the true one, as the vehicle's computer reads its command u(E):
+        the navigation's correlated errors (its bias, its Gauss-Markov error, a bias step injected),
+        which persist over a cycle, not its white noise, which the computer's own rate averages."""
+        error = self.navigation.correlated_error() + self.injected.navigation_bias(self.t)
+        if not error[:2].any():
+            return 0.0
+        x = self.x
+        return energy_of_si(x[0] + error[0], x[1] + error[1]) - energy_of_si(x[0], x[1])
+
     def advance(self, e_now):
         """The plant's stage: fly the command in force for a cycle and record it; ``(reached, why)``
         when the flight ends here, else None."""
         w0 = time.perf_counter()
+        self.plant.energy_offset = self.energy_error()
         try:
             arc = self.plant.propagate(self.x, self.t, self.o.cycle_s, self.active)
         except RuntimeError as exc:  # the integrator gave up: the flight ends here, recorded
@@ -467,7 +484,8 @@ class _Flying:
         self.wall["plant"] += time.perf_counter() - w0
         self.ts.append(arc.t_s[1:])
         self.xs.append(arc.x_si[:, 1:])
-        self.us.append(sample(self.active, energy_of_si(arc.x_si[0, 1:], arc.x_si[1, 1:])))
+        energies = energy_of_si(arc.x_si[0, 1:], arc.x_si[1, 1:]) + self.plant.energy_offset
+        self.us.append(sample(self.active, energies))
         self.t, self.x = float(arc.t_s[-1]), arc.final
         e_new = energy_of_si(self.x[0], self.x[1])
         if self.progress is not None:

@@ -76,6 +76,11 @@ class Faults:
         self._last_reported = x
         return x
 
+    def navigation_bias(self, t):
+        """The navigation bias the faults add at ``t`` (the bias steps in force), per state."""
+        steps = [_delta(s) for s in self.specs if s.kind == "navigation_bias_step" and t + 1e-9 >= s.time_s]
+        return np.sum(steps, axis=0) if steps else np.zeros(4)
+
     def plant(self, t, plant, base):
         """Apply the plant faults in force at ``t`` to ``plant`` (``base``: its dispersion before them)."""
         p = np.array(base, float)

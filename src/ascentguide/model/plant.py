@@ -135,6 +135,9 @@ class Plant:
         self.compiled = compiled
         self.gusts = gusts
         self._gust_rhs = FastCall(problem.dynamics.time_si_gust) if gusts is not None else None
+        #: the energy the vehicle's computer reads a command ``u(E)`` at, less the true energy: the
+        #: navigation's energy error (0: the command at the true energy, as with perfect navigation)
+        self.energy_offset = 0.0
 
     def _gust(self, x_si, duration_s):
         """The gust (m/s) at equal steps over the next ``duration_s``: ``(times from 0, values)``."""
@@ -162,6 +165,8 @@ class Plant:
     def _propagate_dop853(self, x_si, t0_s, duration_s, command):
         """:meth:`propagate` for any callable: DOP853 on a Python right-hand side, events located."""
         lagged = not self.actuators.ideal
+        if self.energy_offset:
+            command = _read_at_offset(command, self.energy_offset)
         if lagged and self.controls is None:
             self.controls = np.asarray(command(self.energy(x_si)), float)
         f = self._dop853_rhs(x_si, t0_s, duration_s, command)
@@ -259,10 +264,10 @@ class Plant:
         y0 = np.asarray(x_si, float)
         if lagged:
             if self.controls is None:
-                self.controls = np.asarray(schedule(self.energy(x_si)), float)
+                self.controls = np.asarray(schedule(self.energy(x_si) + self.energy_offset), float)
             y0 = np.concatenate([y0, self.controls])
         taus = (act.alpha_time_constant_s, act.alpha_rate_limit_rad_s, act.throttle_time_constant_s)
-        base = np.concatenate([schedule.parameters(), self.dispersion, taus, gust])
+        base = np.concatenate([schedule.parameters(), self.dispersion, taus, [self.energy_offset], gust])
         budget = max(MIN_CALLS_PER_ARC, CALLS_PER_SECOND * duration_s)
         samples = max(1, int(np.ceil(duration_s / SAMPLE_SPACING_S - 1e-9)))
         ys = arcs.time(y0, np.append(base, duration_s), budget, samples)
@@ -322,8 +327,9 @@ class _Arcs:
         nx = 6 if lagged else 4
         y = ca.MX.sym("y", nx)
         x = y[:4]
+        offset = ca.MX.sym("energy_offset")  # the command is read at the navigated energy
         e = energy_of_si(x[0], x[1])
-        command, schedule = table_expression(structure, e)
+        command, schedule = table_expression(structure, e + offset)
         p, act = ca.MX.sym("p", len(DISPERSION_NAMES)), ca.MX.sym("actuators", 3)
         u, rates = _lagged(command, y, act) if lagged else (command, ca.MX(0, 1))
         t_sym, s_sym, z, w = ca.MX.sym("t"), ca.MX.sym("s"), ca.MX.sym("z", 0), ca.MX.sym("u", 0)
@@ -332,7 +338,7 @@ class _Arcs:
         xs = ca.MX.sym("x", 4)
         gradient = ca.Function("dE_dx", [xs], [ca.gradient(energy_of_si(xs[0], xs[1]), xs)])
         scale = ca.MX.sym("scale")  # the arc's duration, or the energy left to E_f
-        params = [schedule, p, act, gust, scale]
+        params = [schedule, p, act, offset, gust, scale]
         ydot, ydot_e = ca.vertcat(rhs_time, rates), ca.vertcat(rhs_energy, rates)
         edot = ca.dot(gradient(x), ydot_e[:4])  # dE/dt along the flight
         none = ca.MX(0, 1)
@@ -419,6 +425,15 @@ def _fractions(samples):
     if samples not in _FRACTIONS:
         _FRACTIONS[samples] = np.linspace(0.0, 1.0, samples + 1)
     return _FRACTIONS[samples]
+
+
+def _read_at_offset(command, offset):
+    """``command`` read at the energy ``offset`` above the one it is given."""
+
+    def read(energy):
+        return command(energy + offset)
+
+    return read
 
 
 def _lagged(command, y, act):

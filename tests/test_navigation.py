@@ -76,3 +76,24 @@ def test_the_air_datas_standard_error_holds_the_navigated_altitudes():
     expected = np.sqrt(0.3 / 1.7 * (0.01**2 + (10 / H) ** 2) + (15 / H) ** 2)
     assert abs(error - expected) < 1e-12
     assert abs(AirDataDensity(1.0, 0.01).update(20_000.0, 1.0)[2] - 0.01 * np.sqrt(0.3 / 1.7)) < 1e-12
+
+
+def test_the_correlated_error_is_the_report_less_its_white_noise():
+    # What the vehicle's computer reads its command with (closedloop._Flying.energy_error): the
+    # bias and the Gauss-Markov error as last drawn. The report less the truth and this error is
+    # the white stream itself, draw for draw (the same seed without bias or drift), and its
+    # variance the declared one (chi-square, 2000 reports, tail 1e-3 both ways).
+    bias = np.array([100.0, 0.2, 0.0, 0.0])
+    noise = (10.0, 0.1, 1e-4, 0.0)
+    nav = Navigation(noise_std=noise, bias=bias, markov_std=(30.0, 0.3, 0.0, 0.0), seed=5)
+    white = Navigation(noise_std=noise, seed=5)
+    x = np.array([20_000.0, 1000.0, 0.0, 110_000.0])
+    left = []
+    for k in range(2000):
+        report = nav.measure(x, k * DT)
+        left.append(report - x - nav.correlated_error())
+        assert np.allclose(left[-1], white.measure(x, k * DT) - x, atol=1e-9)
+    first = np.array(left)[:, 0] / noise[0]
+    n = len(first)
+    assert stats.chi2.ppf(1e-3, n) < np.sum(first**2) < stats.chi2.isf(1e-3, n)
+    assert np.array_equal(Navigation(bias=bias).correlated_error(), bias)  # no drift: the bias alone

@@ -51,9 +51,14 @@ class Faults:
     def _active(self, spec, t):
         return spec.time_s <= t + 1e-9 < spec.time_s + spec.cycles * self.cycle_s
 
+    @staticmethod
+    def _since(spec, t):
+        """True at and after the fault's time: a step that stays."""
+        return t + 1e-9 >= spec.time_s
+
     def _first(self, spec, t):
         """True at the first cycle at or after the fault's time (once)."""
-        if id(spec) in self._fired or t + 1e-9 < spec.time_s:
+        if id(spec) in self._fired or not self._since(spec, t):
             return False
         self._fired.add(id(spec))
         return True
@@ -62,9 +67,9 @@ class Faults:
         """What navigation reports at ``t`` with the faults: ``measured`` is the healthy report."""
         x = np.array(measured, float)
         for spec in self.specs:
-            if spec.kind == "navigation_bias_step" and t + 1e-9 >= spec.time_s:
+            if spec.kind == "navigation_bias_step" and self._since(spec, t):
                 x = x + _delta(spec)
-            elif spec.kind == "navigation_noise_step" and t + 1e-9 >= spec.time_s:
+            elif spec.kind == "navigation_noise_step" and self._since(spec, t):
                 x = x + self._rng.standard_normal(4) * np.asarray(noise_std, float) * max(spec.factor - 1, 0)
             elif spec.kind == "navigation_spike" and self._first(spec, t):
                 x = x + _delta(spec)
@@ -78,14 +83,14 @@ class Faults:
 
     def navigation_bias(self, t):
         """The navigation bias the faults add at ``t`` (the bias steps in force), per state."""
-        steps = [_delta(s) for s in self.specs if s.kind == "navigation_bias_step" and t + 1e-9 >= s.time_s]
+        steps = [_delta(s) for s in self.specs if s.kind == "navigation_bias_step" and self._since(s, t)]
         return np.sum(steps, axis=0) if steps else np.zeros(4)
 
     def plant(self, t, plant, base):
         """Apply the plant faults in force at ``t`` to ``plant`` (``base``: its dispersion before them)."""
         p = np.array(base, float)
         for spec in self.specs:
-            if spec.kind == "thrust_loss" and t + 1e-9 >= spec.time_s:
+            if spec.kind == "thrust_loss" and self._since(spec, t):
                 p[3] *= 1 - spec.fraction
             elif spec.kind == "density_shear":
                 p[5] = base[5] + spec.per_km

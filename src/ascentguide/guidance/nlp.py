@@ -63,9 +63,10 @@ class NLPGuidance(FixedModel):
         z = ((self._guess.state_at(grid) - X_OFFSET) / X_SCALE).T
         w = (self._guess.control_at(grid) / U_SCALE).T
         z[:, 0] = (x_c - X_OFFSET) / X_SCALE
-        lbx, ubx = self.nlp.bounds(z[:, 0])
+        lbx, ubx = self.nlp.bounds(pr, z[:, 0])
         x0 = np.clip(hs.pack(z[:, ::2], w[:, ::2], z[:, 1::2], w[:, 1::2]), lbx, ubx)
-        args = dict(x0=x0, lbx=lbx, ubx=ubx, lbg=self.nlp.lbg, ubg=self.nlp.ubg, p=pr.ef - e_c)
+        parameters = self.nlp.parameters(pr, e_c)
+        args = dict(x0=x0, lbx=lbx, ubx=ubx, lbg=self.nlp.lbg, ubg=self.nlp.ubg, p=parameters)
         if self._duals is not None:
             args["lam_x0"], args["lam_g0"] = self._duals
         t0 = time.perf_counter()

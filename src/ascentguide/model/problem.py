@@ -228,20 +228,48 @@ class AscentProblem:
         self.f = ca.Function("f", args, [f], names, ["dxdE"])
         #: fuel integrand g = -dmu/dE
         self.g = ca.Function("g", args, [-f[3]], names, ["g"])
+        q_max, radius, flight_path = ca.SX.sym("q_max_pa"), ca.SX.sym("R_f"), ca.SX.sym("gamma_f")
+        #: C with the limit an input: what one NLP solved for many limits builds on
+        self.c_of_limit = ca.Function(
+            "c_of_limit",
+            [x, p, q_max],
+            [dynamic_pressure_pa(v, x, p) / q_max - 1.0],
+            ["x", "p", "q_max_pa"],
+            ["c"],
+        )
         #: path constraint C = q/q_max - 1 and the energy-rate guard
-        self.c = ca.Function(
-            "c", [x, p], [dynamic_pressure_pa(v, x, p) / self.q_max_pa - 1.0], ["x", "p"], ["c"]
-        )
+        self.c = ca.Function("c", [x, p], [self.c_of_limit(x, p, self.q_max_pa)], ["x", "p"], ["c"])
         self.energy_rate = ca.Function("dEdtau", args, [energy_rate(v, x, u, p)], names, ["dEdtau"])
-        #: terminal conditions W, scaled to O(1) like the state
-        w = ca.vertcat(
-            (x[0] - self.target_radius) / X_SCALE[0],
-            (x[2] - np.radians(self.target_flight_path_deg)) / X_SCALE[2],
+        #: W with the target an input (its normalised radius and flight path, rad)
+        self.w_of_target = ca.Function(
+            "W_of_target",
+            [x, radius, flight_path],
+            [ca.vertcat((x[0] - radius) / X_SCALE[0], (x[2] - flight_path) / X_SCALE[2])],
+            ["x", "R_f", "gamma_f"],
+            ["W"],
         )
-        self.w = ca.Function("W", [x], [w], ["x"], ["W"])
+        #: terminal conditions W, scaled to O(1) like the state
+        self.w = ca.Function("W", [x], [self.w_of_target(x, *self.target_values)], ["x"], ["W"])
+
+    @property
+    def target_values(self):
+        """``(R_f, gamma_f rad)``: the target's values in :attr:`w_of_target`."""
+        return self.target_radius, float(np.radians(self.target_flight_path_deg))
 
 
 #: the attributes :meth:`AscentProblem._build` makes, shared by the problems of one symbolic key
-SYMBOLIC_PIECES = ("dynamics", "x_sym", "u_sym", "p_sym", "f", "g", "c", "energy_rate", "w")
+SYMBOLIC_PIECES = (
+    "dynamics",
+    "x_sym",
+    "u_sym",
+    "p_sym",
+    "f",
+    "g",
+    "c_of_limit",
+    "c",
+    "energy_rate",
+    "w_of_target",
+    "w",
+)
 #: the symbolic pieces built in this process, by :meth:`AscentProblem.symbolic_key`
 _SYMBOLIC = {}

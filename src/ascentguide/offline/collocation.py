@@ -168,21 +168,20 @@ def _cold_guess(problem, n):
     )
 
 
-#: the energy-domain NLPs built in this process, by problem and mesh (at most ``_NLPS_KEPT``)
+#: the energy-domain NLPs built in this process, by vehicle and mesh (at most ``_NLPS_KEPT``)
 _NLPS, _NLPS_KEPT = {}, 16
 
 
 def energy_domain_nlp(problem, intervals):
-    """The :class:`EnergyDomainNLP` of ``problem`` on ``intervals``, built once per process.
+    """The :class:`EnergyDomainNLP` of ``problem``'s vehicle on ``intervals``, built once per process.
 
-    A hindsight search solves one problem from many seeds; the NLP (its dispersion is a
-    constant of it) and its solvers serve them all. Built afresh for a problem without a
-    :meth:`~ascentguide.model.problem.AscentProblem.signature`.
+    The dispersion, the q limit and the target are the NLP's parameters, so one NLP and its
+    solvers serve every case, every seed of a hindsight search and every flight's optimum on
+    equal terms. Built afresh for a problem without a vehicle key.
     """
-    signature = problem.signature()
-    if signature is None:
+    if problem.vehicle_key is None:
         return EnergyDomainNLP(problem, intervals)
-    key = (signature, tuple(float(v) for v in problem.dispersion), intervals)
+    key = (problem.vehicle_key, intervals)
     if key not in _NLPS:
         if len(_NLPS) >= _NLPS_KEPT:
             _NLPS.pop(next(iter(_NLPS)))
@@ -191,30 +190,40 @@ def energy_domain_nlp(problem, intervals):
 
 
 class EnergyDomainNLP:
-    """The Hermite-Simpson NLP of eq. (11) on [E_c, E_f], built once.
+    """The Hermite-Simpson NLP of eq. (11) on [E_c, E_f], built once for a vehicle and a mesh.
 
-    The energy span ``E_f - E_c`` is the NLP parameter ``p`` and the initial
-    state enters through the bounds, so one solver serves every initial
-    state: the off-line solve, and full re-optimisation at every guidance
-    cycle (the "NLP guidance" benchmark).
+    Its parameter vector (:meth:`parameters`) is the energy span ``E_f - E_c``, the
+    dispersion ``p``, the q limit and the target (``R_f``, ``gamma_f``); the initial state
+    and the control bounds enter through the variable bounds (:meth:`bounds`). So one
+    solver serves every problem of the vehicle: the off-line solves of every case, and
+    full re-optimisation at every guidance cycle (the "NLP guidance" benchmark). Its
+    solvers are expanded to SX: half the solve time of the MX graph, the same iterates.
     """
 
     def __init__(self, problem, intervals):
-        self.problem, self.n = problem, intervals
-        p = problem.dispersion
-        z, w, th = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("d_e")
+        self.n = intervals
+        nd = len(problem.dispersion)
+        z, w, th = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("theta", nd + 4)
+        d_e, p, q_max = th[0], th[1 : 1 + nd], th[1 + nd]
         x = X_OFFSET + X_SCALE * z
         u = U_SCALE * w
-        F = ca.Function("F", [z, w, th], [th * problem.f(x, u, p) / X_SCALE])
-        G = ca.Function("G", [z, w, th], [th * problem.g(x, u, p) / _FUEL_SCALE])
-        P = ca.Function("P", [z, w], [ca.vertcat(problem.c(x, p), problem.energy_rate(x, u, p))])
-        self.hs = hs = _HermiteSimpson(F, G, intervals, 4, 2, ntheta=1)
+        F = ca.Function("F", [z, w, th], [d_e * problem.f(x, u, p) / X_SCALE])
+        G = ca.Function("G", [z, w, th], [d_e * problem.g(x, u, p) / _FUEL_SCALE])
+        P = ca.Function(
+            "P", [z, w, th], [ca.vertcat(problem.c_of_limit(x, p, q_max), problem.energy_rate(x, u, p))]
+        )
+        self.hs = hs = _HermiteSimpson(F, G, intervals, 4, 2, ntheta=th.numel())
         n = intervals
-        path = ca.horzcat(P.map(n + 1)(hs.z, hs.w), P.map(n)(hs.zm, hs.wm))
+        path = ca.horzcat(
+            P.map(n + 1)(hs.z, hs.w, ca.repmat(hs.theta, 1, n + 1)),
+            P.map(n)(hs.zm, hs.wm, ca.repmat(hs.theta, 1, n)),
+        )
         x_end = X_OFFSET + X_SCALE * hs.z[:, -1]
         #: the path constraints (q, the energy-rate floor) at every point, and the state at E_f
         self.path, self.x_end = path, x_end
-        self.g = ca.vertcat(hs.defects, problem.w(x_end), ca.vec(path))
+        #: the terminal conditions W at E_f, the target's values taken from the parameters
+        self.terminal = problem.w_of_target(x_end, hs.theta[2 + nd], hs.theta[3 + nd])
+        self.g = ca.vertcat(hs.defects, self.terminal, ca.vec(path))
         n_def, n_w = hs.defects.numel(), 2
         #: the path constraints' bounds: q at most q_max, the energy rate at least its floor
         self.path_lbg = np.tile([-np.inf, MIN_ENERGY_RATE], path.shape[1])
@@ -224,8 +233,14 @@ class EnergyDomainNLP:
         self.x = ca.vertcat(ca.vec(hs.z), ca.vec(hs.w), ca.vec(hs.zm), ca.vec(hs.wm))
         self._solvers = {}  # by kind and options: IPOPT's set-up is 50 ms a solver
 
+    @staticmethod
+    def parameters(problem, e_c=None):
+        """The NLP's parameter vector for ``problem`` solved from the energy ``e_c`` (its E0 by default)."""
+        d_e = problem.ef - (problem.e0 if e_c is None else e_c)
+        return np.concatenate([[d_e], problem.dispersion, [problem.q_max_pa], problem.target_values])
+
     def solver(self, options):
-        """An IPOPT solver of the NLP; call it with ``p = E_f - E_c``."""
+        """An IPOPT solver of the NLP; call it with ``p =`` :meth:`parameters`."""
         return self._solver("plain", options)
 
     def _solver(self, kind, options):
@@ -239,11 +254,12 @@ class EnergyDomainNLP:
                 f = self.hs.cost + rho * ca.sumsqr(self.x - x_ref)
                 nlp = {"x": self.x, "f": f, "g": self.g, "p": ca.vertcat(self.hs.theta, rho, x_ref)}
             name = "energy_domain" if kind == "plain" else "energy_domain_proximal"
-            self._solvers[key] = ca.nlpsol(name, "ipopt", nlp, options)
+            self._solvers[key] = ca.nlpsol(name, "ipopt", nlp, {**options, "expand": True})
         return self._solvers[key]
 
     def proximal_solver(self, options):
-        """The NLP with a proximal term ``rho |x - x_ref|^2``; call it with ``p = [E_f - E_c, rho, x_ref]``.
+        """The NLP with a proximal term ``rho |x - x_ref|^2``; call it with ``p = [``:meth:`parameters`
+        ``, rho, x_ref]``.
 
         The term makes the Hessian positive definite near ``x_ref``: from a seed
         that is close but not this NLP's own optimum (the time domain's), the
@@ -253,9 +269,8 @@ class EnergyDomainNLP:
         """
         return self._solver("proximal", options)
 
-    def grid(self):
-        """The NLP's energies: interval ends and midpoints, uniform on [E0, E_f]."""
-        problem = self.problem
+    def grid(self, problem):
+        """The NLP's energies for ``problem``: interval ends and midpoints, uniform on [E0, E_f]."""
         return problem.e0 + (problem.ef - problem.e0) * np.linspace(0, 1, 2 * self.n + 1)
 
     def pack(self, state, control):
@@ -263,9 +278,9 @@ class EnergyDomainNLP:
         zg, wg = (state - X_OFFSET[:, None]) / X_SCALE[:, None], control / U_SCALE[:, None]
         return self.hs.pack(zg[:, ::2], wg[:, ::2], zg[:, 1::2], wg[:, 1::2])
 
-    def bounds(self, z0):
-        """Variable bounds with the initial scaled state ``z0`` fixed."""
-        n, problem, hs = self.n, self.problem, self.hs
+    def bounds(self, problem, z0):
+        """Variable bounds of ``problem`` with the initial scaled state ``z0`` fixed."""
+        n, hs = self.n, self.hs
         z_lo, z_hi = (X_LOWER - X_OFFSET) / X_SCALE, (X_UPPER - X_OFFSET) / X_SCALE
         lbz, ubz = np.tile(z_lo[:, None], (1, n + 1)), np.tile(z_hi[:, None], (1, n + 1))
         lbz[:, 0] = ubz[:, 0] = z0
@@ -422,12 +437,11 @@ def _energy_domain_on_mesh(problem, n, guess, weights, print_level=0, **settings
     None: the cold start of :func:`_cold_start`, without the warm-start options.
     ``settings``: :func:`ipopt_options`' iteration cap and tolerance.
     """
-    e0, ef = problem.e0, problem.ef
-    d_e = ef - e0
     nlp = energy_domain_nlp(problem, n)
     hs = nlp.hs
-    lbx, ubx = nlp.bounds((problem.x0 - X_OFFSET) / X_SCALE)
-    grid_e = nlp.grid()
+    lbx, ubx = nlp.bounds(problem, (problem.x0 - X_OFFSET) / X_SCALE)
+    grid_e = nlp.grid(problem)
+    case = nlp.parameters(problem)
     if guess is None:
         _, xg, ug = _cold_start(problem, n)
     else:
@@ -450,7 +464,7 @@ def _energy_domain_on_mesh(problem, n, guess, weights, print_level=0, **settings
     duals, solve_time, iterations = {}, 0.0, 0
     for weight in weights:
         solver = solver_for(weight > 0, bool(duals))
-        p = np.concatenate([[d_e, weight], x]) if weight > 0 else d_e
+        p = np.concatenate([case, [weight], x]) if weight > 0 else case
         t_start = time.perf_counter()
         sol = solver(x0=x, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=p, **duals)
         solve_time += time.perf_counter() - t_start

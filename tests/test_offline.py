@@ -73,3 +73,32 @@ def test_costates_make_the_hamiltonian_stationary_where_alpha_is_free():
         for j in np.flatnonzero(free)
     ]
     assert np.max(np.abs(h_alpha)) < 0.01
+
+
+def test_one_nlp_serves_problems_of_other_targets_limits_and_dispersions():
+    # The NLP of a vehicle and mesh is built once (offline.collocation.energy_domain_nlp) with the
+    # dispersion, the q limit and the target as parameters. Built for one problem, it must solve
+    # another to that problem's own W and C (eq. 11), and to the same bits as one built for it.
+    from ascentguide.offline import collocation
+
+    a = AscentProblem(vehicle_key="test-ghv")
+    b = AscentProblem(
+        vehicle_key="test-ghv",
+        target_altitude_m=33_000.0,
+        target_flight_path_deg=0.5,
+        q_max_pa=120_000.0,
+        dispersion=[1.05, 0.95, 1.02, 0.97, 1.0, 1.0],
+    )
+    collocation._NLPS.clear()
+    solve_energy_domain(a, 20)
+    assert collocation.energy_domain_nlp(b, 20) is collocation.energy_domain_nlp(a, 20)
+    shared = solve_energy_domain(b, 20)
+    collocation._NLPS.clear()
+    own = solve_energy_domain(b, 20)
+    assert shared.success and shared.fuel_kg == own.fuel_kg
+    traj = shared.trajectory
+    assert traj.altitude_m[-1] == pytest.approx(33_000.0, abs=1e-3)
+    assert traj.flight_path_deg[-1] == pytest.approx(0.5, abs=1e-6)
+    q_ratio = np.asarray(b.c.map(traj.energy.size)(traj.state.T, b.dispersion)).ravel()
+    assert q_ratio.max() <= 1e-6  # IPOPT's constraint tolerance, scaled by q_max
+    assert q_ratio.max() >= -1e-3  # and the lower limit binds: a 140 kPa limit would leave it slack

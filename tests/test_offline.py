@@ -75,10 +75,12 @@ def test_costates_make_the_hamiltonian_stationary_where_alpha_is_free():
     assert np.max(np.abs(h_alpha)) < 0.01
 
 
-def test_one_nlp_serves_problems_of_other_targets_limits_and_dispersions():
-    # The NLP of a vehicle and mesh is built once (offline.collocation.energy_domain_nlp) with the
-    # dispersion, the q limit and the target as parameters. Built for one problem, it must solve
-    # another to that problem's own W and C (eq. 11), and to the same bits as one built for it.
+def test_one_nlp_serves_a_search_over_other_targets_limits_and_dispersions():
+    # A search's NLP (offline.collocation.energy_domain_nlp, search=True) is built once for a
+    # vehicle and mesh, the dispersion, the q limit and the target its parameters, and expanded
+    # to SX. Built for one problem, it must solve another to that problem's own W and C (eq. 11),
+    # and to the optimum of the problem's own NLP (MX, its constants in it): measured the same fuel
+    # to the bit; 1e-9 allows for the two graphs' rounding on another platform.
     from ascentguide.offline import collocation
 
     a = AscentProblem(vehicle_key="test-ghv")
@@ -89,13 +91,12 @@ def test_one_nlp_serves_problems_of_other_targets_limits_and_dispersions():
         q_max_pa=120_000.0,
         dispersion=[1.05, 0.95, 1.02, 0.97, 1.0, 1.0],
     )
-    collocation._NLPS.clear()
-    solve_energy_domain(a, 20)
-    assert collocation.energy_domain_nlp(b, 20) is collocation.energy_domain_nlp(a, 20)
-    shared = solve_energy_domain(b, 20)
-    collocation._NLPS.clear()
+    solve_energy_domain(a, 20, search=True)
+    nlp = collocation.energy_domain_nlp(b, 20, search=True)
+    assert nlp is collocation.energy_domain_nlp(a, 20, search=True)
+    shared = solve_energy_domain(b, 20, search=True)
     own = solve_energy_domain(b, 20)
-    assert shared.success and shared.fuel_kg == own.fuel_kg
+    assert shared.success and shared.fuel_kg == pytest.approx(own.fuel_kg, rel=1e-9)
     traj = shared.trajectory
     assert traj.altitude_m[-1] == pytest.approx(33_000.0, abs=1e-3)
     assert traj.flight_path_deg[-1] == pytest.approx(0.5, abs=1e-6)

@@ -157,13 +157,14 @@ def _label(case):
     return "the nominal problem" if case is None else f"case {case!r}"
 
 
-def _solve(scenario, case, intervals, guess, what=None, fallback=True):
+def _solve(scenario, case, intervals, guess, what=None, fallback=True, search=False):
     """One off-line solve of the nominal or a case's problem; raises :class:`SolveError` if none is found."""
     pb = problem(scenario, case)
     reason = pb.plainly_infeasible()
     if reason:
         raise SolveError(f"{scenario.source}: {what or _label(case)} has no solution: {reason}")
-    sol = solve_energy_domain(pb, intervals, guess=guess, fallback=fallback, **scenario.optimizer.settings)
+    settings = scenario.optimizer.settings
+    sol = solve_energy_domain(pb, intervals, guess=guess, fallback=fallback, search=search, **settings)
     if not sol.success:
         raise _not_converged(scenario, what or _label(case), sol)
     return sol
@@ -215,7 +216,7 @@ def _once(key, solve):
     return copy.deepcopy(_SOLVED[key])
 
 
-def solve_offline(scenario, case=None, nominal=None, fallback=True):
+def solve_offline(scenario, case=None, nominal=None, fallback=True, search=False):
     """The off-line optimum of the nominal problem, or of a case's hindsight problem.
 
     Hermite-Simpson collocation in energy, solved by IPOPT, on ``[optimizer] intervals``.
@@ -231,6 +232,10 @@ def solve_offline(scenario, case=None, nominal=None, fallback=True):
     fallback : bool
         False: a case's solve is only the warm start from ``nominal`` (a search over seeds,
         whose other routes do not depend on the seed).
+    search : bool
+        A case's solve on the vehicle's one NLP for every case, expanded to SX: half the time a
+        solve, after a build of 2.5 s once a process (for a search that solves many cases,
+        not for one; the two agree to about 1e-12).
 
     Returns
     -------
@@ -255,22 +260,23 @@ def solve_offline(scenario, case=None, nominal=None, fallback=True):
     sol = nominal
     if case is not None:
         nominal_time = sol.solve_time_s
-        sol = _solve(scenario, case, n, sol.trajectory, fallback=fallback)
+        sol = _solve(scenario, case, n, sol.trajectory, fallback=fallback, search=search)
         sol.extra["nominal_seed_solve_time_s"] = nominal_time
     return sol
 
 
-def refine(scenario, seed, case=None):
+def refine(scenario, seed, case=None, search=False):
     """The nominal problem, or a case's hindsight problem, solved on the reference mesh from ``seed``.
 
     The reference mesh is ``[optimizer] reference_intervals``: on the search
     mesh the corners where alpha leaves its bound fall inside intervals, and
-    a law that follows the reference follows their error.
+    a law that follows the reference follows their error. ``search``: as
+    :func:`solve_offline`'s (a build of about 5 s at 120 intervals).
     """
     n = scenario.optimizer.reference_intervals
     if case is None and n == seed.intervals:
         return seed
-    return _solve(scenario, case, n, seed.trajectory)
+    return _solve(scenario, case, n, seed.trajectory, search=search)
 
 
 def solve_reference(scenario, nominal=None):

@@ -170,8 +170,8 @@ def hindsight_run(scenario, run, parameters, nominal, reference):
     single, name = run_scenario(scenario, run, parameters)
     found = []
     for solve in (
-        lambda: assemble.solve_offline(single, name, nominal=nominal),
-        lambda: assemble.refine(single, reference, name),
+        lambda: assemble.solve_offline(single, name, nominal=nominal, search=True),
+        lambda: assemble.refine(single, reference, name, search=True),
     ):
         try:
             found.append(solve().fuel_kg)

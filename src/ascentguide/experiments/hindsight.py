@@ -49,7 +49,7 @@ def equal_terms(scenario, case, row, seeds):
 
     def solved(solution):
         for stage in stages:
-            solution = assemble.solve_offline(stage, case, nominal=solution, fallback=False)
+            solution = assemble.solve_offline(stage, case, nominal=solution, fallback=False, search=True)
         return solution
 
     found = lowest(solved, dict(enumerate(seeds)))
@@ -125,7 +125,7 @@ def best_hindsight(scenario, case, solution, flown, reference, cache_path, fresh
             return solution
         if seed is reference:
             return assemble.refine(scenario, reference, case)
-        return assemble.solve_offline(scenario, case, nominal=seed, fallback=False)
+        return assemble.solve_offline(scenario, case, nominal=seed, fallback=False, search=True)
 
     found = lowest(solved, seeds)
     if found is None:

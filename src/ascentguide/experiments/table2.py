@@ -32,7 +32,7 @@ def _nominal_seeded(scenario, case, nominal):
     """The case's hindsight optimum from the nominal optimum; None where IPOPT fails from there (the
     flights and the reference seed the hindsight then)."""
     try:
-        return assemble.solve_offline(scenario, case, nominal=nominal)
+        return assemble.solve_offline(scenario, case, nominal=nominal, search=True)
     except assemble.SolveError:
         return None
 

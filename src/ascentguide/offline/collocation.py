@@ -168,61 +168,82 @@ def _cold_guess(problem, n):
     )
 
 
-#: the energy-domain NLPs built in this process, by vehicle and mesh (at most ``_NLPS_KEPT``)
+#: the energy-domain NLPs built in this process, by problem (or vehicle) and mesh (at most ``_NLPS_KEPT``)
 _NLPS, _NLPS_KEPT = {}, 16
 
 
-def energy_domain_nlp(problem, intervals):
-    """The :class:`EnergyDomainNLP` of ``problem``'s vehicle on ``intervals``, built once per process.
+def energy_domain_nlp(problem, intervals, search=False):
+    """The :class:`EnergyDomainNLP` of ``problem`` on ``intervals``, built once per process.
 
-    The dispersion, the q limit and the target are the NLP's parameters, so one NLP and its
-    solvers serve every case, every seed of a hindsight search and every flight's optimum on
-    equal terms. Built afresh for a problem without a vehicle key.
+    ``search``: the vehicle's one NLP for every case (:class:`EnergyDomainNLP`'s ``search``),
+    which serves every seed of a hindsight search and every flight's optimum on equal terms.
+    Otherwise the problem's own, which serves its solves from many seeds. Built afresh for a
+    problem without a vehicle key.
     """
     if problem.vehicle_key is None:
-        return EnergyDomainNLP(problem, intervals)
-    key = (problem.vehicle_key, intervals)
+        return EnergyDomainNLP(problem, intervals, search)
+    if search:
+        key = (problem.vehicle_key, intervals, "search")
+    else:
+        key = (problem.signature(), tuple(float(v) for v in problem.dispersion), intervals)
     if key not in _NLPS:
         if len(_NLPS) >= _NLPS_KEPT:
             _NLPS.pop(next(iter(_NLPS)))
-        _NLPS[key] = EnergyDomainNLP(problem, intervals)
+        _NLPS[key] = EnergyDomainNLP(problem, intervals, search)
     return _NLPS[key]
 
 
 class EnergyDomainNLP:
-    """The Hermite-Simpson NLP of eq. (11) on [E_c, E_f], built once for a vehicle and a mesh.
+    """The Hermite-Simpson NLP of eq. (11) on [E_c, E_f], built once.
 
-    Its parameter vector (:meth:`parameters`) is the energy span ``E_f - E_c``, the
-    dispersion ``p``, the q limit and the target (``R_f``, ``gamma_f``); the initial state
-    and the control bounds enter through the variable bounds (:meth:`bounds`). So one
-    solver serves every problem of the vehicle: the off-line solves of every case, and
-    full re-optimisation at every guidance cycle (the "NLP guidance" benchmark). Its
-    solvers are expanded to SX: half the solve time of the MX graph, the same iterates.
+    The energy span ``E_f - E_c`` is a parameter (:meth:`parameters`) and the initial state and
+    the control bounds enter through the variable bounds (:meth:`bounds`), so one solver serves
+    every initial state: the off-line solve, and full re-optimisation at every guidance cycle
+    (the "NLP guidance" benchmark).
+
+    ``search``: the dispersion ``p``, the q limit and the target (``R_f``, ``gamma_f``) are
+    parameters too, so one NLP serves every problem of the vehicle, and its solvers are
+    expanded to SX: each solve in about half the time of the MX graph, after a build of about
+    60 ms per interval (2.5 s at 40) once a process. For searches that solve many problems;
+    a single solve keeps the problem's own NLP, whose numbers are those every flight flies
+    (the two agree to about 1e-12).
     """
 
-    def __init__(self, problem, intervals):
-        self.n = intervals
+    def __init__(self, problem, intervals, search=False):
+        self.n, self.search = intervals, search
         nd = len(problem.dispersion)
-        z, w, th = ca.SX.sym("z", 4), ca.SX.sym("w", 2), ca.SX.sym("theta", nd + 4)
-        d_e, p, q_max = th[0], th[1 : 1 + nd], th[1 + nd]
+        z, w = ca.SX.sym("z", 4), ca.SX.sym("w", 2)
         x = X_OFFSET + X_SCALE * z
         u = U_SCALE * w
+        if search:
+            th = ca.SX.sym("theta", nd + 4)
+            d_e, p, q_max = th[0], th[1 : 1 + nd], th[1 + nd]
+            c = problem.c_of_limit(x, p, q_max)
+        else:
+            th = d_e = ca.SX.sym("d_e")
+            p = problem.dispersion
+            c = problem.c(x, p)
         F = ca.Function("F", [z, w, th], [d_e * problem.f(x, u, p) / X_SCALE])
         G = ca.Function("G", [z, w, th], [d_e * problem.g(x, u, p) / _FUEL_SCALE])
-        P = ca.Function(
-            "P", [z, w, th], [ca.vertcat(problem.c_of_limit(x, p, q_max), problem.energy_rate(x, u, p))]
-        )
         self.hs = hs = _HermiteSimpson(F, G, intervals, 4, 2, ntheta=th.numel())
         n = intervals
-        path = ca.horzcat(
-            P.map(n + 1)(hs.z, hs.w, ca.repmat(hs.theta, 1, n + 1)),
-            P.map(n)(hs.zm, hs.wm, ca.repmat(hs.theta, 1, n)),
-        )
+        if search:
+            P = ca.Function("P", [z, w, th], [ca.vertcat(c, problem.energy_rate(x, u, p))])
+            path = ca.horzcat(
+                P.map(n + 1)(hs.z, hs.w, ca.repmat(hs.theta, 1, n + 1)),
+                P.map(n)(hs.zm, hs.wm, ca.repmat(hs.theta, 1, n)),
+            )
+        else:
+            P = ca.Function("P", [z, w], [ca.vertcat(c, problem.energy_rate(x, u, p))])
+            path = ca.horzcat(P.map(n + 1)(hs.z, hs.w), P.map(n)(hs.zm, hs.wm))
         x_end = X_OFFSET + X_SCALE * hs.z[:, -1]
         #: the path constraints (q, the energy-rate floor) at every point, and the state at E_f
         self.path, self.x_end = path, x_end
-        #: the terminal conditions W at E_f, the target's values taken from the parameters
-        self.terminal = problem.w_of_target(x_end, hs.theta[2 + nd], hs.theta[3 + nd])
+        #: the terminal conditions W at E_f (the target's values from the parameters in a search)
+        if search:
+            self.terminal = problem.w_of_target(x_end, hs.theta[2 + nd], hs.theta[3 + nd])
+        else:
+            self.terminal = problem.w(x_end)
         self.g = ca.vertcat(hs.defects, self.terminal, ca.vec(path))
         n_def, n_w = hs.defects.numel(), 2
         #: the path constraints' bounds: q at most q_max, the energy rate at least its floor
@@ -233,10 +254,11 @@ class EnergyDomainNLP:
         self.x = ca.vertcat(ca.vec(hs.z), ca.vec(hs.w), ca.vec(hs.zm), ca.vec(hs.wm))
         self._solvers = {}  # by kind and options: IPOPT's set-up is 50 ms a solver
 
-    @staticmethod
-    def parameters(problem, e_c=None):
+    def parameters(self, problem, e_c=None):
         """The NLP's parameter vector for ``problem`` solved from the energy ``e_c`` (its E0 by default)."""
         d_e = problem.ef - (problem.e0 if e_c is None else e_c)
+        if not self.search:
+            return np.array([d_e])
         return np.concatenate([[d_e], problem.dispersion, [problem.q_max_pa], problem.target_values])
 
     def solver(self, options):
@@ -254,7 +276,7 @@ class EnergyDomainNLP:
                 f = self.hs.cost + rho * ca.sumsqr(self.x - x_ref)
                 nlp = {"x": self.x, "f": f, "g": self.g, "p": ca.vertcat(self.hs.theta, rho, x_ref)}
             name = "energy_domain" if kind == "plain" else "energy_domain_proximal"
-            self._solvers[key] = ca.nlpsol(name, "ipopt", nlp, {**options, "expand": True})
+            self._solvers[key] = ca.nlpsol(name, "ipopt", nlp, {**options, "expand": self.search})
         return self._solvers[key]
 
     def proximal_solver(self, options):
@@ -307,6 +329,7 @@ def solve_energy_domain(
     max_iterations=MAX_ITERATIONS,
     tolerance=TOLERANCE,
     fallback=True,
+    search=False,
 ):
     """Solve eq. (11) over [E0, E_f] by Hermite-Simpson collocation and IPOPT.
 
@@ -340,6 +363,9 @@ def solve_energy_domain(
         With a ``guess``: if its plain warm start fails, go on to the proximal
         solves and steps 3 and 4. A search over many seeds says False: it
         skips a seed that does not solve, and steps 3 and 4 do not depend on it.
+    search : bool
+        Solve on the vehicle's one NLP for every case, expanded to SX (:class:`EnergyDomainNLP`'s
+        ``search``): for a search that solves many problems of one vehicle and mesh.
 
     Returns
     -------
@@ -349,7 +375,7 @@ def solve_energy_domain(
         ``extra["residuals"]``: what the last iterate violates;
         ``extra["attempts"]``: every solve made, seeds included.
     """
-    settings = {"max_iterations": max_iterations, "tolerance": tolerance}
+    settings = {"max_iterations": max_iterations, "tolerance": tolerance, "search": search}
     result, attempts = _energy_domain_route(problem, intervals, guess, fallback, print_level, settings)
     spent = sum(a["solve_time_s"] for a in attempts)
     if not (result.success or (guess is not None and not fallback)):
@@ -378,8 +404,9 @@ def _time_domain_route(problem, intervals, attempts, print_level, settings):
     """Steps 3 and 4: ``(result, solve time)``: the time domain's cold start, then proximal solves
     of the energy domain from it, on the mesh asked for and then a finer one; ``attempts`` grows."""
     spent, cold = 0.0, None  # the cold time-domain solve, refined for each mesh
+    timed = {k: v for k, v in settings.items() if k != "search"}  # the time domain's own NLP
     for n in dict.fromkeys([intervals, min(400, FINER_MESH_FACTOR * intervals)]):
-        seed = time_domain_seed(problem, n, print_level, cold=cold, **settings)
+        seed = time_domain_seed(problem, n, print_level, cold=cold, **timed)
         attempts += seed.extra["attempts"]
         spent += seed.solve_time_s
         if not seed.success:  # the cold start failed: a finer mesh starts from the same one
@@ -429,15 +456,16 @@ def _energy_domain_continuation(problem, n, print_level=0, **settings):
     return result
 
 
-def _energy_domain_on_mesh(problem, n, guess, weights, print_level=0, **settings):
+def _energy_domain_on_mesh(problem, n, guess, weights, print_level=0, search=False, **settings):
     """The energy-domain NLP on ``n`` intervals from ``guess``: a solve per proximal weight.
 
     Each solve starts from the last one's primal and dual solution; a weight
     of 0 is the plain NLP. ``weights = (0,)``: one plain start. ``guess``
     None: the cold start of :func:`_cold_start`, without the warm-start options.
-    ``settings``: :func:`ipopt_options`' iteration cap and tolerance.
+    ``settings``: :func:`ipopt_options`' iteration cap and tolerance; ``search``: the
+    vehicle's one NLP (:func:`energy_domain_nlp`).
     """
-    nlp = energy_domain_nlp(problem, n)
+    nlp = energy_domain_nlp(problem, n, search)
     hs = nlp.hs
     lbx, ubx = nlp.bounds(problem, (problem.x0 - X_OFFSET) / X_SCALE)
     grid_e = nlp.grid(problem)

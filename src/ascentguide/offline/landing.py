@@ -100,8 +100,7 @@ def best_landing(problem, intervals, guess, scale=SCALE, fuel_weight=FUEL_WEIGHT
     # warm from a trajectory that reaches E_f (a flight's own): the terminal conditions, moved into
     # the cost, no longer hold the iterates, and from a cold start IPOPT wanders
     options = ipopt_options(print_level, **settings, **WARM_START_OPTIONS)
-    nlp_dict = {"x": nlp.x, "f": cost, "g": g, "p": hs.theta}
-    solver = ca.nlpsol("best_landing", "ipopt", nlp_dict, {**options, "expand": True})
+    solver = ca.nlpsol("best_landing", "ipopt", {"x": nlp.x, "f": cost, "g": g, "p": hs.theta}, options)
     lbx, ubx = nlp.bounds(problem, (problem.x0 - X_OFFSET) / X_SCALE)
     grid_e = nlp.grid(problem)
     x0 = np.clip(nlp.pack(guess.state_at(grid_e).T, guess.control_at(grid_e).T), lbx, ubx)

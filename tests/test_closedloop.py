@@ -315,6 +315,35 @@ def test_a_flight_that_stops_gaining_energy_ends_with_a_reason(setup):
     assert flight.failure == "q above 3 q_max (structural)"
 
 
+def test_a_law_without_an_end_game_recovers_near_the_end_by_the_fastest_climb(setup):
+    # A law without an end game (the paper's, tracking: end_game_time_to_go_s = 0) whose energy
+    # stalls within the watch window. The safe law's steering back to the reference there pulls
+    # up and bleeds the energy: the paper's law was lost so in case 3 of Table 2, 3e-6 below E_f,
+    # with a reference changed by 1e-12 (docs/closed_loop.md, "Table 2 under rounding"). Within
+    # the watch window the recovery flies the fastest climb, as it does within the end game's.
+    from ascentguide.guidance.base import GuidanceResult, Status, command_schedule
+
+    scenario, nominal, reference = setup
+
+    class EngineOff(FixedModel):
+        def step(self, x, time_s=None):
+            return GuidanceResult(command_schedule(reference, reference.control * [1.0, 0.0]), Status())
+
+    class PullUp(FixedModel):  # a safe law that would show: alpha 10 deg, full throttle
+        def step(self, x, time_s=None):
+            return GuidanceResult(command_schedule(reference, reference.control * 0 + [0.17, 1.0]), Status())
+
+    late = np.searchsorted(reference.time_s, reference.time_s[-1] - 5.0)
+    x0 = si_from_normalised(nominal.vehicle, reference.state[late])
+    options = assemble.flight_options(scenario, "paper")
+    assert options.end_game_time_to_go_s == 0.0
+    flight = fly(nominal, nominal, EngineOff(), _initial(reference), options, x0_si=x0, fallback=PullUp)
+    recovery = [c for c in flight.cycles if c.get("message") == "energy recovery"]
+    assert len(recovery) == 1
+    assert np.all(flight.command[flight.t_s > recovery[0]["t_s"] + 0.3] == [0.0, 1.0])
+    assert flight.reached_final_energy
+
+
 def test_a_plant_over_its_call_budget_ends_the_flight_on_record(setup, monkeypatch):
     from ascentguide.model import plant
 

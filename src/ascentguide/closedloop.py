@@ -165,9 +165,10 @@ class FlightOptions:
         it flies again.
     recovery_after_s : float
         If the navigated energy has not risen for this long, regain energy (the
-        energy recovery): with more than ``end_game_time_to_go_s`` left, the
-        safe law steers back to the reference; nearer the end, alpha on its
-        lower bound at full throttle, until the end game takes over or E_f.
+        energy recovery): with more than ``end_game_time_to_go_s`` (or, without
+        an end game, ``watch_time_to_go_s``) left, the safe law steers back to
+        the reference; nearer the end, alpha on its lower bound at full
+        throttle, until the end game takes over or E_f.
     recovery_handbacks : int
         How many times a flight's recovery flown by the safe law hands back to
         the law once the navigated energy has risen for ``recovery_after_s``
@@ -616,17 +617,21 @@ class _Guided:
     def recovery(self, x, t, measure, active):
         """The energy recovery's command this cycle.
 
-        With more than the end game's window left under the fastest climb, the safe law (tracking
-        the reference) steers the path back to it: alpha on its lower bound from mid-climb is a
-        ballistic arc that ends kilometres low. Nearer the end, or without a safe law, the fastest
-        climb in energy, :meth:`recovery_command`. A rejected navigation state keeps ``active``.
+        With more than the end game's window (the watch window, without an end game) left under
+        the fastest climb, the safe law (tracking the reference) steers the path back to it: alpha
+        on its lower bound from mid-climb is a ballistic arc that ends kilometres low. Nearer the
+        end, or without a safe law, the fastest climb in energy, :meth:`recovery_command`. A
+        rejected navigation state keeps ``active``.
         """
         # Where even the fastest climb cannot raise the energy here (its time to go infinite:
         # high, after a thrust loss), or the steering has made no new high of it for
         # recovery_steer_limit_s, the fastest climb flies: it dives to where the energy rises. The
         # safe law steering back to the reference held stress-envelope flights near 30 km for 500 s.
+        # Near the end is the end game's window, or the watch window for a law without an end
+        # game: steering back to the reference a few seconds from E_f pulls up and bleeds energy.
         to_go = self.shortest_time_to_go(x)
-        far = np.isfinite(to_go) and to_go > self.o.end_game_time_to_go_s
+        near = max(self.o.end_game_time_to_go_s, self.o.watch_time_to_go_s)
+        far = np.isfinite(to_go) and to_go > near
         self.recovery_steers = far and self.fallback is not None and not self.steering_stalled
         if not self.recovery_steers:
             return self.recovery_command()

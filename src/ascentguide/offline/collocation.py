@@ -215,35 +215,31 @@ class EnergyDomainNLP:
         z, w = ca.SX.sym("z", 4), ca.SX.sym("w", 2)
         x = X_OFFSET + X_SCALE * z
         u = U_SCALE * w
-        if search:
+        if search:  # the case's values are parameters: [E_f - E_c, p, q_max, R_f, gamma_f]
             th = ca.SX.sym("theta", nd + 4)
-            d_e, p, q_max = th[0], th[1 : 1 + nd], th[1 + nd]
-            c = problem.c_of_limit(x, p, q_max)
-        else:
+            d_e, p = th[0], th[1 : 1 + nd]
+            c, path_inputs = problem.c_of_limit(x, p, th[1 + nd]), [z, w, th]
+        else:  # the problem's own values are constants of it (the bits every flight's reference has)
             th = d_e = ca.SX.sym("d_e")
             p = problem.dispersion
-            c = problem.c(x, p)
+            c, path_inputs = problem.c(x, p), [z, w]
         F = ca.Function("F", [z, w, th], [d_e * problem.f(x, u, p) / X_SCALE])
         G = ca.Function("G", [z, w, th], [d_e * problem.g(x, u, p) / _FUEL_SCALE])
+        P = ca.Function("P", path_inputs, [ca.vertcat(c, problem.energy_rate(x, u, p))])
         self.hs = hs = _HermiteSimpson(F, G, intervals, 4, 2, ntheta=th.numel())
         n = intervals
-        if search:
-            P = ca.Function("P", [z, w, th], [ca.vertcat(c, problem.energy_rate(x, u, p))])
-            path = ca.horzcat(
-                P.map(n + 1)(hs.z, hs.w, ca.repmat(hs.theta, 1, n + 1)),
-                P.map(n)(hs.zm, hs.wm, ca.repmat(hs.theta, 1, n)),
-            )
-        else:
-            P = ca.Function("P", [z, w], [ca.vertcat(c, problem.energy_rate(x, u, p))])
-            path = ca.horzcat(P.map(n + 1)(hs.z, hs.w), P.map(n)(hs.zm, hs.wm))
+
+        def thetas(k):  # the parameters at k points, where P takes them
+            return [ca.repmat(hs.theta, 1, k)] if search else []
+
+        path = ca.horzcat(P.map(n + 1)(hs.z, hs.w, *thetas(n + 1)), P.map(n)(hs.zm, hs.wm, *thetas(n)))
         x_end = X_OFFSET + X_SCALE * hs.z[:, -1]
         #: the path constraints (q, the energy-rate floor) at every point, and the state at E_f
         self.path, self.x_end = path, x_end
-        #: the terminal conditions W at E_f (the target's values from the parameters in a search)
-        if search:
-            self.terminal = problem.w_of_target(x_end, hs.theta[2 + nd], hs.theta[3 + nd])
-        else:
-            self.terminal = problem.w(x_end)
+        #: the terminal conditions W at E_f
+        self.terminal = (
+            problem.w_of_target(x_end, hs.theta[2 + nd], hs.theta[3 + nd]) if search else problem.w(x_end)
+        )
         self.g = ca.vertcat(hs.defects, self.terminal, ca.vec(path))
         n_def, n_w = hs.defects.numel(), 2
         #: the path constraints' bounds: q at most q_max, the energy rate at least its floor

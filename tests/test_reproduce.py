@@ -250,10 +250,10 @@ def test_a_failed_nominal_seeded_hindsight_leaves_the_other_seeds(tmp_path, monk
 
     real = assemble.solve_offline
 
-    def no_nominal_seed(scenario, case=None, nominal=None, fallback=True):
+    def no_nominal_seed(scenario, case=None, nominal=None, fallback=True, search=False):
         if case is not None and nominal is not None and nominal.status != "flown":
             raise assemble.SolveError("refused")
-        return real(scenario, case, nominal, fallback)
+        return real(scenario, case, nominal, fallback, search)
 
     monkeypatch.setattr(assemble, "solve_offline", no_nominal_seed)
     scenario = load_scenario()

@@ -23,7 +23,7 @@ import numpy as np
 from ..model.constants import EARTH_RADIUS_M
 from ..model.problem import X_OFFSET, X_SCALE
 from ..model.trajectory import Trajectory
-from .collocation import WARM_START_OPTIONS, energy_domain_nlp, energy_domain_trajectory, ipopt_options
+from .collocation import WARM_START_OPTIONS, EnergyDomainNLP, energy_domain_trajectory, ipopt_options
 
 #: the miss's scales: the end game's, the requirements' order of magnitude (m, deg)
 SCALE = (100.0, 0.25)
@@ -88,9 +88,9 @@ def best_landing(problem, intervals, guess, scale=SCALE, fuel_weight=FUEL_WEIGHT
     -------
     Landing
     """
-    nlp = energy_domain_nlp(problem, intervals)
+    nlp = EnergyDomainNLP(problem, intervals)
     hs = nlp.hs
-    w = nlp.terminal
+    w = problem.w(nlp.x_end)
     miss_m = w[0] * X_SCALE[0] * EARTH_RADIUS_M
     miss_deg = w[1] * X_SCALE[2] * 180.0 / np.pi
     cost = (miss_m / scale[0]) ** 2 + (miss_deg / scale[1]) ** 2 + fuel_weight * hs.cost
@@ -104,10 +104,9 @@ def best_landing(problem, intervals, guess, scale=SCALE, fuel_weight=FUEL_WEIGHT
     lbx, ubx = nlp.bounds(problem, (problem.x0 - X_OFFSET) / X_SCALE)
     grid_e = nlp.grid(problem)
     x0 = np.clip(nlp.pack(guess.state_at(grid_e).T, guess.control_at(grid_e).T), lbx, ubx)
-    parameters = nlp.parameters(problem)
-    sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=parameters)
+    sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=nlp.parameters(problem))
     stats = solver.stats()
-    misses = ca.Function("misses", [nlp.x, hs.theta], [miss_m, miss_deg])(sol["x"], parameters)
+    misses = ca.Function("misses", [nlp.x], [miss_m, miss_deg])(sol["x"])
     dh, dgamma = float(misses[0]), float(misses[1])
     miss = weighted_miss(dh, dgamma, scale)
     trajectory = energy_domain_trajectory(problem, hs, grid_e, sol)

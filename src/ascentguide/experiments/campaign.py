@@ -290,8 +290,7 @@ def run_campaign(
     Returns
     -------
     dict
-        Per law its outcome counts, the Clopper-Pearson lower bound on the success rate,
-        tolerance bounds and terminal-error quantiles (``summary.json``).
+        Per law its outcomes, Clopper-Pearson success bound, tolerance bounds, quantiles (``summary.json``).
 
     Raises
     ------
@@ -311,8 +310,14 @@ def run_campaign(
     draws, wanted = _planned(scenario, out, (runs, seed, sampler), laws, hindsight)
     runner = (workers, scheduler, verbose)
     rows, t_start = _flown_records(out, scenario, laws, wanted, (draws, seed), show_progress, runner)
-    table = _table(rows, draws, hindsight)
-    summary = _write_summary(out, table, scenario, laws, (runs, seed, sampler), t_start)
+    return _report(out, scenario, laws, rows, (draws, hindsight), (runs, seed, sampler), t_start)
+
+
+def _report(out, scenario, laws, rows, drawn, campaign, t_start):
+    """The campaign's table, ``runs.parquet``, ``summary.json``, figures and ``report.html`` from its
+    records (``drawn``: the draws and whether hindsight flew); the summary."""
+    table = _table(rows, *drawn)
+    summary = _write_summary(out, table, scenario, laws, campaign, t_start)
     _write_figures(out, scenario, laws, rows, table, summary)
     return summary
 

@@ -17,6 +17,23 @@ E_f and coast back to it, which no energy-domain trajectory can follow).
 
 Every optimum can be re-integrated explicitly by
 :func:`ascentguide.plant.reintegrate`.
+
+The route of :func:`solve_energy_domain`, each step only if the ones before
+failed (``docs/missions.md`` has the measurements that chose it):
+
+1. with a ``guess``, a plain warm start from it, then proximal solves
+   from it (:meth:`EnergyDomainNLP.proximal_solver`);
+2. without one, the energy domain's own cold start (:func:`_cold_start`)
+   on ``COARSE_INTERVALS`` intervals, each mesh seeding one twice as fine;
+3. the time-domain problem solved cold and refined on this mesh
+   (:func:`time_domain_seed`), and the energy domain walked from it by
+   proximal solves (IPOPT's monotone barrier, then its adaptive one);
+4. step 3 on a mesh ``FINER_MESH_FACTOR`` times finer (capped at 400): on
+   coarse meshes uniform in energy some missions' NLPs have no optimum
+   IPOPT reaches, while the finer one solves.
+
+Steps 1 and 2 are the route this project had before; where they solve
+(the paper's mission and its cases among them) the optimum is theirs.
 """
 
 from __future__ import annotations
@@ -329,22 +346,7 @@ def solve_energy_domain(
 ):
     """Solve eq. (11) over [E0, E_f] by Hermite-Simpson collocation and IPOPT.
 
-    The route, each step only if the ones before failed (``docs/missions.md``
-    has the measurements that chose it):
-
-    1. with a ``guess``, a plain warm start from it, then proximal solves
-       from it (:meth:`EnergyDomainNLP.proximal_solver`);
-    2. without one, the energy domain's own cold start (:func:`_cold_start`)
-       on ``COARSE_INTERVALS`` intervals, each mesh seeding one twice as fine;
-    3. the time-domain problem solved cold and refined on this mesh
-       (:func:`time_domain_seed`), and the energy domain walked from it by
-       proximal solves (IPOPT's monotone barrier, then its adaptive one);
-    4. step 3 on a mesh ``FINER_MESH_FACTOR`` times finer (capped at 400): on
-       coarse meshes uniform in energy some missions' NLPs have no optimum
-       IPOPT reaches, while the finer one solves.
-
-    Steps 1 and 2 are the route this project had before; where they solve
-    (the paper's mission and its cases among them) the optimum is theirs.
+    By the module's route (steps 1 to 4), each step only if the ones before failed.
 
     Parameters
     ----------

@@ -16,7 +16,13 @@ import pytest
 
 from ascentguide import assemble
 from ascentguide.closedloop import STATUSES
-from ascentguide.experiments.campaign import RECORD_KEYS, platform_differences, replay, run_campaign
+from ascentguide.experiments.campaign import (
+    RECORD_KEYS,
+    platform_differences,
+    record_differences,
+    replay,
+    run_campaign,
+)
 from ascentguide.experiments.sampling import draw, unit_draws
 from ascentguide.scenario import load_scenario, parse_scenario
 
@@ -97,6 +103,7 @@ def test_replay_gives_the_record(local, tmp_path):
             if key != "wall_s":
                 assert record[key] == row[key] or (record[key] != record[key] and row[key] != row[key]), key
         assert (out / "replay" / f"run{run:05d}-{law}.png").stat().st_size > 10_000
+        assert record_differences(out, record) == {}  # every field, the q history too, to the bit
     import xarray as xr
 
     with xr.open_dataset(out / "replay" / "run00000-tracking.nc", engine="scipy") as ds:
@@ -243,6 +250,23 @@ def test_a_campaign_of_another_version_is_refused_in_one_line(local, tmp_path):
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2 and len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
     assert "written by 9.9.9" in lines[0] and "guidance.future_option" in lines[0]
+
+
+def test_a_replay_that_does_not_reproduce_its_record_says_so_and_exits_5(local, tmp_path):
+    # The campaign's record of run 0 (tracking) altered in its fuel by 1e-9 kg: the replay flies
+    # the draw again, names the field on stderr (even with --quiet) and exits 5.
+    out, _, _ = local
+    other = tmp_path / "other"
+    shutil.copytree(out, other)
+    path = other / "records" / "run00000-tracking.json"
+    record = json.loads(path.read_text())
+    record["fuel_kg"] += 1e-9
+    path.write_text(json.dumps(record))
+    args = [sys.executable, "-m", "ascentguide.cli", "montecarlo", "--quiet", "replay", str(other), "0"]
+    done = subprocess.run([*args, "--law", "tracking"], capture_output=True, text=True)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 5 and len(lines) == 1 and done.stdout == "", done.stderr
+    assert "differs from the campaign's record in 1 field: fuel_kg" in lines[0]
 
 
 def test_the_platform_is_recorded_and_a_replay_elsewhere_is_told(local, tmp_path):

@@ -413,14 +413,16 @@ def test_the_air_datas_density_noise_is_not_taken_for_lift_drag_or_thrust(setup)
     assert flown.outcome == "pass"
 
 
-def test_an_overrun_is_judged_by_the_steps_processor_time_not_the_wall_clock(setup):
-    # A cycle is late when its step uses more processor time than the 0.3 s cycle. A step that
-    # waits 0.5 s (a loaded machine's other work, here a sleep) is not late; one that computes
-    # for 0.35 s is, once, and its command is not flown. Both measured on the thread's clock.
+def test_an_overrun_is_judged_by_the_steps_processor_time_only_on_request(setup):
+    # With late_by_processor_time, a cycle is late when its step uses more processor time than the
+    # 0.3 s cycle. A step that waits 0.5 s (a loaded machine's other work, here a sleep) is not
+    # late; one that computes for 0.35 s is, once, and its command is not flown. Both measured on
+    # the thread's clock. By default neither is late: the flight does not depend on the machine.
     import time
 
     scenario, nominal, reference = setup
-    options = dataclasses.replace(assemble.flight_options(scenario), max_time_s=3.0)
+    default = dataclasses.replace(assemble.flight_options(scenario), max_time_s=3.0)
+    options = dataclasses.replace(default, late_by_processor_time=True)
 
     class Slow(FixedModel):
         def __init__(self, pause):
@@ -444,6 +446,9 @@ def test_an_overrun_is_judged_by_the_steps_processor_time_not_the_wall_clock(set
     assert max(c["wall_ms"] for c in waited.cycles) >= 500.0
     late = [c for c in computed.cycles if c["status"] == "overrun"]
     assert len(late) == 1 and late[0]["cpu_ms"] >= 350.0
+    timeless = fly(nominal, nominal, Slow(spin), _initial(reference), default)
+    slow = [c for c in timeless.cycles if c["cpu_ms"] >= 350.0]
+    assert len(slow) == 1 and slow[0]["status"] != "overrun"
 
 
 def test_default_law_flies_the_optimum_when_nothing_is_dispersed(setup):

@@ -181,6 +181,11 @@ def test_a_thrust_loss_that_puts_the_target_out_of_reach_is_landed_at_the_least_
     flown = fly_case(faulty, "case1", assemble.DEFAULT, reference)
     messages = [c.get("message", "") for c in flown.flight.cycles]
     assert any(m.startswith("out of reach") for m in messages)
+    # the cycle that decided (two NLPs, 0.8 s of processor time here) is late by the law's word,
+    # on any machine: the only overrun, the first cycle out of reach, its command not flown
+    late = [k for k, c in enumerate(flown.flight.cycles) if c["status"] == "overrun"]
+    assert len(late) == 1 and messages.index(messages[late[0]]) == late[0]
+    assert messages[late[0]].startswith("out of reach")
     assert flown.flight.thrust_losses == ((80.0, 0.15),)
     found = fault_hindsight(faulty, "case1", flown)
     best, law = found["fault_best_weighted_miss"], found["law_weighted_miss"]

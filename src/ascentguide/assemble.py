@@ -390,6 +390,7 @@ def flight_options(scenario, law=DEFAULT, nominal_plant=None):
         end_game_corrects_plan=spec.estimator,
         fallback_after_cycles=g.fallback_after_cycles,
         recover_after_cycles=g.recover_after_cycles,
+        late_by_processor_time=g.late_by_processor_time,
         actuator_model=None if lags is None or lags.ideal else lags,
     )
 

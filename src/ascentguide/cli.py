@@ -3,7 +3,8 @@
 Exit status: 0 done; 1 a flight failed its requirements; 2 bad input (a
 scenario field, an output path, an argument); 3 an off-line solve that did
 not converge; 4 an internal error (a bug: its traceback is written to a
-file the message names). Every error is one line on stderr.
+file the message names); 5 a replayed run that does not reproduce its
+campaign's record. Every error is one line on stderr.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import time
 from .errors import UserError
 from .version import __version__
 
-EXIT_FAILED, EXIT_INTERNAL = 1, 4
+EXIT_FAILED, EXIT_INTERNAL, EXIT_NOT_REPRODUCED = 1, 4, 5
 
 
 def positive_int(text):
@@ -213,11 +214,27 @@ def format_campaign(summary):
     return "\n".join(lines)
 
 
+def _reproduction(changed):
+    """The replay's line on its campaign's record (``changed``: :func:`record_differences`)."""
+    if changed is None:
+        return "  the campaign kept no record of this run to compare with"
+    if not changed:
+        return "  reproduces the campaign's record to the bit"
+    first = sorted(changed, key=lambda k: (k not in ("outcome", "fuel_kg"), k != "outcome"))[:4]
+    def value(v):
+        return f"{v:.10g}" if isinstance(v, float) else "[...]" if isinstance(v, list) else str(v)
+
+    shown = ", ".join(f"{k} {value(changed[k][0])} here {value(changed[k][1])}" for k in first)
+    fields = f"{len(changed)} field" + "s" * (len(changed) > 1)
+    return f"  differs from the campaign's record in {fields}: {shown}"
+
+
 def _cmd_montecarlo(args, scenario):
-    from .experiments.campaign import platform_differences, replay, run_campaign
+    from .experiments.campaign import platform_differences, record_differences, replay, run_campaign
 
     if args.action == "replay":
         record, flown = replay(args.dir, args.run_number, args.law)
+        changed = record_differences(args.dir, record)
         differs = platform_differences(args.dir)
         if differs:  # the record may differ in its last bits, or more (docs/montecarlo.md)
             print(
@@ -226,17 +243,21 @@ def _cmd_montecarlo(args, scenario):
                 + "): the replay may not match the campaign's record",
                 file=sys.stderr,
             )
+        if changed:  # a record the campaign cannot stand by: said even with --quiet
+            print(f"ascentguide: run {record['run']}:{_reproduction(changed)[1:]}", file=sys.stderr)
+        reproduced = None if changed is None else not changed
         _emit(
             args,
-            record,
+            {**record, "reproduces_record": reproduced, "record_differences": changed or {}},
             f"run {record['run']} ({record['law']}): {record['outcome']}"
             + (f" ({record['reason']})" if record["reason"] else ""),
             "  "
             + ", ".join(f"{k} {v:+.4g}" for k, v in flown.terminal_errors.items())
             + f", q_max {record['q_max_pa'] / 1e3:.2f} kPa, fuel {record['fuel_kg']:.2f} kg",
             f"  wrote {args.dir}/replay/run{record['run']:05d}-{record['law']}.nc and .png",
+            *([] if changed else [_reproduction(changed)]),
         )
-        return 0
+        return EXIT_NOT_REPRODUCED if changed else 0
     summary = run_campaign(
         scenario,
         args.out,

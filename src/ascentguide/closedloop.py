@@ -207,6 +207,13 @@ class FlightOptions:
     end_game_corrects_plan : bool
         The end game changes the plan it takes over (True), or the constant
         command in force (:meth:`.guidance.terminal.TerminalGuidance.command`).
+    late_by_processor_time : bool
+        False (the default): a step is late (``overrun``, its command not flown)
+        only where the law says so, as the correction laws do for a step that
+        solves an NLP longer than a cycle; flights then replay bit for bit on
+        any machine. True: also where the step used more of its thread's
+        processor time than the cycle, a real-time computer of this machine's
+        speed; such flights depend on the machine and its load and may not replay.
     actuator_model : Actuators, optional
         The attitude loop and engine the guidance's one-cycle predictions fly
         (the estimator's, the gate's and the latency's; not the end game's): the
@@ -236,6 +243,7 @@ class FlightOptions:
     innovation_probability: float = 1e-6
     model_acceleration_mps2: float = 3.0
     gate_reset_cycles: int = 3
+    late_by_processor_time: bool = False
     actuator_model: Actuators | None = None
 
     def __post_init__(self):
@@ -751,9 +759,10 @@ class _Guided:
             record.update(message=f"exception: {error}", accepted=False)
         else:
             record.update(result.status.scalars())
-            # Late is judged by the step's own processor time: the wall clock of a simulation
-            # also counts the other work of a shared machine, which made campaigns unrepeatable.
-            status = CycleStatus.OVERRUN if busy > o.cycle_s else result.health.status
+            # Late where the law says so; by the step's own processor time only on request, since
+            # it changes with the machine and its load (a campaign's records then do not replay).
+            late = o.late_by_processor_time and busy > o.cycle_s
+            status = CycleStatus.OVERRUN if late else result.health.status
         self._judge(status)
         if self.in_fallback or result is None:
             _mark(record, CycleStatus.FALLBACK)

@@ -123,6 +123,10 @@ class GuidanceSpec(_Strict):
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)
     fallback_after_cycles: int = Field(0, ge=0, le=1000)  # 0: never hand over to the safe law
     recover_after_cycles: int = Field(3, ge=1, le=1000)
+    #: a step that uses more processor time than the cycle is late and its command not flown: a
+    #: real-time computer of this machine's speed, whose flights do not replay on another machine
+    #: or under load (False: late only where the law says so, as for an NLP solve)
+    late_by_processor_time: bool = False
     #: the correction laws' cycle: "auto" is compiled C where a C compiler is found
     backend: Literal["auto", "casadi", "c"] = "auto"
     #: the lags the guidance's predictions fly: "nominal", the vehicle's (``[plant]``'s, or the

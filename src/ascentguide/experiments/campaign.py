@@ -577,6 +577,24 @@ def replay(out_dir, run, law=None, write=True):
     return record, flown
 
 
+def record_differences(out_dir, record):
+    """Where ``record``, a replay's (:func:`replay`), differs from the campaign's own record of its
+    run and law: ``{key: (recorded, replayed)}``, empty where it reproduces every field to the bit
+    but the flight's wall time; None where the campaign kept no record of it."""
+    path = Path(out_dir) / "records" / _task_name(record["run"], record["law"])
+    if not path.exists():
+        return None
+    kept = _read_json(path)
+
+    def same(a, b):
+        if isinstance(a, list) and isinstance(b, list):
+            return len(a) == len(b) and all(map(same, a, b))
+        both_nan = isinstance(a, float) and isinstance(b, float) and np.isnan(a) and np.isnan(b)
+        return a == b or both_nan
+
+    return {k: (kept.get(k), v) for k, v in record.items() if k != "wall_s" and not same(kept.get(k), v)}
+
+
 def platform_differences(out_dir):
     """The fields of this platform that differ from the one that flew the campaign in ``out_dir``.
 

@@ -26,7 +26,7 @@ class CycleStatus(StrEnum):
     SINGULAR_SYSTEM = "singular_system"  # the linear TPBVP could not be solved: the plan is kept
     NON_FINITE = "non_finite"  # a non-finite linearisation or direction: the plan is kept
     NAVIGATION_INVALID = "navigation_invalid"  # the input was rejected: the law coasts on its plan
-    OVERRUN = "overrun"  # the step used more processor time than the cycle: its command is not flown
+    OVERRUN = "overrun"  # the step took longer than the cycle (the law says so): its command is not flown
     FALLBACK = "fallback"  # the safe law flies (the primary failed, or raised)
 
 

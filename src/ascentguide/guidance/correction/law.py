@@ -283,7 +283,7 @@ class CorrectionGuidance:
         if self._replan_due(status.violation, x_si):
             replanned = self._replan(x_si, energy_c)
             if replanned == "out of reach":
-                return self._least_miss(x_si, times)
+                return self._least_miss(x_si, times, late=True)
             if replanned:
                 plan, self._last = self.plan(), None
                 status = replace(status, message="re-planned", accepted=True, fuel_kg=plan.fuel_kg)
@@ -407,9 +407,15 @@ class CorrectionGuidance:
         if state is not None:
             self.landing[2].set_state(state[1])
 
-    def _least_miss(self, x_si, times):
+    def _least_miss(self, x_si, times, late=False):
         """One cycle out of reach: the landing's schedule changed to the least weighted miss at E_f
-        from ``x_si``, by the end game's predictor under the model the law plans with."""
+        from ``x_si``, by the end game's predictor under the model the law plans with.
+
+        ``late``: the cycle that decided (a re-plan, the least-miss NLP and up to ten end-game
+        predictions: 0.56 and 0.82 s of processor time here, against the 0.3 s cycle) says it is
+        an overrun, so its command is not flown and the next cycle flies the landing. Declared,
+        not timed, so that the flight is the same on every machine (a re-plan alone, 0.15 to
+        0.21 s, is on time)."""
         t0 = time.perf_counter()
         trajectory, command, end_game = self.landing
         end_game.set_model_dispersion(self.dispersion)
@@ -420,7 +426,8 @@ class CorrectionGuidance:
         status = StepStatus(
             message=message, accepted=True, eta=self.eta, fuel_kg=trajectory.fuel_kg, time_s=dict(times)
         )
-        health = Health(step_accepted=True, penalty_weight=self.eta, status=CycleStatus.OK)
+        cycle = CycleStatus.OVERRUN if late else CycleStatus.OK
+        health = Health(step_accepted=True, penalty_weight=self.eta, status=cycle)
         return GuidanceResult(
             command=command, status=status, health=health, plan=trajectory, schedule=schedule
         )

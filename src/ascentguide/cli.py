@@ -221,6 +221,7 @@ def _reproduction(changed):
     if not changed:
         return "  reproduces the campaign's record to the bit"
     first = sorted(changed, key=lambda k: (k not in ("outcome", "fuel_kg"), k != "outcome"))[:4]
+
     def value(v):
         return f"{v:.10g}" if isinstance(v, float) else "[...]" if isinstance(v, list) else str(v)
 

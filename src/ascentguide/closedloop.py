@@ -658,7 +658,9 @@ class _Guided:
             status = self.law.step(nav, t).health.status
         except Exception:  # a guidance exception: not a good cycle
             status = CycleStatus.FALLBACK
-        self.recovery_good = self.recovery_good + 1 if status == CycleStatus.OK else 0
+        # a late step (the out-of-reach decision) has converged all the same: the safe law flies now
+        good = status in (CycleStatus.OK, CycleStatus.OVERRUN)
+        self.recovery_good = self.recovery_good + 1 if good else 0
         return bounded(self.fallback.step(nav, t), self.model.u_lower, self.model.u_upper)
 
     def recovery_command(self):

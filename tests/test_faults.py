@@ -279,6 +279,23 @@ def test_a_stall_mid_climb_is_recovered_by_steering_and_handed_back(base, monkey
     handed = [t for t, m in messages if m == "energy recovered"]
     assert len(engaged) == 1 and 60.0 < engaged[0] < 64.0 and len(handed) == 1 and handed[0] > engaged[0]
     assert flown.outcome == "pass"
+    # the law's steps late (overrun, as the out-of-reach decision is) while the recovery flies are
+    # converged steps all the same: the hand-back comes at the same cycle
+    from ascentguide.guidance.base import CycleStatus
+
+    def late(self, x, time_s=None):
+        result = stuck(self, x, time_s)
+        if time_s is not None and time_s >= 63.0:
+            result = dataclasses.replace(
+                result, health=dataclasses.replace(result.health, status=CycleStatus.OVERRUN)
+            )
+        return result
+
+    monkeypatch.setattr(CorrectionGuidance, "step", late)
+    slow = fly_case(scenario, "case1", assemble.DEFAULT, reference)
+    assert [
+        t for t, m in ((c["t_s"], c.get("message")) for c in slow.flight.cycles) if m == "energy recovered"
+    ] == handed
     monkeypatch.setattr(closedloop._Guided, "recovery", lambda self, *_: self.recovery_command())
     ballistic = fly_case(scenario, "case1", assemble.DEFAULT, reference)
     assert ballistic.terminal_errors["dr_f_m"] < -5000.0

@@ -534,3 +534,21 @@ def test_a_campaign_models_the_envelopes_centre_and_a_named_case_its_plant():
         update={"guidance": scenario.guidance.model_copy(update={"actuator_model": "ideal"})}
     )
     assert assemble.flight_options(ideal, nominal_plant=nominal).actuator_model is None
+
+
+def test_the_end_game_window_widens_once_the_law_has_re_planned_for_an_engine_fault():
+    # [guidance] end_game_time_to_go_s (20 s) and end_game_fault_time_to_go_s (30 s): the default
+    # law gets both; a law without an estimator (the paper's) keeps the backstop-capped window.
+    from types import SimpleNamespace
+
+    from ascentguide.closedloop import _Guided
+
+    scenario = load_scenario()
+    options = assemble.flight_options(scenario)
+    assert (options.end_game_time_to_go_s, options.end_game_fault_time_to_go_s) == (20.0, 30.0)
+    paper = assemble.flight_options(scenario, "paper")
+    assert paper.end_game_fault_time_to_go_s == paper.end_game_time_to_go_s
+    for fault, window in ((False, 20.0), (True, 30.0)):
+        guided = SimpleNamespace(o=options, law=SimpleNamespace(engine_fault=fault))
+        assert _Guided.end_game_window(guided) == window
+    assert _Guided.end_game_window(SimpleNamespace(o=options, law=object())) == 20.0  # a law of one's own

@@ -212,8 +212,11 @@ def test_a_thrust_estimate_that_trades_thrust_for_drag_is_not_taken_for_a_fault(
     k = int(np.searchsorted(t, 70.0))
     states = [si_state(model, reference.state[j]) for j in range(k, k + 12)]
 
+    laws = []
+
     def messages(p):
         law = CorrectionGuidance(model, reference, options)
+        laws.append(law)
         for x in states[:2]:
             law.step(x)
         law.set_model_dispersion(p)
@@ -232,11 +235,12 @@ def test_a_thrust_estimate_that_trades_thrust_for_drag_is_not_taken_for_a_fault(
     at_2 = energy_rate(traded * [1, 2, 1, 1, 1, 1])  # the drag factor doubled
     traded[1] += (nominal_rate - at_1) / (at_2 - at_1) * traded[1]  # the drag that keeps dE/dt
     assert energy_rate(traded) == pytest.approx(nominal_rate, rel=1e-9)
-    assert "re-planned" not in messages(traded)
+    assert "re-planned" not in messages(traded) and not laws[-1].engine_fault
     lost = model.dispersion.copy()
     lost[3] *= 0.85
     acted = [m == "re-planned" or m.startswith("out of reach") for m in messages(lost)]
     assert acted.index(True) == options.replan_settle_cycles  # here: out of reach (-1415 m)
+    assert laws[-1].engine_fault  # and the loop's end game is then tried from 30 s to go
 
 
 def si_state(model, state):

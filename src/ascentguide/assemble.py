@@ -378,15 +378,17 @@ def flight_options(scenario, law=DEFAULT, nominal_plant=None):
     lags = None
     if g.actuator_model == "nominal":
         lags = plant_actuators(nominal_plant or scenario.plant)
-    window = 0.0
+    window = after_fault = 0.0
     if spec.end_game:
         backstop = FlightOptions.end_game_backstop_s
         window = g.end_game_time_to_go_s if spec.estimator else min(g.end_game_time_to_go_s, backstop)
+        after_fault = g.end_game_fault_time_to_go_s if spec.estimator else window
     return FlightOptions(
         cycle_s=g.cycle_s,
         latency_cycles=g.latency_cycles,
         freeze_time_to_go_s=g.freeze_time_to_go_s,
         end_game_time_to_go_s=window,
+        end_game_fault_time_to_go_s=after_fault,
         end_game_corrects_plan=spec.estimator,
         fallback_after_cycles=g.fallback_after_cycles,
         recover_after_cycles=g.recover_after_cycles,

@@ -197,6 +197,10 @@ class FlightOptions:
         whose prediction lands within the terminal tolerances (0: never). A
         constant control over a longer interval cannot land a dispersed
         vehicle, so until then the law flies.
+    end_game_fault_time_to_go_s : float
+        The end game's window once the law has re-planned for an engine fault
+        (its ``engine_fault``), where wider than ``end_game_time_to_go_s``: the
+        model is then less certain and fuel counts less than landing.
     end_game_backstop_s : float
         Within this shortest time to go (under the energy recovery's command,
         the fastest climb in energy) the end game flies whatever it predicts:
@@ -237,6 +241,7 @@ class FlightOptions:
     recovery_handbacks: int = 1
     recovery_steer_limit_s: float = 30.0
     end_game_time_to_go_s: float = 0.0
+    end_game_fault_time_to_go_s: float = 0.0
     end_game_backstop_s: float = 10.0
     end_game_freeze_s: float = 0.6
     end_game_corrects_plan: bool = True
@@ -606,6 +611,14 @@ class _Guided:
         rate = energy_rate(self.model, x, active, self.p_model)
         return (self.model.ef - energy_of_si(x[0], x[1])) / rate if rate > 0 else np.inf
 
+    def end_game_window(self):
+        """The time to go (s) within which the end game is tried: ``end_game_time_to_go_s``, or
+        ``end_game_fault_time_to_go_s`` where wider once the law has re-planned for an engine fault."""
+        o = self.o
+        if getattr(self.law, "engine_fault", False):
+            return max(o.end_game_time_to_go_s, o.end_game_fault_time_to_go_s)
+        return o.end_game_time_to_go_s
+
     def terminal_due(self, x):
         """True when the end game has a law and the shortest time to go is within its backstop.
 
@@ -699,7 +712,7 @@ class _Guided:
         wall["prediction"] += time.perf_counter() - w0
         if self.in_end_game:
             return False, self._end_game_cycle(solve_from, active, record, wall)
-        if self.end_game is not None and time_to_go < self.o.end_game_time_to_go_s:
+        if self.end_game is not None and time_to_go < self.end_game_window():
             command = self._end_game_cycle(solve_from, active, record, wall, trial=True)
             if command is not None:  # its prediction lands: it flies from now on
                 self.in_end_game = True

@@ -118,6 +118,8 @@ class GuidanceSpec(_Strict):
     latency_cycles: int = Field(1, ge=0, le=1)
     freeze_time_to_go_s: float = Field(3.0, ge=0, le=60)
     end_game_time_to_go_s: float = Field(20.0, ge=0, le=60)  # the end game of the correction laws
+    #: its window once the law has re-planned for an engine fault, where wider (docs/robustness.md)
+    end_game_fault_time_to_go_s: float = Field(30.0, ge=0, le=60)
     nodes: int = Field(10, ge=2, le=200)
     sharpness: float = Field(300.0, gt=0, le=1e6)
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)

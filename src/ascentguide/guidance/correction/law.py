@@ -145,6 +145,8 @@ class CorrectionGuidance:
         #: above LEAST_MISS_Q_FRACTION of q_max; -inf where it has none): no least-miss landing before
         self._q_arc_end = _q_arc_end(problem, reference)
         self.replans = 0  # full re-plans made (see CorrectionOptions.replan_after_cycles)
+        #: True once the law has re-planned for a step in the engine's thrust (:meth:`_thrust_fault`)
+        self.engine_fault = False
         self._violated = 0  # cycles in a row whose plan violates more than replan_violation
         self._planned_thrust = float(self.dispersion[THRUST])  # the thrust the plan was made with
         self._moved = 0  # cycles in a row of a thrust fault (_thrust_fault)
@@ -193,14 +195,15 @@ class CorrectionGuidance:
         """The law's state between cycles; :meth:`restore` returns to it (replays, forensics)."""
         anchored = self.anchor is not None
         counts = (self.replans, self._violated, self._planned_thrust, self._moved, self._before_fault.copy())
-        counts += (self._landing_state(),)
+        counts += (self._landing_state(), self.engine_fault)
         p = self.dispersion.copy()
         return self._plan, self._plan_trajectory, self._last, self.eta, p, anchored, counts
 
     def restore(self, snapshot):
         """Return to a state taken by :meth:`snapshot` (of this law or of one built alike)."""
         self._plan, self._plan_trajectory, self._last, self.eta, p, anchored, counts = snapshot
-        self.replans, self._violated, self._planned_thrust, self._moved, before, landing = counts
+        self.replans, self._violated, self._planned_thrust, self._moved, before, landing, fault = counts
+        self.engine_fault = fault
         self._before_fault = before.copy()
         self._restore_landing(landing)
         if not anchored:
@@ -333,6 +336,7 @@ class CorrectionGuidance:
         """
         o = self.options
         faulted = self._moved > o.replan_settle_cycles
+        self.engine_fault = self.engine_fault or faulted
         self.replans, self._violated, self._moved = self.replans + 1, 0, 0
         self._planned_thrust, self._before_fault = float(self.dispersion[THRUST]), self.dispersion.copy()
         here = self.problem.starting_at(x_si[0], x_si[1], np.degrees(x_si[2]), x_si[3], self.dispersion)

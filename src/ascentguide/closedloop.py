@@ -25,6 +25,7 @@ shortest time to go in any case.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -676,10 +677,14 @@ class _Guided:
         self.recovery_good = self.recovery_good + 1 if good else 0
         return bounded(self.fallback.step(nav, t), self.model.u_lower, self.model.u_upper)
 
-    def recovery_command(self):
-        """u(E) of the energy recovery: alpha on its lower bound, full throttle."""
+    @functools.cached_property
+    def _recovery_command(self):
         lower, upper = self.model.u_lower, self.model.u_upper
         return Schedule.constant_command((lower[0], upper[1]), lower, upper)
+
+    def recovery_command(self):
+        """u(E) of the energy recovery: alpha on its lower bound, full throttle."""
+        return self._recovery_command
 
     def cycle(self, x, t, measure, active, cycles, wall):
         """One guidance cycle at the true state ``x``; returns ``(frozen, the new command or None)``.

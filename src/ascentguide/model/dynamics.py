@@ -246,13 +246,24 @@ class FastCall:
 
     def outputs(self, *args):
         """Every output as a new array shaped as CasADi's; arguments of any shape (column-major)."""
+        state = self._evaluate(args)
+        return [r.reshape(shape, order="F").copy() for r, shape in zip(state[1], state[4])]
+
+    def first(self, *args):
+        """The first output alone, shaped as CasADi's: :meth:`outputs`' first (an integrator's
+        states, without its empty outputs)."""
+        state = self._evaluate(args)
+        return state[1][0].reshape(state[4][0], order="F").copy()
+
+    def _evaluate(self, args):
         state = getattr(self._local, "state", None) or self._buffers()
         for buffer, value in zip(state[0], args, strict=True):
-            buffer[:] = np.ravel(value, order="F")
+            if buffer.size:  # an integrator's unused inputs are empty
+                buffer[:] = value if np.ndim(value) < 2 else np.ravel(value, order="F")
         state[3]()
         if state[2].ret():
             raise RuntimeError(f"{self._function.name()} returned {state[2].ret()}")
-        return [r.reshape(shape, order="F").copy() for r, shape in zip(state[1], state[4])]
+        return state
 
 
 class Dynamics:

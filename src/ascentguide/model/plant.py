@@ -138,6 +138,7 @@ class Plant:
         #: the energy the vehicle's computer reads a command ``u(E)`` at, less the true energy: the
         #: navigation's energy error (0: the command at the true energy, as with perfect navigation)
         self.energy_offset = 0.0
+        self._arcs = {}  # the compiled integrators this plant flies, by schedule structure, lags, gusts
 
     def _gust(self, x_si, duration_s):
         """The gust (m/s) at equal steps over the next ``duration_s``: ``(times from 0, values)``."""
@@ -260,7 +261,10 @@ class Plant:
         act = self.actuators
         lagged = not act.ideal
         gust_times, gust = (None, np.zeros(0)) if self.gusts is None else self._gust(x_si, duration_s)
-        arcs = _compiled_arcs(self.problem, schedule.structure, lagged, self.rtol, len(gust))
+        key = (schedule.structure, lagged, self.rtol, len(gust))
+        if key not in self._arcs:
+            self._arcs[key] = _compiled_arcs(self.problem, *key)
+        arcs = self._arcs[key]
         y0 = np.asarray(x_si, float)
         if lagged:
             if self.controls is None:
@@ -400,7 +404,7 @@ class _Arcs:
     def _run(self, integrator, y0, params):
         """The integrator's states at its grid; CVODES' failure as a one-line RuntimeError."""
         try:
-            return integrator.outputs(y0, [], params, [], [], [], [])[0]
+            return integrator.first(y0, [], params, [], [], [], [])
         except RuntimeError as exc:
             raise RuntimeError(f"plant integration failed: {exc}".splitlines()[0]) from None
 

@@ -76,7 +76,7 @@ class Schedule:
         u = _clip_array(u, lo, hi)
         if self.change is not None:
             e0, ef, a0, a1, dt = self.change
-            w = np.clip((e - e0) / (ef - e0), 0.0, 1.0)
+            w = np.minimum(np.maximum((e - e0) / (ef - e0), 0.0), 1.0)
             u = _clip_array(u + np.stack([a0 + (a1 - a0) * w, np.full(e.size, dt)], axis=-1), lo, hi)
         return u
 
@@ -133,7 +133,7 @@ def sample(command, energies):
 
 def _clip_array(u, lo, hi):
     """:func:`clip_scalar` of each row of ``u``."""
-    return np.where(np.isnan(u), 0.5 * (lo + hi), np.clip(u, lo, hi))
+    return np.where(np.isnan(u), 0.5 * (lo + hi), np.minimum(np.maximum(u, lo), hi))  # np.clip's, cheaper
 
 
 def _floats(values):

@@ -142,22 +142,40 @@ class Trajectory:
     def uniform_grid(self):
         """True when the energy grid's steps are equal (to 1e-9): compiled schedules need it."""
         steps = np.diff(self.energy)
-        return bool(np.allclose(steps, steps[0], rtol=1e-9, atol=0.0))
+        return bool(np.all(np.abs(steps - steps[0]) <= 1e-9 * np.abs(steps[0])))  # np.allclose's test
 
     # -- interpolation ---------------------------------------------------------
-    def _interpolate(self, values, energy):
-        energy = np.clip(np.asarray(energy, float), self.energy[0], self.energy[-1])
+    def _basis(self, energy):
+        """The interpolation at ``energy``: ``(first row, its weight, the next's, the one after's)``
+        of each value, or ``(None, energy)`` on a linear grid. The last energies asked for are
+        remembered: the state and the costate are read at the same ones."""
+        energy = np.asarray(energy, float)
+        key = (energy.shape, energy.tobytes())
+        cached = self.__dict__.get("_last_basis")
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        grid = self.energy
+        energy = np.minimum(np.maximum(energy, grid[0]), grid[-1])  # np.clip's numbers, cheaper
         if not self.midpoints:
-            return np.stack([np.interp(energy, self.energy, v) for v in values.T], axis=-1)
-        ends = self.energy[::2]
-        k = np.clip(np.searchsorted(ends, energy, side="right") - 1, 0, len(ends) - 2)
-        e0, em, e1 = self.energy[2 * k], self.energy[2 * k + 1], self.energy[2 * k + 2]
-        # Lagrange basis on the interval's three points
-        l0 = (energy - em) * (energy - e1) / ((e0 - em) * (e0 - e1))
-        lm = (energy - e0) * (energy - e1) / ((em - e0) * (em - e1))
-        l1 = (energy - e0) * (energy - em) / ((e1 - e0) * (e1 - em))
-        v0, vm, v1 = values[2 * k], values[2 * k + 1], values[2 * k + 2]
-        return l0[..., None] * v0 + lm[..., None] * vm + l1[..., None] * v1
+            basis = (None, energy)
+        else:
+            k = np.searchsorted(grid[::2], energy, side="right") - 1
+            k = 2 * np.minimum(np.maximum(k, 0), (len(grid) - 1) // 2 - 1)
+            e0, em, e1 = grid[k], grid[k + 1], grid[k + 2]
+            # Lagrange basis on the interval's three points
+            l0 = (energy - em) * (energy - e1) / ((e0 - em) * (e0 - e1))
+            lm = (energy - e0) * (energy - e1) / ((em - e0) * (em - e1))
+            l1 = (energy - e0) * (energy - em) / ((e1 - e0) * (e1 - em))
+            basis = (k, l0[..., None], lm[..., None], l1[..., None])
+        self.__dict__["_last_basis"] = (key, basis)
+        return basis
+
+    def _interpolate(self, values, energy):
+        basis = self._basis(energy)
+        if basis[0] is None:  # linear
+            return np.stack([np.interp(basis[1], self.energy, v) for v in values.T], axis=-1)
+        k, l0, lm, l1 = basis
+        return l0 * values[k] + lm * values[k + 1] + l1 * values[k + 2]
 
     def state_at(self, energy):
         """State at normalised energies (clipped to the grid)."""

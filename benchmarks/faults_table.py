@@ -67,7 +67,7 @@ ROWS = [
 ]
 
 
-def fly_row(base, reference, faults, plant, nav):
+def fly_row(base, reference, faults, plant, nav, law=assemble.DEFAULT):
     scenario = base.model_copy(
         update={"faults": [FaultSpec(**f) for f in faults], "plant": PlantSpec(**plant)}
     )
@@ -77,7 +77,7 @@ def fly_row(base, reference, faults, plant, nav):
         navigation_ = Navigation(seed=1, **nav)
     else:
         navigation_ = None
-    return fly_case(scenario, "case1", assemble.DEFAULT, reference, navigation=navigation_)
+    return fly_case(scenario, "case1", law, reference, navigation=navigation_)
 
 
 def main(argv=None):

@@ -8,7 +8,7 @@ import pytest
 from ascentguide import assemble
 from ascentguide.assemble import solve_reference
 from ascentguide.closedloop import fly
-from ascentguide.guidance.estimation import AeroEstimator
+from ascentguide.guidance.estimation import AeroEstimator, EstimatorOptions
 from ascentguide.guidance.terminal import TerminalGuidance
 from ascentguide.model.dynamics import energy_of_si, si_from_normalised
 from ascentguide.model.plant import Plant
@@ -158,6 +158,26 @@ def test_estimator_learns_the_thrust_factor_when_the_throttle_moves(setup):
     assert estimator.estimated == [0, 1, 3]
     assert abs(estimator.p[3] - 1.05) < 1e-3 and abs(estimator.p[1] - 1.0) < 1e-3
     assert abs(estimator.p[0] - 1.0) < 1e-3
+
+
+@pytest.mark.slow
+def test_the_estimator_learns_a_density_shear_where_asked(setup):
+    # Case 1 (cl -10 %, cd +10 %) in a density shear of -1 %/km, perfect navigation, the shear
+    # estimated with a prior of 1 %/km (EstimatorOptions.shear_prior_per_km; the default law does
+    # not: docs/robustness.md). Measured: shear 0.9900001, lift 0.899999, drag 1.10009, thrust
+    # 1.000015 at the end, landing +0.04 m, 0.000 deg. Without the shear the three factors take
+    # it (lift 0.872, drag 1.147, thrust 0.887) and the flight misses by -650 m, -2.62 deg.
+    scenario, nominal, reference = setup
+    case = scenario.cases[0].model_copy(update={"name": "sheared", "density_shear_per_km": -0.01})
+    truth = assemble.problem(scenario.model_copy(update={"cases": [case]}), "sheared")
+    estimator = AeroEstimator(nominal, EstimatorOptions(shear_prior_per_km=0.01))
+    errors = _fly_estimating(setup, truth, estimator).terminal_errors(truth)
+    assert estimator.estimated == [0, 1, 3, 5]
+    assert abs(estimator.p[5] - 0.99) < 1e-4  # the shear to 0.01 %/km
+    assert abs(estimator.p[0] - 0.9) < 1e-3 and abs(estimator.p[1] - 1.1) < 1e-3
+    assert abs(errors["dr_f_m"]) < 55.0 and abs(errors["dgamma_f_deg"]) < 0.125  # half the requirements
+    blind = _fly_estimating(setup, truth, AeroEstimator(nominal)).terminal_errors(truth)
+    assert blind["dr_f_m"] < -110.0  # beyond the requirement without the shear
 
 
 def _end_game_lead_s(flown):

@@ -49,6 +49,7 @@ MEASURED = [1, 2]  # speed and flight-path angle
 AERO = [0, 1]  # lift and drag scale factors
 DENSITY = 2  # density scale factor: the air data's, not estimated here
 THRUST = 3  # thrust scale factor
+SHEAR = 5  # the density shear: estimated on request, without air data (``shear_prior_per_km``)
 
 
 @dataclass
@@ -79,6 +80,13 @@ class EstimatorOptions:
         Weight of the newest cycle in the running mean of the squared
         differences of successive innovations, the in-flight estimate of the
         navigation noise (a memory of about 1 / noise_memory cycles).
+    shear_prior_per_km : float
+        Standard deviation of the prior on the density shear (``p``'s ``density_shear_scale`` less
+        1, a fraction per km); 0, the default, does not estimate it. For flights without air data
+        (with it, the air data's fit sets the shear every cycle). A study, not the default law: it
+        takes a step in the navigated altitude for a shear, since the lift and drag factors have
+        settled by then and the shear's variance has not (+50 m at 30 s: +17 %/km within 5 s;
+        ``benchmarks/shear_estimation.py``, ``docs/robustness.md``).
     departure_probability : float
         The false-alarm probability of the test that the estimate has left
         its prior mean (chi-square of the departure under the posterior
@@ -100,6 +108,7 @@ class EstimatorOptions:
     fault_probability: float = 1e-6
     noise_memory: float = 0.05
     departure_probability: float = 1e-6
+    shear_prior_per_km: float = 0.0
 
 
 class AeroEstimator:
@@ -118,10 +127,12 @@ class AeroEstimator:
         self.problem = problem
         self.options = options or EstimatorOptions()
         self.p = np.asarray(problem.dispersion, float).copy()
-        self.estimated = AERO + ([THRUST] if self.options.thrust_prior_std > 0 else [])
-        self.cov = np.diag(
-            [self.options.prior_std**2] * 2 + [self.options.thrust_prior_std**2] * (len(self.estimated) - 2)
-        )
+        o = self.options
+        priors = {0: o.prior_std, 1: o.prior_std, THRUST: o.thrust_prior_std, SHEAR: o.shear_prior_per_km}
+        self.estimated = [k for k in (*AERO, THRUST, SHEAR) if priors[k] > 0 or k in AERO]
+        self.cov = np.diag([priors[k] ** 2 for k in self.estimated])
+        #: the thrust factor's row in the covariance, None where it is not estimated
+        self._thrust = self.estimated.index(THRUST) if THRUST in self.estimated else None
         nav = np.zeros(4) if navigation_std is None else np.asarray(navigation_std, float)
         floor = np.asarray(self.options.floor_std, float)
         self.noise = np.diag(floor**2 + 2 * nav[MEASURED] ** 2)
@@ -144,19 +155,20 @@ class AeroEstimator:
         density that prediction used (the air data's estimate): its error moves the prediction as
         measurement noise does, and is not a lift, drag or thrust bias (a consider parameter).
         """
-        sensitivity = self._sensitivity.outputs(x_before, u, self.p)[0]
+        sensitivity = self._sensitivity.first(x_before, u, self.p)
         jac = dt_s * sensitivity[np.ix_(MEASURED, self.estimated)]
         residual = (np.asarray(x_after) - np.asarray(predicted))[MEASURED]
         density = dt_s * sensitivity[MEASURED, DENSITY] * self.p[DENSITY] * density_std
         considered = np.outer(density, density)  # the density's error in this cycle's prediction
-        if THRUST in self.estimated:  # the thrust may drift: a random walk between cycles
-            self.cov[-1, -1] += self.options.thrust_drift_std**2
+        t = self._thrust
+        if t is not None:  # the thrust may drift: a random walk between cycles
+            self.cov[t, t] += self.options.thrust_drift_std**2
         gain, step = self._kalman(jac, residual, considered)
         if not (np.all(np.isfinite(step)) and np.all(np.isfinite(gain))):
             return self.p.copy()  # a non-finite update is dropped: the estimate stays as it was
-        if THRUST in self.estimated and self.options.fault_window and self.thrust_step(residual, considered):
-            self.cov[-1, :] = self.cov[:, -1] = 0.0  # a step in the thrust: relearn it
-            self.cov[-1, -1] = self.options.thrust_prior_std**2
+        if t is not None and self.options.fault_window and self.thrust_step(residual, considered):
+            self.cov[t, :] = self.cov[:, t] = 0.0  # a step in the thrust: relearn it
+            self.cov[t, t] = self.options.thrust_prior_std**2
             gain, step = self._kalman(jac, residual, considered)
         self.p[self.estimated] += step
         self.cov = (np.eye(len(self.estimated)) - gain @ jac) @ self.cov

@@ -23,11 +23,12 @@ def setup():
     return scenario, assemble.problem(scenario), reference
 
 
-def _fly_estimating(setup, truth, estimator, faults=()):
-    """Fly ``truth`` with the default law and an estimator of one's own (perfect navigation)."""
+def _fly_estimating(setup, truth, estimator, faults=(), **changes):
+    """Fly ``truth`` with the default law and an estimator of one's own (perfect navigation);
+    ``changes``: to the scenario's flight options."""
     scenario, nominal, reference = setup
     law, _ = assemble.make_law("correction-adaptive", scenario, nominal, reference)
-    options = assemble.flight_options(scenario)
+    options = dataclasses.replace(assemble.flight_options(scenario), **changes)
     return fly(truth, nominal, law, reference.control_at_energy, options, estimator=estimator, faults=faults)
 
 
@@ -165,8 +166,9 @@ def test_the_estimator_learns_a_density_shear_where_asked(setup):
     # Case 1 (cl -10 %, cd +10 %) in a density shear of -1 %/km, perfect navigation, the shear
     # estimated with a prior of 1 %/km (EstimatorOptions.shear_prior_per_km; the default law does
     # not: docs/robustness.md). Measured: shear 0.9900001, lift 0.899999, drag 1.10009, thrust
-    # 1.000015 at the end, landing +0.04 m, 0.000 deg. Without the shear the three factors take
-    # it (lift 0.872, drag 1.147, thrust 0.887) and the flight misses by -650 m, -2.62 deg.
+    # 1.000015 at the end, landing +0.04 m, 0.000 deg. Without the shear, and without the rival
+    # estimator that learns it (FlightOptions.shear_prior_per_km 0), the three factors take it
+    # (lift 0.872, drag 1.147, thrust 0.887) and the flight misses by -650 m, -2.62 deg.
     scenario, nominal, reference = setup
     case = scenario.cases[0].model_copy(update={"name": "sheared", "density_shear_per_km": -0.01})
     truth = assemble.problem(scenario.model_copy(update={"cases": [case]}), "sheared")
@@ -176,8 +178,29 @@ def test_the_estimator_learns_a_density_shear_where_asked(setup):
     assert abs(estimator.p[5] - 0.99) < 1e-4  # the shear to 0.01 %/km
     assert abs(estimator.p[0] - 0.9) < 1e-3 and abs(estimator.p[1] - 1.1) < 1e-3
     assert abs(errors["dr_f_m"]) < 55.0 and abs(errors["dgamma_f_deg"]) < 0.125  # half the requirements
-    blind = _fly_estimating(setup, truth, AeroEstimator(nominal)).terminal_errors(truth)
-    assert blind["dr_f_m"] < -110.0  # beyond the requirement without the shear
+    blind = _fly_estimating(setup, truth, AeroEstimator(nominal), shear_prior_per_km=0.0)
+    assert blind.terminal_errors(truth)["dr_f_m"] < -110.0  # beyond the requirement, no estimate of the shear
+
+
+def test_the_estimators_log_likelihood_is_its_innovations_gaussian_density(setup):
+    # AeroEstimator.log_likelihood, which weighs the rival estimator (closedloop), against
+    # scipy.stats.multivariate_normal on the innovation and its covariance J P J' + R built here
+    # from the definitions (J = dt df/dp at the start, P the prior, R the noise): equal to 1e-9.
+    from scipy.stats import multivariate_normal
+
+    _, nominal, reference = setup
+    x0 = _state_before_the_end(nominal, reference, 60.0)
+    u = reference.control_at_energy(energy_of_si(x0[0], x0[1]))
+    estimator = AeroEstimator(nominal, navigation_std=[5.0, 0.1, 1e-4, 0.0])
+    predicted = x0 + [30.0, 20.0, 1e-3, -3.0]
+    measured = predicted + [0.0, 0.05, -2e-4, 0.0]
+    jac = 0.3 * nominal.dynamics.sensitivity_fast.first(x0, u, estimator.p)[np.ix_([1, 2], [0, 1, 3])]
+    cov = estimator.cov.copy()
+    cov[2, 2] += estimator.options.thrust_drift_std**2  # the thrust's random walk, before the update
+    innovation = jac @ cov @ jac.T + estimator.noise
+    estimator.update(x0, measured, 0.3, u, predicted)
+    expected = multivariate_normal(mean=np.zeros(2), cov=innovation).logpdf([0.05, -2e-4])
+    assert estimator.log_likelihood == pytest.approx(expected, rel=1e-9)
 
 
 def _end_game_lead_s(flown):

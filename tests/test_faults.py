@@ -74,10 +74,35 @@ def test_a_thrust_loss_and_a_density_shear_end_with_a_status(base):
     # 4.1 km low with no thrust estimate)
     row, _ = fly_with(base, kind="thrust_loss", time_s=60.0, fraction=0.15)
     assert row["outcome"] == "pass"
-    # 2 % denser per km below 20 km, thinner above, no air data: measured terminal_miss, 4.4 km
-    # low (density scales lift, drag and thrust alike; the estimate does not separate it)
+    # 2 % denser per km below 20 km, thinner above, no air data: the rival estimator, which learns
+    # the shear, flies from early on (measured: pass, +0.1 m, 139.96 kPa; 5984 m low without it)
     row, _ = fly_with(base, kind="density_shear", per_km=-0.02)
-    assert row["outcome"] in ("pass", "terminal_miss", "q_exceeded")  # reached E_f, never lost
+    assert row["outcome"] == "pass"
+
+
+def test_without_air_data_the_estimator_with_the_shear_flies_where_the_shear_is_real(base):
+    # Perfect navigation, no air data (closedloop._Guided.weigh_the_rival). In a -1 %/km shear the
+    # estimator that also learns the shear is the likelier within seconds and flies (measured: the
+    # model's shear -1.0000 %/km at the end, pass, +0.1 m, 139.83 kPa; without it -909 m, 141.98
+    # kPa). A +50 m altitude step at 30 s, which that estimator takes for a shear of +13 %/km, it
+    # explains better for one cycle only: the estimator without the shear flies throughout (the
+    # model's shear stays 0) and the flight is as without the rival (-50.1 m, 140.84 kPa: the q a
+    # flight without air data cannot hold under the step, docs/robustness.md).
+    row, modelled = _shear_modelled(base, kind="density_shear", per_km=-0.01)
+    assert row["outcome"] == "pass" and abs(modelled[-1] + 0.01) < 1e-4
+    row, modelled = _shear_modelled(base, kind="navigation_bias_step", time_s=30.0, altitude_m=50.0)
+    assert max(abs(b) for b in modelled) == 0.0
+    assert abs(row["dr_f_m"] + 50.1) < 1.0 and row["q_max_pa"] < 141.0e3
+
+
+def _shear_modelled(base, **fault):
+    """Case 1 with the default law and one fault: its row, and the model's shear (per km) each cycle."""
+    scenario, reference = base
+    faulty = scenario.model_copy(update={"faults": [FaultSpec(**fault)]})
+    flown = fly_case(faulty, "case1", assemble.DEFAULT, reference)
+    return flown.row, [
+        c["density_shear_scale"] - 1.0 for c in flown.flight.cycles if "density_shear_scale" in c
+    ]
 
 
 def test_forced_solve_and_line_search_failures_keep_the_plan_then_the_safe_law_flies(base):

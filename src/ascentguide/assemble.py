@@ -393,6 +393,7 @@ def flight_options(scenario, law=DEFAULT, nominal_plant=None):
         fallback_after_cycles=g.fallback_after_cycles,
         recover_after_cycles=g.recover_after_cycles,
         late_by_processor_time=g.late_by_processor_time,
+        shear_prior_per_km=g.shear_prior_per_km,
         actuator_model=None if lags is None or lags.ideal else lags,
     )
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from .faults import Faults, navigation_invalid
 from .guidance.base import CycleStatus, GuidanceLaw, bounded
-from .guidance.estimation import AirDataDensity
+from .guidance.estimation import SHEAR, AirDataDensity
 from .guidance.terminal import TerminalGuidance
 from .model.constants import TIME_UNIT_S
 from .model.dynamics import (
@@ -219,6 +219,13 @@ class FlightOptions:
         any machine. True: also where the step used more of its thread's
         processor time than the cycle, a real-time computer of this machine's
         speed; such flights depend on the machine and its load and may not replay.
+    shear_prior_per_km : float
+        Without air data, a second estimator that also learns the density shear (its prior, a
+        fraction per km) is updated beside the one that flies, on its own prediction, and the
+        two trade places when the other's innovations have been the likelier, strongly and
+        cycle after cycle, over the last :data:`MODEL_WINDOW` cycles
+        (:meth:`_Guided.weigh_the_rival`; ``docs/robustness.md``).
+        0: none (the paper's, and any flight with air data, whose fit gives the shear).
     actuator_model : Actuators, optional
         The attitude loop and engine the guidance's one-cycle predictions fly
         (the estimator's, the gate's and the latency's; not the end game's): the
@@ -250,6 +257,7 @@ class FlightOptions:
     model_acceleration_mps2: float = 3.0
     gate_reset_cycles: int = 3
     late_by_processor_time: bool = False
+    shear_prior_per_km: float = 0.0
     actuator_model: Actuators | None = None
 
     def __post_init__(self):
@@ -544,6 +552,9 @@ class _Guided:
         self.density = None  # the air data's density estimate
         self.density_std = 0.0  # its relative standard error, as the last prediction used it
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
+        #: without air data, the estimator with the density shear beside the one that flies (or the
+        #: one without, once they have traded places), and the evidence for it, cycle by cycle (nats)
+        self.rival, self.evidence = None, deque(maxlen=MODEL_WINDOW)
         #: the model's one-cycle predictions (the estimator's, the latency's), integrated as the plant
         #: is; its dispersion is set before each
         self.predictor = Plant(
@@ -753,11 +764,46 @@ class _Guided:
                 p_estimate = self.estimator.update(
                     before, nav, self.o.cycle_s, u, self.expected, density_std=self.density_std
                 )
+                if (
+                    self.air_data is None
+                    and self.o.shear_prior_per_km > 0
+                    and self.weigh_the_rival(before, flown, controls, u, nav)
+                ):
+                    p_estimate = self.estimator.p.copy()
                 self.p_model = self.p_model + self.estimator.options.model_blend * (p_estimate - self.p_model)
                 # an anchored law keeps its anchor until the estimate departs from the nominal model
                 self.law.set_model_dispersion(self.p_model, keep_anchor=not self.estimator.departed)
         if self.air_data is not None:
             self._density_from_air_data(x, nav)
+
+    def weigh_the_rival(self, before, flown, controls, u, nav):
+        """Update the rival estimator over the last cycle (from ``before`` under ``flown``, ``u`` at
+        its start) and weigh it against the one that flies; True where they traded places.
+
+        Each cycle's evidence is the log-likelihood ratio of the two innovations, clipped to
+        :data:`MODEL_CLIP` so that no one cycle decides (the step of a navigation bias is one
+        cycle the shear explains better, and every one after it worse). They trade places when
+        its sum over the last :data:`MODEL_WINDOW` cycles is beyond half its most: the rival's
+        innovations the likelier by 5 nats a cycle on average, which precise navigation gives in
+        a few seconds of a shear, and noisy navigation never (about 0.07 nats a cycle in a
+        -1 %/km shear), so that there the estimator without the shear flies. The same test
+        weighs them back.
+        """
+        if self.rival is None:
+            if SHEAR in self.estimator.estimated:
+                return False
+            self.rival = self.estimator.twin(shear_prior_per_km=self.o.shear_prior_per_km)
+        predicted, _ = self.predicted(before, 0.0, flown, self.rival.p, controls)
+        if predicted is None:
+            return False
+        self.rival.update(before, nav, self.o.cycle_s, u, predicted)
+        ratio = np.nan_to_num(self.rival.log_likelihood - self.estimator.log_likelihood, nan=-MODEL_CLIP)
+        self.evidence.append(float(np.clip(ratio, -MODEL_CLIP, MODEL_CLIP)))
+        if sum(self.evidence) <= 0.5 * MODEL_CLIP * MODEL_WINDOW:
+            return False
+        self.estimator, self.rival = self.rival, self.estimator
+        self.evidence.clear()
+        return True
 
     def _law_cycle(self, solve_from, t, time_to_go, record, wall):
         """The law's step from ``solve_from``, judged; the safe law's where it flies.
@@ -949,6 +995,9 @@ GATE_WINDOW = 15
 GUST_STREAM = 3
 #: the law plans with the density this many standard errors of the air data's estimate above it
 AIR_DATA_MARGIN_SIGMAS = 3.0
+#: the cycles over which the rival estimator is weighed, and the most one cycle's evidence counts
+#: (nats; docs/robustness.md)
+MODEL_WINDOW, MODEL_CLIP = 20, 10.0
 
 #: the cycle statuses in order: a cycle's ``status_code`` is the index of its status
 STATUSES = tuple(CycleStatus)

@@ -120,6 +120,9 @@ class GuidanceSpec(_Strict):
     end_game_time_to_go_s: float = Field(20.0, ge=0, le=60)  # the end game of the correction laws
     #: its window once the law has re-planned for an engine fault, where wider (docs/robustness.md)
     end_game_fault_time_to_go_s: float = Field(30.0, ge=0, le=60)
+    #: without air data, the estimator with the density shear (its prior per km) weighed against the
+    #: one without, and flown where its innovations are the likelier (docs/robustness.md; 0: never)
+    shear_prior_per_km: float = Field(0.01, ge=0, le=0.05)
     nodes: int = Field(10, ge=2, le=200)
     sharpness: float = Field(300.0, gt=0, le=1e6)
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)

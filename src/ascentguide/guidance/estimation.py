@@ -38,6 +38,7 @@ on the scenario's noise fired on five times that noise at every cycle).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections import deque
 from dataclasses import dataclass
@@ -83,10 +84,12 @@ class EstimatorOptions:
     shear_prior_per_km : float
         Standard deviation of the prior on the density shear (``p``'s ``density_shear_scale`` less
         1, a fraction per km); 0, the default, does not estimate it. For flights without air data
-        (with it, the air data's fit sets the shear every cycle). A study, not the default law: it
-        takes a step in the navigated altitude for a shear, since the lift and drag factors have
-        settled by then and the shear's variance has not (+50 m at 30 s: +17 %/km within 5 s;
-        ``benchmarks/shear_estimation.py``, ``docs/robustness.md``).
+        (with it, the air data's fit sets the shear every cycle). Flown alone it takes a step in
+        the navigated altitude for a shear, since the lift and drag factors have settled by then
+        and the shear's variance has not (+50 m at 30 s: +17 %/km within 5 s), so the closed loop
+        flies such an estimator only where its innovations are the likelier
+        (``FlightOptions.shear_prior_per_km``; ``benchmarks/shear_estimation.py``,
+        ``docs/robustness.md``).
     departure_probability : float
         The false-alarm probability of the test that the estimate has left
         its prior mean (chi-square of the departure under the posterior
@@ -134,6 +137,9 @@ class AeroEstimator:
         #: the thrust factor's row in the covariance, None where it is not estimated
         self._thrust = self.estimated.index(THRUST) if THRUST in self.estimated else None
         nav = np.zeros(4) if navigation_std is None else np.asarray(navigation_std, float)
+        self.navigation_std = nav
+        #: the log-likelihood of the last update's innovation (Gaussian, under its prediction's covariance)
+        self.log_likelihood = 0.0
         floor = np.asarray(self.options.floor_std, float)
         self.noise = np.diag(floor**2 + 2 * nav[MEASURED] ** 2)
         #: the last ``fault_window`` innovations, and the running mean of the squared differences
@@ -163,13 +169,15 @@ class AeroEstimator:
         t = self._thrust
         if t is not None:  # the thrust may drift: a random walk between cycles
             self.cov[t, t] += self.options.thrust_drift_std**2
-        gain, step = self._kalman(jac, residual, considered)
+        gain, step, s_inv = self._kalman(jac, residual, considered)
+        mahalanobis, log_det = residual @ s_inv @ residual, -np.linalg.slogdet(s_inv)[1]
+        self.log_likelihood = -0.5 * float(mahalanobis + log_det + len(residual) * np.log(2 * np.pi))
         if not (np.all(np.isfinite(step)) and np.all(np.isfinite(gain))):
             return self.p.copy()  # a non-finite update is dropped: the estimate stays as it was
         if t is not None and self.options.fault_window and self.thrust_step(residual, considered):
             self.cov[t, :] = self.cov[:, t] = 0.0  # a step in the thrust: relearn it
             self.cov[t, t] = self.options.thrust_prior_std**2
-            gain, step = self._kalman(jac, residual, considered)
+            gain, step, _ = self._kalman(jac, residual, considered)
         self.p[self.estimated] += step
         self.cov = (np.eye(len(self.estimated)) - gain @ jac) @ self.cov
         self.p[self.estimated] = np.clip(self.p[self.estimated], 0.5, 1.5)  # beyond 50 % is not a bias
@@ -202,11 +210,16 @@ class AeroEstimator:
         recent.clear()  # the next test waits for a window of innovations after the reset
         return True
 
+    def twin(self, **options):
+        """A new estimator of the same model and navigation, with these options changed."""
+        return AeroEstimator(self.problem, dataclasses.replace(self.options, **options), self.navigation_std)
+
     def _kalman(self, jac, residual, considered=0.0):
-        """The Kalman gain and step under the current covariance, ``considered`` added to the noise."""
+        """The Kalman gain, step and inverse innovation covariance under the current covariance,
+        ``considered`` added to the noise."""
         s_inv = np.linalg.inv(jac @ self.cov @ jac.T + self.noise + considered)
         gain = self.cov @ jac.T @ s_inv
-        return gain, gain @ residual
+        return gain, gain @ residual, s_inv
 
 
 class AirDataDensity:

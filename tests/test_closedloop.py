@@ -493,7 +493,10 @@ def test_the_estimator_learns_the_aerodynamics_through_a_modelled_actuator_lag(s
     # CD x 1.1). The guidance whose predictions fly the same lags learns the truth as well as in an
     # ideal flight (measured 0.900000, 1.099981, 0.999997; lands 0.05 m, 2e-4 deg); one that
     # assumes the commands are flown at once takes the lag's missing lift and drag for
-    # aerodynamics (measured CD x 1.49, its clip, and a 28 m miss).
+    # aerodynamics (measured CD x 1.36, thrust x 1.07). Its innovations are then 1e5 to 1e9 times
+    # their covariance, and so are the rival estimator's, which learns a density shear too: the
+    # rival, likelier for a while but not consistent, never flies (traded in, case 1 ended 8563 m
+    # low; closedloop._Guided.weigh_the_rival), so the model's shear stays 0.
     from ascentguide.model.plant import Actuators
 
     scenario, nominal, reference = setup
@@ -514,6 +517,7 @@ def test_the_estimator_learns_the_aerodynamics_through_a_modelled_actuator_lag(s
             actuators=lags,
         )
         estimates[model is not None] = estimator.p, flight.terminal_errors(truth)
+        assert all(c["density_shear_scale"] == 1.0 for c in flight.cycles if "density_shear_scale" in c)
     p, err = estimates[True]
     assert np.max(np.abs(p[[0, 1, 3]] - [0.9, 1.1, 1.0])) < 1e-3  # 1e-3: 50 times the measured
     assert abs(err["dr_f_m"]) <= 10.0 and abs(err["dgamma_f_deg"]) <= 0.02  # as the ideal flight's

@@ -553,8 +553,14 @@ class _Guided:
         self.density_std = 0.0  # its relative standard error, as the last prediction used it
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
         #: without air data, the estimator with the density shear beside the one that flies (or the
-        #: one without, once they have traded places), and the evidence for it, cycle by cycle (nats)
-        self.rival, self.evidence = None, deque(maxlen=MODEL_WINDOW)
+        #: one without, once they have traded places), the evidence for it, cycle by cycle (nats),
+        #: and its normalised innovations
+        self.rival, self.evidence, self.rival_innovations = (
+            None,
+            deque(maxlen=MODEL_WINDOW),
+            deque(maxlen=MODEL_WINDOW),
+        )
+        self.consistent = np.inf  # the normalised innovations' sum over the window, at most
         #: the model's one-cycle predictions (the estimator's, the latency's), integrated as the plant
         #: is; its dispersion is set before each
         self.predictor = Plant(
@@ -786,23 +792,35 @@ class _Guided:
         its sum over the last :data:`MODEL_WINDOW` cycles is beyond half its most: the rival's
         innovations the likelier by 5 nats a cycle on average, which precise navigation gives in
         a few seconds of a shear, and noisy navigation never (about 0.07 nats a cycle in a
-        -1 %/km shear), so that there the estimator without the shear flies. The same test
-        weighs them back.
+        -1 %/km shear), so that there the estimator without the shear flies. And only where the
+        rival's innovations are consistent with their covariance: their normalised squares'
+        sum over the window within its chi-square quantile of tail ``innovation_probability``.
+        The likelier of two models that are both wrong may fly the worse: with an actuator lag
+        the guidance does not model, both are 1e5 to 1e9 times their covariance, and the shear's
+        traded in flew case 1 to -8563 m (the estimator without it lands). The same test weighs
+        them back.
         """
         if self.rival is None:
             if SHEAR in self.estimator.estimated:
                 return False
+            from scipy.stats import chi2
+
             self.rival = self.estimator.twin(shear_prior_per_km=self.o.shear_prior_per_km)
+            self.consistent = chi2.isf(self.o.innovation_probability, 2 * MODEL_WINDOW)
         predicted, _ = self.predicted(before, 0.0, flown, self.rival.p, controls)
         if predicted is None:
             return False
         self.rival.update(before, nav, self.o.cycle_s, u, predicted)
         ratio = np.nan_to_num(self.rival.log_likelihood - self.estimator.log_likelihood, nan=-MODEL_CLIP)
         self.evidence.append(float(np.clip(ratio, -MODEL_CLIP, MODEL_CLIP)))
+        self.rival_innovations.append(self.rival.normalised_innovation)
         if sum(self.evidence) <= 0.5 * MODEL_CLIP * MODEL_WINDOW:
+            return False
+        if not sum(self.rival_innovations) <= self.consistent:  # NaN: not consistent
             return False
         self.estimator, self.rival = self.rival, self.estimator
         self.evidence.clear()
+        self.rival_innovations.clear()
         return True
 
     def _law_cycle(self, solve_from, t, time_to_go, record, wall):

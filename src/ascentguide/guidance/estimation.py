@@ -138,8 +138,9 @@ class AeroEstimator:
         self._thrust = self.estimated.index(THRUST) if THRUST in self.estimated else None
         nav = np.zeros(4) if navigation_std is None else np.asarray(navigation_std, float)
         self.navigation_std = nav
-        #: the log-likelihood of the last update's innovation (Gaussian, under its prediction's covariance)
-        self.log_likelihood = 0.0
+        #: the last update's innovation: its log-likelihood (Gaussian, under its covariance) and its
+        #: normalised square (chi-square with 2 degrees of freedom where the model is right)
+        self.log_likelihood, self.normalised_innovation = 0.0, 0.0
         floor = np.asarray(self.options.floor_std, float)
         self.noise = np.diag(floor**2 + 2 * nav[MEASURED] ** 2)
         #: the last ``fault_window`` innovations, and the running mean of the squared differences
@@ -170,8 +171,11 @@ class AeroEstimator:
         if t is not None:  # the thrust may drift: a random walk between cycles
             self.cov[t, t] += self.options.thrust_drift_std**2
         gain, step, s_inv = self._kalman(jac, residual, considered)
-        mahalanobis, log_det = residual @ s_inv @ residual, -np.linalg.slogdet(s_inv)[1]
-        self.log_likelihood = -0.5 * float(mahalanobis + log_det + len(residual) * np.log(2 * np.pi))
+        self.normalised_innovation = float(residual @ s_inv @ residual)
+        log_det = -np.linalg.slogdet(s_inv)[1]
+        self.log_likelihood = -0.5 * (
+            self.normalised_innovation + log_det + len(residual) * np.log(2 * np.pi)
+        )
         if not (np.all(np.isfinite(step)) and np.all(np.isfinite(gain))):
             return self.p.copy()  # a non-finite update is dropped: the estimate stays as it was
         if t is not None and self.options.fault_window and self.thrust_step(residual, considered):

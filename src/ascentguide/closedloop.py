@@ -553,14 +553,11 @@ class _Guided:
         self.density_std = 0.0  # its relative standard error, as the last prediction used it
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
         #: without air data, the estimator with the density shear beside the one that flies (or the
-        #: one without, once they have traded places), the evidence for it, cycle by cycle (nats),
-        #: and its normalised innovations
-        self.rival, self.evidence, self.rival_innovations = (
-            None,
-            deque(maxlen=MODEL_WINDOW),
-            deque(maxlen=MODEL_WINDOW),
-        )
-        self.consistent = np.inf  # the normalised innovations' sum over the window, at most
+        #: one without, once they have traded places)
+        self.rival = None
+        self.evidence = deque(maxlen=MODEL_WINDOW)  # for the rival, cycle by cycle (nats)
+        self.rival_innovations = deque(maxlen=MODEL_WINDOW)  # its normalised innovations
+        self.consistent = np.inf  # their sum over the window, at most
         #: the model's one-cycle predictions (the estimator's, the latency's), integrated as the plant
         #: is; its dispersion is set before each
         self.predictor = Plant(

@@ -361,6 +361,9 @@ def fly(
         Initial true state; ``truth``'s initial state by default.
     estimator : AeroEstimator, optional
         Learns the model's aerodynamic scale factors in flight, for the law and the predictions.
+        Without air data and with ``options.shear_prior_per_km``, its twin that also learns the
+        density shear may fly in its place (``FlightOptions.shear_prior_per_km``); this object is
+        then the rival, still updated.
     progress : callable, optional
         Called with the fraction of the energy span flown after each cycle.
     faults : sequence, optional

@@ -5,7 +5,8 @@ computer ends its ascent where its navigated energy reaches E_f. With a bias in 
 speed or altitude the two differ, and the flight path goes on changing between them. Case 1,
 the default law, perfect navigation but for a bias step from 40 s (no air data): the true
 state's miss at the true E_f, and at the first sample of the flight whose navigated energy (the
-true state plus the bias) reaches E_f, where it is before the plant's end.
+true state plus the bias) reaches E_f, where it is before the plant's end; and the flight flown
+again with ``[requirements] judged_at = "navigated"``, which ends it there.
 
     python benchmarks/navigated_end.py [--json FILE]
 """
@@ -35,8 +36,14 @@ def main(argv=None):
     model = assemble.problem(base)
     target = np.array([model.target_altitude_m, model.target_flight_path_deg])
     rows = []
-    print("| bias from 40 s | outcome | miss at the true E_f | miss at the navigated E_f | time between |")
-    print("|---|---|---|---|---|")
+    navigated_end = base.model_copy(
+        update={"requirements": base.requirements.model_copy(update={"judged_at": "navigated"})}
+    )
+    print(
+        "| bias from 40 s | outcome | miss at the true E_f | miss at the navigated E_f | time between "
+        "| ended at the navigated E_f: outcome, miss |"
+    )
+    print("|---|---|---|---|---|---|")
     for altitude_m, speed_mps in STEPS:
         fault = dict(kind="navigation_bias_step", time_s=40.0, altitude_m=altitude_m, velocity_mps=speed_mps)
         flown = fly_row(base, reference, [fault], {}, None)
@@ -51,7 +58,12 @@ def main(argv=None):
             cells[1], nav_miss = "after the true E_f: not flown", np.full(2, np.nan)
         bias = f"{altitude_m:+g} m, {speed_mps:+g} m/s"
         between = "-" if beyond else f"{t[-1] - t[k]:.2f} s"
-        print(f"| {bias} | {flown.outcome} | {cells[0]} | {cells[1]} | {between} |", flush=True)
+        ended = fly_row(navigated_end, reference, [fault], {}, None).row
+        there = (
+            f"{ended['outcome']}, {ended['dr_f_m']:+.1f} m, {ended['dv_f_mps']:+.2f} m/s, "
+            f"{ended['dgamma_f_deg']:+.3f} deg"
+        )
+        print(f"| {bias} | {flown.outcome} | {cells[0]} | {cells[1]} | {between} | {there} |", flush=True)
         rows.append(
             {
                 "altitude_bias_m": altitude_m,
@@ -60,6 +72,9 @@ def main(argv=None):
                 "true_end_miss": true_miss.tolist(),
                 "navigated_end_miss": nav_miss.tolist(),
                 "time_between_s": None if beyond else float(t[-1] - t[k]),
+                "ended_at_navigated": {
+                    k: ended[k] for k in ("outcome", "dr_f_m", "dv_f_mps", "dgamma_f_deg")
+                },
             }
         )
     if args.json:

@@ -95,6 +95,24 @@ def test_without_air_data_the_estimator_with_the_shear_flies_where_the_shear_is_
     assert abs(row["dr_f_m"] + 50.1) < 1.0 and row["q_max_pa"] < 141.0e3
 
 
+def test_a_flight_judged_at_the_navigated_final_energy_ends_where_the_vehicle_ends_its_ascent(base):
+    # A +2 m/s speed bias from 40 s (benchmarks/navigated_end.py). Ended at the true E_f the flight
+    # path has turned for 1.38 s past the navigated E_f: measured -0.319 deg. With [requirements]
+    # judged_at = "navigated" the flight ends where the navigated energy reaches E_f, on the target's
+    # altitude and flight path (measured +0.05 m, -0.000 deg) and 2 m/s slow (-2.0002 m/s): the bias.
+    scenario, reference = base
+    fault = FaultSpec(kind="navigation_bias_step", time_s=40.0, velocity_mps=2.0)
+    requirements = scenario.requirements.model_copy(update={"judged_at": "navigated"})
+    for judged, update in (("true", {}), ("navigated", {"requirements": requirements})):
+        faulty = scenario.model_copy(update={"faults": [fault], **update})
+        row = fly_case(faulty, "case1", assemble.DEFAULT, reference).row
+        if judged == "true":
+            assert row["dgamma_f_deg"] < -0.25 and abs(row["dv_f_mps"]) < 0.1
+        else:
+            assert abs(row["dgamma_f_deg"]) < 0.01 and abs(row["dr_f_m"]) < 1.0
+            assert row["dv_f_mps"] == pytest.approx(-2.0, abs=0.01)
+
+
 def _shear_modelled(base, **fault):
     """Case 1 with the default law and one fault: its row, and the model's shear (per km) each cycle."""
     scenario, reference = base

@@ -394,6 +394,7 @@ def flight_options(scenario, law=DEFAULT, nominal_plant=None):
         recover_after_cycles=g.recover_after_cycles,
         late_by_processor_time=g.late_by_processor_time,
         shear_prior_per_km=g.shear_prior_per_km,
+        end_at_navigated_energy=scenario.requirements.judged_at == "navigated",
         actuator_model=None if lags is None or lags.ideal else lags,
     )
 

@@ -219,6 +219,11 @@ class FlightOptions:
         any machine. True: also where the step used more of its thread's
         processor time than the cycle, a real-time computer of this machine's
         speed; such flights depend on the machine and its load and may not replay.
+    end_at_navigated_energy : bool
+        False (the default): the flight ends at the true E_f. True: where the navigated energy
+        reaches it (the navigation's correlated errors, as the plant reads the command: its
+        bias, its Gauss-Markov error, a bias step), as the vehicle's computer ends its ascent;
+        the terminal errors are then the true state's there (``[requirements] judged_at``).
     shear_prior_per_km : float
         Without air data, a second estimator that also learns the density shear (its prior, a
         fraction per km) is updated beside the one that flies, on its own prediction, and the
@@ -258,6 +263,7 @@ class FlightOptions:
     gate_reset_cycles: int = 3
     late_by_processor_time: bool = False
     shear_prior_per_km: float = 0.0
+    end_at_navigated_energy: bool = False
     actuator_model: Actuators | None = None
 
     def __post_init__(self):
@@ -503,6 +509,10 @@ class _Flying:
         when the flight ends here, else None."""
         w0 = time.perf_counter()
         self.plant.energy_offset = self.energy_error()
+        if self.o.end_at_navigated_energy:  # the true energy where the navigated one is E_f
+            self.plant.final_energy = self.truth.ef - self.plant.energy_offset
+            if not e_now < self.plant.final_energy:  # already there: the ascent ended at this cycle
+                return True, ""
         try:
             arc = self.plant.propagate(self.x, self.t, self.o.cycle_s, self.active)
         except RuntimeError as exc:  # the integrator gave up: the flight ends here, recorded

@@ -158,6 +158,9 @@ class RequirementSpec(_Strict):
     dv_f_mps: float = Field(0.5, gt=0, le=1e3)
     dgamma_f_deg: float = Field(0.25, gt=0, le=30)
     q_max_pa: float | None = Field(None, gt=0, le=1e7)  # None: [constraints] q_max_pa with Q_MARGIN
+    #: where a flight ends and is judged: the true E_f, or where the navigated energy (its bias and
+    #: correlated errors) reaches it, as the vehicle's computer ends its ascent (docs/robustness.md)
+    judged_at: Literal["true", "navigated"] = "true"
 
 
 #: the q requirement's margin over the q limit when [requirements] does not set it (the paper's 140.7/140 kPa)

@@ -131,16 +131,14 @@ class AeroEstimator:
         self.options = options or EstimatorOptions()
         self.p = np.asarray(problem.dispersion, float).copy()
         o = self.options
-        priors = {0: o.prior_std, 1: o.prior_std, THRUST: o.thrust_prior_std, SHEAR: o.shear_prior_per_km}
-        self.estimated = [k for k in (*AERO, THRUST, SHEAR) if priors[k] > 0 or k in AERO]
+        priors = {**dict.fromkeys(AERO, o.prior_std), THRUST: o.thrust_prior_std, SHEAR: o.shear_prior_per_km}
+        self.estimated = [*AERO, *(k for k in (THRUST, SHEAR) if priors[k] > 0)]
         self.cov = np.diag([priors[k] ** 2 for k in self.estimated])
         #: the thrust factor's row in the covariance, None where it is not estimated
         self._thrust = self.estimated.index(THRUST) if THRUST in self.estimated else None
         nav = np.zeros(4) if navigation_std is None else np.asarray(navigation_std, float)
         self.navigation_std = nav
-        #: the last update's innovation: its log-likelihood (Gaussian, under its covariance) and its
-        #: normalised square (chi-square with 2 degrees of freedom where the model is right)
-        self.log_likelihood, self.normalised_innovation = 0.0, 0.0
+        self._innovation = None  # the last update's (residual, inverse of its covariance)
         floor = np.asarray(self.options.floor_std, float)
         self.noise = np.diag(floor**2 + 2 * nav[MEASURED] ** 2)
         #: the last ``fault_window`` innovations, and the running mean of the squared differences
@@ -171,11 +169,7 @@ class AeroEstimator:
         if t is not None:  # the thrust may drift: a random walk between cycles
             self.cov[t, t] += self.options.thrust_drift_std**2
         gain, step, s_inv = self._kalman(jac, residual, considered)
-        self.normalised_innovation = float(residual @ s_inv @ residual)
-        log_det = -np.linalg.slogdet(s_inv)[1]
-        self.log_likelihood = -0.5 * (
-            self.normalised_innovation + log_det + len(residual) * np.log(2 * np.pi)
-        )
+        self._innovation = residual, s_inv
         if not (np.all(np.isfinite(step)) and np.all(np.isfinite(gain))):
             return self.p.copy()  # a non-finite update is dropped: the estimate stays as it was
         if t is not None and self.options.fault_window and self.thrust_step(residual, considered):
@@ -213,6 +207,26 @@ class AeroEstimator:
             return False
         recent.clear()  # the next test waits for a window of innovations after the reset
         return True
+
+    @property
+    def normalised_innovation(self):
+        """The last update's innovation squared in its covariance S, r' S^-1 r: chi-square with 2
+        degrees of freedom where the model is right (0 before the first update)."""
+        if self._innovation is None:
+            return 0.0
+        residual, s_inv = self._innovation
+        return float(residual @ s_inv @ residual)
+
+    @property
+    def log_likelihood(self):
+        """The last update's innovation's Gaussian log-likelihood under its covariance (0 before
+        the first update): what weighs one estimator against another (:mod:`ascentguide.closedloop`)."""
+        if self._innovation is None:
+            return 0.0
+        s_inv = self._innovation[1]
+        return -0.5 * (
+            self.normalised_innovation - np.linalg.slogdet(s_inv)[1] + len(s_inv) * np.log(2 * np.pi)
+        )
 
     def twin(self, **options):
         """A new estimator of the same model and navigation, with these options changed."""

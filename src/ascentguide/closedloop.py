@@ -468,19 +468,24 @@ class _Flying:
         )
 
     def guide(self, e_now):
-        """The guidance's stage of a cycle; returns the command that takes effect a cycle later, or None."""
+        """The guidance's stage of a cycle; returns the command that takes effect a cycle later, or None.
+
+        The navigation reports once a cycle, and every decision of the cycle reads that report (or
+        the guidance's belief from earlier ones), never the true state.
+        """
         loop, x, t = self.loop, self.x, self.t
-        if loop.recovering and loop.terminal_due(x):  # the end game takes over from the recovery
+        nav = self.measure(x, t)
+        if loop.recovering and loop.terminal_due(loop.believed(nav)):  # the end game takes over
             loop.recovering, loop.in_end_game, self.frozen = False, True, False
             loop.energies = []  # the stall is over: judge the end game's energy afresh
         elif loop.recovering and loop.recovered(t):  # the energy rises again: the law flies again
             loop.recovering, self.frozen, loop.energies = False, False, []
             self.cycles.append({"t_s": t, "energy": e_now, "wall_ms": 0.0, "message": "energy recovered"})
             _mark(self.cycles[-1], CycleStatus.FALLBACK)
-        if loop.recovering or loop.stalling(x, t, self.measure, self.frozen):
+        if loop.recovering or loop.stalling(nav, t, self.frozen):
             # The navigated energy has not risen for recovery_after_s: whatever the plan, regain
             # energy (the safe law far from the end, else the fastest climb in energy) to E_f.
-            self.active, self.frozen = loop.recovery(x, t, self.measure, self.active), True
+            self.active, self.frozen = loop.recovery(nav, t, self.active), True
             if not loop.recovering:
                 loop.recovering, loop.energies, loop.recovery_good = True, [], 0  # judged afresh
                 loop.steered_from, loop.steering_stalled = None, False
@@ -489,7 +494,7 @@ class _Flying:
             return None
         if self.frozen:
             return None
-        self.frozen, pending = loop.cycle(x, t, self.measure, self.active, self.cycles, self.wall)
+        self.frozen, pending = loop.cycle(x, nav, t, self.active, self.cycles, self.wall)
         if self.o.latency_cycles == 0 and pending is not None:
             self.active, pending = pending, None
         return pending
@@ -580,6 +585,7 @@ class _Guided:
         #: a prediction then starts them at its command, as the plant starts its own)
         self.controls = None
         self.in_end_game = False
+        self.last_valid = None  # the last physically valid navigation state
 
     def predicted(self, x_si, t, command, dispersion, controls=None):
         """``(state, controls)``: the model's state one cycle after ``x_si`` under ``command`` and
@@ -594,15 +600,14 @@ class _Guided:
             return None, None
         return arc.final, self.predictor.controls
 
-    def stalling(self, x, t, measure, frozen):
+    def stalling(self, nav, t, frozen):
         """True when the navigated energy has not risen over the last ``recovery_after_s``.
 
         The slope of a straight line through the valid navigated energies of
         that window: noise of a few hundred J/kg does not trigger it. In the
-        frozen end game navigation is read for this alone.
+        frozen end game the navigation state ``nav`` is read for this alone.
         """
         if frozen:
-            nav = measure(x, t)
             if not navigation_invalid(nav, None, 0.0):
                 self.energies.append((t, energy_of_si(nav[0], nav[1])))
         slope = self._energy_slope(t)
@@ -634,8 +639,18 @@ class _Guided:
         times, values = np.array(window).T
         return float((times - times.mean()) @ (values - values.mean()))
 
+    def believed(self, nav):
+        """The state the guidance believes: ``nav`` where physically valid, else the last valid
+        navigation state (None before any)."""
+        if not navigation_invalid(nav, None, 0.0):
+            self.last_valid = nav
+        return self.last_valid
+
     def time_to_go(self, x, active):
-        """The model's time to go (s) from the true state ``x`` under the command in force."""
+        """The model's time to go (s) from the state ``x`` under the command in force; infinite
+        where the state is unknown (None) or the energy does not rise."""
+        if x is None:
+            return np.inf
         rate = energy_rate(self.model, x, active, self.p_model)
         return (self.model.ef - energy_of_si(x[0], x[1])) / rate if rate > 0 else np.inf
 
@@ -663,14 +678,14 @@ class _Guided:
         """The model's time to go (s) from ``x`` under the fastest climb in energy."""
         return self.time_to_go(x, self.recovery_command())
 
-    def recovery(self, x, t, measure, active):
+    def recovery(self, nav, t, active):
         """The energy recovery's command this cycle.
 
         With more than the end game's window (the watch window, without an end game) left under
         the fastest climb, the safe law (tracking the reference) steers the path back to it: alpha
         on its lower bound from mid-climb is a ballistic arc that ends kilometres low. Nearer the
         end, or without a safe law, the fastest climb in energy, :meth:`recovery_command`. A
-        rejected navigation state keeps ``active``.
+        rejected navigation state ``nav`` keeps ``active``.
         """
         # Where even the fastest climb cannot raise the energy here (its time to go infinite:
         # high, after a thrust loss), or the steering has made no new high of it for
@@ -678,13 +693,12 @@ class _Guided:
         # safe law steering back to the reference held stress-envelope flights near 30 km for 500 s.
         # Near the end is the end game's window, or the watch window for a law without an end
         # game: steering back to the reference a few seconds from E_f pulls up and bleeds energy.
-        to_go = self.shortest_time_to_go(x)
+        to_go = self.shortest_time_to_go(self.believed(nav))
         near = max(self.o.end_game_time_to_go_s, self.o.watch_time_to_go_s)
         far = np.isfinite(to_go) and to_go > near
         self.recovery_steers = far and self.fallback is not None and not self.steering_stalled
         if not self.recovery_steers:
             return self.recovery_command()
-        nav = measure(x, t)
         if navigation_invalid(nav, None, 0.0):
             return active
         e_nav = energy_of_si(nav[0], nav[1])
@@ -713,24 +727,27 @@ class _Guided:
         """u(E) of the energy recovery: alpha on its lower bound, full throttle."""
         return self._recovery_command
 
-    def cycle(self, x, t, measure, active, cycles, wall):
-        """One guidance cycle at the true state ``x``; returns ``(frozen, the new command or None)``.
+    def cycle(self, x, nav, t, active, cycles, wall):
+        """One guidance cycle on the navigation state ``nav`` (``x``, the true state, is what the
+        air data measures); returns ``(frozen, the new command or None)``.
 
-        Its stages, in order: the freeze by time to go; the navigation state, checked; the
+        Its stages, in order: the navigation state, checked; the freeze by time to go from the
+        state believed (the navigation state taken, else the model's prediction of it); the
         estimates (the aerodynamics', the air data's); the latency prediction; the end game, or
         its trial; the law's step (or the safe law's) and how it is judged.
         """
-        time_to_go = self.time_to_go(x, active)
-        if not self.in_end_game and self.terminal_due(x):
+        self.believed(nav)
+        record = {"t_s": t, "energy": energy_of_si(x[0], x[1]), "navigation": nav}
+        record.update(zip(DISPERSION_NAMES, map(float, self.p_model)))  # the model the law plans with
+        taken = self._navigation_taken(nav, t, record)
+        time_to_go = self.time_to_go(nav if taken else self.expected, active)
+        if not self.in_end_game and self.terminal_due(nav if taken else self.expected):
             self.in_end_game = True
         freeze = self.o.end_game_freeze_s if self.in_end_game else self.o.freeze_time_to_go_s
         if time_to_go < freeze:
             return True, None
-        nav = measure(x, t)
-        record = {"t_s": t, "energy": energy_of_si(x[0], x[1]), "navigation": nav}
-        record.update(zip(DISPERSION_NAMES, map(float, self.p_model)))  # the model the law plans with
         cycles.append(record)
-        if not self._navigation_taken(nav, t, record):
+        if not taken:
             return False, None  # coast on the command in force, on the law's last plan
         w0 = time.perf_counter()
         self._estimate(x, nav)

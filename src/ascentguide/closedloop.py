@@ -584,6 +584,7 @@ class _Guided:
         #: the model's belief of the true (alpha, throttle) now, with lagged actuators (None: unknown,
         #: a prediction then starts them at its command, as the plant starts its own)
         self.controls = None
+        self._last_prediction = None  # (command, its other inputs, its result) of the last prediction
         self.in_end_game = False
         self.last_valid = None  # the last physically valid navigation state
 
@@ -591,14 +592,32 @@ class _Guided:
         """``(state, controls)``: the model's state one cycle after ``x_si`` under ``command`` and
         ``dispersion``, the actuators started at ``controls``, and its controls then (None with ideal
         actuators); ``(None, None)`` where its integrator gives up (the cycle then goes on without
-        the prediction)."""
+        the prediction).
+
+        The last prediction is kept: a cycle's latency prediction is the next cycle's prediction of
+        its state (the same start, command, model and controls), which is then not integrated again.
+        """
+        key = tuple(
+            None if v is None else np.asarray(v, float).tobytes() for v in (x_si, dispersion, controls)
+        )
+        last = self._last_prediction
+        if last is not None and last[0] is command and last[1] == key:
+            return tuple(None if v is None else v.copy() for v in last[2])
         self.predictor.dispersion = np.array(dispersion, float)
         self.predictor.controls = None if controls is None else np.array(controls, float)
         try:
             arc = self.predictor.propagate(x_si, t, self.o.cycle_s, command)
         except RuntimeError:
-            return None, None
-        return arc.final, self.predictor.controls
+            result = None, None
+        else:
+            result = arc.final, self.predictor.controls
+        self._last_prediction = (command, key, tuple(None if v is None else v.copy() for v in result))
+        return result
+
+    @property
+    def predicting_with(self):
+        """The model the one-cycle predictions fly: the estimator's, where it estimates."""
+        return self.estimator.p if self.estimator is not None else self.p_model
 
     def stalling(self, nav, t, frozen):
         """True when the navigated energy has not risen over the last ``recovery_after_s``.
@@ -756,7 +775,7 @@ class _Guided:
             # The end game predicts on from here with the commanded controls: its RK4 flown with
             # the lags (their belief here its start) saturated the controls near E_f, where a
             # lagged control has no authority left, and stalled the energy (docs/robustness.md).
-            solve_from, _ = self.predicted(nav, t, active, self.p_model, self.controls)
+            solve_from, _ = self.predicted(nav, t, active, self.predicting_with, self.controls)
             solve_from = nav if solve_from is None else solve_from
         wall["prediction"] += time.perf_counter() - w0
         if self.in_end_game:
@@ -983,8 +1002,7 @@ class _Guided:
         if self.previous is None:
             return None, None
         start, flown, _, controls = self.previous
-        p = self.estimator.p if self.estimator is not None else self.p_model
-        return self.predicted(start, t - self.o.cycle_s, flown, p, controls)
+        return self.predicted(start, t - self.o.cycle_s, flown, self.predicting_with, controls)
 
 
 class _Gate:

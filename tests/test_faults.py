@@ -300,8 +300,10 @@ def test_a_stall_mid_climb_is_recovered_by_steering_and_handed_back(base, monkey
     # recovery engages 3 s after the energy stops rising; far from the end the safe law steers
     # the path back while the law keeps planning, and hands back once the energy rises and the
     # law's steps are accepted again. Measured: it lands (0.07 m, 0.000 deg). Flown as before
-    # (alpha on its bound at full throttle until the end game), the same stall is a ballistic arc
-    # that reaches E_f 10.4 km low: asserted below as more than 5 km.
+    # (alpha on its bound at full throttle until the end game), the same stall is a ballistic arc:
+    # the end game takes it over at 87.9 s predicting -6606 m (asserted: beyond 5 km), and its
+    # bounded Newton steps fly it back to the target over 75 s (+0.05 m at 162.6 s, 2026-12-24;
+    # with its steps clipped, before, it ended 10.4 km low).
     import dataclasses
 
     from ascentguide import closedloop
@@ -345,4 +347,7 @@ def test_a_stall_mid_climb_is_recovered_by_steering_and_handed_back(base, monkey
     ] == handed
     monkeypatch.setattr(closedloop._Guided, "recovery", lambda self, *_: self.recovery_command())
     ballistic = fly_case(scenario, "case1", assemble.DEFAULT, reference)
-    assert ballistic.terminal_errors["dr_f_m"] < -5000.0
+    messages = [c.get("message", "") for c in ballistic.flight.cycles]
+    handed_over = next(m for m in messages if m.startswith("terminal"))
+    assert float(handed_over.split("miss ")[1].split(" m")[0]) < -5000.0
+    assert ballistic.outcome == "pass" and ballistic.flight.t_s[-1] > flown.flight.t_s[-1] + 10.0

@@ -33,10 +33,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import lsq_linear
 
 from ..model.dynamics import energy_of_si
 from ..model.schedule import Schedule
 from .prediction import LandingPredictor
+
+#: the step's damping (in units of the controls' ranges, against the scaled miss): small beside
+#: the miss's sensitivities (5 to 30 a range), it only chooses among steps of the same miss
+STEP_DAMPING = 1e-3
 
 
 @dataclass
@@ -197,7 +202,7 @@ class TerminalGuidance:
                 _, jac = self.predict(x_si, theta, e0)
                 if jac is None:
                     break
-            step = _step(jac, r, span, theta <= lower + 1e-12 * span, theta >= upper - 1e-12 * span)
+            step = _step(jac, r, span, lower - theta, upper - theta)
             accepted = False
             for fraction in (1.0, 0.5, 0.25):  # a damped step that lowers the residual
                 trial = np.clip(theta + fraction * step, lower, upper)
@@ -211,19 +216,21 @@ class TerminalGuidance:
         return self.schedule(theta, e0)
 
 
-def _step(jac, r, span, at_lower, at_upper):
-    """The minimum-norm Newton step in units of each control's range, on the parameters it may move.
+def _step(jac, r, span, lowest, highest):
+    """The Newton step: the least-squares solution of ``jac @ step = -r`` within the parameters'
+    bounds (``lowest <= step <= highest``), in units of each control's range.
 
-    A parameter on a bound that the step would push out is held there and
-    the step solved again on the others (an active set): clipping the step
-    instead can leave a residual the free parameters could remove.
+    A bounded least-squares problem (SciPy's BVLS): where a bound holds a parameter, the others
+    make the smallest miss they can. Solving free and clipping after, as this did before, dropped
+    the part of a step that the clipped parameter's partner had to make; the trial then missed by
+    more, was rejected, and the end game held a miss its parameters could have halved (a
+    -2 %/km shear with air data: -0.255 deg). A damping of :data:`STEP_DAMPING` on the step's
+    size picks the smallest step where the miss does not fix one (three parameters, two misses).
     """
-    step = span * np.linalg.lstsq(jac * span, -r, rcond=1e-8)[0]
-    free = ~((at_lower & (step < 0)) | (at_upper & (step > 0)))
-    if free.any() and not free.all():
-        step = np.zeros_like(step)
-        step[free] = span[free] * np.linalg.lstsq(jac[:, free] * span[free], -r, rcond=1e-8)[0]
-    return step
+    n = len(span)
+    A = np.vstack([jac * span, STEP_DAMPING * np.eye(n)])
+    b = np.concatenate([-np.asarray(r, float), np.zeros(n)])
+    return span * lsq_linear(A, b, bounds=(lowest / span, highest / span), method="bvls").x
 
 
 def _norm(residual):

@@ -230,7 +230,11 @@ def _step(jac, r, span, lowest, highest):
     n = len(span)
     A = np.vstack([jac * span, STEP_DAMPING * np.eye(n)])
     b = np.concatenate([-np.asarray(r, float), np.zeros(n)])
-    return span * lsq_linear(A, b, bounds=(lowest / span, highest / span), method="bvls").x
+    lo, hi = lowest / span, highest / span
+    free = np.linalg.lstsq(A, b, rcond=-1)[0]  # lsq_linear's own first answer, at a tenth of its cost
+    if np.all((free >= lo) & (free <= hi)):
+        return span * free
+    return span * lsq_linear(A, b, bounds=(lo, hi), method="bvls").x
 
 
 def _norm(residual):

@@ -556,3 +556,68 @@ def test_the_end_game_window_widens_once_the_law_has_re_planned_for_an_engine_fa
         guided = SimpleNamespace(o=options, law=SimpleNamespace(engine_fault=fault))
         assert _Guided.end_game_window(guided) == window
     assert _Guided.end_game_window(SimpleNamespace(o=options, law=object())) == 20.0  # a law of one's own
+
+
+def test_no_decision_of_the_loop_reads_the_true_state(setup, monkeypatch):
+    # Navigation reports 100 m high, without noise. Every state the loop takes a time to go from
+    # (the freeze, the end game's trigger, the energy recovery's choice) is then the navigation's
+    # or the model's prediction from it, 100 m above the truth of that cycle; reading the truth,
+    # as it once did, gives 0 m. Source: the bias itself (the prediction over one 0.3 s cycle
+    # moves the altitude by the same amount along both).
+    from ascentguide import closedloop, fly_case
+
+    scenario, _, reference = setup
+    truth, offsets = {}, []
+    guide, time_to_go = closedloop._Flying.guide, closedloop._Guided.time_to_go
+
+    def guided(self, e_now):
+        truth["h"] = self.x[0]
+        return guide(self, e_now)
+
+    def timed(self, x, active):
+        if x is not None:
+            offsets.append(x[0] - truth["h"])
+        return time_to_go(self, x, active)
+
+    monkeypatch.setattr(closedloop._Flying, "guide", guided)
+    monkeypatch.setattr(closedloop._Guided, "time_to_go", timed)
+    flown = fly_case(
+        scenario, "case1", assemble.DEFAULT, reference, navigation=Navigation(bias=(100.0, 0, 0, 0))
+    )
+    assert flown.flight.reached_final_energy and len(offsets) > 400
+    assert np.min(offsets) > 99.0 and np.max(offsets) < 101.0
+
+
+def test_the_latency_prediction_is_the_next_cycles_prediction_integrated_once(setup, monkeypatch):
+    # With air data (so no rival estimator), one cycle's latency prediction (from its navigation
+    # state, under the command in force, with the estimator's model) is the next cycle's prediction
+    # of its state for the gate and the estimator: two predictions asked a cycle, one integrated.
+    # Counted: the plant's arcs less the truth's (one a cycle) against the cycles that planned.
+    from ascentguide import closedloop, fly_case
+
+    scenario, _, reference = setup
+    calls = {"asked": 0, "arcs": 0, "truth": 0}
+    predicted, propagate, advance = closedloop._Guided.predicted, Plant.propagate, closedloop._Flying.advance
+
+    def asked(self, *args, **kwargs):
+        calls["asked"] += 1
+        return predicted(self, *args, **kwargs)
+
+    def arc(self, *args, **kwargs):
+        calls["arcs"] += 1
+        return propagate(self, *args, **kwargs)
+
+    def flown(self, e_now):
+        calls["truth"] += 1
+        return advance(self, e_now)
+
+    monkeypatch.setattr(closedloop._Guided, "predicted", asked)
+    monkeypatch.setattr(Plant, "propagate", arc)
+    monkeypatch.setattr(closedloop._Flying, "advance", flown)
+    flight = fly_case(
+        scenario, "case1", assemble.DEFAULT, reference, navigation=Navigation(air_data_q_std=0.01)
+    )
+    planned = len(flight.flight.cycles)
+    assert flight.outcome == "pass" and planned > 400
+    assert calls["asked"] >= 2 * planned - 2  # the gate's (but on the first cycle) and the latency's
+    assert calls["arcs"] - calls["truth"] <= planned + 1  # one integrated a cycle

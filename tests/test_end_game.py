@@ -257,3 +257,20 @@ def test_thrust_step_test_ignores_noise_and_finds_a_step(setup, factor):
         delays.append(min(k for k in fired if k >= 1500) - 1500)
     assert false_alarms <= 2  # P(>= 3) = 4.5e-6 for independent tests at 1e-6
     assert max(delays) <= (8 if factor == 1.0 else 40)
+
+
+def test_the_newton_step_is_the_bounded_least_squares_one():
+    # jac d = -r with J = [[1, 2], [1, -1]], r = (-3, 0): the free solution is d = (1, 1). With the
+    # first parameter at most 0.5, the least squares over d2 of (0.5 + 2 d2 - 3)^2 + (0.5 - d2)^2
+    # is d2 = 1.1 (closed form: 10 d2 - 11 = 0); clipping the free step gives (0.5, 1.0), which
+    # leaves a larger miss. The damping (1e-3) moves the answer by about 1e-6.
+    from ascentguide.guidance.terminal import _step
+
+    jac, r, span = np.array([[1.0, 2.0], [1.0, -1.0]]), np.array([-3.0, 0.0]), np.ones(2)
+    assert _step(jac, r, span, np.full(2, -5.0), np.full(2, 5.0)) == pytest.approx([1.0, 1.0], abs=1e-5)
+    assert _step(jac, r, span, np.full(2, -5.0), np.array([0.5, 5.0])) == pytest.approx([0.5, 1.1], abs=1e-5)
+    # in units of each control's range: the same problem with the second parameter's range 4
+    scaled = _step(
+        jac / np.array([1.0, 4.0]), r, np.array([1.0, 4.0]), np.full(2, -20.0), np.array([0.5, 20.0])
+    )
+    assert scaled == pytest.approx([0.5, 4.4], abs=1e-4)

@@ -475,7 +475,8 @@ class _Flying:
         """
         loop, x, t = self.loop, self.x, self.t
         nav = self.measure(x, t)
-        if loop.recovering and loop.terminal_due(loop.believed(nav)):  # the end game takes over
+        believed = loop.believed(nav)
+        if loop.recovering and loop.terminal_due(believed):  # the end game takes over
             loop.recovering, loop.in_end_game, self.frozen = False, True, False
             loop.energies = []  # the stall is over: judge the end game's energy afresh
         elif loop.recovering and loop.recovered(t):  # the energy rises again: the law flies again
@@ -485,7 +486,7 @@ class _Flying:
         if loop.recovering or loop.stalling(nav, t, self.frozen):
             # The navigated energy has not risen for recovery_after_s: whatever the plan, regain
             # energy (the safe law far from the end, else the fastest climb in energy) to E_f.
-            self.active, self.frozen = loop.recovery(nav, t, self.active), True
+            self.active, self.frozen = loop.recovery(nav, believed, t, self.active), True
             if not loop.recovering:
                 loop.recovering, loop.energies, loop.recovery_good = True, [], 0  # judged afresh
                 loop.steered_from, loop.steering_stalled = None, False
@@ -660,7 +661,7 @@ class _Guided:
 
     def believed(self, nav):
         """The state the guidance believes: ``nav`` where physically valid, else the last valid
-        navigation state (None before any)."""
+        navigation state (None before any). Called once a cycle, as the report arrives."""
         if not navigation_invalid(nav, None, 0.0):
             self.last_valid = nav
         return self.last_valid
@@ -697,14 +698,15 @@ class _Guided:
         """The model's time to go (s) from ``x`` under the fastest climb in energy."""
         return self.time_to_go(x, self.recovery_command())
 
-    def recovery(self, nav, t, active):
+    def recovery(self, nav, believed, t, active):
         """The energy recovery's command this cycle.
 
         With more than the end game's window (the watch window, without an end game) left under
         the fastest climb, the safe law (tracking the reference) steers the path back to it: alpha
         on its lower bound from mid-climb is a ballistic arc that ends kilometres low. Nearer the
-        end, or without a safe law, the fastest climb in energy, :meth:`recovery_command`. A
-        rejected navigation state ``nav`` keeps ``active``.
+        end, or without a safe law, the fastest climb in energy, :meth:`recovery_command`, judged
+        from the state ``believed`` (:meth:`believed`). A rejected navigation state ``nav`` keeps
+        ``active``.
         """
         # Where even the fastest climb cannot raise the energy here (its time to go infinite:
         # high, after a thrust loss), or the steering has made no new high of it for
@@ -712,7 +714,7 @@ class _Guided:
         # safe law steering back to the reference held stress-envelope flights near 30 km for 500 s.
         # Near the end is the end game's window, or the watch window for a law without an end
         # game: steering back to the reference a few seconds from E_f pulls up and bleeds energy.
-        to_go = self.shortest_time_to_go(self.believed(nav))
+        to_go = self.shortest_time_to_go(believed)
         near = max(self.o.end_game_time_to_go_s, self.o.watch_time_to_go_s)
         far = np.isfinite(to_go) and to_go > near
         self.recovery_steers = far and self.fallback is not None and not self.steering_stalled
@@ -755,12 +757,12 @@ class _Guided:
         estimates (the aerodynamics', the air data's); the latency prediction; the end game, or
         its trial; the law's step (or the safe law's) and how it is judged.
         """
-        self.believed(nav)
         record = {"t_s": t, "energy": energy_of_si(x[0], x[1]), "navigation": nav}
         record.update(zip(DISPERSION_NAMES, map(float, self.p_model)))  # the model the law plans with
         taken = self._navigation_taken(nav, t, record)
-        time_to_go = self.time_to_go(nav if taken else self.expected, active)
-        if not self.in_end_game and self.terminal_due(nav if taken else self.expected):
+        state = nav if taken else self.expected
+        time_to_go = self.time_to_go(state, active)
+        if not self.in_end_game and self.terminal_due(state):
             self.in_end_game = True
         freeze = self.o.end_game_freeze_s if self.in_end_game else self.o.freeze_time_to_go_s
         if time_to_go < freeze:

@@ -396,6 +396,7 @@ def flight_options(scenario, law=DEFAULT, nominal_plant=None):
         shear_prior_per_km=g.shear_prior_per_km,
         end_at_navigated_energy=scenario.requirements.judged_at == "navigated",
         actuator_model=None if lags is None or lags.ideal else lags,
+        navigation_filter=g.navigation_filter,
     )
 
 

@@ -35,6 +35,7 @@ import numpy as np
 from .faults import Faults, navigation_invalid
 from .guidance.base import CycleStatus, GuidanceLaw, bounded
 from .guidance.estimation import SHEAR, AirDataDensity
+from .guidance.state_filter import StateFilter
 from .guidance.terminal import TerminalGuidance
 from .model.constants import TIME_UNIT_S
 from .model.dynamics import (
@@ -212,6 +213,10 @@ class FlightOptions:
     end_game_corrects_plan : bool
         The end game changes the plan it takes over (True), or the constant
         command in force (:meth:`.guidance.terminal.TerminalGuidance.command`).
+    navigation_filter : bool
+        Plan from the state filter's estimate (:mod:`.guidance.state_filter`: the reports' white
+        noise averaged over the model's one-cycle predictions) instead of each report as it is.
+        Perfect navigation is the same either way.
     late_by_processor_time : bool
         False (the default): a step is late (``overrun``, its command not flown)
         only where the law says so, as the correction laws do for a step that
@@ -258,6 +263,7 @@ class FlightOptions:
     end_game_backstop_s: float = 10.0
     end_game_freeze_s: float = 0.6
     end_game_corrects_plan: bool = True
+    navigation_filter: bool = True
     innovation_probability: float = 1e-6
     model_acceleration_mps2: float = 3.0
     gate_reset_cycles: int = 3
@@ -549,6 +555,13 @@ class _Guided:
         self.faults, self.fallback = faults, fallback
         self.gate = _Gate(navigation, options)
         self.expected = None  # the model's prediction of this cycle's state, from the last one
+        #: the state the guidance believes this cycle (the state filter's estimate, or the navigation
+        #: state taken, or across a rejected one the prediction)
+        self.estimate = None
+        self.state_filter = None
+        if options.navigation_filter:
+            a = options.model_acceleration_mps2
+            self.state_filter = StateFilter(model.dynamics, navigation.noise_std, a, options.cycle_s)
         self.p_model = np.asarray(model.dispersion, float)
         #: (the last cycle's start: its navigation state or, where that was rejected, the prediction;
         #: the command flown from it; whether the start is a navigation state)
@@ -760,7 +773,7 @@ class _Guided:
         record = {"t_s": t, "energy": energy_of_si(x[0], x[1]), "navigation": nav}
         record.update(zip(DISPERSION_NAMES, map(float, self.p_model)))  # the model the law plans with
         taken = self._navigation_taken(nav, t, record)
-        state = nav if taken else self.expected
+        state = self.estimate
         time_to_go = self.time_to_go(state, active)
         if not self.in_end_game and self.terminal_due(state):
             self.in_end_game = True
@@ -772,13 +785,16 @@ class _Guided:
             return False, None  # coast on the command in force, on the law's last plan
         w0 = time.perf_counter()
         self._estimate(x, nav)
-        solve_from = nav
+        solve_from = self.estimate
         if self.o.latency_cycles == 1:  # where the vehicle will be when the command is flown
             # The end game predicts on from here with the commanded controls: its RK4 flown with
             # the lags (their belief here its start) saturated the controls near E_f, where a
             # lagged control has no authority left, and stalled the energy (docs/robustness.md).
-            solve_from, _ = self.predicted(nav, t, active, self.predicting_with, self.controls)
-            solve_from = nav if solve_from is None else solve_from
+            ahead, _ = self.predicted(nav, t, active, self.predicting_with, self.controls)
+            if ahead is not None and self.estimate is not nav:  # the filter's estimate carried on
+                solve_from = self.state_filter.predict(nav, active, self.predicting_with, ahead)[0]
+            elif ahead is not None:
+                solve_from = ahead
         wall["prediction"] += time.perf_counter() - w0
         if self.in_end_game:
             return False, self._end_game_cycle(solve_from, active, record, wall)
@@ -794,16 +810,33 @@ class _Guided:
         good = None if self.good_nav is None else self.good_nav[1]
         why = navigation_invalid(nav, good, t - (self.good_nav or (t,))[0])
         self.expected, self.controls = self._expected(t)
+        prior = self._filter_prior()
         why = why or self.gate.judge(nav, self.expected)
         if why:  # no estimate from it either
             self.nav = None
+            self.estimate = self.expected if prior is None else self.state_filter.coast(prior)
             self._judge(CycleStatus.NAVIGATION_INVALID)
             record.update(message=f"rejected: {why}", accepted=False, wall_ms=0.0)
             _mark(record, CycleStatus.NAVIGATION_INVALID)
             return False
         self.nav, self.good_nav = nav, (t, nav)
         self.energies.append((t, energy_of_si(nav[0], nav[1])))
+        self.estimate = nav
+        if self.state_filter is not None and self.state_filter.active:
+            if prior is None or self.gate.forced:  # a step the model cannot explain: start from it
+                self.state_filter.reset(nav)
+            else:
+                self.estimate = self.state_filter.update(prior, nav, self.gate.noise_variance())
         return True
+
+    def _filter_prior(self):
+        """The state filter's prediction of this cycle's state from its last estimate, or None (no
+        filter, perfect navigation, or no prediction: the first cycle, after a freeze)."""
+        f = self.state_filter
+        if f is None or not f.active or self.previous is None or self.expected is None:
+            return None
+        start, flown, _, _ = self.previous
+        return f.predict(start, flown, self.predicting_with, self.expected)
 
     def _estimate(self, x, nav):
         """The aerodynamic estimator's update over the last cycle, and the air data's density."""
@@ -1035,9 +1068,19 @@ class _Gate:
         self._reset = options.gate_reset_cycles
         self._recent = deque(maxlen=GATE_WINDOW)  # the last innovations, rejected ones too
         self.rejected = 0  # states rejected by the gate in a row
+        self.forced = False  # the last state was taken only because the gate had rejected enough
+
+    def noise_variance(self):
+        """The report's white noise variance the innovations show (half their robust spread's
+        square: an innovation is the difference of two reports' errors), or None before the window
+        is full."""
+        if len(self._recent) < self._recent.maxlen:
+            return None
+        return 0.5 * (1.4826 * np.median(self._recent, axis=0)) ** 2
 
     def judge(self, nav, expected):
         """Why ``nav`` is inconsistent with ``expected``, or '' (also after ``gate_reset_cycles``)."""
+        self.forced = False
         if expected is None:
             return ""
         innovation = np.asarray(nav[:3]) - expected[:3]
@@ -1047,7 +1090,8 @@ class _Gate:
         if len(self._recent) == self._recent.maxlen:
             variance = np.maximum(variance, (1.4826 * np.median(self._recent, axis=0)) ** 2)
         d2 = float(np.sum(innovation**2 / variance))
-        if d2 <= self._limit or self.rejected >= self._reset:
+        self.forced = not d2 <= self._limit and self.rejected >= self._reset
+        if d2 <= self._limit or self.forced:
             self.rejected = 0
             return ""
         self.rejected += 1

@@ -137,6 +137,9 @@ class GuidanceSpec(_Strict):
     #: the lags the guidance's predictions fly: "nominal", the vehicle's (``[plant]``'s, or the
     #: envelope's centre where a campaign disperses them), or "ideal" (the paper's)
     actuator_model: Literal["nominal", "ideal"] = "nominal"
+    #: plan from the state filter's estimate, the navigation's white noise averaged over the model's
+    #: one-cycle predictions (false: from each report as it is; docs/robustness.md)
+    navigation_filter: bool = True
 
     @model_validator(mode="after")
     def _c_needs_compiler(self):

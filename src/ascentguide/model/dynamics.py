@@ -311,6 +311,12 @@ class Dynamics:
         return FastCall(ca.Function("dfdp", [self.x, self.u, self.p], [jacobian]))
 
     @cached_property
+    def state_jacobian_fast(self):
+        """d(eq. 1)/dx at ``(x, u, p)`` (SI state), through a :class:`FastCall` buffer: the state filter's."""
+        jacobian = ca.densify(ca.jacobian(self.time_si(self.x, self.u, self.p), self.x))
+        return FastCall(ca.Function("dfdx", [self.x, self.u, self.p], [jacobian]))
+
+    @cached_property
     def outputs_fast(self):
         """``outputs`` through a :class:`FastCall` buffer (``.outputs(x, u, p)`` for all five)."""
         return FastCall(self.outputs)

@@ -558,10 +558,13 @@ class _Guided:
         #: the state the guidance believes this cycle (the state filter's estimate, or the navigation
         #: state taken, or across a rejected one the prediction)
         self.estimate = None
+        #: None where it is off, or where the navigation has no white noise (the report is then the
+        #: estimate, bit for bit)
         self.state_filter = None
         if options.navigation_filter:
             a = options.model_acceleration_mps2
-            self.state_filter = StateFilter(model.dynamics, navigation.noise_std, a, options.cycle_s)
+            f = StateFilter(model.dynamics, navigation.noise_std, a, options.cycle_s)
+            self.state_filter = f if f.active else None
         self.p_model = np.asarray(model.dispersion, float)
         #: (the last cycle's start: its navigation state or, where that was rejected, the prediction;
         #: the command flown from it; whether the start is a navigation state)
@@ -791,10 +794,10 @@ class _Guided:
             # the lags (their belief here its start) saturated the controls near E_f, where a
             # lagged control has no authority left, and stalled the energy (docs/robustness.md).
             ahead, _ = self.predicted(nav, t, active, self.predicting_with, self.controls)
-            if ahead is not None and self.estimate is not nav:  # the filter's estimate carried on
-                solve_from = self.state_filter.predict(nav, active, self.predicting_with, ahead)[0]
-            elif ahead is not None:
-                solve_from = ahead
+            if ahead is not None:  # a filtered estimate is carried on by its offset from the report
+                filtered = self.estimate is not nav
+                p = self.predicting_with
+                solve_from = self.state_filter.predict(nav, active, p, ahead)[0] if filtered else ahead
         wall["prediction"] += time.perf_counter() - w0
         if self.in_end_game:
             return False, self._end_game_cycle(solve_from, active, record, wall)
@@ -822,7 +825,7 @@ class _Guided:
         self.nav, self.good_nav = nav, (t, nav)
         self.energies.append((t, energy_of_si(nav[0], nav[1])))
         self.estimate = nav
-        if self.state_filter is not None and self.state_filter.active:
+        if self.state_filter is not None:
             if prior is None or self.gate.forced:  # a step the model cannot explain: start from it
                 self.state_filter.reset(nav)
             else:
@@ -833,7 +836,7 @@ class _Guided:
         """The state filter's prediction of this cycle's state from its last estimate, or None (no
         filter, perfect navigation, or no prediction: the first cycle, after a freeze)."""
         f = self.state_filter
-        if f is None or not f.active or self.previous is None or self.expected is None:
+        if f is None or self.previous is None or self.expected is None:
             return None
         start, flown, _, _ = self.previous
         return f.predict(start, flown, self.predicting_with, self.expected)
@@ -1069,14 +1072,12 @@ class _Gate:
         self._recent = deque(maxlen=GATE_WINDOW)  # the last innovations, rejected ones too
         self.rejected = 0  # states rejected by the gate in a row
         self.forced = False  # the last state was taken only because the gate had rejected enough
+        self.spread = None  # the innovations' robust spread over the last window (None before it is full)
 
     def noise_variance(self):
-        """The report's white noise variance the innovations show (half their robust spread's
-        square: an innovation is the difference of two reports' errors), or None before the window
-        is full."""
-        if len(self._recent) < self._recent.maxlen:
-            return None
-        return 0.5 * (1.4826 * np.median(self._recent, axis=0)) ** 2
+        """The report's white noise variance the last judged innovations show (half their robust
+        spread's square: an innovation is the difference of two reports' errors), or None."""
+        return None if self.spread is None else 0.5 * self.spread**2
 
     def judge(self, nav, expected):
         """Why ``nav`` is inconsistent with ``expected``, or '' (also after ``gate_reset_cycles``)."""
@@ -1088,7 +1089,8 @@ class _Gate:
         variance = self._variance.copy()
         variance[2] += (self._acceleration_dt / max(float(expected[1]), 1.0)) ** 2
         if len(self._recent) == self._recent.maxlen:
-            variance = np.maximum(variance, (1.4826 * np.median(self._recent, axis=0)) ** 2)
+            self.spread = 1.4826 * np.median(self._recent, axis=0)
+            variance = np.maximum(variance, self.spread**2)
         d2 = float(np.sum(innovation**2 / variance))
         self.forced = not d2 <= self._limit and self.rejected >= self._reset
         if d2 <= self._limit or self.forced:

@@ -274,3 +274,29 @@ def test_the_newton_step_is_the_bounded_least_squares_one():
         jac / np.array([1.0, 4.0]), r, np.array([1.0, 4.0]), np.full(2, -20.0), np.array([0.5, 20.0])
     )
     assert scaled == pytest.approx([0.5, 4.4], abs=1e-4)
+
+
+def test_an_exception_in_the_end_game_is_a_bad_cycle_recorded_in_full(setup, monkeypatch):
+    # Two end-game cycles raise (after it has taken over: its changes are in force). Each is a
+    # bad cycle recorded with its time like any other (its record had no wall time, so the
+    # flight's record failed to build and a campaign counted an error), and the flight goes on
+    # to E_f. Case 1 with the default law: it lands as without the fault (0.1 m, 0.0 deg).
+    from ascentguide.experiments.flight import fly_case
+
+    scenario, _, reference = setup
+    command, raised = TerminalGuidance.command, []
+
+    def failing(self, *args, **kwargs):
+        if self.u is not None and len(raised) < 2:
+            raised.append(True)
+            raise RuntimeError("injected")
+        return command(self, *args, **kwargs)
+
+    monkeypatch.setattr(TerminalGuidance, "command", failing)
+    flown = fly_case(scenario, "case1", assemble.DEFAULT, reference)
+    cycles = flown.flight.cycles
+    bad = [c for c in cycles if c.get("message") == "exception: RuntimeError: injected"]
+    assert len(raised) == 2 and len(bad) == 2
+    assert all(c["status"] == "fallback" for c in bad)
+    assert len(flown.flight.cycle_ms()) == len(cycles)
+    assert flown.outcome == "pass"

@@ -966,7 +966,8 @@ class _Guided:
         try:
             schedule = self.end_game.command(solve_from, active, self.o.end_game_corrects_plan)
         except Exception as exc:  # a guidance exception is a bad cycle, never a lost flight
-            record.update(message=f"exception: {type(exc).__name__}: {exc}", accepted=False)
+            message = f"exception: {type(exc).__name__}: {exc}"
+            record.update(message=message, accepted=False, wall_ms=1e3 * (time.perf_counter() - w0))
             _mark(record, CycleStatus.FALLBACK)
             return None
         finally:

@@ -19,7 +19,7 @@ import math
 
 from ascentguide import assemble
 from ascentguide.closedloop import Navigation
-from ascentguide.experiments.campaign import navigation
+from ascentguide.experiments.campaign import landing_passes, navigation
 from ascentguide.experiments.flight import fly_case
 from ascentguide.experiments.hindsight import best_landing_after
 from ascentguide.offline.landing import weighted_miss
@@ -124,7 +124,7 @@ def _best_after_thrust_loss(base, flown, faults):
     peak = max(flown.record["altitude_m"]) - base.target.altitude_m
     found = {k: v for k, v in vars(best).items() if k != "trajectory"}
     record = {**found, "law_weighted_miss": law, "peak_above_target_m": peak}
-    if best.weighted_miss == 0.0:
+    if best.weighted_miss == 0.0 or landing_passes(base, best):
         return f"target reachable; the law's weighted miss {law:.2f}", record
     ratio = law / best.weighted_miss
     cell = (

@@ -413,3 +413,26 @@ def test_a_run_out_of_reach_after_its_thrust_loss_is_excused_and_judged_against_
     assert entry["out_of_reach"] == {"runs": 2, "within_twice_best": 1}
     # one-sided 90 %: the lower bound of 1 success in 2 trials is the 10 % quantile of Beta(1, 2)
     assert entry["success_lower_bound"] == pytest.approx(beta.ppf(0.1, 1, 2), rel=1e-12)
+
+
+def test_a_converged_landing_within_the_requirements_excuses_no_miss():
+    # A run is excused only where no landing that passes was found (campaign.landing_passes).
+    # The reference flies to the target exactly (errors ~1e-9 m), so as a converged least-miss
+    # landing it passes, though its weighted miss is not the 0 of a converged target NLP; the
+    # same landing unconverged proves nothing; 200 m high at E_f (requirements: 110 m) fails.
+    import dataclasses
+
+    from ascentguide.experiments.campaign import landing_passes
+    from ascentguide.model.constants import EARTH_RADIUS_M
+    from ascentguide.offline.landing import Landing
+
+    scenario = load_scenario()
+    reference = assemble.solve_reference(scenario).trajectory
+    assert landing_passes(scenario, Landing(0.5, 0.01, 0.5, True, "Solve_Succeeded", reference))
+    assert not landing_passes(
+        scenario, Landing(0.5, 0.01, 0.5, False, "Maximum_Iterations_Exceeded", reference)
+    )
+    high = reference.state.copy()
+    high[-1, 0] += 200.0 / EARTH_RADIUS_M
+    off = dataclasses.replace(reference, state=high)
+    assert not landing_passes(scenario, Landing(200.0, 0.0, 2.0, True, "Solve_Succeeded", off))

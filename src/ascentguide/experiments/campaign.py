@@ -141,9 +141,11 @@ def fault_hindsight(scenario, case, flown):
     """The hindsight of a flight after its first thrust loss: from the truth's state then, the loss
     (and the flight's density shear) known (:func:`.hindsight.best_landing_after`).
 
-    Returns ``fault_reachable`` (the off-line optimum to the target converged from there),
-    ``fault_best_weighted_miss`` (0 where reachable, else the least weighted miss found) and
-    ``law_weighted_miss`` (the flight's own); empty where the loss came after the flight ended.
+    Returns ``fault_reachable`` (the off-line optimum to the target converged from there, or a
+    converged least-miss landing meets the requirements: :func:`landing_passes`),
+    ``fault_best_weighted_miss`` (0 where the target itself converged, else the least weighted miss
+    found) and ``law_weighted_miss`` (the flight's own); empty where the loss came after the flight
+    ended.
     """
     from ..offline.landing import weighted_miss
     from .hindsight import best_landing_after
@@ -156,10 +158,28 @@ def fault_hindsight(scenario, case, flown):
     p[5] = 1 + flown.flight.density_shear_per_km
     best = best_landing_after(scenario, case, flown.record, time_s, p)
     return {
-        "fault_reachable": best.weighted_miss == 0.0,
+        "fault_reachable": best.weighted_miss == 0.0 or landing_passes(scenario, best),
         "fault_best_weighted_miss": best.weighted_miss,
         "law_weighted_miss": weighted_miss(flown.row["dr_f_m"], flown.row["dgamma_f_deg"]),
     }
+
+
+def landing_passes(scenario, landing):
+    """True where ``landing`` (a :class:`~ascentguide.offline.landing.Landing`) converged and its
+    errors at E_f are within the scenario's ``[requirements]``: a landing that passes exists, so a
+    flight that misses has no excuse, even where the target itself did not converge (IPOPT ran out
+    of iterations on it, say). An unconverged iterate proves nothing: its dynamics need not hold.
+    """
+    t = landing.trajectory
+    if not landing.success or t is None:
+        return False
+    r, target = scenario.requirements, scenario.target
+    errors = (
+        (t.altitude_m[-1] - target.altitude_m, r.dr_f_m),
+        (t.velocity_mps[-1] - target.velocity_mps, r.dv_f_mps),
+        (t.flight_path_deg[-1] - target.flight_path_deg, r.dgamma_f_deg),
+    )
+    return all(abs(error) <= limit for error, limit in errors)
 
 
 def hindsight_run(scenario, run, parameters, nominal, reference):

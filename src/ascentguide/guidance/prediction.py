@@ -8,9 +8,10 @@ the change, alpha linear in energy from ``theta[0]`` at e0 to ``theta[1]`` at
 E_f, the throttle by ``theta[2]``. Fixed RK4 steps, ``mapaccum``-ed over the
 horizon; the crossing of E_f is interpolated linearly in energy. The output
 is the scaled miss (altitude, flight path) at E_f, a flag saying the
-prediction reached E_f, and the miss's Jacobian in ``theta`` by AD. The
-Jacobian costs five times the miss, so a second function gives the miss alone
-(a trial of a Newton step needs no more).
+prediction reached E_f, and the miss's Jacobian in ``theta``: each step's
+forward sensitivities by AD, carried to the crossing. The Jacobian costs
+three to four times the miss, so a second function gives the miss alone (a
+trial of a Newton step needs no more).
 
 Compiled to C where a C compiler is found (:func:`.codegen.compiled`), else
 evaluated by CasADi's virtual machine; both are the same function.
@@ -36,11 +37,14 @@ def _energy(x):
     return energy_of_si(x[0], x[1])
 
 
-def landing_function(problem, step_s, horizon_s, scale, samples=SAMPLES):
+def landing_function(problem, step_s, horizon_s, scale, samples=SAMPLES, jacobian=True):
     """``(x0, p, theta, e0, base, lower, upper) -> (miss, reached, jacobian)`` of the end game.
 
     ``base``: the schedule's (alpha, throttle) at the ``samples`` energies,
     interleaved; ``miss``: (altitude, flight-path) error at E_f over ``scale``.
+    The Jacobian is carried step by step (forward sensitivities of each RK4 step, by AD), so the
+    steps after the crossing of E_f cost nothing for it either; ``jacobian=False`` leaves it out
+    (:func:`miss_function`).
     """
     ef = float(problem.ef)
     target = ca.DM([problem.target_altitude_m, np.radians(problem.target_flight_path_deg)])
@@ -71,27 +75,27 @@ def landing_function(problem, step_s, horizon_s, scale, samples=SAMPLES):
         e_new >= ef, crossed, ca.if_else(ca.logic_and(finite, e_new > ek - 1e-12), going, failed)
     )
     params = [p, theta, e0, base, lower, upper]
+    start = ca.vertcat(x, _energy(x), 0, 0, 0, 0)
+    if jacobian:  # with the carry's derivative in theta, D (9 x 3): D' = d(moved)/d(carry, theta) [D; I]
+        D = ca.MX.sym("D", 9, 3)
+        D_new = ca.jtimes(moved, ca.vertcat(carry, theta), ca.vertcat(D, ca.DM.eye(3)))
+        carry, moved = ca.vertcat(carry, ca.vec(D)), ca.vertcat(moved, ca.vec(D_new))
+        start = ca.vertcat(start, ca.DM.zeros(27))
     # short-circuited: the steps after the crossing cost nothing
     step = ca.Function("landing_step", [carry, *params], [ca.if_else(done, carry, moved, True)])
-    steps = int(horizon_s / step_s)
-    flown = step.mapaccum("landing_steps", steps)
-    start = ca.vertcat(x, _energy(x), 0, 0, 0, 0)
+    flown = step.mapaccum("landing_steps", int(horizon_s / step_s))
     last = flown(start, *params)[:, -1]
     miss = (last[7:9] - target) / ca.DM(scale)
-    return ca.Function(
-        "end_game_landing",
-        [x, *params],
-        [miss, last[6], ca.jacobian(miss, theta)],
-        LANDING_INPUTS,
-        LANDING_OUTPUTS,
-    )
+    inputs = [x, *params]
+    if not jacobian:
+        return ca.Function("end_game_miss", inputs, [miss, last[6]], LANDING_INPUTS, LANDING_OUTPUTS[:2])
+    jac = ca.reshape(last[9:], 9, 3)[7:9, :] / ca.repmat(ca.DM(scale), 1, 3)
+    return ca.Function("end_game_landing", inputs, [miss, last[6], jac], LANDING_INPUTS, LANDING_OUTPUTS)
 
 
-def miss_function(landing):
-    """``landing`` (:func:`landing_function`) without its Jacobian: ``(x0, ...) -> (miss, reached)``."""
-    inputs = landing.mx_in()
-    miss, reached, _ = landing.call(inputs)
-    return ca.Function("end_game_miss", inputs, [miss, reached], LANDING_INPUTS, LANDING_OUTPUTS[:2])
+def miss_function(problem, step_s, horizon_s, scale, samples=SAMPLES):
+    """:func:`landing_function` without its Jacobian: ``(x0, ...) -> (miss, reached)``."""
+    return landing_function(problem, step_s, horizon_s, scale, samples, jacobian=False)
 
 
 #: the landing functions built in this process, by the problem's vehicle and the predictor's settings
@@ -120,9 +124,9 @@ class LandingPredictor:
         signature = problem.signature()
         key = (signature, step_s, horizon_s, tuple(scale), backend)
         if signature is None or key not in _BUILT:
-            landing = landing_function(problem, step_s, horizon_s, tuple(scale))
             flags = ("-O1", "-ffp-contract=off")  # compiles in a third of -O3's time
-            functions = (landing, miss_function(landing))
+            built = (landing_function, miss_function)
+            functions = tuple(f(problem, step_s, horizon_s, tuple(scale)) for f in built)
             if backend == "c":
                 _BUILT[key] = tuple(codegen.compiled(f, flags=flags) for f in functions)
             else:

@@ -27,9 +27,10 @@ from .tpbvp import plain_map
 #: names of the cycle function's inputs and outputs
 CYCLE_INPUTS = ("Z", "Wp", "Lam", "z_c", "p", "s", "eta_prev", "tilt", "shift", "fault")
 CYCLE_OUTPUTS = ("Z_new", "Wp_new", "Lam_new", "stats", "q_ratio", "time_s")
-#: the cycle's C is large: -O0 compiles it in 13 s (-O3: 91 s) and runs it in 0.3 ms (about 0.1 at -O3), a
-#: small part of a cycle's Python around it; the take-away step of ``codegen`` is built at -O3
-CYCLE_CFLAGS = ("-O0", "-ffp-contract=off")
+#: the cycle's C is large: -O1 compiles it in 5 s once a machine and runs it at about half -O0's time (41
+#: against 76 us a call), the same bits (no contraction, no reordering); the take-away step of ``codegen``
+#: is built at -O3
+CYCLE_CFLAGS = ("-O1", "-ffp-contract=off")
 #: the backends of :func:`cycle`
 BACKENDS = ("auto", "c", "casadi")
 

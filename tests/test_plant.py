@@ -169,3 +169,32 @@ def test_the_command_is_read_at_the_navigated_energy(setup):
     delta = offset.final - shifted.final
     assert abs(delta[0]) < 0.1 and abs(delta[1]) < 1e-3 and abs(np.degrees(delta[2])) < 1e-5
     assert abs(offset.final[0] - as_is.final[0]) > 10.0  # m
+
+
+def test_a_fixed_step_prediction_errs_below_the_estimators_floor(setup):
+    # The guidance's one-cycle predictions fly classical RK4 (FlightOptions.prediction_steps = 8:
+    # steps of 9.4 ms) where the truth flies CVODES at rtol 1e-10. The estimator compares each
+    # cycle's measured speed and flight path with that prediction, with a floor of 1e-4 m/s and
+    # 1e-7 rad for the prediction's own error (EstimatorOptions.floor_std), so the prediction must
+    # err well below it. The hardest arcs: lagged actuators started 2 deg and 0.2 of throttle off
+    # the command, so the alpha rate limit (8 deg/s) lets go inside the arc, a kink RK4 steps
+    # across. Over the reference's states: measured 1.0e-5 m/s and 3.2e-8 rad with 8 steps
+    # (bounds: a fifth and a half of the floor), 3.1e-5 m/s and 1.6e-7 rad with 4.
+    _, nominal, reference = setup
+    command = Schedule.of(reference, lower=nominal.u_lower, upper=nominal.u_upper)
+    lags = Actuators(
+        alpha_time_constant_s=0.3, alpha_rate_limit_rad_s=np.radians(8.0), throttle_time_constant_s=0.15
+    )
+    worst = {m: np.zeros(4) for m in (4, 8)}
+    for k in range(0, len(reference.energy) - 5, 5):
+        x0 = si_from_normalised(nominal.vehicle, reference.state[k])
+        u0 = np.asarray(command(reference.energy[k])) + [np.radians(2.0), -0.2]
+        finals = {}
+        for m in (0, 4, 8):
+            plant = Plant(nominal, actuators=lags, fixed_steps=m)
+            plant.controls = u0.copy()
+            finals[m] = plant.propagate(x0, 0.0, 0.3, command).final
+        for m in (4, 8):
+            worst[m] = np.maximum(worst[m], np.abs(finals[m] - finals[0]))
+    assert worst[8][1] < 2e-5 and worst[8][2] < 5e-8
+    assert worst[8][2] < 0.5 * worst[4][2]  # the error shrinks with the step

@@ -160,6 +160,11 @@ class FlightOptions:
         "cvodes": a command that is data (a Schedule) is flown in compiled code
         (:mod:`ascentguide.model.plant`); "dop853": every command by SciPy's
         DOP853 on a Python right-hand side (the reference it is checked against).
+    prediction_steps : int
+        The model's one-cycle predictions (the estimator's, the gate's, the latency's) fly this
+        many classical Runge-Kutta steps between the arc's samples
+        (:data:`~ascentguide.model.plant.SAMPLE_SPACING_S` apart; 8: steps of 9.4 ms), in
+        compiled code, at a sixth of CVODES' cost; 0: CVODES at ``plant_rtol``, as the truth.
     fallback_after_cycles, recover_after_cycles : int
         Bad cycles in a row after which the safe law flies (0: never; the
         tracking law made the hard cases of ``examples/`` land worse, see
@@ -253,6 +258,7 @@ class FlightOptions:
     stall_time_s: float = 10.0
     plant_rtol: float = RTOL
     plant_integrator: str = "cvodes"
+    prediction_steps: int = 8
     fallback_after_cycles: int = 0
     recover_after_cycles: int = 3
     recovery_after_s: float = 3.0
@@ -277,6 +283,8 @@ class FlightOptions:
             raise ValueError("latency_cycles must be 0 or 1")
         if self.plant_integrator not in ("cvodes", "dop853"):
             raise ValueError(f"plant_integrator must be 'cvodes' or 'dop853', got {self.plant_integrator!r}")
+        if not (isinstance(self.prediction_steps, int) and self.prediction_steps >= 0):
+            raise ValueError(f"prediction_steps must be an integer >= 0, got {self.prediction_steps!r}")
 
 
 @dataclass
@@ -596,7 +604,10 @@ class _Guided:
         #: the model's one-cycle predictions (the estimator's, the latency's), integrated as the plant
         #: is; its dispersion is set before each
         self.predictor = Plant(
-            model, compiled=options.plant_integrator == "cvodes", actuators=options.actuator_model
+            model,
+            compiled=options.plant_integrator == "cvodes",
+            actuators=options.actuator_model,
+            fixed_steps=options.prediction_steps,
         )
         #: the model's belief of the true (alpha, throttle) now, with lagged actuators (None: unknown,
         #: a prediction then starts them at its command, as the plant starts its own)
@@ -845,8 +856,10 @@ class _Guided:
         """The aerodynamic estimator's update over the last cycle, and the air data's density."""
         if self.estimator is not None and self.previous is not None and self.previous[2]:
             before, flown, _, controls = self.previous
-            # Integrated as the plant is: an RK4 prediction's error where the plan's alpha leaves
-            # its bound (1.35e-7 rad in a cycle, above the estimator's floor) was taken for drag.
+            # The prediction's own error must stay below the estimator's floor (1e-7 rad): one
+            # RK4 step of a cycle erred 1.35e-7 rad where the plan's alpha leaves its bound, and
+            # was taken for drag; steps of 9.4 ms (``prediction_steps``) err 3e-8 rad at most
+            # across an alpha rate limit's kink (tests/test_plant.py).
             if self.expected is not None:
                 u = flown(energy_of_si(before[0], before[1]))
                 if controls is not None:  # the lagged controls the model believes were flown

@@ -27,7 +27,7 @@ from scipy.interpolate import make_interp_spline
 
 from ..native import compiler, external
 from .atmosphere import atmosphere_function
-from .dynamics import DISPERSION_NAMES, FastCall, energy_of_si, shear_factor, si_from_normalised
+from .dynamics import DISPERSION_NAMES, FastCall, energy_of_si, rk4_step, shear_factor, si_from_normalised
 from .schedule import Schedule, table_expression
 
 RTOL = 1e-10  # relative tolerance of the plant integrator
@@ -118,16 +118,29 @@ class Plant:
         Vertical turbulence (:mod:`.turbulence`), sampled over each arc
         (:data:`GUST_SPACING_S` apart at most, the not-a-knot cubic spline through them); still air
         when omitted.
+    fixed_steps : int
+        0: a compiled time arc is CVODES' at ``rtol``. Else that many classical Runge-Kutta steps
+        between the arc's samples, in compiled code: for a model's one-cycle prediction, which
+        needs no adaptive step. The energy domain's last piece is CVODES' either way.
     """
 
     def __init__(
-        self, problem, dispersion=None, rtol=RTOL, atol=ATOL, actuators=None, compiled=True, gusts=None
+        self,
+        problem,
+        dispersion=None,
+        rtol=RTOL,
+        atol=ATOL,
+        actuators=None,
+        compiled=True,
+        gusts=None,
+        fixed_steps=0,
     ):
         self.problem = problem
         self.actuators = actuators or Actuators()
         self.controls = None  # the true [alpha rad, throttle], with lagged actuators
         self.dispersion = np.asarray(problem.dispersion if dispersion is None else dispersion, float)
         self.rtol, self.atol = rtol, atol
+        self.fixed_steps = int(fixed_steps)
         self._rhs = problem.dynamics.time_si_fast
         self._density = FastCall(atmosphere_function)
         self.final_energy = problem.ef
@@ -261,7 +274,7 @@ class Plant:
         act = self.actuators
         lagged = not act.ideal
         gust_times, gust = (None, np.zeros(0)) if self.gusts is None else self._gust(x_si, duration_s)
-        key = (schedule.structure, lagged, self.rtol, len(gust))
+        key = (schedule.structure, lagged, self.rtol, len(gust), self.fixed_steps)
         if key not in self._arcs:
             self._arcs[key] = _compiled_arcs(self.problem, *key)
         arcs = self._arcs[key]
@@ -325,7 +338,7 @@ class _Arcs:
     piece holds the last of them, which the caller sets to the gust at that piece's start.
     """
 
-    def __init__(self, problem, structure, lagged, rtol, gust_knots=0):
+    def __init__(self, problem, structure, lagged, rtol, gust_knots=0, fixed_steps=0):
         import casadi as ca
 
         nx = 6 if lagged else 4
@@ -371,7 +384,7 @@ class _Arcs:
         )
         # Expanded to SX: the same operations, so the same bits, at two thirds of a drawn flight's
         # CPU time of the MX graph (whose every node is a call); a time arc's is then compiled.
-        self.nx, self.rtol = nx, rtol
+        self.nx, self.rtol, self.fixed_steps = nx, rtol, fixed_steps
         self._dae = {"time": time_dae.expand(), "energy": energy_dae.expand()}
         self._integrators = {}
 
@@ -408,8 +421,36 @@ class _Arcs:
         except RuntimeError as exc:
             raise RuntimeError(f"plant integration failed: {exc}".splitlines()[0]) from None
 
+    def _fixed_step(self, samples):
+        """``(y0, params) -> the states at the samples``: :attr:`fixed_steps` classical Runge-Kutta
+        steps between samples on the time arc's right-hand side, as generated C where a C compiler
+        is found (CasADi's virtual machine otherwise: the same numbers, slower)."""
+        import casadi as ca
+
+        key = ("fixed", samples)
+        if key not in self._integrators:
+            dae, nx, m = self._dae["time"], self.nx, self.fixed_steps
+            params = ca.SX.sym("params", dae.size1_in(3))
+            state = ca.SX.sym("y_tau", nx + 1)  # the arc's fraction tau is a state: dtau/dtau = 1
+
+            def f(z):
+                return ca.vertcat(dae(t=z[nx], x=z[:nx], p=params)["ode"], 1)
+
+            n = samples * m
+            step = ca.Function("plant_rk4_step", [state, params], [rk4_step(f, state, 1.0 / n)])
+            y0, flat = ca.MX.sym("y0", nx), ca.MX.sym("params", params.numel())
+            flown = step.mapaccum("plant_rk4_steps", n)(ca.vertcat(y0, 0), flat)
+            arc = ca.Function("plant_rk4", [y0, flat], [flown[:nx, list(range(m - 1, n, m))]])
+            self._integrators[key] = FastCall(external(arc, flags=PLANT_CFLAGS) if compiler() else arc)
+        return self._integrators[key]
+
     def time(self, y0, params, budget, samples):
         """The states at the arc's ``samples`` equal steps in time, shape (nx, samples)."""
+        if self.fixed_steps:
+            ys = self._fixed_step(samples).first(y0, params)
+            if not np.all(np.isfinite(ys)):
+                raise RuntimeError("plant integration failed: a fixed-step arc left the finite numbers")
+            return ys
         return self._run(self._integrator("time", budget, samples), y0, params)
 
     def energy(self, y0, params, budget):
@@ -467,12 +508,12 @@ def _gust_rhs(dynamics, x, u, p, t_sym, gust):
     return dynamics.time_si_gust(x, u, p, gust_time), dynamics.time_si_gust(x, u, p, gust[-1])
 
 
-def _compiled_arcs(problem, structure, lagged, rtol, gust_knots):
-    key = (problem.symbolic_key(), structure, lagged, rtol, gust_knots)
+def _compiled_arcs(problem, structure, lagged, rtol, gust_knots, fixed_steps):
+    key = (problem.symbolic_key(), structure, lagged, rtol, gust_knots, fixed_steps)
     if key[0] is None:
-        return _Arcs(problem, structure, lagged, rtol, gust_knots)
+        return _Arcs(problem, *key[1:])
     if key not in _ARCS:
-        _ARCS[key] = _Arcs(problem, structure, lagged, rtol, gust_knots)
+        _ARCS[key] = _Arcs(problem, *key[1:])
     return _ARCS[key]
 
 

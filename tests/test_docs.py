@@ -167,8 +167,8 @@ README_ONLY = {
     "1.8": "test_the_readme_and_the_docs_quote_the_same_table2 (from the README's Table 2)",
     "20.3": "the same",
     "0.14": "the same",
-    "0.065": "test_examples: the README example's printed output",
-    "0.116": "the same",
+    "0.066": "test_examples: the README example's printed output",
+    "0.115": "the same",
 }
 NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?![\w.])")
 

@@ -30,8 +30,8 @@ def test_the_readme_example_flies_a_case_and_prints_its_errors_and_gap(tmp_path)
     fuel, gap = map(
         float, re.fullmatch(r"fuel ([\d.]+) kg, ([+-][\d.]+) % above the hindsight optimum", second).groups()
     )
-    # Table 2's case-1 flight of the default law: 5457.36 kg, +0.116 % against this flight's own
-    # hindsight, 0.065 m (README, 2026-12-24; AMD EPYC, CasADi 3.8.2). Its last bits depend on the
+    # Table 2's case-1 flight of the default law: 5457.31 kg, +0.115 % against this flight's own
+    # hindsight, 0.066 m (README, 2026-12-24; AMD EPYC, CasADi 3.8.2). Its last bits depend on the
     # platform and the law's discrete decisions grow them: the line has read 5457.11 to 5457.75 kg
     # and +0.115 to +0.123 % across machines of the same type, CasADi versions, an Intel Xeon and
     # changes of the loop. The tolerances are about twice that spread.

@@ -161,10 +161,13 @@ class FlightOptions:
         (:mod:`ascentguide.model.plant`); "dop853": every command by SciPy's
         DOP853 on a Python right-hand side (the reference it is checked against).
     prediction_steps : int
-        The model's one-cycle predictions (the estimator's, the gate's, the latency's) fly this
-        many classical Runge-Kutta steps between the arc's samples
-        (:data:`~ascentguide.model.plant.SAMPLE_SPACING_S` apart; 8: steps of 9.4 ms), in
-        compiled code, at a sixth of CVODES' cost; 0: CVODES at ``plant_rtol``, as the truth.
+        0 (the default): the model's one-cycle predictions (the estimator's, the gate's, the
+        latency's) fly CVODES at ``plant_rtol``, as the truth. n > 0: n classical Runge-Kutta
+        steps between the arc's samples (:data:`~ascentguide.model.plant.SAMPLE_SPACING_S`
+        apart), in compiled code, at a sixth of CVODES' cost a prediction (8: 9 % of a drawn
+        flight's CPU). Not the default: with 8 steps, case 1 with air data on a perfect
+        navigation has the thrust estimate 5.2 % off at 10 s (0.948; CVODES 0.971, 16 steps
+        0.976), and the flights' decisions move (``docs/performance.md``).
     fallback_after_cycles, recover_after_cycles : int
         Bad cycles in a row after which the safe law flies (0: never; the
         tracking law made the hard cases of ``examples/`` land worse, see
@@ -258,7 +261,7 @@ class FlightOptions:
     stall_time_s: float = 10.0
     plant_rtol: float = RTOL
     plant_integrator: str = "cvodes"
-    prediction_steps: int = 8
+    prediction_steps: int = 0
     fallback_after_cycles: int = 0
     recover_after_cycles: int = 3
     recovery_after_s: float = 3.0
@@ -856,10 +859,9 @@ class _Guided:
         """The aerodynamic estimator's update over the last cycle, and the air data's density."""
         if self.estimator is not None and self.previous is not None and self.previous[2]:
             before, flown, _, controls = self.previous
-            # The prediction's own error must stay below the estimator's floor (1e-7 rad): one
-            # RK4 step of a cycle erred 1.35e-7 rad where the plan's alpha leaves its bound, and
-            # was taken for drag; steps of 9.4 ms (``prediction_steps``) err 3e-8 rad at most
-            # across an alpha rate limit's kink (tests/test_plant.py).
+            # Integrated as the plant is (``prediction_steps``): the prediction's own error must
+            # stay below the estimator's floor (1e-7 rad); one RK4 step of a cycle erred 1.35e-7
+            # rad where the plan's alpha leaves its bound, and was taken for drag.
             if self.expected is not None:
                 u = flown(energy_of_si(before[0], before[1]))
                 if controls is not None:  # the lagged controls the model believes were flown

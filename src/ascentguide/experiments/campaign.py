@@ -34,7 +34,7 @@ from ..reporting.statistics import (
 )
 from ..scenario import OUTCOMES, PLANT_DISPERSED, REACHED, CaseSpec, PlantSpec, ScenarioError
 from ..version import __version__, platform_fingerprint
-from .flight import fly_case
+from .flight import fly_case, terminal_misses
 from .runner import run_on_dask
 from .sampling import SAMPLERS, draw, navigation_seed
 
@@ -173,13 +173,13 @@ def landing_passes(scenario, landing):
     t = landing.trajectory
     if not landing.success or t is None:
         return False
-    r, target = scenario.requirements, scenario.target
-    errors = (
-        (t.altitude_m[-1] - target.altitude_m, r.dr_f_m),
-        (t.velocity_mps[-1] - target.velocity_mps, r.dv_f_mps),
-        (t.flight_path_deg[-1] - target.flight_path_deg, r.dgamma_f_deg),
-    )
-    return all(abs(error) <= limit for error, limit in errors)
+    target = scenario.target
+    errors = {
+        "dr_f_m": t.altitude_m[-1] - target.altitude_m,
+        "dv_f_mps": t.velocity_mps[-1] - target.velocity_mps,
+        "dgamma_f_deg": t.flight_path_deg[-1] - target.flight_path_deg,
+    }
+    return not terminal_misses(errors, scenario.requirements)
 
 
 def hindsight_run(scenario, run, parameters, nominal, reference):

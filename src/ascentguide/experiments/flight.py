@@ -28,16 +28,23 @@ def outcome(row, requirements, lower=None, upper=None):
     if not row["reached_final_energy"]:
         return "lost", row.get("failure") or "the final energy was not reached"
     r = requirements
-    misses = [
-        f"{key} {row[key]:+.4g} beyond {limit:g}"
-        for key, limit in (("dr_f_m", r.dr_f_m), ("dv_f_mps", r.dv_f_mps), ("dgamma_f_deg", r.dgamma_f_deg))
-        if not abs(row[key]) <= limit
-    ]
+    misses = terminal_misses(row, r)
     if misses:
         return "terminal_miss", "; ".join(misses)
     if not row["q_max_pa"] <= r.q_max_pa:
         return "q_exceeded", f"q_max {row['q_max_pa'] / 1e3:.2f} kPa above {r.q_max_pa / 1e3:.2f}"
     return "pass", ""
+
+
+def terminal_misses(errors, requirements):
+    """Each terminal error of ``errors`` (``dr_f_m``, ``dv_f_mps``, ``dgamma_f_deg``) beyond the
+    ``[requirements]``, as ``"key value beyond limit"``; empty where all are within (NaN is beyond)."""
+    r = requirements
+    return [
+        f"{key} {errors[key]:+.4g} beyond {limit:g}"
+        for key, limit in (("dr_f_m", r.dr_f_m), ("dv_f_mps", r.dv_f_mps), ("dgamma_f_deg", r.dgamma_f_deg))
+        if not abs(errors[key]) <= limit
+    ]
 
 
 def flight_record(truth, flight):

@@ -1,5 +1,7 @@
 """The generated-C guidance step (issue 5): compiled with cc, checked against Python."""
 
+import subprocess
+
 import numpy as np
 import pytest
 
@@ -99,3 +101,21 @@ def test_forced_faults_act_on_either_backend(generated, backend, fault, message)
     assert forced.status.message == message and not forced.status.accepted
     assert np.array_equal(forced.plan.state, before)
     assert law.step(x).status.accepted
+
+
+def test_an_object_is_compiled_afresh_when_a_header_it_includes_changes(tmp_path):
+    # The example's recorded input is a header: objects are cached by their source, and an
+    # earlier input once stayed compiled in (the example printed another input's step).
+    from ascentguide.native import compile_objects
+
+    (tmp_path / "main.c").write_text(
+        '#include <stdio.h>\n#include "data.h"\nint main(void) { printf("%d", V); return 0; }\n'
+    )
+    printed = []
+    for value in (1, 2):
+        (tmp_path / "data.h").write_text(f"#define V {value}\n")
+        objects = compile_objects([tmp_path / "main.c"], codegen.CFLAGS)
+        exe = tmp_path / "main"
+        subprocess.run([codegen.require_compiler(), "-o", str(exe), *objects], check=True)
+        printed.append(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout)
+    assert printed == ["1", "2"]

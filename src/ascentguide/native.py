@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -41,11 +42,12 @@ def compile_objects(sources, flags):
     The shared library and the example program of one generated step link
     the same objects: generated C of the unrolled step takes about a minute
     to compile at -O3. Each object is kept in :data:`CACHE_DIR` by the hash of
-    its source, the flags and the compiler, so it is compiled once a machine.
+    its source, the local headers it includes, the flags and the compiler, so
+    it is compiled once a machine.
     """
     cc, objects = require_compiler(), []
     for source in map(Path, sources):
-        key = text_key(source.read_text() + repr(tuple(flags)) + cc)
+        key = text_key(_with_local_headers(source) + repr(tuple(flags)) + cc)
         target = source.with_suffix(".o")
 
         def build(tmp, source=source):
@@ -56,6 +58,26 @@ def compile_objects(sources, flags):
         shutil.copyfile(cached_file(f"objects/{source.stem}_{key}.o", build), target)
         objects.append(str(target))
     return objects
+
+
+def _with_local_headers(source):
+    """``source``'s text and that of each ``#include "name"`` found beside it, recursively.
+
+    The example's recorded input is a header (``example_data.h``): an object
+    keyed by its own source alone would keep an earlier input compiled in.
+    """
+    texts, pending, seen = [], [Path(source)], set()
+    while pending:
+        path = pending.pop()
+        if path in seen or not path.is_file():
+            continue
+        seen.add(path)
+        texts.append(path.read_text())
+        pending += [path.parent / name for name in _LOCAL_INCLUDE.findall(texts[-1])]
+    return "\n".join(texts)
+
+
+_LOCAL_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.MULTILINE)
 
 
 def compile_shared(source, flags=CFLAGS, extra=()):

@@ -131,14 +131,12 @@ def test_compiled_actuator_lags_agree_with_dop853(setup):
 
 def test_compiled_plant_in_turbulence_agrees_with_dop853(setup):
     # Case 1 open loop in 1 s arcs through vertical gusts of sigma 1.5 m/s (MIL-F-8785C's
-    # severe intensity at 80 000 ft), the same stream for both: the not-a-knot spline through
-    # the gust samples is CasADi's bspline in compiled code and SciPy's make_interp_spline for
-    # DOP853. The final states agree within issue 28's still-air bounds in altitude and speed
-    # (measured: 2.7 mm, 1.3e-5 m/s), and the gusts move the flight by a hundred times that
-    # (measured: 0.92 m). The flight path gets twice the still-air 1e-5 deg: the two splines
-    # are not the same function to the last bit, and at rtol 1e-12 the plants still differ by
-    # 1.1e-5 deg while each agrees with its own 1e-10 flight to 5e-7 deg (an AMD EPYC with
-    # AVX-512; 1.03e-5 deg at 1e-10 there, under 1e-5 on an AVX2 one).
+    # severe intensity at 80 000 ft), the same stream for both, through the same spline of the
+    # gust samples (plant.gust_spline: SciPy's, as polynomials in compiled code). The final
+    # states agree within issue 28's still-air bounds (measured: 2.1 mm, 1.0e-5 m/s, 3.5e-7 deg),
+    # and the gusts move the flight by a hundred times that (measured: 0.92 m). While the
+    # compiled arc held the gust over its last piece, to E_f in the energy domain, the flight
+    # paths differed by 1.0e-5 deg at rtol 1e-10 and 1.1e-5 at 1e-12.
     scenario, nominal, reference = setup
     truth = assemble.problem(scenario, "case1")
     x0 = si_from_normalised(truth.vehicle, truth.x0)
@@ -150,7 +148,7 @@ def test_compiled_plant_in_turbulence_agrees_with_dop853(setup):
         assert arc.reached_final_energy
         ends.append(arc.final)
     d = ends[0] - ends[1]
-    assert abs(d[0]) < 0.1 and abs(d[1]) < 1e-3 and abs(np.degrees(d[2])) < 2e-5
+    assert abs(d[0]) < 0.1 and abs(d[1]) < 1e-3 and abs(np.degrees(d[2])) < 1e-5
     assert abs(ends[0][0] - ends[2][0]) > 0.3  # m: the gusts' effect
 
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.interpolate import make_interp_spline
+from scipy.interpolate import PPoly, make_interp_spline
 
 from ..native import compiler, external
 from .atmosphere import atmosphere_function
@@ -154,10 +154,9 @@ class Plant:
         self._arcs = {}  # the compiled integrators this plant flies, by schedule structure, lags, gusts
 
     def _gust(self, x_si, duration_s):
-        """The gust (m/s) at equal steps over the next ``duration_s``: ``(times from 0, values)``."""
+        """The gust (m/s) at equal steps over the next ``duration_s``, from its start to its end."""
         steps = max(3, int(np.ceil(duration_s / GUST_SPACING_S - 1e-9)))  # a cubic needs 4 values
-        values = self.gusts.samples(duration_s / steps, steps, x_si[0], x_si[1])
-        return np.linspace(0.0, duration_s, steps + 1), values
+        return self.gusts.samples(duration_s / steps, steps, x_si[0], x_si[1])
 
     def energy(self, x_si):
         """Normalised energy of an SI state."""
@@ -229,11 +228,10 @@ class Plant:
         as two more states (from :attr:`controls`)."""
         p = self.dispersion
         if self.gusts is not None:
-            times, values = self._gust(x_si, duration_s)
-            gust = make_interp_spline(times, values, k=3)  # as CasADi's bspline
+            gust = gust_spline(self._gust(x_si, duration_s))  # the compiled path's
 
             def rhs(t, x, u):
-                return self._gust_rhs(x, u, p, float(gust(t - t0_s)))
+                return self._gust_rhs(x, u, p, float(gust((t - t0_s) / duration_s)))
         else:
 
             def rhs(_t, x, u):
@@ -273,8 +271,11 @@ class Plant:
         """:meth:`propagate` for a :class:`Schedule`, in compiled code (see the module's text)."""
         act = self.actuators
         lagged = not act.ideal
-        gust_times, gust = (None, np.zeros(0)) if self.gusts is None else self._gust(x_si, duration_s)
-        key = (schedule.structure, lagged, self.rtol, len(gust), self.fixed_steps)
+        knots, gust = 0, np.zeros(0)
+        if self.gusts is not None:
+            values = self._gust(x_si, duration_s)
+            knots, gust = values.size, np.append(gust_polynomials(values), [0.0, duration_s])
+        key = (schedule.structure, lagged, self.rtol, knots, self.fixed_steps)
         if key not in self._arcs:
             self._arcs[key] = _compiled_arcs(self.problem, *key)
         arcs = self._arcs[key]
@@ -298,9 +299,8 @@ class Plant:
         k = 1 + min(at_end[0] if at_end.size else samples, down[0] if down.size else samples)
         if at_end.size and k == 1 + at_end[0]:  # the last piece in the energy domain, to E_f exactly
             span = self.final_energy - self.energy(ys[:, k - 1])
-            if len(gust):  # the gust over this last piece (< one sample) is held at its start
-                spline = make_interp_spline(gust_times, gust, k=3)
-                base[-1] = float(spline(t[k - 1] - t0_s))
+            if knots:  # the gust over this last piece: the spline on from its start
+                base[-2] = (t[k - 1] - t0_s) / duration_s
             y_f, dt = arcs.energy(ys[:, k - 1], np.append(base, span), budget)
             ys, t, reached = np.column_stack([ys[:, :k], y_f]), np.append(t[:k], t[k - 1] + dt), True
         elif down.size:  # on the ground or broken: located by linear interpolation
@@ -333,9 +333,10 @@ class Plant:
 class _Arcs:
     """The compiled integrators of one schedule structure: ``time`` over an arc, ``energy`` to E_f.
 
-    With ``gust_knots``, the vertical gust over a time arc is the not-a-knot cubic spline (CasADi's
-    ``bspline`` interpolant) through that many equally spaced values; the energy domain's last
-    piece holds the last of them, which the caller sets to the gust at that piece's start.
+    With ``gust_knots``, the vertical gust over a time arc is the not-a-knot cubic spline through that
+    many equally spaced values, given as its pieces' polynomials (:func:`gust_polynomials`), then
+    the arc's fraction where the energy domain's last piece starts (its time is a state there) and
+    the arc's duration.
     """
 
     def __init__(self, problem, structure, lagged, rtol, gust_knots=0, fixed_steps=0):
@@ -350,8 +351,9 @@ class _Arcs:
         p, act = ca.MX.sym("p", len(DISPERSION_NAMES)), ca.MX.sym("actuators", 3)
         u, rates = _lagged(command, y, act) if lagged else (command, ca.MX(0, 1))
         t_sym, s_sym, z, w = ca.MX.sym("t"), ca.MX.sym("s"), ca.MX.sym("z", 0), ca.MX.sym("u", 0)
-        gust = ca.MX.sym("gust", gust_knots)  # m/s, equally spaced over the arc
-        rhs_time, rhs_energy = _gust_rhs(problem.dynamics, x, u, p, t_sym, gust)
+        gust = ca.MX.sym("gust", _gust_size(gust_knots))  # the pieces' coefficients, the last piece's start
+        elapsed = ca.MX.sym("elapsed")  # s, since the energy domain's last piece started
+        rhs_time, rhs_energy = _gust_rhs(problem.dynamics, x, u, p, t_sym, gust, elapsed)
         xs = ca.MX.sym("x", 4)
         gradient = ca.Function("dE_dx", [xs], [ca.gradient(energy_of_si(xs[0], xs[1]), xs)])
         scale = ca.MX.sym("scale")  # the arc's duration, or the energy left to E_f
@@ -366,7 +368,9 @@ class _Arcs:
             pieces.append(flat[at : at + v.numel()])
             at += v.numel()
         time_rhs = ca.Function("rhs", [t_sym, y, *params], [scale * ydot])
-        energy_rhs = ca.Function("rhs_e", [y, *params], [ca.vertcat(scale * ydot_e / edot, scale / edot)])
+        energy_rhs = ca.Function(
+            "rhs_e", [y, elapsed, *params], [ca.vertcat(scale * ydot_e / edot, scale / edot)]
+        )
         ye_sym = ca.MX.sym("ye", nx + 1)  # in the energy domain, time is a state
         time_dae = ca.Function(
             "plant_time",
@@ -378,7 +382,7 @@ class _Arcs:
         energy_dae = ca.Function(
             "plant_energy",
             [s_sym, ye_sym, z, flat, w],
-            [energy_rhs(ye_sym[:nx], *pieces), none, none, none],
+            [energy_rhs(ye_sym[:nx], ye_sym[nx], *pieces), none, none, none],
             ca.dyn_in(),
             ca.dyn_out(),
         )
@@ -494,18 +498,64 @@ def _lagged(command, y, act):
     return u, ca.vertcat(rate_a, rate_t)
 
 
-def _gust_rhs(dynamics, x, u, p, t_sym, gust):
-    """``(dx/dt over a time arc, dx/dt over the energy domain's last piece)``: with ``gust`` knots the
-    not-a-knot spline through them in the arc's fraction ``t_sym``, the last knot held on the last
-    piece; still air without."""
-    import casadi as ca
-
+def _gust_rhs(dynamics, x, u, p, t_sym, gust, elapsed):
+    """``(dx/dt over a time arc, dx/dt over the energy domain's last piece)``: with a gust, its spline
+    (:func:`gust_polynomials`) at the arc's fraction: ``t_sym`` over the arc, the piece's start
+    plus ``elapsed`` over the duration on the last piece; still air without."""
     if not gust.numel():
         rhs = dynamics.time_si(x, u, p)
         return rhs, rhs
-    grid = [np.linspace(0.0, 1.0, gust.numel()).tolist()]
-    gust_time = ca.interpolant("gust", "bspline", grid, 1)(t_sym, gust)  # t: the arc's fraction
-    return dynamics.time_si_gust(x, u, p, gust_time), dynamics.time_si_gust(x, u, p, gust[-1])
+    coefficients, start, duration = gust[:-2], gust[-2], gust[-1]
+    on_last_piece = _spline_expression(start + elapsed / duration, coefficients)
+    return (
+        dynamics.time_si_gust(x, u, p, _spline_expression(t_sym, coefficients)),
+        dynamics.time_si_gust(x, u, p, on_last_piece),
+    )
+
+
+def _spline_expression(fraction, coefficients):
+    """The spline of :func:`gust_polynomials` at ``fraction``: Horner in its piece's own variable."""
+    import casadi as ca
+
+    breaks = _gust_breaks(coefficients.numel() // 4 + 3)
+    value = None
+    for i in reversed(range(len(breaks) - 1)):
+        c, s = coefficients[4 * i : 4 * i + 4], fraction - breaks[i]
+        piece = ((c[0] * s + c[1]) * s + c[2]) * s + c[3]
+        value = piece if value is None else ca.if_else(fraction < breaks[i + 1], piece, value)
+    return value
+
+
+def _gust_size(knots):
+    """The gust parameters of an arc through ``knots`` values: four coefficients a piece, the last
+    piece's start and the arc's duration."""
+    return 0 if not knots else 4 * (knots - 3) + 2
+
+
+def _gust_breaks(knots):
+    """The pieces' bounds (arc fractions) of the not-a-knot cubic through ``knots`` equal steps."""
+    grid = np.linspace(0.0, 1.0, knots)
+    return np.concatenate([[0.0], grid[2:-2], [1.0]])
+
+
+def gust_spline(values):
+    """The not-a-knot cubic spline through ``values`` at equal steps of an arc's fraction (0 to 1):
+    the gust between its samples, on both of the plant's paths (SciPy's ``make_interp_spline``)."""
+    return make_interp_spline(np.linspace(0.0, 1.0, len(values)), values, k=3)
+
+
+def gust_polynomials(values):
+    """:func:`gust_spline` as each piece's coefficients (highest power first, in the piece's own
+    variable: the arc's fraction less the piece's start), flat: the compiled arc's gust.
+
+    CasADi's parametric ``bspline`` interpolant, which this replaces, fitted the spline afresh at
+    every right-hand side (a least-squares solve), and was another spline than SciPy's.
+    """
+    values = np.asarray(values, float)
+    spline = PPoly.from_spline(gust_spline(values))
+    breaks = _gust_breaks(values.size)
+    starts = np.searchsorted(spline.x, breaks[:-1], side="right") - 1  # the pieces of nonzero length
+    return spline.c[:, starts].ravel(order="F")
 
 
 def _compiled_arcs(problem, structure, lagged, rtol, gust_knots, fixed_steps):

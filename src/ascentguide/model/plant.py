@@ -549,7 +549,7 @@ def gust_polynomials(values):
     variable: the arc's fraction less the piece's start), flat: the compiled arc's gust.
 
     CasADi's parametric ``bspline`` interpolant, which this replaces, fitted the spline afresh at
-    every right-hand side (a least-squares solve), and was another spline than SciPy's.
+    every right-hand side (a least-squares solve).
     """
     values = np.asarray(values, float)
     spline = PPoly.from_spline(gust_spline(values))

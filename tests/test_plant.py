@@ -8,6 +8,7 @@ import pytest
 from ascentguide import assemble
 from ascentguide.guidance.base import bounded
 from ascentguide.model.dynamics import DISPERSION_NAMES, NOMINAL_DISPERSION, si_from_normalised
+from ascentguide.model import plant
 from ascentguide.model.plant import Actuators, Plant
 from ascentguide.model.schedule import Schedule
 from ascentguide.model.turbulence import Turbulence
@@ -150,6 +151,20 @@ def test_compiled_plant_in_turbulence_agrees_with_dop853(setup):
     d = ends[0] - ends[1]
     assert abs(d[0]) < 0.1 and abs(d[1]) < 1e-3 and abs(np.degrees(d[2])) < 1e-5
     assert abs(ends[0][0] - ends[2][0]) > 0.3  # m: the gusts' effect
+
+
+@pytest.mark.parametrize("knots", [4, 5, 7, 12])
+def test_gust_polynomials_are_scipys_spline(knots):
+    # The compiled arc's gust coefficients (one fixed matrix a sample count) evaluated piece by
+    # piece equal SciPy's not-a-knot spline through the same samples (make_interp_spline's
+    # BSpline, evaluated by SciPy) to 1e-13 of the samples' size: a rounding, not a model, change.
+    values = np.random.default_rng(knots).normal(size=knots)
+    coefficients = plant.gust_polynomials(values).reshape(-1, 4)
+    breaks = plant.gust_breaks(knots)
+    fractions = np.linspace(0.0, 1.0, 97)
+    piece = np.clip(np.searchsorted(breaks, fractions, side="right") - 1, 0, len(coefficients) - 1)
+    mine = np.array([np.polyval(coefficients[i], f - breaks[i]) for i, f in zip(piece, fractions)])
+    assert np.max(np.abs(mine - plant.gust_spline(values)(fractions))) < 1e-13 * np.max(np.abs(values))
 
 
 def test_the_command_is_read_at_the_navigated_energy(setup):

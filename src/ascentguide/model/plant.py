@@ -19,6 +19,7 @@ event location.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -517,7 +518,7 @@ def _spline_expression(fraction, coefficients):
     """The spline of :func:`gust_polynomials` at ``fraction``: Horner in its piece's own variable."""
     import casadi as ca
 
-    breaks = _gust_breaks(coefficients.numel() // 4 + 3)
+    breaks = gust_breaks(coefficients.numel() // 4 + 3)
     value = None
     for i in reversed(range(len(breaks) - 1)):
         c, s = coefficients[4 * i : 4 * i + 4], fraction - breaks[i]
@@ -532,7 +533,7 @@ def _gust_size(knots):
     return 0 if not knots else 4 * (knots - 3) + 2
 
 
-def _gust_breaks(knots):
+def gust_breaks(knots):
     """The pieces' bounds (arc fractions) of the not-a-knot cubic through ``knots`` equal steps."""
     grid = np.linspace(0.0, 1.0, knots)
     return np.concatenate([[0.0], grid[2:-2], [1.0]])
@@ -548,14 +549,27 @@ def gust_polynomials(values):
     """:func:`gust_spline` as each piece's coefficients (highest power first, in the piece's own
     variable: the arc's fraction less the piece's start), flat: the compiled arc's gust.
 
-    CasADi's parametric ``bspline`` interpolant, which this replaces, fitted the spline afresh at
-    every right-hand side (a least-squares solve).
+    The map from the values to the coefficients is linear and fixed by their count: one matrix a
+    count (:func:`_gust_map`, SciPy's fit of each unit vector), a product a call. SciPy's fit
+    itself took 147 us a call, about a tenth of a turbulent flight.
     """
     values = np.asarray(values, float)
-    spline = PPoly.from_spline(gust_spline(values))
-    breaks = _gust_breaks(values.size)
-    starts = np.searchsorted(spline.x, breaks[:-1], side="right") - 1  # the pieces of nonzero length
-    return spline.c[:, starts].ravel(order="F")
+    return _gust_map(values.size) @ values
+
+
+@functools.cache
+def _gust_map(knots):
+    """The matrix taking ``knots`` gust values to :func:`gust_polynomials`' coefficients: its
+    columns are SciPy's spline through each unit vector, as pieces' polynomials."""
+    breaks = gust_breaks(knots)
+    columns = []
+    for unit in np.eye(knots):
+        spline = PPoly.from_spline(gust_spline(unit))
+        starts = np.searchsorted(spline.x, breaks[:-1], side="right") - 1  # the pieces of nonzero length
+        columns.append(spline.c[:, starts].ravel(order="F"))
+    matrix = np.column_stack(columns)
+    matrix.flags.writeable = False
+    return matrix
 
 
 def _compiled_arcs(problem, structure, lagged, rtol, gust_knots, fixed_steps):

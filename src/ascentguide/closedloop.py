@@ -156,13 +156,15 @@ class FlightOptions:
         Give up if the true energy has not risen for this long.
     plant_rtol : float
         Relative tolerance of the truth plant's integrator.
-    plant_integrator : {"cvodes", "dop853"}
-        "cvodes": a command that is data (a Schedule) is flown in compiled code
-        (:mod:`ascentguide.model.plant`); "dop853": every command by SciPy's
-        DOP853 on a Python right-hand side (the reference it is checked against).
+    plant_integrator : {"erk", "cvodes", "dop853"}
+        "erk" (the default) and "cvodes": a command that is data (a Schedule) is flown in
+        compiled code (:mod:`ascentguide.model.plant`), by CasADi's Dormand-Prince pair, the
+        whole arc one call of generated C, or by SUNDIALS' CVODES; "dop853": every command by
+        SciPy's DOP853 on a Python right-hand side (the reference they are checked against).
+        The model's one-cycle predictions use the same integrator.
     prediction_steps : int
         0 (the default): the model's one-cycle predictions (the estimator's, the gate's, the
-        latency's) fly CVODES at ``plant_rtol``, as the truth. n > 0: n classical Runge-Kutta
+        latency's) fly the plant's integrator at ``plant_rtol``, as the truth. n > 0: n classical Runge-Kutta
         steps between the arc's samples (:data:`~ascentguide.model.plant.SAMPLE_SPACING_S`
         apart), in compiled code, at a sixth of CVODES' cost a prediction (8: 9 % of a drawn
         flight's CPU). Not the default: with 8 steps, case 1 with air data on a perfect
@@ -260,7 +262,7 @@ class FlightOptions:
     max_time_s: float = 600.0
     stall_time_s: float = 10.0
     plant_rtol: float = RTOL
-    plant_integrator: str = "cvodes"
+    plant_integrator: str = "erk"
     prediction_steps: int = 0
     fallback_after_cycles: int = 0
     recover_after_cycles: int = 3
@@ -284,8 +286,10 @@ class FlightOptions:
     def __post_init__(self):
         if self.latency_cycles not in (0, 1):
             raise ValueError("latency_cycles must be 0 or 1")
-        if self.plant_integrator not in ("cvodes", "dop853"):
-            raise ValueError(f"plant_integrator must be 'cvodes' or 'dop853', got {self.plant_integrator!r}")
+        if self.plant_integrator not in ("erk", "cvodes", "dop853"):
+            raise ValueError(
+                f"plant_integrator must be 'erk', 'cvodes' or 'dop853', got {self.plant_integrator!r}"
+            )
         if not (isinstance(self.prediction_steps, int) and self.prediction_steps >= 0):
             raise ValueError(f"prediction_steps must be an integer >= 0, got {self.prediction_steps!r}")
 
@@ -425,8 +429,14 @@ def _truth_plant(truth, options, navigation, actuators, turbulence):
     gusts = None
     if turbulence is not None:
         gusts = turbulence.stream(np.random.SeedSequence(navigation.seed, spawn_key=(GUST_STREAM,)))
-    compiled = options.plant_integrator == "cvodes"
-    return Plant(truth, rtol=options.plant_rtol, actuators=actuators, compiled=compiled, gusts=gusts)
+    return Plant(truth, rtol=options.plant_rtol, actuators=actuators, gusts=gusts, **_integration(options))
+
+
+def _integration(options):
+    """The :class:`Plant` arguments of ``options.plant_integrator``."""
+    if options.plant_integrator == "dop853":
+        return {"compiled": False}
+    return {"compiled": True, "integrator": options.plant_integrator}
 
 
 class _Flying:
@@ -608,7 +618,7 @@ class _Guided:
         #: is; its dispersion is set before each
         self.predictor = Plant(
             model,
-            compiled=options.plant_integrator == "cvodes",
+            **_integration(options),
             actuators=options.actuator_model,
             fixed_steps=options.prediction_steps,
         )
@@ -1105,7 +1115,7 @@ class _Gate:
         variance = self._variance.copy()
         variance[2] += (self._acceleration_dt / max(float(expected[1]), 1.0)) ** 2
         if len(self._recent) == self._recent.maxlen:
-            self.spread = 1.4826 * np.median(self._recent, axis=0)
+            self.spread = 1.4826 * _median(self._recent)
             variance = np.maximum(variance, self.spread**2)
         d2 = float(np.sum(innovation**2 / variance))
         self.forced = not d2 <= self._limit and self.rejected >= self._reset
@@ -1114,6 +1124,13 @@ class _Gate:
             return ""
         self.rejected += 1
         return f"navigation innovation {np.sqrt(d2):.1f} sigma from the model's prediction"
+
+
+def _median(rows):
+    """``np.median(rows, axis=0)``, to the bit, by a sort: a twentieth of its cost on a few rows."""
+    ordered = np.sort(np.array(rows), axis=0)
+    half = len(ordered) // 2
+    return ordered[half] if len(ordered) % 2 else 0.5 * (ordered[half - 1] + ordered[half])
 
 
 #: the cycles over which the navigation gate measures the innovations' spread

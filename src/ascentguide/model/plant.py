@@ -6,10 +6,11 @@ optimiser (:class:`ascentguide.dynamics.Dynamics`), with its own dispersion
 vector.
 
 A command given as data (a :class:`~.schedule.Schedule`) is flown in
-compiled code: SUNDIALS' CVODES (Adams, rtol 1e-10) through CasADi, on a
-CasADi right-hand side with the schedule's numbers as parameters (generated C
-where a C compiler is found, a library per schedule structure, cached on disk);
-the arc's samples are equal steps in time (:data:`SAMPLE_SPACING_S` at most), and the
+compiled code: CasADi's ``erk`` integrator (the Dormand-Prince pair of order 5(4), adaptive,
+rtol 1e-10), the whole arc generated as C with its right-hand side where a C compiler is found
+(a library per schedule structure, cached on disk), the schedule's numbers as parameters; or,
+with ``integrator="cvodes"``, SUNDIALS' CVODES (Adams) through CasADi on the same right-hand side.
+The arc's samples are equal steps in time (:data:`SAMPLE_SPACING_S` at most), and the
 last piece before E_f is integrated in the energy domain (eq. 7 divided by
 dE/dt), so that the flight ends exactly at E_f. A ground or structural-q
 stop is located between samples by linear interpolation. Any other
@@ -119,8 +120,12 @@ class Plant:
         Vertical turbulence (:mod:`.turbulence`), sampled over each arc
         (:data:`GUST_SPACING_S` apart at most, the not-a-knot cubic spline through them); still air
         when omitted.
+    integrator : {"erk", "cvodes"}
+        The compiled arcs' integrator. "erk": the arc in one call of generated C (no call back per
+        right-hand side: CasADi's CVODES interface times each of those with the process's
+        processor clock, a system call); "cvodes": SUNDIALS' Adams method.
     fixed_steps : int
-        0: a compiled time arc is CVODES' at ``rtol``. Else that many classical Runge-Kutta steps
+        0: a compiled time arc is the integrator's at ``rtol``. Else that many classical Runge-Kutta steps
         between the arc's samples, in compiled code: for a model's one-cycle prediction, which
         needs no adaptive step. The energy domain's last piece is CVODES' either way.
     """
@@ -135,6 +140,7 @@ class Plant:
         compiled=True,
         gusts=None,
         fixed_steps=0,
+        integrator="erk",
     ):
         self.problem = problem
         self.actuators = actuators or Actuators()
@@ -142,6 +148,9 @@ class Plant:
         self.dispersion = np.asarray(problem.dispersion if dispersion is None else dispersion, float)
         self.rtol, self.atol = rtol, atol
         self.fixed_steps = int(fixed_steps)
+        if integrator not in ("erk", "cvodes"):
+            raise ValueError(f"integrator must be 'erk' or 'cvodes', got {integrator!r}")
+        self.integrator = integrator
         self._rhs = problem.dynamics.time_si_fast
         self._density = FastCall(atmosphere_function)
         self.final_energy = problem.ef
@@ -276,7 +285,7 @@ class Plant:
         if self.gusts is not None:
             values = self._gust(x_si, duration_s)
             knots, gust = values.size, np.append(gust_polynomials(values), [0.0, duration_s])
-        key = (schedule.structure, lagged, self.rtol, knots, self.fixed_steps)
+        key = (schedule.structure, lagged, self.rtol, knots, self.fixed_steps, self.integrator)
         if key not in self._arcs:
             self._arcs[key] = _compiled_arcs(self.problem, *key)
         arcs = self._arcs[key]
@@ -340,7 +349,7 @@ class _Arcs:
     the arc's duration.
     """
 
-    def __init__(self, problem, structure, lagged, rtol, gust_knots=0, fixed_steps=0):
+    def __init__(self, problem, structure, lagged, rtol, gust_knots=0, fixed_steps=0, method="erk"):
         import casadi as ca
 
         nx = 6 if lagged else 4
@@ -389,7 +398,7 @@ class _Arcs:
         )
         # Expanded to SX: the same operations, so the same bits, at two thirds of a drawn flight's
         # CPU time of the MX graph (whose every node is a call); a time arc's is then compiled.
-        self.nx, self.rtol, self.fixed_steps = nx, rtol, fixed_steps
+        self.nx, self.rtol, self.fixed_steps, self.method = nx, rtol, fixed_steps, method
         self._dae = {"time": time_dae.expand(), "energy": energy_dae.expand()}
         self._integrators = {}
 
@@ -402,18 +411,24 @@ class _Arcs:
             options = {
                 "reltol": self.rtol,
                 "abstol": 1e-11,  # m, m/s, rad, kg: the flight path's scale; rtol rules the others
-                "linear_multistep_method": "adams",
-                "nonlinear_solver_iteration": "functional",
-                "max_num_steps": int(budget),
             }
-            rhs = self._right_hand_side(kind)
-            function = ca.integrator(f"plant_{kind}", "cvodes", rhs, 0.0, grid, options)
+            if self.method == "erk":
+                # the budget is right-hand sides; a step takes six, and it counts steps a sample
+                options["max_num_steps"] = max(1, int(budget) // (6 * samples))
+                function = ca.integrator(f"plant_{kind}_erk", "erk", self._dae[kind], 0.0, grid, options)
+                if kind == "time" and compiler() is not None:  # the same bits as CasADi's machine
+                    function = external(function, flags=PLANT_CFLAGS)
+            else:
+                options.update(linear_multistep_method="adams", nonlinear_solver_iteration="functional")
+                options["max_num_steps"] = int(budget)
+                rhs = self._right_hand_side(kind)
+                function = ca.integrator(f"plant_{kind}", "cvodes", rhs, 0.0, grid, options)
             self._integrators[key] = FastCall(function)
         return self._integrators[key]
 
     def _right_hand_side(self, kind):
-        """The DAE of ``kind``: a time arc's as generated C where a C compiler is found (built once a
-        machine, with the Jacobian CVODES' set-up asks for), the same bits at half the time of
+        """CVODES' DAE of ``kind``: a time arc's as generated C where a C compiler is found (built once
+        a machine, with the Jacobian CVODES' set-up asks for), the same bits at half the time of
         CasADi's virtual machine; the energy domain's last piece, once a flight, in the machine."""
         if kind == "time" and compiler() is not None:
             return external(self._dae[kind], jacobian=True, flags=PLANT_CFLAGS)
@@ -572,8 +587,8 @@ def _gust_map(knots):
     return matrix
 
 
-def _compiled_arcs(problem, structure, lagged, rtol, gust_knots, fixed_steps):
-    key = (problem.symbolic_key(), structure, lagged, rtol, gust_knots, fixed_steps)
+def _compiled_arcs(problem, structure, lagged, rtol, gust_knots, fixed_steps, method):
+    key = (problem.symbolic_key(), structure, lagged, rtol, gust_knots, fixed_steps, method)
     if key[0] is None:
         return _Arcs(problem, *key[1:])
     if key not in _ARCS:

@@ -1,4 +1,5 @@
-"""The compiled truth plant (CVODES on generated C) against SciPy's DOP853 on the same right-hand side."""
+"""The compiled truth plant (CasADi's erk as generated C, or CVODES) against SciPy's DOP853 on the same
+right-hand side."""
 
 import dataclasses
 
@@ -7,8 +8,8 @@ import pytest
 
 from ascentguide import assemble
 from ascentguide.guidance.base import bounded
-from ascentguide.model.dynamics import DISPERSION_NAMES, NOMINAL_DISPERSION, si_from_normalised
 from ascentguide.model import plant
+from ascentguide.model.dynamics import DISPERSION_NAMES, NOMINAL_DISPERSION, si_from_normalised
 from ascentguide.model.plant import Actuators, Plant
 from ascentguide.model.schedule import Schedule
 from ascentguide.model.turbulence import Turbulence
@@ -36,16 +37,21 @@ def _fly(plant, x, command, arc_s=0.3):
     raise AssertionError("E_f not reached")
 
 
-@pytest.mark.parametrize("case", ["case1", "case2", "case3", "case4", "case5"])
-def test_compiled_plant_lands_where_dop853_does(setup, case):
+@pytest.mark.parametrize(
+    "case, integrator",
+    [*((case, "erk") for case in ("case1", "case2", "case3", "case4", "case5")), ("case1", "cvodes")],
+)
+def test_compiled_plant_lands_where_dop853_does(setup, case, integrator):
     # Table 2's cases flown open loop on the off-line reference's schedule, in 0.3 s arcs,
-    # both at rtol 1e-10: the final states at E_f agree within 0.1 m, 1e-3 m/s and 1e-5 deg
-    # (issue 28's bounds; measured on case 1: 1.7 mm, 8e-6 m/s, 2.9e-6 deg).
+    # all at rtol 1e-10: the final states at E_f agree within 0.1 m, 1e-3 m/s and 1e-5 deg
+    # (issue 28's bounds). Measured, erk: case 1 4.5 mm, 2.2e-5 m/s, 1.3e-6 deg, the largest
+    # case 2's 11.5 mm, 5.5e-5 m/s, 5.3e-6 deg (DOP853 itself moves 7 mm and 4.0e-6 deg there
+    # from rtol 1e-10 to 1e-12); CVODES: case 1 1.6 mm, 7.5e-6 m/s, 3.9e-8 deg.
     scenario, nominal, reference = setup
     truth = assemble.problem(scenario, case)
     x0 = si_from_normalised(truth.vehicle, truth.x0)
     schedule = Schedule.of(reference, lower=nominal.u_lower, upper=nominal.u_upper)
-    compiled, t_c = _fly(Plant(truth), x0, schedule)
+    compiled, t_c = _fly(Plant(truth, integrator=integrator), x0, schedule)
     scipy, t_s = _fly(Plant(truth, compiled=False), x0, schedule)
     assert compiled.reached_final_energy and scipy.reached_final_energy
     d = compiled.final - scipy.final
@@ -53,6 +59,34 @@ def test_compiled_plant_lands_where_dop853_does(setup, case):
     assert abs(t_c - t_s) < 1e-3  # s
     e = [Plant(truth).energy(x) for x in (compiled.final, scipy.final)]
     assert e[0] == pytest.approx(truth.ef, abs=1e-12) and e[1] == pytest.approx(truth.ef, abs=1e-12)
+
+
+def test_a_compiled_erk_arc_is_casadis_own_to_the_bit(setup, monkeypatch):
+    # The time arc's erk integrator as generated C (the plant's) against the same integrator
+    # evaluated by CasADi, on a lagged, gusty arc of case 1: equal to the bit (measured: equal),
+    # so a machine without a C compiler flies the same flights.
+    import casadi as ca
+
+    scenario, nominal, reference = setup
+    truth = assemble.problem(scenario, "case1")
+    x0 = si_from_normalised(truth.vehicle, truth.x0)
+    schedule = Schedule.of(reference, lower=nominal.u_lower, upper=nominal.u_upper)
+    lags = Actuators(alpha_time_constant_s=0.3, alpha_rate_limit_rad_s=0.1, throttle_time_constant_s=0.2)
+    flown = Plant(truth, actuators=lags, gusts=Turbulence(sigma_w_mps=1.5).stream(3))
+    seen = []
+    original = plant._Arcs.time
+
+    def record(arcs, y0, params, budget, samples):
+        seen.append((arcs, np.array(y0), np.array(params), budget, samples))
+        return original(arcs, y0, params, budget, samples)
+
+    monkeypatch.setattr(plant._Arcs, "time", record)
+    flown.propagate(x0, 0.0, 0.3, schedule)
+    arcs, y0, params, budget, samples = seen[0]
+    grid = np.linspace(0.0, 1.0, samples + 1)[1:]
+    options = {"reltol": arcs.rtol, "abstol": 1e-11, "max_num_steps": max(1, int(budget) // (6 * samples))}
+    own = ca.integrator("own", "erk", arcs._dae["time"], 0.0, grid, options)
+    assert np.array_equal(np.asarray(own(x0=y0, p=params)["xf"]), arcs.time(y0, params, budget, samples))
 
 
 def test_schedules_are_the_functions_they_replace_to_the_bit(setup):

@@ -166,9 +166,9 @@ class FlightOptions:
         0 (the default): the model's one-cycle predictions (the estimator's, the gate's, the
         latency's) fly the plant's integrator at ``plant_rtol``, as the truth. n > 0: n classical Runge-Kutta
         steps between the arc's samples (:data:`~ascentguide.model.plant.SAMPLE_SPACING_S`
-        apart), in compiled code, at a sixth of CVODES' cost a prediction (8: 9 % of a drawn
+        apart), in compiled code (with CVODES for the plant, 8 steps saved 9 % of a drawn
         flight's CPU). Not the default: with 8 steps, case 1 with air data on a perfect
-        navigation has the thrust estimate 5.2 % off at 10 s (0.948; CVODES 0.971, 16 steps
+        navigation had the thrust estimate 5.2 % off at 10 s (0.948; CVODES 0.971, 16 steps
         0.976), and the flights' decisions move (``docs/performance.md``).
     fallback_after_cycles, recover_after_cycles : int
         Bad cycles in a row after which the safe law flies (0: never; the

@@ -114,7 +114,7 @@ class Plant:
         Ideal by default. With lags, the true controls are states of the
         plant (:attr:`controls`), started at the first command.
     compiled : bool
-        Fly a :class:`~.schedule.Schedule` in compiled code (CVODES); False:
+        Fly a :class:`~.schedule.Schedule` in compiled code (``integrator``); False:
         every command by DOP853 on a Python right-hand side.
     gusts : GustStream, optional
         Vertical turbulence (:mod:`.turbulence`), sampled over each arc
@@ -127,7 +127,7 @@ class Plant:
     fixed_steps : int
         0: a compiled time arc is the integrator's at ``rtol``. Else that many classical Runge-Kutta steps
         between the arc's samples, in compiled code: for a model's one-cycle prediction, which
-        needs no adaptive step. The energy domain's last piece is CVODES' either way.
+        needs no adaptive step. The energy domain's last piece is ``integrator``'s either way.
     """
 
     def __init__(
@@ -435,7 +435,7 @@ class _Arcs:
         return self._dae[kind]
 
     def _run(self, integrator, y0, params):
-        """The integrator's states at its grid; CVODES' failure as a one-line RuntimeError."""
+        """The integrator's states at its grid; its failure as a one-line RuntimeError."""
         try:
             return integrator.first(y0, [], params, [], [], [], [])
         except RuntimeError as exc:

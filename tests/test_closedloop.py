@@ -68,9 +68,10 @@ def test_tracking_reaches_the_target_on_a_nominal_flight(setup):
     scenario, nominal, reference = setup
     flight = fly(nominal, nominal, TrackingGuidance(nominal, reference), _initial(reference))
     err = flight.terminal_errors(nominal)
-    # Measured -0.04 m, 2e-4 m/s, -0.0016 deg (no dispersion: only the last 3 s frozen and
+    # Measured -0.10 m, 5e-4 m/s, -0.0014 deg (no dispersion: only the last 3 s frozen and
     # the reference's interpolation error remain; on the 40-interval reference 2.2 m,
-    # -0.008 deg), and 0.008 % more fuel than the reference (5212.43 kg).
+    # -0.008 deg), and 0.010 % more fuel than the reference (5212.43 kg; the CVODES plant's
+    # flight: -0.04 m and 0.008 %).
     assert flight.reached_final_energy
     assert abs(err["dr_f_m"]) < 1.0
     assert abs(err["dv_f_mps"]) < 0.005
@@ -230,9 +231,9 @@ def test_a_prediction_that_gives_up_is_a_cycle_without_it(setup, monkeypatch):
 def test_anchored_nominal_flight_keeps_most_of_the_offline_optimum(setup):
     # A nominal flight (perfect model, no dispersion) against the reference it starts
     # from (the optimum on 120 intervals, 5212.43 kg): the paper's problem gives away
-    # 0.109 % (alpha's smoothed bound and the N = 10 mesh), the anchored default 0.012 %
-    # (measured; the LQR tracker 0.008 %; on the 40-interval reference it was 0.037 %).
-    # Both land within 0.2 m.
+    # 0.115 % (alpha's smoothed bound and the N = 10 mesh), the anchored default 0.013 %
+    # (measured on the erk plant, 0.109 and 0.012 % on CVODES'; the LQR tracker 0.010 %; on the
+    # 40-interval reference it was 0.037 %). Both land within 0.2 m (measured 0.066 and 0.065 m).
     scenario, nominal, reference = setup
     loss = {}
     for anchored in (False, True):
@@ -240,7 +241,7 @@ def test_anchored_nominal_flight_keeps_most_of_the_offline_optimum(setup):
         law = CorrectionGuidance(nominal, reference, options)
         flight = fly(nominal, nominal, law, _initial(reference), assemble.flight_options(scenario))
         assert flight.reached_final_energy
-        assert abs(flight.terminal_errors(nominal)["dr_f_m"]) < 2.0  # measured 0.004 and 0.10 m
+        assert abs(flight.terminal_errors(nominal)["dr_f_m"]) < 2.0
         loss[anchored] = flight.fuel_kg / reference.fuel_kg - 1
     assert loss[True] < 0.0002 and loss[False] > 0.0009
 

@@ -165,10 +165,10 @@ def test_the_readme_and_the_docs_quote_the_same_table2():
 #: numbers the README quotes that no page of docs/ states, each with the test that checks it
 README_ONLY = {
     "1.8": "test_the_readme_and_the_docs_quote_the_same_table2 (from the README's Table 2)",
-    "20.3": "the same",
+    "20.2": "the same",
     "0.14": "the same",
-    "0.066": "test_examples: the README example's printed output",
-    "0.115": "the same",
+    "0.036": "test_examples: the README example's printed output",
+    "0.111": "the same",
 }
 NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?![\w.])")
 

@@ -30,11 +30,12 @@ def test_the_readme_example_flies_a_case_and_prints_its_errors_and_gap(tmp_path)
     fuel, gap = map(
         float, re.fullmatch(r"fuel ([\d.]+) kg, ([+-][\d.]+) % above the hindsight optimum", second).groups()
     )
-    # Table 2's case-1 flight of the default law: 5457.31 kg, +0.115 % against this flight's own
-    # hindsight, 0.066 m (README, 2026-12-24; AMD EPYC, CasADi 3.8.2). Its last bits depend on the
-    # platform and the law's discrete decisions grow them: the line has read 5457.11 to 5457.75 kg
-    # and +0.115 to +0.123 % across machines of the same type, CasADi versions, an Intel Xeon and
-    # changes of the loop. The tolerances are about twice that spread.
+    # Table 2's case-1 flight of the default law: 5457.08 kg, +0.111 % against this flight's own
+    # hindsight, 0.036 m (README, 2026-12-24; AMD EPYC, CasADi 3.8.2, the erk plant). Its last bits
+    # depend on the platform and the law's discrete decisions grow them: the line has read 5457.08
+    # to 5457.75 kg and +0.111 to +0.123 % across machines of the same type, CasADi versions, an
+    # Intel Xeon, the plant's integrator and changes of the loop. The tolerances are about twice
+    # that spread.
     assert outcome == "pass" and abs(errors["dr_f_m"]) < 0.1
     assert abs(errors["dv_f_mps"]) < 1e-3 and abs(errors["dgamma_f_deg"]) < 1e-3
     assert fuel == pytest.approx(5457.5, abs=0.5) and gap == pytest.approx(0.119, abs=0.01)

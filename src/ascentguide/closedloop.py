@@ -343,7 +343,7 @@ def energy_rate(problem, x_si, command, dispersion=None):
     """dE/dt (normalised energy per second) of the guidance model at ``x_si`` (eq. 9)."""
     p = problem.dispersion if dispersion is None else dispersion
     x = normalised_from_si(problem.vehicle, np.asarray(x_si, float))
-    return float(problem.dynamics.outputs_fast.outputs(x, command(energy(x)), p)[2][0, 0]) / TIME_UNIT_S
+    return problem.dynamics.outputs_fast.scalar(2, x, command(energy(x)), p) / TIME_UNIT_S
 
 
 def _degraded(health, eta_watch, options):

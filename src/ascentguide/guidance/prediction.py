@@ -124,11 +124,12 @@ class LandingPredictor:
         signature = problem.signature()
         key = (signature, step_s, horizon_s, tuple(scale), backend)
         if signature is None or key not in _BUILT:
-            flags = ("-O1", "-ffp-contract=off")  # compiles in a third of -O3's time
+            # -O3 (codegen.CFLAGS): the same bits as -O1 (no contraction, no reordering), a call
+            # 390 against 481 us, for 1.5 s more of a build once a machine
             built = (landing_function, miss_function)
             functions = tuple(f(problem, step_s, horizon_s, tuple(scale)) for f in built)
             if backend == "c":
-                _BUILT[key] = tuple(codegen.compiled(f, flags=flags) for f in functions)
+                _BUILT[key] = tuple(codegen.compiled(f) for f in functions)
             else:
                 _BUILT[key] = tuple(FastCall(f) for f in functions)
         self._function, self._miss = _BUILT[key]

@@ -249,6 +249,10 @@ class FastCall:
         state = self._evaluate(args)
         return [r.reshape(shape, order="F").copy() for r, shape in zip(state[1], state[4])]
 
+    def scalar(self, index, *args):
+        """Output ``index``'s first entry, as a float: one figure without copying the others."""
+        return float(self._evaluate(args)[1][index][0])
+
     def first(self, *args):
         """The first output alone, shaped as CasADi's: :meth:`outputs`' first (an integrator's
         states, without its empty outputs)."""

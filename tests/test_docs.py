@@ -184,7 +184,7 @@ def test_every_number_the_readme_quotes_is_stated_in_the_docs():
     # the README's Table 2, or be checked by a test named in README_ONLY.
     text = (ROOT / "README.md").read_text()
     readme = re.sub(r"```.*?```", "", text, flags=re.S)
-    readme = readme.replace("casadi>=3.8,<3.9", "")  # the pin, not a figure
+    readme = readme.replace("casadi>=3.8.2,<3.9", "")  # the pin, not a figure
     table2 = text[text.index("case       dr_f m") :].split("```")[0]  # generated, checked above
     docs = " ".join(p.read_text() for p in (ROOT / "docs").glob("*.md")) + table2
     quoted = {n for n in _numbers(readme) if "." in n or len(n) >= 3}

@@ -63,30 +63,22 @@ def test_compiled_plant_lands_where_dop853_does(setup, case, integrator):
 
 def test_a_compiled_erk_arc_is_casadis_own_to_the_bit(setup, monkeypatch):
     # The time arc's erk integrator as generated C (the plant's) against the same integrator
-    # evaluated by CasADi, on a lagged, gusty arc of case 1: equal to the bit (measured: equal),
-    # so a machine without a C compiler flies the same flights.
-    import casadi as ca
-
+    # evaluated by CasADi (the plant on a machine without a C compiler), on a lagged, gusty arc of
+    # case 1: the samples equal to the bit (measured: equal), so both machines fly the same flights.
     scenario, nominal, reference = setup
     truth = assemble.problem(scenario, "case1")
     x0 = si_from_normalised(truth.vehicle, truth.x0)
     schedule = Schedule.of(reference, lower=nominal.u_lower, upper=nominal.u_upper)
     lags = Actuators(alpha_time_constant_s=0.3, alpha_rate_limit_rad_s=0.1, throttle_time_constant_s=0.2)
-    flown = Plant(truth, actuators=lags, gusts=Turbulence(sigma_w_mps=1.5).stream(3))
-    seen = []
-    original = plant._Arcs.time
 
-    def record(arcs, y0, params, budget, samples):
-        seen.append((arcs, np.array(y0), np.array(params), budget, samples))
-        return original(arcs, y0, params, budget, samples)
+    def arc():
+        flown = Plant(truth, actuators=lags, gusts=Turbulence(sigma_w_mps=1.5).stream(3))
+        return flown.propagate(x0, 0.0, 0.3, schedule).x_si
 
-    monkeypatch.setattr(plant._Arcs, "time", record)
-    flown.propagate(x0, 0.0, 0.3, schedule)
-    arcs, y0, params, budget, samples = seen[0]
-    grid = np.linspace(0.0, 1.0, samples + 1)[1:]
-    options = {"reltol": arcs.rtol, "abstol": 1e-11, "max_num_steps": max(1, int(budget) // (6 * samples))}
-    own = ca.integrator("own", "erk", arcs._dae["time"], 0.0, grid, options)
-    assert np.array_equal(np.asarray(own(x0=y0, p=params)["xf"]), arcs.time(y0, params, budget, samples))
+    compiled = arc()
+    monkeypatch.setattr(plant, "_ARCS", {})  # built afresh, without a compiler
+    monkeypatch.setattr(plant, "compiler", lambda: None)
+    assert np.array_equal(arc(), compiled)
 
 
 def test_schedules_are_the_functions_they_replace_to_the_bit(setup):

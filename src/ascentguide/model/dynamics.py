@@ -118,23 +118,27 @@ def si_from_normalised(vehicle, x):
 
     Takes a CasADi vector, or a NumPy array with the four states along axis 0.
     """
-    stack = np.stack if isinstance(x, np.ndarray) else (lambda rows: ca.vertcat(*rows))
-    return stack(
-        ((x[0] - 1.0) * EARTH_RADIUS_M, x[1] * VELOCITY_UNIT_MPS, x[2], x[3] * vehicle.initial_mass_kg)
-    )
+    rows = (x[0] - 1.0) * EARTH_RADIUS_M, x[1] * VELOCITY_UNIT_MPS, x[2], x[3] * vehicle.initial_mass_kg
+    return _stacked(x, rows)
 
 
 def normalised_from_si(vehicle, x_si):
     """``[h m, v m/s, gamma rad, m kg]`` to ``[R, V, gamma, mu]`` (vector or array)."""
-    stack = np.stack if isinstance(x_si, np.ndarray) else (lambda rows: ca.vertcat(*rows))
-    return stack(
-        (
-            1.0 + x_si[0] / EARTH_RADIUS_M,
-            x_si[1] / VELOCITY_UNIT_MPS,
-            x_si[2],
-            x_si[3] / vehicle.initial_mass_kg,
-        )
+    rows = (
+        1.0 + x_si[0] / EARTH_RADIUS_M,
+        x_si[1] / VELOCITY_UNIT_MPS,
+        x_si[2],
+        x_si[3] / vehicle.initial_mass_kg,
     )
+    return _stacked(x_si, rows)
+
+
+def _stacked(like, rows):
+    """``rows`` along axis 0, as ``like`` is: a NumPy array (of a vector, by ``np.array``: the same
+    numbers as ``np.stack``, at a fifth of its cost), else a CasADi column."""
+    if isinstance(like, np.ndarray):
+        return np.array(rows) if like.ndim == 1 else np.stack(rows)
+    return ca.vertcat(*rows)
 
 
 def _si_rates_to_normalised(vehicle, rates_si):

@@ -304,8 +304,8 @@ class Plant:
         reached, stopped = False, ""
         # every sample's energy and margins at once: the first at E_f, the first on the ground or broken
         at_end = np.flatnonzero(energy_of_si(ys[0, 1:], ys[1, 1:]) >= self.final_energy)
-        margins = np.stack([ys[0], STRUCTURAL_Q_FACTOR * self.problem.q_max_pa - self._q_pa(ys)])
-        down = np.flatnonzero(margins[:, 1:].min(axis=0) < 0)
+        q_margin = STRUCTURAL_Q_FACTOR * self.problem.q_max_pa - self._q_pa(ys)
+        down = np.flatnonzero((ys[0, 1:] < 0) | (q_margin[1:] < 0))
         k = 1 + min(at_end[0] if at_end.size else samples, down[0] if down.size else samples)
         if at_end.size and k == 1 + at_end[0]:  # the last piece in the energy domain, to E_f exactly
             span = self.final_energy - self.energy(ys[:, k - 1])
@@ -314,6 +314,7 @@ class Plant:
             y_f, dt = arcs.energy(ys[:, k - 1], np.append(base, span), budget)
             ys, t, reached = np.column_stack([ys[:, :k], y_f]), np.append(t[:k], t[k - 1] + dt), True
         elif down.size:  # on the ground or broken: located by linear interpolation
+            margins = np.stack([ys[0], q_margin])
             before, after = margins[:, k - 1], margins[:, k]
             which = 0 if after[0] < 0 else 1
             w = before[which] / (before[which] - after[which])

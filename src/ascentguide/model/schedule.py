@@ -69,9 +69,11 @@ class Schedule:
     def at(self, energies):
         """The command at each of ``energies``, shape (n, 2): calling it at each, vectorised, to the bit."""
         e = np.asarray(energies, float)
-        u = np.tile(np.asarray(self.constant, float), (e.size, 1))
+        u = np.asarray(self.constant, float)
         for table in self.tables:
             u = u + table.control_at(e)
+        if not self.tables:
+            u = np.tile(u, (e.size, 1))
         lo, hi = np.asarray(self.lower), np.asarray(self.upper)
         u = _clip_array(u, lo, hi)
         if self.change is not None:

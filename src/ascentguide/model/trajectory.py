@@ -147,28 +147,40 @@ class Trajectory:
     # -- interpolation ---------------------------------------------------------
     def _basis(self, energy):
         """The interpolation at ``energy``: ``(first row, its weight, the next's, the one after's)``
-        of each value, or ``(None, energy)`` on a linear grid. The last energies asked for are
-        remembered: the state and the costate are read at the same ones."""
+        of each value, or ``(None, energy)`` on a linear grid. The last two sets of energies asked
+        for are remembered: the state, the costate and the control are read at the same ones."""
         energy = np.asarray(energy, float)
         key = (energy.shape, energy.tobytes())
-        cached = self.__dict__.get("_last_basis")
-        if cached is not None and cached[0] == key:
-            return cached[1]
+        cache = self.__dict__.setdefault("_bases", {})
+        if key in cache:
+            return cache[key]
         grid = self.energy
         energy = np.minimum(np.maximum(energy, grid[0]), grid[-1])  # np.clip's numbers, cheaper
         if not self.midpoints:
             basis = (None, energy)
         else:
-            k = np.searchsorted(grid[::2], energy, side="right") - 1
-            k = 2 * np.minimum(np.maximum(k, 0), (len(grid) - 1) // 2 - 1)
-            e0, em, e1 = grid[k], grid[k + 1], grid[k + 2]
-            # Lagrange basis on the interval's three points
-            l0 = (energy - em) * (energy - e1) / ((e0 - em) * (e0 - e1))
-            lm = (energy - e0) * (energy - e1) / ((em - e0) * (em - e1))
-            l1 = (energy - e0) * (energy - em) / ((e1 - e0) * (e1 - em))
-            basis = (k, l0[..., None], lm[..., None], l1[..., None])
-        self.__dict__["_last_basis"] = (key, basis)
+            ends, e0, em, e1, d0, dm, d1 = self._intervals
+            j = np.searchsorted(ends, energy, side="right") - 1
+            j = np.minimum(np.maximum(j, 0), len(e0) - 1)
+            a0, am, a1 = energy - e0[j], energy - em[j], energy - e1[j]
+            # the Lagrange basis on the interval's three points
+            basis = (
+                2 * j,
+                (am * a1 / d0[j])[..., None],
+                (a0 * a1 / dm[j])[..., None],
+                (a0 * am / d1[j])[..., None],
+            )
+        if len(cache) > 1:
+            cache.clear()
+        cache[key] = basis
         return basis
+
+    @cached_property
+    def _intervals(self):
+        """Each interval's ends, midpoint and Lagrange denominators, for :meth:`_basis`."""
+        grid = self.energy
+        e0, em, e1 = grid[:-2:2], grid[1::2], grid[2::2]
+        return grid[::2], e0, em, e1, (e0 - em) * (e0 - e1), (em - e0) * (em - e1), (e1 - e0) * (e1 - em)
 
     def _interpolate(self, values, energy):
         basis = self._basis(energy)

@@ -138,6 +138,7 @@ class CorrectionGuidance:
             Anchor(self.smoothed, reference, self.dispersion, self.options) if self.options.anchored else None
         )
         self._anchor_plan = None  # the anchor sampled on the current grid
+        self._made_change = None  # (the plan, the anchor's, :meth:`_change` of them)
         self._offsets = self.tpbvp.no_offsets()  # (tilt, shift)
         self._forced = {}  # fault -> cycles left (fault injection)
         self._first_reference = reference  # a re-plan's initial guess
@@ -154,7 +155,7 @@ class CorrectionGuidance:
         #: where the target is out of reach: the least-miss landing (its command schedule, the end
         #: game that corrects it); None while the target is the law's
         self.landing = None
-        self._set_plan_from(reference, reference.energy[0])
+        self._set_plan_from(reference, self._grid(reference.energy[0]))
         #: the cycle's steps 2 to 4 as one function (:func:`.compiled.cycle`)
         self._cycle = cycle(self.smoothed, problem, self.options, self.options.backend)
 
@@ -258,8 +259,9 @@ class CorrectionGuidance:
 
     def rebase(self, energy_c):
         """Re-sample the plan on the nodes of [energy_c, E_f] (identity if unchanged)."""
-        if not np.array_equal(self._grid(energy_c), self._plan[0]):
-            self._set_plan_from(self.plan(), energy_c)
+        s = self._grid(energy_c)
+        if not np.array_equal(s, self._plan[0]):
+            self._set_plan_from(self.plan(), s)
 
     # -- one guidance cycle ----------------------------------------------------
     def step(self, navigation_state_si, time_s=None):
@@ -533,8 +535,8 @@ class CorrectionGuidance:
     def _grid(self, energy_c):
         return np.linspace(energy_c, self.problem.ef, self.options.nodes + 1) / self.span
 
-    def _set_plan_from(self, trajectory, energy_c):
-        s = self._grid(energy_c)
+    def _set_plan_from(self, trajectory, s):
+        """The plan: ``trajectory`` sampled on the nodes ``s`` (the anchor's plus the plan's change)."""
         if self.anchor is None:
             self._plan = (s, *scaled_samples(trajectory, s, self.span))
             return
@@ -548,10 +550,16 @@ class CorrectionGuidance:
         self._plan = (s, *plan)
 
     def _change(self):
-        """The plan minus the anchor on the current grid, as a trajectory ``scaled_samples`` reads."""
+        """The plan minus the anchor on the current grid, as a trajectory ``scaled_samples`` reads;
+        made once a plan (a step's schedule and the next cycle's re-basing read the same)."""
+        made = self._made_change
+        if made is not None and made[0] is self._plan and made[1] is self._anchor_plan:
+            return made[2]
         s, *plan = self._plan
         dZ, dW, dL = (p - a for p, a in zip(plan, self._anchor_plan))
-        return self._trajectory(s, dZ, 0.5 * (dZ[:, :-1] + dZ[:, 1:]), dW, dL, np.zeros(2 * len(s) - 1))
+        change = self._trajectory(s, dZ, 0.5 * (dZ[:, :-1] + dZ[:, 1:]), dW, dL, np.zeros(2 * len(s) - 1))
+        self._made_change = (self._plan, self._anchor_plan, change)
+        return change
 
     def _trajectory(self, s, Z, Zm, Wp, Lam, time_s=None):
         """Scaled node and midpoint arrays on the nodes ``s`` as a :class:`Trajectory`.

@@ -241,3 +241,37 @@ def test_a_fixed_step_prediction_errs_below_the_estimators_floor(setup):
             worst[m] = np.maximum(worst[m], np.abs(finals[m] - finals[0]))
     assert worst[8][1] < 2e-5 and worst[8][2] < 5e-8
     assert worst[8][2] < 0.5 * worst[4][2]  # the error shrinks with the step
+
+
+def test_a_compiled_arc_records_the_command_it_flew(setup):
+    # The compiled arc returns the command it read at each sample after the first (generated C,
+    # beside the stop tests' energy and q). Against the Python schedule at the samples' navigated
+    # energies, over a flight of case 1 with an energy offset to E_f (its last arc ends in the
+    # energy domain) and over the structural stop of test_compiled_plant_stops_like_dop853:
+    # equal to rounding (measured 1.5e-14 rad and 3.3e-16 of throttle; read without the offset,
+    # 3.7e-3), so within 1e-12.
+    scenario, nominal, reference = setup
+    truth = assemble.problem(scenario, "case1")
+    x, t = si_from_normalised(truth.vehicle, truth.x0), 0.0
+    schedule = Schedule.of(reference, lower=nominal.u_lower, upper=nominal.u_upper)
+    plant = Plant(truth)
+    plant.energy_offset = plant.energy(x + [50.0, 0.0, 0.0, 0.0]) - plant.energy(x)
+    worst, arcs = 0.0, []
+    for _ in range(3000):
+        arc = plant.propagate(x, t, 0.5, schedule)
+        arcs.append(arc)
+        x, t = arc.final, float(arc.t_s[-1])
+        if arc.reached_final_energy:
+            break
+    dead = assemble.problem(load_scenario())
+    dead.dispersion = NOMINAL_DISPERSION.copy()
+    dead.dispersion[DISPERSION_NAMES.index("thrust_scale")] = 0.0
+    x0 = np.array([20_000.0, 2_000.0, np.radians(-30.0), 100_000.0])
+    stop = Schedule.constant_command((0.0, 0.0), nominal.u_lower, nominal.u_upper)
+    broken = Plant(dead).propagate(x0, 0.0, 60.0, stop)
+    assert arcs[-1].reached_final_energy and "structural" in broken.stopped
+    for arc, flown, offset in [(a, schedule, plant.energy_offset) for a in arcs] + [(broken, stop, 0.0)]:
+        energies = plant.energy(arc.x_si[:, 1:]) + offset
+        assert arc.command.shape == (arc.x_si.shape[1] - 1, 2)
+        worst = max(worst, float(np.max(np.abs(arc.command - flown.at(energies)))))
+    assert worst < 1e-12

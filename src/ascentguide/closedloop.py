@@ -553,8 +553,11 @@ class _Flying:
         self.wall["plant"] += time.perf_counter() - w0
         self.ts.append(arc.t_s[1:])
         self.xs.append(arc.x_si[:, 1:])
-        energies = energy_of_si(arc.x_si[0, 1:], arc.x_si[1, 1:]) + self.plant.energy_offset
-        self.us.append(sample(self.active, energies))
+        if arc.command is None:
+            energies = energy_of_si(arc.x_si[0, 1:], arc.x_si[1, 1:]) + self.plant.energy_offset
+            self.us.append(sample(self.active, energies))
+        else:
+            self.us.append(arc.command)
         self.t, self.x = float(arc.t_s[-1]), arc.final
         e_new = energy_of_si(self.x[0], self.x[1])
         if self.progress is not None:

@@ -58,7 +58,10 @@ def flight_record(truth, flight):
     p[5] = 1.0 + flight.density_shear_per_km  # the plant's, a fault's included
     q, mach = (np.asarray(v).ravel() for v in truth.dynamics.outputs.map(n)(x, flight.command.T, p)[:2])
     cycles = flight.cycles
-    keys = sorted({k for c in cycles for k, v in c.items() if np.isscalar(v) and not isinstance(v, str)})
+    keys = set()  # each a numeric scalar in some cycle, tested until found
+    for c in cycles:
+        keys.update(k for k, v in c.items() if k not in keys and np.isscalar(v) and not isinstance(v, str))
+    keys = sorted(keys)
     return {
         "time_s": flight.t_s,
         "altitude_m": flight.x_si[:, 0],

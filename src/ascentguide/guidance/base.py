@@ -67,7 +67,7 @@ class Status:
 
     def scalars(self):
         """The record's numeric and text scalars, as the flight histories keep them."""
-        return {k: v for k, v in self.as_dict().items() if np.isscalar(v)}
+        return {k: v for k, v in vars(self).items() if np.isscalar(v)}  # vars: the fields, in order
 
 
 @dataclass

@@ -95,6 +95,9 @@ class Arc:
     reached_final_energy: bool
     stopped: str = ""  # why the plant ended the flight: the ground, a structural q
     u: np.ndarray | None = None  # shape (2, n): the true alpha rad and throttle, with lagged actuators
+    #: shape (n - 1, 2): the command u(E) flown at each sample after the first, where the arc was
+    #: flown in compiled code (as the compiled arc read it; None: read it from the command)
+    command: np.ndarray | None = None
 
     @property
     def final(self):
@@ -298,21 +301,25 @@ class Plant:
         base = np.concatenate([schedule.parameters(), self.dispersion, taus, [self.energy_offset], gust])
         budget = max(MIN_CALLS_PER_ARC, CALLS_PER_SECOND * duration_s)
         samples = max(1, int(np.ceil(duration_s / SAMPLE_SPACING_S - 1e-9)))
-        ys = arcs.time(y0, np.append(base, duration_s), budget, samples)
+        params = np.append(base, duration_s)
+        ys = arcs.time(y0, params, budget, samples)
         ys = np.column_stack([y0, ys])
         t = t0_s + duration_s * _fractions(samples)
         reached, stopped = False, ""
         # every sample's energy and margins at once: the first at E_f, the first on the ground or broken
-        at_end = np.flatnonzero(energy_of_si(ys[0, 1:], ys[1, 1:]) >= self.final_energy)
-        q_margin = STRUCTURAL_Q_FACTOR * self.problem.q_max_pa - self._q_pa(ys)
+        energies, q, command = arcs.at_samples(ys, params)
+        at_end = np.flatnonzero(energies[1:] >= self.final_energy)
+        q_margin = STRUCTURAL_Q_FACTOR * self.problem.q_max_pa - q
         down = np.flatnonzero((ys[0, 1:] < 0) | (q_margin[1:] < 0))
         k = 1 + min(at_end[0] if at_end.size else samples, down[0] if down.size else samples)
+        command = command[:, 1:k]  # at the samples kept, after the first
         if at_end.size and k == 1 + at_end[0]:  # the last piece in the energy domain, to E_f exactly
             span = self.final_energy - self.energy(ys[:, k - 1])
             if knots:  # the gust over this last piece: the spline on from its start
                 base[-2] = (t[k - 1] - t0_s) / duration_s
             y_f, dt = arcs.energy(ys[:, k - 1], np.append(base, span), budget)
             ys, t, reached = np.column_stack([ys[:, :k], y_f]), np.append(t[:k], t[k - 1] + dt), True
+            command = np.column_stack([command, schedule.at([self.energy(y_f) + self.energy_offset]).T])
         elif down.size:  # on the ground or broken: located by linear interpolation
             margins = np.stack([ys[0], q_margin])
             before, after = margins[:, k - 1], margins[:, k]
@@ -321,24 +328,17 @@ class Plant:
             y_stop = (1 - w) * ys[:, k - 1] + w * ys[:, k]
             ys, t = np.column_stack([ys[:, :k], y_stop]), np.append(t[:k], (1 - w) * t[k - 1] + w * t[k])
             stopped = STOPS[which + 1]
+            command = np.column_stack([command, schedule.at([self.energy(y_stop) + self.energy_offset]).T])
         u = None
         if lagged:
             ys, u = ys[:4], ys[4:]
             self.controls = u[:, -1].copy()
-        return Arc(t_s=t, x_si=ys, reached_final_energy=reached, stopped=stopped, u=u)
+        return Arc(t_s=t, x_si=ys, reached_final_energy=reached, stopped=stopped, u=u, command=command.T)
 
     def dynamic_pressure_pa(self, x_si):
         """Dynamic pressure (Pa) of the true vehicle at an SI state, the density shear included."""
         scale = self.dispersion[2] * shear_factor(x_si[0], self.dispersion[5])
         return 0.5 * scale * float(self._density(x_si[0])[0]) * x_si[1] ** 2
-
-    def _q_pa(self, ys):
-        """:meth:`dynamic_pressure_pa` of each column of ``ys``, at once (the same numbers)."""
-        n = ys.shape[1]
-        if n not in _DENSITIES:
-            _DENSITIES[n] = FastCall(atmosphere_function.map(n))
-        scale = self.dispersion[2] * shear_factor(ys[0], self.dispersion[5])
-        return 0.5 * scale * _DENSITIES[n](ys[0]) * ys[1] ** 2
 
 
 class _Arcs:
@@ -402,6 +402,11 @@ class _Arcs:
         self.nx, self.rtol, self.fixed_steps, self.method = nx, rtol, fixed_steps, method
         self._dae = {"time": time_dae.expand(), "energy": energy_dae.expand()}
         self._integrators = {}
+        # at a sample: its energy and true q (the stop tests') and the command read there
+        rho = atmosphere_function(x[0])[0]
+        q = 0.5 * (p[2] * shear_factor(x[0], p[5])) * rho * x[1] ** 2
+        at_sample = ca.Function("at_sample", [y, *params], [e, q, command])
+        self._at_sample = ca.Function("plant_at_sample", [y, flat], at_sample(y, *pieces)).expand()
 
     def _integrator(self, kind, budget, samples=1):
         import casadi as ca
@@ -465,6 +470,20 @@ class _Arcs:
             self._integrators[key] = FastCall(external(arc, flags=PLANT_CFLAGS) if compiler() else arc)
         return self._integrators[key]
 
+    def at_samples(self, ys, params):
+        """``(energy, q Pa, command (2, n))`` at each column of ``ys``: the stop tests' figures and
+        the command the arc flew there, in one call of generated C (a function per column count)."""
+        import casadi as ca
+
+        key = ("at_samples", ys.shape[1])
+        if key not in self._integrators:
+            n, f = ys.shape[1], self._at_sample
+            Y, flat = ca.SX.sym("ys", self.nx, n), ca.SX.sym("params", f.size1_in(1))
+            mapped = ca.Function("plant_at_samples", [Y, flat], f.map(n)(Y, ca.repmat(flat, 1, n)))
+            self._integrators[key] = FastCall(external(mapped, flags=PLANT_CFLAGS) if compiler() else mapped)
+        energies, q, command = self._integrators[key].outputs(ys, params)
+        return energies.ravel(), q.ravel(), command
+
     def time(self, y0, params, budget, samples):
         """The states at the arc's ``samples`` equal steps in time, shape (nx, samples)."""
         if self.fixed_steps:
@@ -482,8 +501,8 @@ class _Arcs:
 
 #: the compiled integrators built in this process, by problem, schedule structure, lags and rtol
 _ARCS = {}
-#: the atmosphere's density mapped over n altitudes, by n; the fractions of an arc's samples, by n
-_DENSITIES, _FRACTIONS = {}, {}
+#: the fractions of an arc's samples, by their count
+_FRACTIONS = {}
 
 
 def _fractions(samples):

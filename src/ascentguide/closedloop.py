@@ -1022,10 +1022,8 @@ class _Guided:
                 self.p_model[2], self.air_data_std, altitude_white_std_m=white, altitude_markov_std_m=markov
             )
         q_measured = self.air_data(x)
-        q_standard = float(
-            self.model.dynamics.outputs_fast.outputs(
-                normalised_from_si(self.model.vehicle, nav), [0, 0], NOMINAL_DISPERSION
-            )[0][0, 0]
+        q_standard = self.model.dynamics.outputs_fast.scalar(
+            0, normalised_from_si(self.model.vehicle, nav), [0, 0], NOMINAL_DISPERSION
         )
         scale, shear, error = self.density.update(nav[0], q_measured / q_standard)
         self.density_std = error

@@ -39,7 +39,6 @@ on the scenario's noise fired on five times that noise at every cycle).
 from __future__ import annotations
 
 import dataclasses
-import functools
 from collections import deque
 from dataclasses import dataclass
 
@@ -318,17 +317,10 @@ class AirDataDensity:
 def scale_height_m(altitude_m, step_m=100.0):
     """The standard atmosphere's density scale height -rho / (d rho / dh) at ``altitude_m`` (m).
 
-    Evaluated every air-data cycle: by the atmosphere's CasADi function (2 us a call, the same
-    bits as :func:`~ascentguide.model.atmosphere.density_kgpm3`, which on a float takes 0.4 ms).
+    Evaluated every air-data cycle: by the atmosphere's CasADi function as generated C (the
+    same bits as :func:`~ascentguide.model.atmosphere.density_kgpm3`, which on a float takes 0.4 ms).
     """
-    h = float(altitude_m)
-    rho = _standard_density()
+    from ..model.dynamics import atmosphere_fast
+
+    h, rho = float(altitude_m), atmosphere_fast()
     return step_m / np.log(float(rho(h)[0]) / float(rho(h + step_m)[0]))
-
-
-@functools.cache
-def _standard_density():
-    from ..model.atmosphere import atmosphere_function
-    from ..model.dynamics import FastCall
-
-    return FastCall(atmosphere_function)

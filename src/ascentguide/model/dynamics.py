@@ -17,6 +17,7 @@ with other numbers, never a rebuilt model.
 
 from __future__ import annotations
 
+import functools
 import threading
 from dataclasses import dataclass
 from functools import cached_property
@@ -24,7 +25,8 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from .atmosphere import density_kgpm3, speed_of_sound_mps
+from ..native import compiler, external
+from .atmosphere import atmosphere_function, density_kgpm3, speed_of_sound_mps
 from .constants import EARTH_RADIUS_M, G0_MPS2, TIME_UNIT_S, VELOCITY_UNIT_MPS
 
 #: Names of the entries of the dispersion vector ``p``; 1.0 each is nominal.
@@ -274,6 +276,28 @@ class FastCall:
         return state
 
 
+#: the C compiler's flags for the small functions a flight calls every cycle: the same bits as
+#: CasADi's virtual machine (no contraction), built in a second or so
+FAST_CFLAGS = ("-O1", "-ffp-contract=off")
+
+
+def compiled_call(function):
+    """``function`` through a :class:`FastCall`, as generated C where a C compiler is found.
+
+    For the functions a flight evaluates every cycle in CasADi's virtual machine (the atmosphere,
+    the Jacobians of eq. 1, its outputs): the same operations in the same order, so the same
+    bits, at a fraction of the cost; the virtual machine itself without a compiler.
+    """
+    return FastCall(external(function, flags=FAST_CFLAGS) if compiler() else function)
+
+
+@functools.cache
+def atmosphere_fast():
+    """The standard atmosphere ``h -> (rho, a)`` (:data:`.atmosphere.atmosphere_function`),
+    :func:`compiled_call`-ed once a process."""
+    return compiled_call(atmosphere_function)
+
+
 class Dynamics:
     """Compiled numeric functions of one vehicle's equations of motion.
 
@@ -316,15 +340,15 @@ class Dynamics:
     def sensitivity_fast(self):
         """d(eq. 1)/dp at ``(x, u, p)`` (SI state), through a :class:`FastCall` buffer: the estimator's."""
         jacobian = ca.densify(ca.jacobian(self.time_si(self.x, self.u, self.p), self.p))
-        return FastCall(ca.Function("dfdp", [self.x, self.u, self.p], [jacobian]))
+        return compiled_call(ca.Function("dfdp", [self.x, self.u, self.p], [jacobian]))
 
     @cached_property
     def state_jacobian_fast(self):
         """d(eq. 1)/dx at ``(x, u, p)`` (SI state), through a :class:`FastCall` buffer: the state filter's."""
         jacobian = ca.densify(ca.jacobian(self.time_si(self.x, self.u, self.p), self.x))
-        return FastCall(ca.Function("dfdx", [self.x, self.u, self.p], [jacobian]))
+        return compiled_call(ca.Function("dfdx", [self.x, self.u, self.p], [jacobian]))
 
     @cached_property
     def outputs_fast(self):
         """``outputs`` through a :class:`FastCall` buffer (``.outputs(x, u, p)`` for all five)."""
-        return FastCall(self.outputs)
+        return compiled_call(self.outputs)

@@ -29,7 +29,16 @@ from scipy.interpolate import PPoly, make_interp_spline
 
 from ..native import compiler, external
 from .atmosphere import atmosphere_function
-from .dynamics import DISPERSION_NAMES, FastCall, energy_of_si, rk4_step, shear_factor, si_from_normalised
+from .dynamics import (
+    DISPERSION_NAMES,
+    FastCall,
+    atmosphere_fast,
+    compiled_call,
+    energy_of_si,
+    rk4_step,
+    shear_factor,
+    si_from_normalised,
+)
 from .schedule import Schedule, table_expression
 
 RTOL = 1e-10  # relative tolerance of the plant integrator
@@ -155,7 +164,7 @@ class Plant:
             raise ValueError(f"integrator must be 'erk' or 'cvodes', got {integrator!r}")
         self.integrator = integrator
         self._rhs = problem.dynamics.time_si_fast
-        self._density = FastCall(atmosphere_function)
+        self._density = atmosphere_fast()
         self.final_energy = problem.ef
         #: fly a :class:`Schedule` in compiled code (False: DOP853 on a Python right-hand side)
         self.compiled = compiled
@@ -467,7 +476,7 @@ class _Arcs:
             y0, flat = ca.MX.sym("y0", nx), ca.MX.sym("params", params.numel())
             flown = step.mapaccum("plant_rk4_steps", n)(ca.vertcat(y0, 0), flat)
             arc = ca.Function("plant_rk4", [y0, flat], [flown[:nx, list(range(m - 1, n, m))]])
-            self._integrators[key] = FastCall(external(arc, flags=PLANT_CFLAGS) if compiler() else arc)
+            self._integrators[key] = compiled_call(arc)
         return self._integrators[key]
 
     def at_samples(self, ys, params):
@@ -480,7 +489,7 @@ class _Arcs:
             n, f = ys.shape[1], self._at_sample
             Y, flat = ca.SX.sym("ys", self.nx, n), ca.SX.sym("params", f.size1_in(1))
             mapped = ca.Function("plant_at_samples", [Y, flat], f.map(n)(Y, ca.repmat(flat, 1, n)))
-            self._integrators[key] = FastCall(external(mapped, flags=PLANT_CFLAGS) if compiler() else mapped)
+            self._integrators[key] = compiled_call(mapped)
         energies, q, command = self._integrators[key].outputs(ys, params)
         return energies.ravel(), q.ravel(), command
 

@@ -135,11 +135,9 @@ class GustStream:
         L = _cholesky(Qd)
         c = np.array([1.0, np.sqrt(3.0) * T])
         noise = self.rng.standard_normal((count, 2)) @ L.T  # the same draws as one pair a step
-        out = np.empty(count + 1)
-        x = self._state
-        out[0] = c @ x
+        states = np.empty((count + 1, 2))
+        x = states[0] = self._state
         for k in range(count):
-            x = Ad @ x + noise[k]
-            out[k + 1] = c @ x
+            x = states[k + 1] = Ad @ x + noise[k]
         self._state = x
-        return gain * out
+        return gain * (c[0] * states[:, 0] + c[1] * states[:, 1])  # c @ x of each: the same numbers

@@ -29,3 +29,4 @@ def test_benchmark_runs_and_reports_every_figure():
     assert set(r["flight_time_shares"]) == {"plant", "guidance", "prediction", "recording", "other"}
     assert sum(r["flight_time_shares"].values()) == pytest.approx(1.0, abs=1e-9)
     assert [row["outcome"] for row in r["throughput"]["correction-adaptive"]["rows"]] == ["pass"]
+    assert r["throughput"]["correction-adaptive"]["warm_up_s"] > 0  # the untimed first flight

@@ -228,9 +228,12 @@ def flight_throughput(scenario, case="case1", draws=3, laws=(assemble.DEFAULT, "
     """Whole flights end to end on one core: ``case`` and ``draws`` draws of the scenario's envelope.
 
     Each flight as a user flies it (law and estimator built, flown, recorded),
-    every law on the same flights in this run. Returns each flight's wall and
-    CPU time and where its wall time went (plant, guidance, prediction, the
-    rest: building the law, the estimator, recording), and the medians.
+    every law on the same flights in this run, warm: each law first flies the first draw (or
+    the case) once untimed, since what a process builds or loads at its first flight of a
+    kind (the compiled arcs of a lagged, gusty plant, a dispersed vehicle's functions) is paid
+    once a process, once a worker in a campaign (``warm_up_s``, that flight's wall time).
+    Returns each flight's wall and CPU time and where its wall time went (plant, guidance,
+    prediction, the rest: building the law, the estimator, recording), and the medians.
     """
     references = assemble.law_references(scenario, laws, _solved(scenario)[1])
     drawn = draw(scenario.dispersions, draws, THROUGHPUT_SEED) if draws else []
@@ -242,6 +245,9 @@ def flight_throughput(scenario, case="case1", draws=3, laws=(assemble.DEFAULT, "
         return fly_drawn(scenario, k, drawn[k], law, THROUGHPUT_SEED, references[law])
 
     for law in laws:
+        w0 = time.perf_counter()
+        fly_one(0 if draws else -1, law)
+        warm_up_s = time.perf_counter() - w0
         rows = []
         for k in range(-1, draws):
             w0, c0 = time.perf_counter(), time.process_time()
@@ -253,6 +259,7 @@ def flight_throughput(scenario, case="case1", draws=3, laws=(assemble.DEFAULT, "
         wall = np.array([r["wall_s"] for r in rows])
         shares = {k: float(sum(r["parts_s"][k] for r in rows) / wall.sum()) for k in rows[0]["parts_s"]}
         out[law] = {
+            "warm_up_s": warm_up_s,
             "rows": rows,
             "flight_s_median": float(np.median(wall)),
             "flight_cpu_s_median": float(np.median([r["cpu_s"] for r in rows])),

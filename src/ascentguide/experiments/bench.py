@@ -230,7 +230,7 @@ def flight_throughput(scenario, case="case1", draws=3, laws=(assemble.DEFAULT, "
     Each flight as a user flies it (law and estimator built, flown, recorded),
     every law on the same flights in this run, warm: each law first flies the first draw (or
     the case) once untimed, since what a process builds or loads at its first flight of a
-    kind (the compiled arcs of a lagged, gusty plant, a dispersed vehicle's functions) is paid
+    kind (the compiled arcs of a lagged, gusty plant, loaded and built) is paid
     once a process, once a worker in a campaign (``warm_up_s``, that flight's wall time).
     Returns each flight's wall and CPU time and where its wall time went (plant, guidance,
     prediction, the rest: building the law, the estimator, recording), and the medians.

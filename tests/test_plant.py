@@ -118,6 +118,14 @@ def test_a_schedule_sampled_at_many_energies_is_its_calls_to_the_bit(setup):
         assert np.array_equal(schedule.at(energies), np.array([schedule(e) for e in energies]))
 
 
+def _engine_off():
+    """The nominal vehicle with no thrust: a dive from 20 km that stops the plant."""
+    dead = assemble.problem(load_scenario())
+    dead.dispersion = NOMINAL_DISPERSION.copy()
+    dead.dispersion[DISPERSION_NAMES.index("thrust_scale")] = 0.0
+    return dead
+
+
 @pytest.mark.parametrize("speed_mps, stop", [(1_000.0, "hit the ground"), (2_000.0, "structural")])
 def test_compiled_plant_stops_like_dop853(setup, speed_mps, stop):
     # Engine off, diving at -30 deg from 20 km: at 1000 m/s the vehicle reaches the ground,
@@ -125,9 +133,7 @@ def test_compiled_plant_stops_like_dop853(setup, speed_mps, stop):
     # within 0.02 s (the compiled plant locates the stop between samples 0.075 s apart by
     # linear interpolation, DOP853 by its event function).
     _, nominal, _ = setup
-    dead = assemble.problem(load_scenario())
-    dead.dispersion = NOMINAL_DISPERSION.copy()
-    dead.dispersion[DISPERSION_NAMES.index("thrust_scale")] = 0.0
+    dead = _engine_off()
     x0 = np.array([20_000.0, speed_mps, np.radians(-30.0), 100_000.0])
     schedule = Schedule.constant_command((0.0, 0.0), nominal.u_lower, nominal.u_upper)
     a = Plant(dead).propagate(x0, 0.0, 60.0, schedule)
@@ -263,9 +269,7 @@ def test_a_compiled_arc_records_the_command_it_flew(setup):
         x, t = arc.final, float(arc.t_s[-1])
         if arc.reached_final_energy:
             break
-    dead = assemble.problem(load_scenario())
-    dead.dispersion = NOMINAL_DISPERSION.copy()
-    dead.dispersion[DISPERSION_NAMES.index("thrust_scale")] = 0.0
+    dead = _engine_off()
     x0 = np.array([20_000.0, 2_000.0, np.radians(-30.0), 100_000.0])
     stop = Schedule.constant_command((0.0, 0.0), nominal.u_lower, nominal.u_upper)
     broken = Plant(dead).propagate(x0, 0.0, 60.0, stop)

@@ -28,13 +28,14 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import PPoly, make_interp_spline
 
 from ..native import compiler, external
-from .atmosphere import atmosphere_function
 from .dynamics import (
     DISPERSION_NAMES,
+    FAST_CFLAGS,
     FastCall,
     atmosphere_fast,
     compiled_call,
     energy_of_si,
+    forces,
     rk4_step,
     shear_factor,
     si_from_normalised,
@@ -49,7 +50,7 @@ MIN_CALLS_PER_ARC = 1_000  # the budget of a short arc (a normal 0.3 s arc takes
 SAMPLE_SPACING_S = 0.075  # the samples of a compiled arc: equal steps in time, at most this far apart
 GUST_SPACING_S = 0.05  # the gust's samples over an arc, at most this far apart: L_w / V is 0.18 to 0.3 s
 #: the C compiler's flags for a time arc's right-hand side: -O3 takes twice as long to build for little
-PLANT_CFLAGS = ("-O1", "-ffp-contract=off")
+PLANT_CFLAGS = FAST_CFLAGS
 
 
 @dataclass(frozen=True)
@@ -411,9 +412,8 @@ class _Arcs:
         self.nx, self.rtol, self.fixed_steps, self.method = nx, rtol, fixed_steps, method
         self._dae = {"time": time_dae.expand(), "energy": energy_dae.expand()}
         self._integrators = {}
-        # at a sample: its energy and true q (the stop tests') and the command read there
-        rho = atmosphere_function(x[0])[0]
-        q = 0.5 * (p[2] * shear_factor(x[0], p[5])) * rho * x[1] ** 2
+        # at a sample: its energy and true q (the stop tests': the force model's q) and the command
+        q = forces(problem.vehicle, x[0], x[1], command[0], command[1], p).dynamic_pressure_pa
         at_sample = ca.Function("at_sample", [y, *params], [e, q, command])
         self._at_sample = ca.Function("plant_at_sample", [y, flat], at_sample(y, *pieces)).expand()
 

@@ -557,6 +557,12 @@ def test_the_end_game_window_widens_once_the_law_has_re_planned_for_an_engine_fa
         guided = SimpleNamespace(o=options, law=SimpleNamespace(engine_fault=fault))
         assert _Guided.end_game_window(guided) == window
     assert _Guided.end_game_window(SimpleNamespace(o=options, law=object())) == 20.0  # a law of one's own
+    # a law flying its own least-miss landing (the target out of reach) keeps it to E_f: the loop's
+    # end game is neither tried nor made to take over by the backstop
+    landing = SimpleNamespace(
+        o=options, law=SimpleNamespace(engine_fault=True, landing=object()), end_game=object()
+    )
+    assert _Guided.end_game_window(landing) == 0.0 and not _Guided.terminal_due(landing, None)
 
 
 def test_no_decision_of_the_loop_reads_the_true_state(setup, monkeypatch):

@@ -1,6 +1,8 @@
 """Faults injected into case 1 with the default law: the flight lands or ends with a clear status,
 no command is ever non-finite or outside its bounds, and the cycle statuses say what acted."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -284,6 +286,78 @@ def test_a_thrust_estimate_that_trades_thrust_for_drag_is_not_taken_for_a_fault(
     acted = [m == "re-planned" or m.startswith("out of reach") for m in messages(lost)]
     assert acted.index(True) == options.replan_settle_cycles  # here: out of reach (-1415 m)
     assert laws[-1].engine_fault  # and the loop's end game is then tried from 30 s to go
+
+
+def test_a_thrust_estimate_that_follows_a_loss_over_seconds_re_plans(base, monkeypatch):
+    # The estimator follows a loss over seconds, its drag estimate rising with it (stress envelope
+    # run 159 of seed 6202, thrust -15 % at 78 s: 3 % in the first cycle, 5 % within 2 s, 11 % after
+    # 10 s, the drag +4 %). Fed that estimate cycle by cycle along the reference from 70 s, the law
+    # acts (re-plans, or finds the target out of reach) once the thrust is 10 % off and the energy
+    # rate 10 % off the model before the loss. With the energy rate's reference taken at half the
+    # change instead of a quarter (BEFORE_FAULT_FRACTION), the reference follows the estimate to
+    # 0.95 and the rate never moves 10 % from it: the law does not act in the 20 cycles.
+    from ascentguide.guidance.correction import CorrectionGuidance
+    from ascentguide.guidance.correction import law as correction_law
+
+    scenario, reference = base
+    model = assemble.problem(scenario)
+    options = assemble.correction_options(scenario)
+    t = np.asarray(reference.time_s)
+    k = int(np.searchsorted(t, 70.0))
+    states = [si_state(model, reference.state[j]) for j in range(k, k + 22)]
+    thrust = [1.0, 1.0, 0.97, 0.955, 0.95, 0.935, 0.925, 0.915, 0.91, 0.905, 0.90]
+    thrust += [0.895] * (len(states) - len(thrust))
+    drag = np.interp(thrust, [0.895, 1.0], [1.04, 1.0])
+
+    def acted():
+        law = CorrectionGuidance(model, reference, options)
+        out = []
+        for x, f_t, f_d in zip(states, thrust, drag):
+            p = model.dispersion.copy()
+            p[1], p[3] = p[1] * f_d, p[3] * f_t
+            law.set_model_dispersion(p)
+            m = law.step(x).status.message
+            out.append(m == "re-planned" or m.startswith("out of reach"))
+        return out
+
+    assert any(acted())
+    monkeypatch.setattr(correction_law, "BEFORE_FAULT_FRACTION", 0.5)
+    assert not any(acted())
+
+
+def test_a_re_plan_that_finds_no_optimum_is_tried_again_from_the_other_guess(base, monkeypatch):
+    # Thrust -15 % at once along the reference from 40 s (the target still reachable). The first
+    # re-plan is forced to fail: the plan and the thrust it was made with stay, so the fault test
+    # fires again, and replan_settle_cycles + 1 cycles later the law re-plans from the first
+    # reference (the first try was warm from the plan). Before, a failed re-plan took the new
+    # thrust as the plan's, and the test never fired again (stress envelope runs 6 and 187).
+    from ascentguide.guidance.correction import CorrectionGuidance
+    from ascentguide.guidance.correction import law as correction_law
+
+    scenario, reference = base
+    model = assemble.problem(scenario)
+    options = assemble.correction_options(scenario)
+    t = np.asarray(reference.time_s)
+    k = int(np.searchsorted(t, 40.0))
+    states = [si_state(model, reference.state[j]) for j in range(k, k + 16)]
+    law = CorrectionGuidance(model, reference, options)
+    solve, guesses = correction_law.solve_energy_domain, []
+
+    def first_fails(problem, nodes, guess=None, **settings):
+        guesses.append(guess)
+        solution = solve(problem, nodes, guess=guess, **settings)
+        return dataclasses.replace(solution, success=False) if len(guesses) == 1 else solution
+
+    monkeypatch.setattr(correction_law, "solve_energy_domain", first_fails)
+    for x in states[:2]:
+        law.step(x)
+    lost = model.dispersion.copy()
+    lost[3] *= 0.85
+    law.set_model_dispersion(lost)
+    messages = [law.step(x).status.message for x in states[2:]]
+    assert len(guesses) == 2 and guesses[1] is reference and guesses[0] is not reference
+    settle = options.replan_settle_cycles
+    assert messages.index("re-planned") == 2 * settle + 1 and law.replans == 2
 
 
 def si_state(model, state):

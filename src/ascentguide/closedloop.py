@@ -181,6 +181,11 @@ class FlightOptions:
         an end game, ``watch_time_to_go_s``) left, the safe law steers back to
         the reference; nearer the end, alpha on its lower bound at full
         throttle, until the end game takes over or E_f.
+    landing_stall_s : float
+        The stall window of ``recovery_after_s`` while the law flies its own least-miss landing
+        (:func:`lands_itself`): its end game may hold the energy rate near zero in the climb it
+        predicts to E_f (throttle 0.91 at 30 km, stress envelope run 211 of seed 6202), which a 3 s
+        window takes for a stall.
     recovery_handbacks : int
         How many times a flight's recovery flown by the safe law hands back to
         the law once the navigated energy has risen for ``recovery_after_s``
@@ -267,6 +272,7 @@ class FlightOptions:
     fallback_after_cycles: int = 0
     recover_after_cycles: int = 3
     recovery_after_s: float = 3.0
+    landing_stall_s: float = 15.0
     recovery_handbacks: int = 1
     recovery_steer_limit_s: float = 30.0
     end_game_time_to_go_s: float = 0.0
@@ -570,6 +576,15 @@ class _Flying:
         return None
 
 
+def lands_itself(law):
+    """True while ``law`` flies its own least-miss landing (the correction laws' ``landing``, the
+    target out of reach): its end game predicts to E_f over the whole ascent's horizon, and the
+    loop's, over 40 s, would take over with the one control that reaches E_f that soon. Stress
+    envelope run 211 of seed 6202 (thrust -15 % at 65 s): the law's landing predicted 0 m at 27 km,
+    the loop's end game took over with a predicted -6.2 km, and landed -5.1 km; the law alone, -10 m."""
+    return getattr(law, "landing", None) is not None
+
+
 class _Guided:
     """The guidance side of one flight: navigation in and checked, estimation, latency prediction,
     the law (or the safe law), the freeze."""
@@ -692,12 +707,12 @@ class _Guided:
 
     def _energy_slope(self, t):
         """The sign of the least-squares slope of the valid navigated energies over the last
-        ``recovery_after_s`` (their centred times' dot product with them); None with too few."""
-        window = [
-            (ti, e) for ti, e in self.energies if ti >= t - self.o.recovery_after_s - self.o.cycle_s - 1e-9
-        ]
+        ``recovery_after_s`` (``landing_stall_s`` while the law lands itself; their centred times'
+        dot product with them); None with too few."""
+        span = self.o.landing_stall_s if lands_itself(self.law) else self.o.recovery_after_s
+        window = [(ti, e) for ti, e in self.energies if ti >= t - span - self.o.cycle_s - 1e-9]
         self.energies = window
-        if len(window) < 3 or window[-1][0] - window[0][0] < self.o.recovery_after_s - 1e-9:
+        if len(window) < 3 or window[-1][0] - window[0][0] < span - 1e-9:
             return None
         times, values = np.array(window).T
         return float((times - times.mean()) @ (values - values.mean()))
@@ -719,8 +734,11 @@ class _Guided:
 
     def end_game_window(self):
         """The time to go (s) within which the end game is tried: ``end_game_time_to_go_s``, or
-        ``end_game_fault_time_to_go_s`` where wider once the law has re-planned for an engine fault."""
+        ``end_game_fault_time_to_go_s`` where wider once the law has re-planned for an engine fault;
+        0 while the law lands itself (:func:`lands_itself`)."""
         o = self.o
+        if lands_itself(self.law):
+            return 0.0
         if getattr(self.law, "engine_fault", False):
             return max(o.end_game_time_to_go_s, o.end_game_fault_time_to_go_s)
         return o.end_game_time_to_go_s
@@ -732,7 +750,7 @@ class _Guided:
         energy. A plan that buys time with the throttle would otherwise put the
         end game off while the true energy stalls.
         """
-        if self.end_game is None:
+        if self.end_game is None or lands_itself(self.law):
             return False
         backstop = min(self.o.end_game_backstop_s, self.o.end_game_time_to_go_s)
         return self.shortest_time_to_go(x) < backstop

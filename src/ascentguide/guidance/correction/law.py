@@ -104,6 +104,12 @@ DECISION_CYCLES = 5
 LEAST_MISS_Q_FRACTION = 0.9
 #: IPOPT's tolerance of the least-miss NLP flown out of reach: its solution is the end game's start
 LANDING_TOLERANCE = 1e-6
+#: the thrust change from the plan's (a fraction of ``replan_thrust_change``) within which a model is
+#: still the one before a thrust fault, the energy-rate test's reference. The estimate follows a loss
+#: over seconds (stress envelope run 159 of seed 6202: 3 % in the first cycle, 5 % within 2 s, the
+#: drag estimate rising with it); at half the change the reference had taken half the loss, and the
+#: energy rate against it moved 8 % at most, under the test's 10 %: the law never re-planned
+BEFORE_FAULT_FRACTION = 0.25
 #: faults a test or a campaign may force on the next cycles (:meth:`CorrectionGuidance.inject`)
 FAULTS = ("singular_system", "line_search_failed")
 
@@ -152,6 +158,7 @@ class CorrectionGuidance:
         self._planned_thrust = float(self.dispersion[THRUST])  # the thrust the plan was made with
         self._moved = 0  # cycles in a row of a thrust fault (_thrust_fault)
         self._before_fault = self.dispersion.copy()  # the last model whose thrust was near the plan's
+        self._failed_replans = 0  # re-plans in a row that found no optimum (they alternate guesses)
         #: where the target is out of reach: the least-miss landing (its command schedule, the end
         #: game that corrects it); None while the target is the law's
         self.landing = None
@@ -196,15 +203,15 @@ class CorrectionGuidance:
         """The law's state between cycles; :meth:`restore` returns to it (replays, forensics)."""
         anchored = self.anchor is not None
         counts = (self.replans, self._violated, self._planned_thrust, self._moved, self._before_fault.copy())
-        counts += (self._landing_state(), self.engine_fault)
+        counts += (self._landing_state(), self.engine_fault, self._failed_replans)
         p = self.dispersion.copy()
         return self._plan, self._plan_trajectory, self._last, self.eta, p, anchored, counts
 
     def restore(self, snapshot):
         """Return to a state taken by :meth:`snapshot` (of this law or of one built alike)."""
         self._plan, self._plan_trajectory, self._last, self.eta, p, anchored, counts = snapshot
-        self.replans, self._violated, self._planned_thrust, self._moved, before, landing, fault = counts
-        self.engine_fault = fault
+        self.replans, self._violated, self._planned_thrust, self._moved, before, *rest = counts
+        landing, self.engine_fault, self._failed_replans = rest
         self._before_fault = before.copy()
         self._restore_landing(landing)
         if not anchored:
@@ -307,26 +314,32 @@ class CorrectionGuidance:
 
     def _thrust_fault(self, x_si):
         """True where the model's thrust has moved beyond ``replan_thrust_change`` from the plan's and
-        the model's energy rate here, under the plan's command, has moved beyond
-        ``replan_energy_rate_change`` from the last model whose thrust was within half that change:
-        a step in the net force. The thrust alone is not enough: where thrust and drag act alike,
-        the estimate may trade one for the other by 10 % and more (measured: air data on a perfect
-        navigation) while the net force, and so the energy rate, stays within 5 %."""
+        the model's energy rate here, under the command the plan flies now (within its bounds), has
+        moved beyond ``replan_energy_rate_change`` from the last model whose thrust was within
+        :data:`BEFORE_FAULT_FRACTION` of that change: a step in the net force. The thrust alone is
+        not enough: where thrust and drag act alike, the estimate may trade one for the other by
+        10 % and more (measured: air data on a perfect navigation) while the net force, and so the
+        energy rate, stays within 5 %."""
         o = self.options
         change = abs(float(self.dispersion[THRUST]) / self._planned_thrust - 1.0)
-        if change <= 0.5 * o.replan_thrust_change:
+        if change <= BEFORE_FAULT_FRACTION * o.replan_thrust_change:
             self._before_fault = self.dispersion.copy()
         if not 0 < o.replan_thrust_change < change:
             return False
-        x = normalised_from_si(self.problem.vehicle, x_si)
-        u = U_SCALE * self._plan[2][:, 0]
-        outputs = self.problem.dynamics.outputs_fast.outputs
+        pr = self.problem
+        x = normalised_from_si(pr.vehicle, x_si)
+        # the plan's own control may lie beyond a bound (the smoothing's penalty allows it: alpha
+        # -2 rad after a thrust loss); the command flown is the bounded one
+        u = within_bounds(U_SCALE * self._plan[2][:, :1].T, pr.u_lower, pr.u_upper)[0]
+        outputs = pr.dynamics.outputs_fast.outputs
         now, before = (float(outputs(x, u, p)[2][0, 0]) for p in (self.dispersion, self._before_fault))
         return abs(now / before - 1.0) > o.replan_energy_rate_change
 
     def _replan(self, x_si, energy_c):
         """Re-plan from the navigated state ``x_si``: eq. (11) solved on the N nodes with the model the
-        law plans with, warm from the first reference.
+        law plans with, warm from the plan; after a re-plan that found no optimum, the next one
+        (the plan and its thrust kept, so the test that called it fires again) starts from the
+        first reference, and they alternate. One solve a cycle: within the cycle's time.
 
         Returns "re-planned" where IPOPT converged (the plan is then its optimum, with its
         costates, unanchored); after a thrust fault past the q-limited arc (the plan's q below
@@ -340,12 +353,15 @@ class CorrectionGuidance:
         faulted = self._moved > o.replan_settle_cycles
         self.engine_fault = self.engine_fault or faulted
         self.replans, self._violated, self._moved = self.replans + 1, 0, 0
+        planned = self._planned_thrust, self._before_fault
         self._planned_thrust, self._before_fault = float(self.dispersion[THRUST]), self.dispersion.copy()
         here = self.problem.starting_at(x_si[0], x_si[1], np.degrees(x_si[2]), x_si[3], self.dispersion)
+        guess = (self.plan(), self._first_reference)[self._failed_replans % 2]
         solution = solve_energy_domain(
-            here, o.nodes, guess=self._first_reference, max_iterations=o.replan_iterations, fallback=False
+            here, o.nodes, guess=guess, max_iterations=o.replan_iterations, fallback=False
         )
         if solution.success:
+            self._failed_replans = 0
             self.release_anchor()  # the plan is no longer the off-line optimum plus a change
             s = self._grid(energy_c)
             self._plan, self.eta = (s, *scaled_samples(solution.trajectory, s, self.span)), 0.0
@@ -355,6 +371,10 @@ class CorrectionGuidance:
         late = energy_c > self._q_arc_end and self._q_peak(self.plan()) <= LEAST_MISS_Q_FRACTION
         if faulted and late and self._out_of_reach(here, x_si):
             return "out of reach"
+        # the plan stays, and so does the thrust it was made with: the fault test fires again, and
+        # the next re-plan (while re-plans are left) starts from the other guess
+        self._failed_replans += 1
+        self._planned_thrust, self._before_fault = planned
         return None
 
     # -- out of reach: the least-miss landing ------------------------------------

@@ -82,9 +82,12 @@ class CorrectionOptions:
         ``replan_after_cycles`` cycles in a row has left the region where one
         correction a cycle converges: it is re-planned from the navigated
         state by a full solve of eq. (11) on the N nodes (IPOPT, warm from the
-        first reference, at most ``replan_iterations`` iterations so that it
+        plan, at most ``replan_iterations`` iterations so that it
         fits in a cycle: 13 to 25 where it converged in the campaigns, about
-        0.15 s), at most ``max_replans`` times (0 cycles: never). A
+        0.15 s), at most ``max_replans`` times (0 cycles: never). One that finds
+        no optimum keeps the plan and the thrust it was made with, so the test
+        that called it may call it again; the next starts from the first
+        reference, and the two guesses alternate. A
         converging plan's violation stays below 2 (measured: median 0.05, at
         most 1.81 over eight envelope flights); one that never converged held
         4.4 for a minute and ended 900 m low (``docs/robustness.md``).
@@ -93,8 +96,8 @@ class CorrectionOptions:
         estimate) has moved by more than the fraction ``replan_thrust_change`` from the thrust of
         its plan's model (beyond the dispersions one correction a cycle absorbs: the default
         envelope's is +-5 %) and the model's energy rate at the navigated state has moved by more
-        than ``replan_energy_rate_change`` from the last model whose thrust was within half that
-        change (a step in the net force, not the estimate trading thrust for drag), for
+        than ``replan_energy_rate_change`` from the last model whose thrust was within a quarter of
+        that change (a step in the net force, not the estimate trading thrust for drag), for
         ``replan_settle_cycles`` cycles in a row (the estimate settles), the plan is re-planned as
         above (0: never). Measured: thrust -15 % moves the energy rate by 15 to 17 %; a thrust
         estimate 10 to 17 % off under air data, by 5 % at most (``docs/robustness.md``). Where the

@@ -383,34 +383,42 @@ def test_a_record_keeps_the_flights_q_history_and_the_campaign_its_envelope(loca
 
 
 def test_a_run_out_of_reach_after_its_thrust_loss_is_excused_and_judged_against_the_best():
-    # A constructed table of four runs (summarise alone, nothing flown): one passes, one misses
-    # with its target still reachable after the loss (judged), two out of reach (excused), one of
-    # them within twice the best landing found. The bound is Clopper-Pearson on 1 of 2 judged.
+    # A constructed table of five runs (summarise alone, nothing flown): one passes, one misses
+    # with its target still reachable after the loss (judged), three out of reach (excused), two
+    # of them within twice the best landing found, one of those two against a best IPOPT did not
+    # converge on. The bound is Clopper-Pearson on 1 of 2 judged.
     import pandas as pd
     from scipy.stats import beta
 
     from ascentguide.experiments.campaign import summarise
 
     rows = [
-        ("pass", pd.NA, float("nan"), float("nan")),
-        ("terminal_miss", True, 0.0, 4.0),
-        ("terminal_miss", False, 8.0, 9.0),
-        ("terminal_miss", False, 5.0, 12.0),
+        ("pass", pd.NA, float("nan"), float("nan"), pd.NA),
+        ("terminal_miss", True, 0.0, 4.0, True),
+        ("terminal_miss", False, 8.0, 9.0, True),
+        ("terminal_miss", False, 5.0, 12.0, True),
+        ("terminal_miss", False, 6.0, 11.0, False),
     ]
     table = pd.DataFrame(
         {
-            "run": range(4),
+            "run": range(len(rows)),
             "law": "correction-adaptive",
             "outcome": [r[0] for r in rows],
             "fault_reachable": pd.array([r[1] for r in rows], dtype="boolean"),
             "fault_best_weighted_miss": [r[2] for r in rows],
             "law_weighted_miss": [r[3] for r in rows],
+            "fault_best_converged": pd.array([r[4] for r in rows], dtype="boolean"),
             **{k: 1.0 for k in ("dr_f_m", "dv_f_mps", "dgamma_f_deg", "q_max_pa", "fuel_kg")},
         }
     )
-    entry = summarise(table, ("correction-adaptive",), 4, 1, "random", [])["laws"]["correction-adaptive"]
-    assert entry["excused"] == 2 and entry["passed"] == 1
-    assert entry["out_of_reach"] == {"runs": 2, "within_twice_best": 1}
+    entry = summarise(table, ("correction-adaptive",), 5, 1, "random", [])["laws"]["correction-adaptive"]
+    assert entry["excused"] == 3 and entry["passed"] == 1
+    assert entry["out_of_reach"] == {
+        "runs": 3,
+        "within_twice_best": 2,
+        "best_converged": 2,
+        "within_twice_converged_best": 1,
+    }
     # one-sided 90 %: the lower bound of 1 success in 2 trials is the 10 % quantile of Beta(1, 2)
     assert entry["success_lower_bound"] == pytest.approx(beta.ppf(0.1, 1, 2), rel=1e-12)
 

@@ -58,7 +58,7 @@ RECORD_KEYS = (
     "wall_s",
 )
 #: a flight's fault-known hindsight (:func:`fault_hindsight`), in ``runs.parquet`` with ``--hindsight``
-FAULT_KEYS = ("fault_reachable", "fault_best_weighted_miss", "law_weighted_miss")
+FAULT_KEYS = ("fault_reachable", "fault_best_weighted_miss", "fault_best_converged", "law_weighted_miss")
 _log = logging.getLogger(__name__)
 TERMINAL = ("dr_f_m", "dv_f_mps", "dgamma_f_deg")
 COVERAGE, CONFIDENCE = 0.99, 0.9
@@ -144,8 +144,9 @@ def fault_hindsight(scenario, case, flown):
     Returns ``fault_reachable`` (the off-line optimum to the target converged from there, or a
     converged least-miss landing meets the requirements: :func:`landing_passes`),
     ``fault_best_weighted_miss`` (0 where the target itself converged, else the least weighted miss
-    found) and ``law_weighted_miss`` (the flight's own); empty where the loss came after the flight
-    ended.
+    found), ``fault_best_converged`` (IPOPT converged on that best: an unconverged iterate's miss
+    is a yardstick, not a proof, since its dynamics need not hold) and ``law_weighted_miss`` (the
+    flight's own); empty where the loss came after the flight ended.
     """
     from ..offline.landing import weighted_miss
     from .hindsight import best_landing_after
@@ -160,6 +161,7 @@ def fault_hindsight(scenario, case, flown):
     return {
         "fault_reachable": best.weighted_miss == 0.0 or landing_passes(scenario, best),
         "fault_best_weighted_miss": best.weighted_miss,
+        "fault_best_converged": bool(best.success),
         "law_weighted_miss": weighted_miss(flown.row["dr_f_m"], flown.row["dgamma_f_deg"]),
     }
 
@@ -451,7 +453,8 @@ def _table(rows, draws, hindsight):
         fault = pd.DataFrame([{k: r.get(k) for k in FAULT_KEYS} for r in rows if r["law"] != "hindsight"])
         for key in FAULT_KEYS:  # a flight's fault-known hindsight, where it has one
             flights[key] = fault[key].to_numpy()
-        flights["fault_reachable"] = flights["fault_reachable"].astype("boolean")
+        for key in ("fault_reachable", "fault_best_converged"):
+            flights[key] = flights[key].astype("boolean")
     return flights.sort_values(["run", "law"], kind="stable").reset_index(drop=True)
 
 
@@ -523,8 +526,14 @@ def _law_summary(mine, parameters):
         entry["gap_percent"] = _quantiles(reached["gap"])
     if out_of_reach is not None:  # the law against the best landing found after the loss
         beyond = mine[out_of_reach]
-        ratio = beyond["law_weighted_miss"] / beyond["fault_best_weighted_miss"]
-        entry["out_of_reach"] = {"runs": int(len(beyond)), "within_twice_best": int((ratio <= 2).sum())}
+        within = beyond["law_weighted_miss"] <= 2 * beyond["fault_best_weighted_miss"]
+        entry["out_of_reach"] = {"runs": int(len(beyond)), "within_twice_best": int(within.sum())}
+        if "fault_best_converged" in beyond:  # the yardsticks IPOPT converged on
+            converged = beyond["fault_best_converged"].eq(True)
+            entry["out_of_reach"] |= {
+                "best_converged": int(converged.sum()),
+                "within_twice_converged_best": int((within & converged).sum()),
+            }
     entry["drivers"] = _drivers(mine, parameters)
     return entry
 

@@ -26,6 +26,7 @@ from ascentguide.offline.landing import weighted_miss
 from ascentguide.scenario import FaultSpec, PlantSpec, load_scenario
 
 AIR = {"air_data_q_std": 0.01}
+CAL = {"air_data_q_bias_std": 0.01}  # the air data's declared calibration uncertainty (1 sigma)
 BIAS, SPIKE = "navigation_bias_step", "navigation_spike"
 
 #: (label, faults, [plant] changes, navigation: None perfect, a dict of Navigation fields, or "noisy")
@@ -60,6 +61,8 @@ ROWS = [
     ),
     ("air-data q bias +3 %", [], {}, {**AIR, "air_data_q_bias": 0.03}),
     ("air-data q bias -3 %", [], {}, {**AIR, "air_data_q_bias": -0.03}),
+    ("air-data q bias +3 %, calibration 1 % declared", [], {}, {**AIR, "air_data_q_bias": 0.03, **CAL}),
+    ("air-data q bias -3 %, calibration 1 % declared", [], {}, {**AIR, "air_data_q_bias": -0.03, **CAL}),
     ("navigation spike +500 m at 45 s", [dict(kind=SPIKE, time_s=45.0, altitude_m=500.0)], {}, None),
     ("alpha lag 0.5 s, 5 deg/s", [], dict(alpha_time_constant_s=0.5, alpha_rate_limit_deg_s=5.0), None),
     ("severe turbulence (MIL-F-8785C 1e-5)", [], dict(turbulence="severe"), "noisy"),

@@ -395,6 +395,25 @@ def test_air_data_corrects_the_models_density_and_holds_the_q_limit(setup):
     assert tracked.outcome in ("pass", "terminal_miss", "q_exceeded")
 
 
+def test_a_declared_air_data_calibration_holds_the_q_limit_under_its_bias(setup):
+    # Case 1, air data q to 1 % with a bias of -3 %: q read low is density read low, and the law
+    # rides 142.17 kPa, above the 140.7 kPa requirement. Declared as the sensor's calibration
+    # uncertainty (1 % at 1 sigma: the bias is its 3 sigma), the plan's density margin is three
+    # times the root sum square of it and the estimate's standard error: 138.98 kPa, +12 kg.
+    from ascentguide import fly_case
+
+    scenario, _, reference = setup
+
+    def flown(bias_std):
+        navigation = Navigation(air_data_q_std=0.01, air_data_q_bias=-0.03, air_data_q_bias_std=bias_std)
+        return fly_case(scenario, "case1", assemble.DEFAULT, reference, navigation=navigation)
+
+    blind, declared = flown(0.0), flown(0.01)
+    assert blind.outcome == "q_exceeded" and blind.row["q_max_pa"] > 141_500.0
+    assert declared.outcome == "pass" and declared.row["q_max_pa"] <= 140_000.0
+    assert 0.0 < declared.row["fuel_kg"] - blind.row["fuel_kg"] < 30.0
+
+
 def test_the_air_datas_density_noise_is_not_taken_for_lift_drag_or_thrust(setup):
     # Case 1 (CL -10 %, CD +10 %, thrust nominal) with air data (q to 1 %) on a perfect
     # navigation: the density the estimator's prediction uses carries the air data's noise

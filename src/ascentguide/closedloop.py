@@ -72,6 +72,10 @@ class Navigation:
     air_data_q_std, air_data_q_bias : float
         A flush air-data system also measures the dynamic pressure, with this relative white
         noise and relative bias (both 0: no air data).
+    air_data_q_bias_std : float
+        The air data's declared calibration uncertainty (a relative bias's 1 sigma, the sensor's
+        specification, not its actual bias): the plan's density margin holds it beside the
+        estimate's standard error (:data:`AIR_DATA_MARGIN_SIGMAS` of their root sum square).
     markov_std : tuple of 4 floats
         The Gauss-Markov errors' stationary standard deviations (SI).
     markov_time_s : tuple of 4 floats
@@ -85,6 +89,7 @@ class Navigation:
     markov_std: tuple = (0.0, 0.0, 0.0, 0.0)
     markov_time_s: tuple = (1.0, 1.0, 1.0, 1.0)
     air_data_q_bias: float = 0.0
+    air_data_q_bias_std: float = 0.0
 
     def __post_init__(self):
         self._rng = np.random.default_rng(self.seed)
@@ -465,6 +470,7 @@ class _Flying:
         if navigation.air_data:
             loop.air_data = lambda state: navigation.measure_q(plant.dynamic_pressure_pa(state))
             loop.air_data_std = max(navigation.air_data_q_std, 1e-6)
+            loop.air_data_bias_std = navigation.air_data_q_bias_std
             loop.air_data_altitude_std_m = (navigation.noise_std[0], navigation.markov_std[0])
 
     def measure(self, state, time_s):
@@ -622,6 +628,7 @@ class _Guided:
         self.steering_stalled = False  # the steering did not raise the energy (recovery_steer_limit_s)
         self.air_data = None  # true state -> measured q (Pa), when the vehicle has air data
         self.air_data_std = 0.0  # its relative noise
+        self.air_data_bias_std = 0.0  # its declared calibration uncertainty (relative, 1 sigma)
         self.air_data_altitude_std_m = (0.0, 0.0)  # the navigated altitude's white and Gauss-Markov
         self.density = None  # the air data's density estimate
         self.density_std = 0.0  # its relative standard error, as the last prediction used it
@@ -1050,9 +1057,10 @@ class _Guided:
         self.p_model = p
         if self.estimator is not None:
             self.estimator.p[[2, 5]] = p[[2, 5]]
-        # plan with the density's upper bound here: the estimate's standard error, k of them
+        # plan with the density's upper bound here: the estimate's standard error and the air
+        # data's declared calibration uncertainty (a q read low is a density read low), k of them
         planned = p.copy()
-        planned[2] *= 1 + AIR_DATA_MARGIN_SIGMAS * error
+        planned[2] *= 1 + AIR_DATA_MARGIN_SIGMAS * np.hypot(error, self.air_data_bias_std)
         self.law.set_model_dispersion(planned)
 
     def _judge(self, status):

@@ -108,6 +108,7 @@ def navigation(scenario, seed, run):
         markov_std=tuple(np.array([getattr(m.sigma, k) for k in order]) * to_si),
         markov_time_s=tuple(getattr(m.correlation_time_s, k.rsplit("_", 1)[0]) for k in order),
         air_data_q_bias=nav.air_data_q_bias,
+        air_data_q_bias_std=nav.air_data_q_bias_std,
     )
 
 

@@ -337,9 +337,10 @@ class CorrectionGuidance:
 
     def _replan(self, x_si, energy_c):
         """Re-plan from the navigated state ``x_si``: eq. (11) solved on the N nodes with the model the
-        law plans with, warm from the plan; after a re-plan that found no optimum, the next one
-        (the plan and its thrust kept, so the test that called it fires again) starts from the
-        first reference, and they alternate. One solve a cycle: within the cycle's time.
+        law plans with, warm from the plan after a thrust fault, from the first reference after a
+        violation; after a re-plan that found no optimum, the next one (the plan and its thrust
+        kept, so the test that called it fires again) starts from the other, and they alternate.
+        One solve a cycle: within the cycle's time.
 
         Returns "re-planned" where IPOPT converged (the plan is then its optimum, with its
         costates, unanchored); after a thrust fault past the q-limited arc (the plan's q below
@@ -356,7 +357,11 @@ class CorrectionGuidance:
         planned = self._planned_thrust, self._before_fault
         self._planned_thrust, self._before_fault = float(self.dispersion[THRUST]), self.dispersion.copy()
         here = self.problem.starting_at(x_si[0], x_si[1], np.degrees(x_si[2]), x_si[3], self.dispersion)
-        guess = (self.plan(), self._first_reference)[self._failed_replans % 2]
+        # after a thrust fault the plan is sound and its model has moved: start from it; a plan
+        # whose violation has stayed high has left its solution: start from the first reference
+        # (from the knocked-off plan of tests/test_guidance.py IPOPT ends 0.34 kg above the optimum)
+        guesses = (self.plan(), self._first_reference) if faulted else (self._first_reference, self.plan())
+        guess = guesses[self._failed_replans % 2]
         solution = solve_energy_domain(
             here, o.nodes, guess=guess, max_iterations=o.replan_iterations, fallback=False
         )

@@ -82,12 +82,13 @@ class CorrectionOptions:
         ``replan_after_cycles`` cycles in a row has left the region where one
         correction a cycle converges: it is re-planned from the navigated
         state by a full solve of eq. (11) on the N nodes (IPOPT, warm from the
-        plan, at most ``replan_iterations`` iterations so that it
+        first reference, at most ``replan_iterations`` iterations so that it
         fits in a cycle: 13 to 25 where it converged in the campaigns, about
         0.15 s), at most ``max_replans`` times (0 cycles: never). One that finds
         no optimum keeps the plan and the thrust it was made with, so the test
-        that called it may call it again; the next starts from the first
-        reference, and the two guesses alternate. A
+        that called it may call it again; the next starts from the plan, and
+        the two guesses alternate (a thrust fault's re-plan, below, starts from
+        the plan). A
         converging plan's violation stays below 2 (measured: median 0.05, at
         most 1.81 over eight envelope flights); one that never converged held
         4.4 for a minute and ended 900 m low (``docs/robustness.md``).

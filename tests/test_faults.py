@@ -250,12 +250,8 @@ def test_a_thrust_estimate_that_trades_thrust_for_drag_is_not_taken_for_a_fault(
     from ascentguide.guidance.correction import CorrectionGuidance
     from ascentguide.model.dynamics import normalised_from_si
 
-    scenario, reference = base
-    model = assemble.problem(scenario)
-    options = assemble.correction_options(scenario)
-    t = np.asarray(reference.time_s)
-    k = int(np.searchsorted(t, 70.0))
-    states = [si_state(model, reference.state[j]) for j in range(k, k + 12)]
+    reference = base[1]
+    model, options, states, k = along_reference(base, 70.0, 12)
 
     laws = []
 
@@ -283,7 +279,7 @@ def test_a_thrust_estimate_that_trades_thrust_for_drag_is_not_taken_for_a_fault(
     assert "re-planned" not in messages(traded) and not laws[-1].engine_fault
     lost = model.dispersion.copy()
     lost[3] *= 0.85
-    acted = [m == "re-planned" or m.startswith("out of reach") for m in messages(lost)]
+    acted = [acts(m) for m in messages(lost)]
     assert acted.index(True) == options.replan_settle_cycles  # here: out of reach (-1415 m)
     assert laws[-1].engine_fault  # and the loop's end game is then tried from 30 s to go
 
@@ -299,12 +295,8 @@ def test_a_thrust_estimate_that_follows_a_loss_over_seconds_re_plans(base, monke
     from ascentguide.guidance.correction import CorrectionGuidance
     from ascentguide.guidance.correction import law as correction_law
 
-    scenario, reference = base
-    model = assemble.problem(scenario)
-    options = assemble.correction_options(scenario)
-    t = np.asarray(reference.time_s)
-    k = int(np.searchsorted(t, 70.0))
-    states = [si_state(model, reference.state[j]) for j in range(k, k + 22)]
+    reference = base[1]
+    model, options, states, _ = along_reference(base, 70.0, 22)
     thrust = [1.0, 1.0, 0.97, 0.955, 0.95, 0.935, 0.925, 0.915, 0.91, 0.905, 0.90]
     thrust += [0.895] * (len(states) - len(thrust))
     drag = np.interp(thrust, [0.895, 1.0], [1.04, 1.0])
@@ -316,8 +308,7 @@ def test_a_thrust_estimate_that_follows_a_loss_over_seconds_re_plans(base, monke
             p = model.dispersion.copy()
             p[1], p[3] = p[1] * f_d, p[3] * f_t
             law.set_model_dispersion(p)
-            m = law.step(x).status.message
-            out.append(m == "re-planned" or m.startswith("out of reach"))
+            out.append(acts(law.step(x).status.message))
         return out
 
     assert any(acted())
@@ -334,12 +325,8 @@ def test_a_re_plan_that_finds_no_optimum_is_tried_again_from_the_other_guess(bas
     from ascentguide.guidance.correction import CorrectionGuidance
     from ascentguide.guidance.correction import law as correction_law
 
-    scenario, reference = base
-    model = assemble.problem(scenario)
-    options = assemble.correction_options(scenario)
-    t = np.asarray(reference.time_s)
-    k = int(np.searchsorted(t, 40.0))
-    states = [si_state(model, reference.state[j]) for j in range(k, k + 16)]
+    reference = base[1]
+    model, options, states, _ = along_reference(base, 40.0, 16)
     law = CorrectionGuidance(model, reference, options)
     solve, guesses = correction_law.solve_energy_domain, []
 
@@ -358,6 +345,22 @@ def test_a_re_plan_that_finds_no_optimum_is_tried_again_from_the_other_guess(bas
     assert len(guesses) == 2 and guesses[1] is reference and guesses[0] is not reference
     settle = options.replan_settle_cycles
     assert messages.index("re-planned") == 2 * settle + 1 and law.replans == 2
+
+
+def along_reference(base, from_s, count):
+    """Case 1's model and correction options, ``count`` SI states of the reference from ``from_s``,
+    and the index of the first (what the thrust-fault tests step the law along)."""
+    scenario, reference = base
+    model = assemble.problem(scenario)
+    k = int(np.searchsorted(np.asarray(reference.time_s), from_s))
+    states = [si_state(model, reference.state[j]) for j in range(k, k + count)]
+    return model, assemble.correction_options(scenario), states, k
+
+
+def acts(message):
+    """True for a cycle in which the law acted on a thrust fault: re-planned, or found the target
+    out of reach."""
+    return message == "re-planned" or message.startswith("out of reach")
 
 
 def si_state(model, state):

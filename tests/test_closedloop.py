@@ -397,11 +397,11 @@ def test_air_data_corrects_the_models_density_and_holds_the_q_limit(setup):
 
 def test_a_declared_air_data_calibration_holds_the_q_limit_under_its_bias(setup):
     # Case 1, air data q to 1 % with a bias of -3 %: q read low is density read low, and the law
-    # rides 142.17 kPa, above the 140.7 kPa requirement. Declared as the sensor's calibration
-    # uncertainty (1 % at 1 sigma: the bias is its 3 sigma), the plan's density margin is three
-    # times the root sum square of it and the estimate's standard error: 138.98 kPa, +12 kg. The
-    # margin is a density factor the plan's forces see too: the flight path at E_f moves (-0.184
-    # deg here, -0.254 deg in the fault table's flight: docs/robustness.md), so only q is asserted.
+    # rides 142.37 kPa, above the 140.7 kPa requirement. Declared as the sensor's calibration
+    # uncertainty (1 % at 1 sigma: the bias is its 3 sigma), the plan's q margin is three times
+    # the root sum square of it and the estimate's standard error: 139.65 kPa, +13.5 kg. The
+    # margin is on q alone (the plan's forces are its estimate's), so the landing holds too:
+    # +0.03 m, +0.002 deg here. Before, as a density factor the forces saw, -0.184 deg.
     from ascentguide import fly_case
 
     scenario, _, reference = setup
@@ -412,7 +412,8 @@ def test_a_declared_air_data_calibration_holds_the_q_limit_under_its_bias(setup)
 
     blind, declared = flown(0.0), flown(0.01)
     assert blind.outcome == "q_exceeded" and blind.row["q_max_pa"] > 141_500.0
-    assert declared.flight.reached_final_energy and declared.row["q_max_pa"] <= 140_000.0
+    assert declared.outcome == "pass" and declared.row["q_max_pa"] <= 140_000.0
+    assert abs(declared.row["dr_f_m"]) < 1.0 and abs(declared.row["dgamma_f_deg"]) < 0.01
     assert 0.0 < declared.row["fuel_kg"] - blind.row["fuel_kg"] < 30.0
 
 

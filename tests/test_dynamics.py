@@ -12,6 +12,7 @@ from ascentguide.model.dynamics import (
     normalised_from_si,
     si_from_normalised,
     state_from_si,
+    with_q_margin,
 )
 from ascentguide.model.vehicle import ghv
 from ascentguide.scenario import load_scenario
@@ -161,3 +162,22 @@ def test_the_q_limit_sees_the_density_shear_the_forces_see():
     q_forces = float(problem.dynamics.outputs(x, [0.05, 1.0], p)[0])
     assert q_constraint == pytest.approx(expected, rel=1e-4)  # the atmosphere's own bound against ambiance
     assert q_forces == pytest.approx(q_constraint, rel=1e-14)
+
+
+def test_a_q_margin_raises_the_q_limits_q_and_leaves_the_forces():
+    # with_q_margin(p, k): density x k, lift, drag and thrust / k. The scramjet's thrust is
+    # linear in the density (T = 0.5 phi Isp rho v g0 C_T), so every rate of eq. (1) is the
+    # same to rounding, and the path constraint's q is k times higher. Found needed: the air
+    # data's density margin as a density factor moved the forces too, and a plan that held q
+    # missed the flight path at E_f by -0.254 deg (docs/robustness.md's fault table).
+    problem = assemble.problem(load_scenario())
+    x = state_from_si(problem.vehicle, 25_000.0, 1_500.0, 2.0, 105_000.0)
+    u = [np.radians(4.0), 0.8]
+    p = np.array([0.93, 1.06, 1.02, 0.97, 1.01, 0.99])
+    margined = with_q_margin(p, 1.04)
+    assert np.asarray(problem.dynamics.normalised(x, u, margined)).ravel() == pytest.approx(
+        np.asarray(problem.dynamics.normalised(x, u, p)).ravel(), rel=1e-13
+    )
+    q_ratio = (float(problem.c(x, margined)) + 1.0) / (float(problem.c(x, p)) + 1.0)
+    assert q_ratio == pytest.approx(1.04, rel=1e-13)
+    assert margined[[4, 5]].tolist() == p[[4, 5]].tolist()

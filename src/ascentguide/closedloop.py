@@ -45,6 +45,7 @@ from .model.dynamics import (
     energy_of_si,
     normalised_from_si,
     si_from_normalised,
+    with_q_margin,
 )
 from .model.plant import RTOL, Actuators, Plant
 from .model.schedule import Schedule, sample
@@ -74,7 +75,7 @@ class Navigation:
         noise and relative bias (both 0: no air data).
     air_data_q_bias_std : float
         The air data's declared calibration uncertainty (a relative bias's 1 sigma, the sensor's
-        specification, not its actual bias): the plan's density margin holds it beside the
+        specification, not its actual bias): the plan's q margin holds it beside the
         estimate's standard error (:data:`AIR_DATA_MARGIN_SIGMAS` of their root sum square).
     markov_std : tuple of 4 floats
         The Gauss-Markov errors' stationary standard deviations (SI).
@@ -1057,11 +1058,10 @@ class _Guided:
         self.p_model = p
         if self.estimator is not None:
             self.estimator.p[[2, 5]] = p[[2, 5]]
-        # plan with the density's upper bound here: the estimate's standard error and the air
-        # data's declared calibration uncertainty (a q read low is a density read low), k of them
-        planned = p.copy()
-        planned[2] *= 1 + AIR_DATA_MARGIN_SIGMAS * np.hypot(error, self.air_data_bias_std)
-        self.law.set_model_dispersion(planned)
+        # plan the q limit for the density's upper bound here (the estimate's standard error and
+        # the air data's declared calibration uncertainty, k of them), the forces for its estimate
+        margin = 1 + AIR_DATA_MARGIN_SIGMAS * np.hypot(error, self.air_data_bias_std)
+        self.law.set_model_dispersion(with_q_margin(p, margin))
 
     def _judge(self, status):
         """Count the primary law's bad and good cycles; hand over to the safe law and back."""

@@ -43,6 +43,21 @@ NOMINAL_DISPERSION = np.ones(len(DISPERSION_NAMES))
 SHEAR_BASE_ALTITUDE_M = 20_000.0
 
 
+def with_q_margin(p, factor):
+    """``p`` with the dynamic pressure ``factor`` times higher and the same forces: the density
+    scaled by ``factor``, lift, drag and thrust by its inverse.
+
+    A margin on the q limit alone, as a plan that holds a q it cannot measure exactly needs
+    (an air-data calibration, say). The forces are exactly unchanged for an engine whose
+    thrust is linear in the density, as the scramjet's T = 0.5 phi Isp rho v g0 C_T is; for
+    another engine, to first order in the margin times (d ln T / d ln rho - 1).
+    """
+    margined = np.array(p, float)
+    margined[2] *= factor
+    margined[[0, 1, 3]] /= factor
+    return margined
+
+
 def shear_factor(altitude_m, shear_scale):
     """The density scale's factor at ``altitude_m`` under ``p``'s ``density_shear_scale``:
     ``1 + (shear_scale - 1)`` per km above :data:`SHEAR_BASE_ALTITUDE_M` (1: no shear)."""

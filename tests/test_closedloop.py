@@ -376,7 +376,7 @@ def test_air_data_corrects_the_models_density_and_holds_the_q_limit(setup):
     # 5 % denser air (and cl -5 %, cd +5 %): planning with the model's density the default law
     # rides 146.8 kPa; with a flush air-data q measured to 1 % it corrects the model's density,
     # plans with a margin of three standard errors of that estimate, and stays under the
-    # 140.7 kPa requirement (measured 138.70 kPa, +35.8 kg of fuel).
+    # 140.7 kPa requirement (measured 138.66 kPa, +37.0 kg of fuel).
     from ascentguide import fly_case
     from ascentguide.scenario import CaseSpec
 
@@ -397,11 +397,12 @@ def test_air_data_corrects_the_models_density_and_holds_the_q_limit(setup):
 
 def test_a_declared_air_data_calibration_holds_the_q_limit_under_its_bias(setup):
     # Case 1, air data q to 1 % with a bias of -3 %: q read low is density read low, and the law
-    # rides 142.37 kPa, above the 140.7 kPa requirement. Declared as the sensor's calibration
+    # rides 142.17 kPa, above the 140.7 kPa requirement. Declared as the sensor's calibration
     # uncertainty (1 % at 1 sigma: the bias is its 3 sigma), the plan's q margin is three times
-    # the root sum square of it and the estimate's standard error: 139.65 kPa, +13.5 kg. The
-    # margin is on q alone (the plan's forces are its estimate's), so the landing holds too:
-    # +0.03 m, +0.002 deg here. Before, as a density factor the forces saw, -0.184 deg.
+    # the root sum square of it and the estimate's standard error: 139.42 kPa, +10.0 kg. The
+    # calibration's share of the margin is on q alone (model.dynamics.with_q_margin), so the
+    # landing holds too: +0.05 m, +0.002 deg here. As a density factor the plan's forces saw
+    # too, it missed the flight path: -0.184 deg here, -0.254 deg in the fault table's flight.
     from ascentguide import fly_case
 
     scenario, _, reference = setup

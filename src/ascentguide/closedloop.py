@@ -1058,10 +1058,14 @@ class _Guided:
         self.p_model = p
         if self.estimator is not None:
             self.estimator.p[[2, 5]] = p[[2, 5]]
-        # plan the q limit for the density's upper bound here (the estimate's standard error and
-        # the air data's declared calibration uncertainty, k of them), the forces for its estimate
-        margin = 1 + AIR_DATA_MARGIN_SIGMAS * np.hypot(error, self.air_data_bias_std)
-        self.law.set_model_dispersion(with_q_margin(p, margin))
+        # plan the q limit for the density's upper bound here: k standard errors of the estimate, a
+        # density factor the plan's forces see too, and with the air data's declared calibration
+        # uncertainty k root sum squares, the rest of it on q alone (docs/robustness.md: the two)
+        k = AIR_DATA_MARGIN_SIGMAS
+        planned = p.copy()
+        planned[2] *= 1 + k * error
+        calibrated = (1 + k * np.hypot(error, self.air_data_bias_std)) / (1 + k * error)
+        self.law.set_model_dispersion(with_q_margin(planned, calibrated))
 
     def _judge(self, status):
         """Count the primary law's bad and good cycles; hand over to the safe law and back."""

@@ -6,7 +6,8 @@ Not a test (`tests/test_faults.py` asserts outcomes); prints the table of
     python benchmarks/faults_table.py [--json results/faults_table.json]
 
 "with air data": a flush air-data system measuring q to 1 % (the default
-envelope's), otherwise perfect navigation. Each row is one flight. A row with a thrust
+envelope's), otherwise perfect navigation; "declared": the navigation's specification of an
+error the plan's q margin holds. Each row is one flight. A row with a thrust
 loss also has the hindsight's best landing from the true state at the loss, the loss known
 (weighted miss: sqrt((dh / 100 m)^2 + (dgamma / 0.25 deg)^2)), and the law's against it.
 """
@@ -47,6 +48,12 @@ ROWS = [
     ("density shear +2 %/km, air data", [dict(kind="density_shear", per_km=0.02)], {}, AIR),
     ("density shear -2 %/km, air data", [dict(kind="density_shear", per_km=-0.02)], {}, AIR),
     ("altitude bias +50 m from 30 s", [dict(kind=BIAS, time_s=30.0, altitude_m=50.0)], {}, None),
+    (
+        "altitude bias +50 m from 30 s, 20 m declared",
+        [dict(kind=BIAS, time_s=30.0, altitude_m=50.0)],
+        {},
+        {"altitude_bias_std_m": 20.0},
+    ),
     (
         "altitude bias +100 m from 30 s, air data",
         [dict(kind="navigation_bias_step", time_s=30.0, altitude_m=100.0)],

@@ -418,6 +418,31 @@ def test_a_declared_air_data_calibration_holds_the_q_limit_under_its_bias(setup)
     assert 0.0 < declared.row["fuel_kg"] - blind.row["fuel_kg"] < 30.0
 
 
+def test_a_declared_altitude_uncertainty_holds_the_q_limit_without_air_data(setup):
+    # Case 1 without air data, a navigation altitude bias of +50 m from 30 s: the plan's q is the
+    # model's at the navigated altitude, 50 m / H = 0.8 % low, and the law rides 140.83 kPa above
+    # the 140.7 kPa requirement. Declared as the navigation's altitude bias uncertainty (20 m at
+    # 1 sigma: the bias is its 2.5 sigma), the plan's q margin is 3 x 20 m / H (H 6.3 km): 139.51
+    # kPa, +5.4 kg. The margin is on q alone, so the landing is the same: the bias itself, -50.1 m.
+    from ascentguide import fly_case
+    from ascentguide.scenario import FaultSpec
+
+    scenario, _, reference = setup
+    biased = scenario.model_copy(
+        update={"faults": [FaultSpec(kind="navigation_bias_step", time_s=30.0, altitude_m=50.0)]}
+    )
+
+    def flown(std_m):
+        navigation = Navigation(altitude_bias_std_m=std_m)
+        return fly_case(biased, "case1", assemble.DEFAULT, reference, navigation=navigation)
+
+    blind, declared = flown(0.0), flown(20.0)
+    assert blind.outcome == "q_exceeded" and blind.row["q_max_pa"] > 140_700.0
+    assert declared.outcome == "pass" and declared.row["q_max_pa"] <= 140_000.0
+    assert abs(declared.row["dr_f_m"] - blind.row["dr_f_m"]) < 1.0
+    assert 0.0 < declared.row["fuel_kg"] - blind.row["fuel_kg"] < 15.0
+
+
 def test_the_air_datas_density_noise_is_not_taken_for_lift_drag_or_thrust(setup):
     # Case 1 (CL -10 %, CD +10 %, thrust nominal) with air data (q to 1 %) on a perfect
     # navigation: the density the estimator's prediction uses carries the air data's noise

@@ -151,3 +151,17 @@ def test_the_envelope_disperses_the_plant_and_the_named_cases_keep_theirs():
     text = default_scenario_text().replace("low = 0.2, high = 0.5}", "low = 0.2, high = 9.0}")
     with pytest.raises(ScenarioError, match="alpha_time_constant_s: draws from 0.2 to 9 leave the allowed"):
         parse_scenario(text, "x")
+
+
+def test_the_navigations_declared_uncertainties_reach_the_flight():
+    # [navigation] altitude_bias_std_m and air_data_q_bias_std are specifications the guidance's
+    # q margin holds: a campaign's Navigation carries them as written, and a negative one is named.
+    from ascentguide.experiments.campaign import navigation
+
+    text = default_scenario_text().replace("# altitude_bias_std_m = 0.0", "altitude_bias_std_m = 20.0", 1)
+    text = text.replace("# air_data_q_bias_std = 0.0", "air_data_q_bias_std = 0.01", 1)
+    nav = navigation(parse_scenario(text, "declared.toml"), 1, 0)
+    assert (nav.altitude_bias_std_m, nav.air_data_q_bias_std) == (20.0, 0.01)
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(text.replace("altitude_bias_std_m = 20.0", "altitude_bias_std_m = -1.0"), "bad.toml")
+    assert str(err.value).startswith("bad.toml: navigation.altitude_bias_std_m: Input should be greater than")

@@ -34,7 +34,7 @@ import numpy as np
 
 from .faults import Faults, navigation_invalid
 from .guidance.base import CycleStatus, GuidanceLaw, bounded
-from .guidance.estimation import SHEAR, AirDataDensity
+from .guidance.estimation import SHEAR, AirDataDensity, scale_height_m
 from .guidance.state_filter import StateFilter
 from .guidance.terminal import TerminalGuidance
 from .model.constants import TIME_UNIT_S
@@ -81,6 +81,13 @@ class Navigation:
         The Gauss-Markov errors' stationary standard deviations (SI).
     markov_time_s : tuple of 4 floats
         Their correlation times (s).
+    altitude_bias_std_m : float
+        The navigated altitude's declared bias uncertainty (1 sigma, the navigation's
+        specification, not its actual bias). Without air data the plan's q is the model's at the
+        navigated altitude, dh / H low under an altitude error dh (H the density's scale height):
+        the plan's q margin then holds this and the altitude's Gauss-Markov error
+        (:data:`AIR_DATA_MARGIN_SIGMAS` of their root sum square over H). With air data the density
+        scale absorbs an altitude bias, and neither counts.
     """
 
     bias: tuple = (0.0, 0.0, 0.0, 0.0)
@@ -91,6 +98,7 @@ class Navigation:
     markov_time_s: tuple = (1.0, 1.0, 1.0, 1.0)
     air_data_q_bias: float = 0.0
     air_data_q_bias_std: float = 0.0
+    altitude_bias_std_m: float = 0.0
 
     def __post_init__(self):
         self._rng = np.random.default_rng(self.seed)
@@ -473,6 +481,8 @@ class _Flying:
             loop.air_data_std = max(navigation.air_data_q_std, 1e-6)
             loop.air_data_bias_std = navigation.air_data_q_bias_std
             loop.air_data_altitude_std_m = (navigation.noise_std[0], navigation.markov_std[0])
+        else:
+            loop.altitude_q_std_m = float(np.hypot(navigation.markov_std[0], navigation.altitude_bias_std_m))
 
     def measure(self, state, time_s):
         """The navigation state at ``time_s``: the navigation's errors, and the faults' on them."""
@@ -632,6 +642,8 @@ class _Guided:
         self.air_data_bias_std = 0.0  # its declared calibration uncertainty (relative, 1 sigma)
         self.air_data_altitude_std_m = (0.0, 0.0)  # the navigated altitude's white and Gauss-Markov
         self.density = None  # the air data's density estimate
+        #: without air data, the navigated altitude's declared correlated error (m, 1 sigma): its q margin
+        self.altitude_q_std_m = 0.0
         self.density_std = 0.0  # its relative standard error, as the last prediction used it
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
         #: without air data, the estimator with the density shear beside the one that flies (or the
@@ -919,6 +931,11 @@ class _Guided:
                 self.law.set_model_dispersion(self.p_model, keep_anchor=not self.estimator.departed)
         if self.air_data is not None:
             self._density_from_air_data(x, nav)
+        elif self.altitude_q_std_m > 0:
+            # the plan's q is the model's at the navigated altitude: it holds k sigma of its error
+            margin = 1 + AIR_DATA_MARGIN_SIGMAS * self.altitude_q_std_m / scale_height_m(nav[0])
+            keep = self.estimator is not None and not self.estimator.departed
+            self.law.set_model_dispersion(with_q_margin(self.p_model, margin), keep_anchor=keep)
 
     def weigh_the_rival(self, before, flown, controls, u, nav):
         """Update the rival estimator over the last cycle (from ``before`` under ``flown``, ``u`` at
@@ -1168,7 +1185,8 @@ def _median(rows):
 GATE_WINDOW = 15
 #: the gusts' random stream: spawned from the navigation's seed, apart from its noise (0) and Markov (2) ones
 GUST_STREAM = 3
-#: the law plans with the density this many standard errors of the air data's estimate above it
+#: the law plans with the density this many standard errors of the air data's estimate above it,
+#: or without air data its q this many of the navigated altitude's declared correlated error over H
 AIR_DATA_MARGIN_SIGMAS = 3.0
 #: the cycles over which the rival estimator is weighed, and the most one cycle's evidence counts
 #: (nats; docs/robustness.md)

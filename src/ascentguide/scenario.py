@@ -344,6 +344,7 @@ class NavigationSpec(_Strict):
     air_data_q_std: float = Field(0.0, ge=0, le=0.2)  # flush air data: q's relative noise (0: none)
     air_data_q_bias: float = Field(0.0, ge=-0.2, le=0.2)  # and its relative bias
     air_data_q_bias_std: float = Field(0.0, ge=0, le=0.1)  # its declared calibration uncertainty (1 sigma)
+    altitude_bias_std_m: float = Field(0.0, ge=0, le=1000.0)  # its declared bias uncertainty (1 sigma)
 
 
 FAULT_KINDS = (

@@ -109,6 +109,7 @@ def navigation(scenario, seed, run):
         markov_time_s=tuple(getattr(m.correlation_time_s, k.rsplit("_", 1)[0]) for k in order),
         air_data_q_bias=nav.air_data_q_bias,
         air_data_q_bias_std=nav.air_data_q_bias_std,
+        altitude_bias_std_m=nav.altitude_bias_std_m,
     )
 
 

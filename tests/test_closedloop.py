@@ -608,7 +608,7 @@ def test_the_end_game_window_widens_once_the_law_has_re_planned_for_an_engine_fa
     # a law flying its own least-miss landing (the target out of reach) keeps it to E_f: the loop's
     # end game is neither tried nor made to take over by the backstop
     landing = SimpleNamespace(
-        o=options, law=SimpleNamespace(engine_fault=True, landing=object()), end_game=object()
+        o=options, law=SimpleNamespace(engine_fault=True, lands_itself=True), end_game=object()
     )
     assert _Guided.end_game_window(landing) == 0.0 and not _Guided.terminal_due(landing, None)
 

@@ -594,12 +594,13 @@ class _Flying:
 
 
 def lands_itself(law):
-    """True while ``law`` flies its own least-miss landing (the correction laws' ``landing``, the
-    target out of reach): its end game predicts to E_f over the whole ascent's horizon, and the
-    loop's, over 40 s, would take over with the one control that reaches E_f that soon. Stress
-    envelope run 211 of seed 6202 (thrust -15 % at 65 s): the law's landing predicted 0 m at 27 km,
-    the loop's end game took over with a predicted -6.2 km, and landed -5.1 km; the law alone, -10 m."""
-    return getattr(law, "landing", None) is not None
+    """True while ``law`` flies its own landing (:class:`~.guidance.base.GuidanceLaw`'s optional
+    ``lands_itself``; the correction laws' least miss, the target out of reach): its end game
+    predicts to E_f over the whole ascent's horizon, and the loop's, over 40 s, would take over
+    with the one control that reaches E_f that soon. Stress envelope run 211 of seed 6202 (thrust
+    -15 % at 65 s): the law's landing predicted 0 m at 27 km, the loop's end game took over with a
+    predicted -6.2 km, and landed -5.1 km; the law alone, -10 m."""
+    return bool(getattr(law, "lands_itself", False))
 
 
 class _Guided:

@@ -106,6 +106,11 @@ class GuidanceLaw(Protocol):
 
     A law of one's own implements both methods (``docs/own_law.md``); one that plans with no
     model, or only the one it was built with, inherits :class:`FixedModel`'s.
+
+    Two attributes the loop also reads where a law has them (False where it does not):
+    ``engine_fault``, True once the law has re-planned for a step in the thrust (the loop's end
+    game is then tried earlier), and ``lands_itself``, True while the law flies a landing of its
+    own to E_f (the loop's end game, energy recovery and terminal backstop then stand aside).
     """
 
     def step(self, navigation_state_si, time_s=None) -> GuidanceResult:

@@ -167,6 +167,11 @@ class CorrectionGuidance:
         self._cycle = cycle(self.smoothed, problem, self.options, self.options.backend)
 
     # -- the law's public interface -------------------------------------------
+    @property
+    def lands_itself(self):
+        """True while the law flies its own least-miss landing (the target out of reach, :attr:`landing`)."""
+        return self.landing is not None
+
     def set_model_dispersion(self, dispersion, keep_anchor=False):
         """Plan with another model ``p`` from the next cycle on (an in-flight estimate).
 

@@ -601,16 +601,45 @@ def test_the_end_game_window_widens_once_the_law_has_re_planned_for_an_engine_fa
     assert (options.end_game_time_to_go_s, options.end_game_fault_time_to_go_s) == (20.0, 30.0)
     paper = assemble.flight_options(scenario, "paper")
     assert paper.end_game_fault_time_to_go_s == paper.end_game_time_to_go_s
-    for fault, window in ((False, 20.0), (True, 30.0)):
-        guided = SimpleNamespace(o=options, law=SimpleNamespace(engine_fault=fault))
+    for fault, degraded, window in ((False, False, 20.0), (True, False, 30.0), (False, True, 30.0)):
+        guided = SimpleNamespace(o=options, law=SimpleNamespace(engine_fault=fault), plan_degraded=degraded)
         assert _Guided.end_game_window(guided) == window
-    assert _Guided.end_game_window(SimpleNamespace(o=options, law=object())) == 20.0  # a law of one's own
+    own = SimpleNamespace(o=options, law=object(), plan_degraded=False)
+    assert _Guided.end_game_window(own) == 20.0  # a law of one's own
     # a law flying its own least-miss landing (the target out of reach) keeps it to E_f: the loop's
     # end game is neither tried nor made to take over by the backstop
     landing = SimpleNamespace(
-        o=options, law=SimpleNamespace(engine_fault=True, lands_itself=True), end_game=object()
+        o=options,
+        law=SimpleNamespace(engine_fault=True, lands_itself=True),
+        end_game=object(),
+        plan_degraded=False,
     )
     assert _Guided.end_game_window(landing) == 0.0 and not _Guided.terminal_due(landing, None)
+
+
+def test_a_plan_that_degrades_late_hands_over_to_the_end_game_from_the_wider_window(monkeypatch):
+    # Seed 6111's run 31 of the default envelope (CL +6.5 %, CD -9.0 %): the plan's alpha rides its
+    # lower bound, and within 30 s to go its penalty weight grows from 1.9 to 52 at 103.8 s. Its
+    # hindsight lands the target from the truth at 103 s and not from 107 s (+85.5 m at best).
+    # With the end game tried from 20 s only, it takes over at 122.7 s and the flight ends at
+    # +83.8 m, -0.297 deg (a terminal miss, `ascentguide montecarlo replay`); tried from 30 s once
+    # the weight has grown tenfold, it lands -25.6 m, -0.047 deg. Measured on seeds 6109 to 6111:
+    # 2 of the 690 flights move (docs/montecarlo.md).
+    from ascentguide.closedloop import _Guided
+    from ascentguide.experiments.campaign import fly_drawn
+    from ascentguide.experiments.sampling import draw
+
+    scenario = load_scenario()
+    references = assemble.law_references(scenario, (assemble.DEFAULT,))
+    run = draw(scenario.dispersions, 230, 6111)[31]
+
+    def flown():
+        return fly_drawn(scenario, 31, run, assemble.DEFAULT, 6111, references[assemble.DEFAULT])
+
+    widened = flown()
+    assert widened.outcome == "pass" and abs(widened.row["dgamma_f_deg"]) < 0.1
+    monkeypatch.setattr(_Guided, "_watch_the_plan", lambda self, eta, time_to_go: None)
+    assert flown().outcome == "terminal_miss"
 
 
 def test_no_decision_of_the_loop_reads_the_true_state(setup, monkeypatch):

@@ -164,6 +164,8 @@ class FlightOptions:
         ``eta_growth_limit`` times its value on entering this window, also
         freezes the command in force.
     eta_growth_limit : float
+        (Also: within ``end_game_fault_time_to_go_s``, a penalty weight grown more than this
+        many times its value on entering that window widens the end game's window to it.)
     max_time_s : float
         Give up if E_f is not reached by then.
     stall_time_s : float
@@ -231,7 +233,10 @@ class FlightOptions:
     end_game_fault_time_to_go_s : float
         The end game's window once the law has re-planned for an engine fault
         (its ``engine_fault``), where wider than ``end_game_time_to_go_s``: the
-        model is then less certain and fuel counts less than landing.
+        model is then less certain and fuel counts less than landing. Also once
+        the law's penalty weight has grown within this window beyond
+        ``eta_growth_limit`` times its value on entering it: the plan has left
+        the region where one correction a cycle converges.
     end_game_backstop_s : float
         Within this shortest time to go (under the energy recovery's command,
         the fastest climb in energy) the end game flies whatever it predicts:
@@ -629,6 +634,8 @@ class _Guided:
         self.nav = None
         self.good_nav = None  # (time, state) of the last navigation state planned from
         self.eta_watch = None  # the law's penalty weight on entering the watch window
+        self.eta_window = None  # and on entering the engine fault's end-game window
+        self.plan_degraded = False  # its penalty weight has grown beyond eta_growth_limit since
         self.bad = self.good = 0  # bad and good cycles of the primary law in a row
         self.in_fallback = False
         self.energies = []  # (time, navigated energy) of the last valid navigation states
@@ -755,12 +762,13 @@ class _Guided:
 
     def end_game_window(self):
         """The time to go (s) within which the end game is tried: ``end_game_time_to_go_s``, or
-        ``end_game_fault_time_to_go_s`` where wider once the law has re-planned for an engine fault;
+        ``end_game_fault_time_to_go_s`` where wider once the law has re-planned for an engine fault
+        or its plan has degraded in that window (:meth:`_watch_the_plan`);
         0 while the law lands itself (:func:`lands_itself`)."""
         o = self.o
         if lands_itself(self.law):
             return 0.0
-        if getattr(self.law, "engine_fault", False):
+        if getattr(self.law, "engine_fault", False) or self.plan_degraded:
             return max(o.end_game_time_to_go_s, o.end_game_fault_time_to_go_s)
         return o.end_game_time_to_go_s
 
@@ -999,6 +1007,7 @@ class _Guided:
             record.update(message=f"exception: {error}", accepted=False)
         else:
             record.update(result.status.scalars())
+            self._watch_the_plan(result.health.penalty_weight, time_to_go)
             # Late where the law says so; by the step's own processor time only on request, since
             # it changes with the machine and its load (a campaign's records then do not replay).
             late = o.late_by_processor_time and busy > o.cycle_s
@@ -1021,6 +1030,22 @@ class _Guided:
         if status == CycleStatus.OVERRUN:
             return False, None  # a late command is not flown
         return False, bounded(result, model.u_lower, model.u_upper)
+
+    def _watch_the_plan(self, eta, time_to_go):
+        """Within the engine fault's end-game window, note a plan whose penalty weight has grown past
+        ``eta_growth_limit`` times its value on entering it: the end game is then tried from there.
+
+        Seed 6111's run 31 of the default envelope (the high-lift corner): the plan's alpha rode its
+        lower bound from 84 s, eta went from 1.9 to 52 at 103.8 s and to 1.5e4 by 111 s, and the
+        target was out of reach from 107 s (its hindsight); the end game's 20 s window opened at
+        108.6 s, and it landed +83.8 m, -0.297 deg. Tried from 103.8 s, it lands -25.6 m."""
+        window = max(self.o.end_game_time_to_go_s, self.o.end_game_fault_time_to_go_s)
+        if not (time_to_go < window and np.isfinite(eta)):
+            return
+        if self.eta_window is None:
+            self.eta_window = eta
+        elif eta > self.o.eta_growth_limit * max(self.eta_window, 1e-12):
+            self.plan_degraded = True
 
     def _end_game_cycle(self, solve_from, active, record, wall, trial=False):
         """One end-game cycle: the change of the plan that lands the target (:mod:`.guidance.terminal`).

@@ -631,11 +631,10 @@ class _Guided:
         #: (the last cycle's start: its navigation state or, where that was rejected, the prediction;
         #: the command flown from it; whether the start is a navigation state)
         self.previous = None
-        self.nav = None
-        self.good_nav = None  # (time, state) of the last navigation state planned from
+        self.nav, self.good_nav = None, None  # this cycle's; (time, state) of the last planned from
         self.eta_watch = None  # the law's penalty weight on entering the watch window
-        self.eta_window = None  # and on entering the engine fault's end-game window
-        self.plan_degraded = False  # its penalty weight has grown beyond eta_growth_limit since
+        #: its penalty weight on entering the engine fault's end-game window; grown beyond the limit since
+        self.eta_window, self.plan_degraded = None, False
         self.bad = self.good = 0  # bad and good cycles of the primary law in a row
         self.in_fallback = False
         self.energies = []  # (time, navigated energy) of the last valid navigation states
@@ -650,9 +649,8 @@ class _Guided:
         self.air_data_bias_std = 0.0  # its declared calibration uncertainty (relative, 1 sigma)
         self.air_data_altitude_std_m = (0.0, 0.0)  # the navigated altitude's white and Gauss-Markov
         self.density = None  # the air data's density estimate
-        #: without air data, the navigated altitude's declared correlated error (m, 1 sigma): its q margin
-        self.altitude_q_std_m = 0.0
         self.density_std = 0.0  # its relative standard error, as the last prediction used it
+        self.altitude_q_std_m = 0.0  # without air data, the altitude's declared correlated error (m)
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
         #: without air data, the estimator with the density shear beside the one that flies (or the
         #: one without, once they have traded places)

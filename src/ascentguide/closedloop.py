@@ -318,6 +318,11 @@ class FlightOptions:
         if not (isinstance(self.prediction_steps, int) and self.prediction_steps >= 0):
             raise ValueError(f"prediction_steps must be an integer >= 0, got {self.prediction_steps!r}")
 
+    @property
+    def end_game_wide_s(self):
+        """The end game's window after an engine fault or a degraded plan: the wider of its two."""
+        return max(self.end_game_time_to_go_s, self.end_game_fault_time_to_go_s)
+
 
 @dataclass
 class Flight:
@@ -767,7 +772,7 @@ class _Guided:
         if lands_itself(self.law):
             return 0.0
         if getattr(self.law, "engine_fault", False) or self.plan_degraded:
-            return max(o.end_game_time_to_go_s, o.end_game_fault_time_to_go_s)
+            return o.end_game_wide_s
         return o.end_game_time_to_go_s
 
     def terminal_due(self, x):
@@ -1037,8 +1042,7 @@ class _Guided:
         lower bound from 84 s, eta went from 1.9 to 52 at 103.8 s and to 1.5e4 by 111 s, and the
         target was out of reach from 107 s (its hindsight); the end game's 20 s window opened at
         108.6 s, and it landed +83.8 m, -0.297 deg. Tried from 103.8 s, it lands -25.6 m."""
-        window = max(self.o.end_game_time_to_go_s, self.o.end_game_fault_time_to_go_s)
-        if not (time_to_go < window and np.isfinite(eta)):
+        if not (time_to_go < self.o.end_game_wide_s and np.isfinite(eta)):
             return
         if self.eta_window is None:
             self.eta_window = eta

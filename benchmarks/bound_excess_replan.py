@@ -24,7 +24,6 @@ none of them.
 from __future__ import annotations
 
 import argparse
-import json
 
 import numpy as np
 
@@ -32,6 +31,7 @@ from ascentguide import assemble
 from ascentguide.experiments import campaign
 from ascentguide.experiments.sampling import draw
 from ascentguide.guidance.correction import CorrectionGuidance
+from ascentguide.reporting.files import output_file, write_json
 from ascentguide.scenario import load_scenario
 
 
@@ -56,7 +56,7 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=8101)
     parser.add_argument("--excess-deg", type=float, default=1.0)
     parser.add_argument("--cycles", type=int, default=5)
-    parser.add_argument("--json", help="write the rows here")
+    parser.add_argument("--json", type=output_file, help="write the rows here")
     args = parser.parse_args(argv)
     base = load_scenario()
     corner = {
@@ -101,8 +101,7 @@ def main(argv=None):
         worst = max(abs(r["dgamma_f_deg"]) for r in mine)
         print(f"{variant}: {passed} of {len(mine)} pass; max |dgamma| {worst:.3f} deg")
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as handle:
-            json.dump(rows, handle, indent=1)
+        write_json(args.json, rows, indent=1)
 
 
 if __name__ == "__main__":

@@ -15,8 +15,6 @@ loss also has the hindsight's best landing from the true state at the loss, the 
 from __future__ import annotations
 
 import argparse
-import json
-import math
 
 from ascentguide import assemble
 from ascentguide.closedloop import Navigation
@@ -24,6 +22,7 @@ from ascentguide.experiments.campaign import landing_passes, navigation
 from ascentguide.experiments.flight import fly_case
 from ascentguide.experiments.hindsight import best_landing_after
 from ascentguide.offline.landing import weighted_miss
+from ascentguide.reporting.files import output_file, write_json
 from ascentguide.scenario import FaultSpec, PlantSpec, load_scenario
 
 AIR = {"air_data_q_std": 0.01}
@@ -48,11 +47,12 @@ ROWS = [
     ("density shear +2 %/km, air data", [dict(kind="density_shear", per_km=0.02)], {}, AIR),
     ("density shear -2 %/km, air data", [dict(kind="density_shear", per_km=-0.02)], {}, AIR),
     ("altitude bias +50 m from 30 s", [dict(kind=BIAS, time_s=30.0, altitude_m=50.0)], {}, None),
+    ("altitude bias +50 m from the start", [], {}, {"bias": (50.0, 0.0, 0.0, 0.0)}),
     (
-        "altitude bias +50 m from 30 s, 20 m declared",
-        [dict(kind=BIAS, time_s=30.0, altitude_m=50.0)],
+        "altitude bias +50 m from the start, 20 m declared",
+        [],
         {},
-        {"altitude_bias_std_m": 20.0},
+        {"bias": (50.0, 0.0, 0.0, 0.0), "altitude_bias_std_m": 20.0},
     ),
     (
         "altitude bias +100 m from 30 s, air data",
@@ -92,7 +92,7 @@ def fly_row(base, reference, faults, plant, nav, law=assemble.DEFAULT):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", help="write the rows here")
+    parser.add_argument("--json", type=output_file, help="write the rows here")
     args = parser.parse_args(argv)
     base = load_scenario()
     reference = assemble.solve_reference(base).trajectory
@@ -114,9 +114,7 @@ def main(argv=None):
         keys = ("outcome", "outcome_reason", "dr_f_m", "dv_f_mps", "dgamma_f_deg", "q_max_pa", "fuel_kg")
         rows.append({"fault": label, **{k: r[k] for k in keys}, "statuses": counts, "best_landing": best[1]})
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as handle:
-            table = {"case": "case1", "law": assemble.DEFAULT, "rows": rows}
-            json.dump(table, handle, indent=1, default=_plain)
+        write_json(args.json, {"case": "case1", "law": assemble.DEFAULT, "rows": rows}, indent=1)
 
 
 def _best_after_thrust_loss(base, flown, faults):
@@ -143,10 +141,6 @@ def _best_after_thrust_loss(base, flown, faults):
         f"the law's {law:.2f}, {ratio:.2f} x; peak {peak:+.0f} m above the target"
     )
     return cell, record
-
-
-def _plain(value):
-    return None if isinstance(value, float) and math.isnan(value) else str(value)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ascentguide.reporting.files import output_file, write_json
+
 FLY = """
 import sys
 from ascentguide import assemble
@@ -57,7 +59,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--flights", type=int, default=2, help="flights in the longer process (>= 2)")
     parser.add_argument("--draw", type=int, default=-1, help="run K of the bench's draws (default: case 1)")
-    parser.add_argument("--json", help="write the figures here")
+    parser.add_argument("--json", type=output_file, help="write the figures here")
     args = parser.parse_args(argv)
     if shutil.which("valgrind") is None:
         sys.exit("instructions: valgrind is not installed")
@@ -68,7 +70,7 @@ def main(argv=None):
     result = {"flight": flight, "instructions_per_flight": more - fewer, "process_instructions": more}
     print(json.dumps(result, indent=1))
     if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=1), encoding="utf-8")
+        write_json(args.json, result, indent=1)
 
 
 if __name__ == "__main__":

@@ -14,13 +14,13 @@ again with ``[requirements] judged_at = "navigated"``, which ends it there.
 from __future__ import annotations
 
 import argparse
-import json
 
 import numpy as np
 from faults_table import fly_row
 
 from ascentguide import assemble
 from ascentguide.model.dynamics import energy_of_si
+from ascentguide.reporting.files import output_file, write_json
 from ascentguide.scenario import load_scenario
 
 #: the bias steps flown: (altitude m, speed m/s)
@@ -29,7 +29,7 @@ STEPS = ((0.0, 0.5), (0.0, 2.0), (0.0, -2.0), (50.0, 0.0), (-50.0, 0.0))
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", help="write the rows here")
+    parser.add_argument("--json", type=output_file, help="write the rows here")
     args = parser.parse_args(argv)
     base = load_scenario()
     reference = assemble.solve_reference(base).trajectory
@@ -78,8 +78,7 @@ def main(argv=None):
             }
         )
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as handle:
-            json.dump({"case": "case1", "law": assemble.DEFAULT, "rows": rows}, handle, indent=1)
+        write_json(args.json, {"case": "case1", "law": assemble.DEFAULT, "rows": rows}, indent=1)
 
 
 if __name__ == "__main__":

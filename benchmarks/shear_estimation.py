@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 
 from faults_table import ROWS, fly_row
 
@@ -30,6 +29,7 @@ from ascentguide.experiments.campaign import navigation
 from ascentguide.experiments.flight import fly_case
 from ascentguide.guidance.estimation import AeroEstimator, EstimatorOptions
 from ascentguide.laws import LAWS
+from ascentguide.reporting.files import output_file, write_json
 from ascentguide.scenario import FaultSpec, load_scenario
 
 #: the fault table's rows flown (no air data)
@@ -83,7 +83,7 @@ def main(argv=None):
     parser.add_argument("--variants", nargs="+", default=["none", "rival", "always"])
     parser.add_argument("--priors", type=float, nargs="*", default=[0.01, 0.003, 0.001])
     parser.add_argument("--noisy", action="store_true", help="also fly noisy navigation without air data")
-    parser.add_argument("--json", help="write the rows here")
+    parser.add_argument("--json", type=output_file, help="write the rows here")
     args = parser.parse_args(argv)
     base = load_scenario()
     reference = assemble.solve_reference(base).trajectory
@@ -108,8 +108,7 @@ def main(argv=None):
             rows.append({"variant": variant, "flight": label, **{k: r[k] for k in keys}, "shear": shear})
             rows[-1]["cycles_with_a_shear"] = sheared
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as handle:
-            json.dump({"law": assemble.DEFAULT, "rows": rows}, handle, indent=1)
+        write_json(args.json, {"law": assemble.DEFAULT, "rows": rows}, indent=1)
 
 
 def _flights(scenario, reference, law, noisy):

@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from collections import Counter
 
 from ascentguide import assemble
 from ascentguide.experiments.flight import fly_case
 from ascentguide.model.plant import RTOL
+from ascentguide.reporting.files import output_file, write_json
 from ascentguide.scenario import load_scenario
 
 #: the plant's relative tolerances flown, as multiples of the default (1 is Table 2's flight)
@@ -29,7 +29,7 @@ FACTORS = (1.0, 0.8, 0.9, 0.95, 1.05, 1.1, 1.2, 1.3)
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", help="write the rows here")
+    parser.add_argument("--json", type=output_file, help="write the rows here")
     args = parser.parse_args()
     scenario = load_scenario()
     laws = assemble.TABLE2_LAWS
@@ -69,8 +69,7 @@ def main():
                 f"{worst_dr:.1f} m, {worst_dg:.3f} deg |"
             )
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as handle:
-            json.dump({"factors": FACTORS, "rows": rows}, handle, indent=1)
+        write_json(args.json, {"factors": FACTORS, "rows": rows}, indent=1)
 
 
 if __name__ == "__main__":

@@ -110,6 +110,28 @@ def test_unwritable_output_paths_fail_at_once(tmp_path):
         assert probe == (0, set()), probe  # refused before the scenario, let alone a solve, loads
 
 
+def test_a_benchmarks_output_file_is_checked_when_its_argument_is_parsed(tmp_path, capsys):
+    # reporting.files.output_file, the benchmarks' --json type: a path under a file is refused by
+    # argparse (its usage, then one line naming the argument; exit 2), before any flight; a good
+    # one is made ready (its parent too).
+    import argparse
+
+    from ascentguide.reporting.files import output_file
+
+    parser = argparse.ArgumentParser(prog="bench")
+    parser.add_argument("--json", type=output_file)
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    with pytest.raises(SystemExit) as exit_:
+        parser.parse_args(["--json", str(blocker / "x.json")])
+    err = capsys.readouterr().err
+    line = err.strip().splitlines()[-1]
+    assert exit_.value.code == 2 and "Traceback" not in err
+    assert "argument --json" in line and "exists and is not a directory" in line
+    good = parser.parse_args(["--json", str(tmp_path / "new" / "x.json")]).json
+    assert good.parent.is_dir() and not good.exists()
+
+
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere")
 def test_a_read_only_directory_is_refused(tmp_path):
     ro = tmp_path / "ro"

@@ -419,28 +419,47 @@ def test_a_declared_air_data_calibration_holds_the_q_limit_under_its_bias(setup)
 
 
 def test_a_declared_altitude_uncertainty_holds_the_q_limit_without_air_data(setup):
-    # Case 1 without air data, a navigation altitude bias of +50 m from 30 s: the plan's q is the
-    # model's at the navigated altitude, 50 m / H = 0.8 % low, and the law rides 140.83 kPa above
-    # the 140.7 kPa requirement. Declared as the navigation's altitude bias uncertainty (20 m at
-    # 1 sigma: the bias is its 2.5 sigma), the plan's q margin is 3 x 20 m / H (H 6.3 km): 139.51
-    # kPa, +5.4 kg. The margin is on q alone, so the landing is the same: the bias itself, -50.1 m.
+    # Case 1 without air data, a navigation altitude bias of +50 m from the start: the plan's q is
+    # the model's at the navigated altitude, 50 m / H = 0.8 % low, and the law rides 140.78 kPa
+    # (measured) above the 140.7 kPa requirement; no step shows the bias to the gate. Declared as
+    # the navigation's altitude bias uncertainty (20 m at 1 sigma: the bias is its 2.5 sigma), the
+    # plan's q margin is 3 x 20 m / H (H 6.3 km): 139.49 kPa, +3.5 kg. The margin is on q alone,
+    # so the landing is the same: the bias itself, -50 m.
     from ascentguide import fly_case
-    from ascentguide.scenario import FaultSpec
 
     scenario, _, reference = setup
-    biased = scenario.model_copy(
-        update={"faults": [FaultSpec(kind="navigation_bias_step", time_s=30.0, altitude_m=50.0)]}
-    )
 
     def flown(std_m):
-        navigation = Navigation(altitude_bias_std_m=std_m)
-        return fly_case(biased, "case1", assemble.DEFAULT, reference, navigation=navigation)
+        navigation = Navigation(bias=(50.0, 0.0, 0.0, 0.0), altitude_bias_std_m=std_m)
+        return fly_case(scenario, "case1", assemble.DEFAULT, reference, navigation=navigation)
 
     blind, declared = flown(0.0), flown(20.0)
     assert blind.outcome == "q_exceeded" and blind.row["q_max_pa"] > 140_700.0
     assert declared.outcome == "pass" and declared.row["q_max_pa"] <= 140_000.0
     assert abs(declared.row["dr_f_m"] - blind.row["dr_f_m"]) < 1.0
     assert 0.0 < declared.row["fuel_kg"] - blind.row["fuel_kg"] < 15.0
+
+
+def test_an_altitude_step_the_gate_takes_holds_the_q_limit_by_its_size(setup):
+    # Case 1 without air data, the navigated altitude steps +50 m at 30 s. The innovation gate
+    # rejects it for 3 cycles, then takes it (closedloop._Gate): the navigation may now be biased by
+    # the step, the truth 50 m lower in denser air. The q margin's 3 sigma becomes the step, 50 m /
+    # H (0.8 %): measured 139.73 kPa, where without it the law rode 140.83 kPa, above the 140.7
+    # kPa requirement (docs/robustness.md). A step down (-100 m) flies the truth higher, in thinner
+    # air, and adds no margin: measured 137.59 kPa (a margin of its size would be 1.6 % lower).
+    from ascentguide import fly_case
+    from ascentguide.scenario import FaultSpec
+
+    scenario, _, reference = setup
+
+    def flown(step_m):
+        fault = FaultSpec(kind="navigation_bias_step", time_s=30.0, altitude_m=step_m)
+        return fly_case(scenario.model_copy(update={"faults": [fault]}), "case1", assemble.DEFAULT, reference)
+
+    up, down = flown(50.0), flown(-100.0)
+    assert up.outcome == "pass" and 139_000.0 < up.row["q_max_pa"] <= 140_000.0
+    assert abs(up.row["dr_f_m"] + 50.0) < 1.0  # the navigated target: the bias itself
+    assert down.outcome == "pass" and 137_000.0 < down.row["q_max_pa"] < 138_000.0
 
 
 def test_the_air_datas_density_noise_is_not_taken_for_lift_drag_or_thrust(setup):

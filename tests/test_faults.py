@@ -88,13 +88,13 @@ def test_without_air_data_the_estimator_with_the_shear_flies_where_the_shear_is_
     # model's shear -1.0000 %/km at the end, pass, +0.1 m, 139.83 kPa; without it -909 m, 141.98
     # kPa). A +50 m altitude step at 30 s, which that estimator takes for a shear of +13 %/km, it
     # explains better for one cycle only: the estimator without the shear flies throughout (the
-    # model's shear stays 0) and the flight is as without the rival (-50.1 m, 140.84 kPa: the q a
-    # flight without air data cannot hold under the step, docs/robustness.md).
+    # model's shear stays 0) and the flight is as without the rival (-50.1 m, 139.73 kPa: within
+    # the 140.7 kPa requirement, the q margin holding the step the gate took, docs/robustness.md).
     row, modelled = _shear_modelled(base, kind="density_shear", per_km=-0.01)
     assert row["outcome"] == "pass" and abs(modelled[-1] + 0.01) < 1e-4
     row, modelled = _shear_modelled(base, kind="navigation_bias_step", time_s=30.0, altitude_m=50.0)
     assert max(abs(b) for b in modelled) == 0.0
-    assert abs(row["dr_f_m"] + 50.1) < 1.0 and row["q_max_pa"] < 141.0e3
+    assert abs(row["dr_f_m"] + 50.1) < 1.0 and row["q_max_pa"] < 140.7e3
 
 
 def test_a_flight_judged_at_the_navigated_final_energy_ends_where_the_vehicle_ends_its_ascent(base):

@@ -900,6 +900,13 @@ class _Guided:
             _mark(record, CycleStatus.NAVIGATION_INVALID)
             return False
         self.nav, self.good_nav = nav, (t, nav)
+        step_m = self.gate.innovation[0] if self.gate.forced else 0.0
+        if self.air_data is None and step_m > 0:
+            # the navigated altitude stepped up, beyond what the model explains: the navigation may
+            # now be biased by the step, the truth that much lower, in denser air. The q margin
+            # holds it: its k sigma is the step (docs/robustness.md, "What a flight without air
+            # data can hold")
+            self.altitude_q_std_m = float(np.hypot(self.altitude_q_std_m, step_m / AIR_DATA_MARGIN_SIGMAS))
         self.energies.append((t, energy_of_si(nav[0], nav[1])))
         self.estimate = nav
         if self.state_filter is not None:
@@ -1175,6 +1182,7 @@ class _Gate:
         self.rejected = 0  # states rejected by the gate in a row
         self.forced = False  # the last state was taken only because the gate had rejected enough
         self.spread = None  # the innovations' robust spread over the last window (None before it is full)
+        self.innovation = np.zeros(3)  # the last judged state's innovation (altitude, speed, flight path)
 
     def noise_variance(self):
         """The report's white noise variance the last judged innovations show (half their robust
@@ -1183,10 +1191,10 @@ class _Gate:
 
     def judge(self, nav, expected):
         """Why ``nav`` is inconsistent with ``expected``, or '' (also after ``gate_reset_cycles``)."""
-        self.forced = False
+        self.forced, self.innovation = False, np.zeros(3)
         if expected is None:
             return ""
-        innovation = np.asarray(nav[:3]) - expected[:3]
+        innovation = self.innovation = np.asarray(nav[:3]) - expected[:3]
         self._recent.append(np.abs(innovation))
         variance = self._variance.copy()
         variance[2] += (self._acceleration_dt / max(float(expected[1]), 1.0)) ** 2

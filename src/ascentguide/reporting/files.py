@@ -72,6 +72,18 @@ def check_file(path, option, suffixes=None):
     check_directory(path.parent, option)
 
 
+def output_file(text):
+    """An ``argparse`` type for a file to be written: its :class:`~pathlib.Path`, checked now (by
+    :func:`check_file`), so that a bad path is one line at the start, not a traceback at the end."""
+    import argparse
+
+    try:
+        check_file(text, "")
+    except OutputError as err:
+        raise argparse.ArgumentTypeError(str(err).strip()) from None
+    return Path(text)
+
+
 def plain(value):
     """Plain Python values for JSON; a non-finite number becomes null (JSON has no NaN)."""
     if isinstance(value, (float, np.floating)) and not np.isfinite(value):

@@ -191,7 +191,8 @@ def test_the_estimators_log_likelihood_is_its_innovations_gaussian_density(setup
     _, nominal, reference = setup
     x0 = _state_before_the_end(nominal, reference, 60.0)
     u = reference.control_at_energy(energy_of_si(x0[0], x0[1]))
-    estimator = AeroEstimator(nominal, navigation_std=[5.0, 0.1, 1e-4, 0.0])
+    one_cycle = EstimatorOptions(state_acceleration_mps2=0.0)  # each innovation alone: this definition
+    estimator = AeroEstimator(nominal, one_cycle, navigation_std=[5.0, 0.1, 1e-4, 0.0])
     predicted = x0 + [30.0, 20.0, 1e-3, -3.0]
     measured = predicted + [0.0, 0.05, -2e-4, 0.0]
     jac = 0.3 * nominal.dynamics.sensitivity_fast.first(x0, u, estimator.p)[np.ix_([1, 2], [0, 1, 3])]
@@ -201,6 +202,50 @@ def test_the_estimators_log_likelihood_is_its_innovations_gaussian_density(setup
     estimator.update(x0, measured, 0.3, u, predicted)
     expected = multivariate_normal(mean=np.zeros(2), cov=innovation).logpdf([0.05, -2e-4])
     assert estimator.log_likelihood == pytest.approx(expected, rel=1e-9)
+
+
+def test_the_joint_filter_collects_what_one_cycle_innovations_lose(setup):
+    # Reports with the stress envelope's white noise (50 m, 0.5 m/s, 0.05 deg) of a truth flown at
+    # a fixed command from 60 s before E_f, its lift, drag and thrust factors drawn from the
+    # estimator's prior, 60 seeds, 30 cycles (9 s). Each one-cycle innovation is the difference of
+    # two reports' errors. Taken alone (state_acceleration_mps2 = 0) the lift factor's error is
+    # measured 0.048 RMS, and its square over the stated variance averages 0.25, below
+    # chi-square(60)'s 99 % interval over 60 (0.59 to 1.53, scipy.stats): its covariance is not the
+    # error's. Filtered with the states, the error is 0.0099 RMS, and the same average 0.72, within
+    # the interval (the process noise, 0.5 m/s^2, is more than this truth has). Drag and thrust act
+    # alike at one command, and both estimates stay near their prior.
+    from scipy.stats import chi2
+
+    _, nominal, reference = setup
+    x0 = _state_before_the_end(nominal, reference, 60.0)
+    u = reference.control_at_energy(energy_of_si(x0[0], x0[1]))
+    std, dt, seeds, cycles = np.array([50.0, 0.5, np.radians(0.05), 0.0]), 0.3, 60, 30
+    truth, predictor = Plant(nominal), Plant(nominal)
+    errors = {}
+    for acceleration in (0.5, 0.0):
+        lift = []
+        for seed in range(seeds):
+            rng = np.random.default_rng(seed)
+            truth.dispersion = nominal.dispersion.copy()
+            truth.dispersion[[0, 1, 3]] += rng.normal(size=3) * [0.2, 0.2, 0.1]
+            states = [x0]
+            for k in range(cycles):
+                states.append(truth.propagate(states[-1], k * dt, dt, lambda e: u).final)
+            reports = [x + rng.normal(size=4) * std for x in states]
+            options = EstimatorOptions(state_acceleration_mps2=acceleration, fault_window=0)
+            estimator = AeroEstimator(nominal, options, navigation_std=std)
+            for before, after in zip(reports, reports[1:]):
+                predictor.dispersion = estimator.p.copy()
+                predicted = predictor.propagate(before, 0.0, dt, lambda e: u).final
+                estimator.update(before, after, dt, u, predicted)
+            lift.append((estimator.p[0] - truth.dispersion[0], np.sqrt(estimator.cov[0, 0])))
+        errors[acceleration] = np.array(lift)
+    joint, alone = errors[0.5], errors[0.0]
+    rms = {k: float(np.sqrt(np.mean(v[:, 0] ** 2))) for k, v in errors.items()}
+    assert rms[0.5] < rms[0.0] / 3  # measured 0.0099 against 0.048
+    low, high = chi2.ppf([0.005, 0.995], seeds) / seeds
+    assert low < np.mean((joint[:, 0] / joint[:, 1]) ** 2) < high
+    assert np.mean((alone[:, 0] / alone[:, 1]) ** 2) < low  # measured 0.25: its sigma overstated
 
 
 def _end_game_lead_s(flown):

@@ -56,11 +56,13 @@ def _correction_law(name):
 
     def build(scenario, model, reference, navigation_std=None, **changes):
         from .guidance.correction import CorrectionGuidance
-        from .guidance.estimation import AeroEstimator
+        from .guidance.estimation import AeroEstimator, EstimatorOptions
 
         law = CorrectionGuidance(model, reference, correction_options(scenario, name, **changes))
-        estimator = AeroEstimator(model, navigation_std=navigation_std) if LAWS[name].estimator else None
-        return law, estimator
+        if not LAWS[name].estimator:
+            return law, None
+        options = EstimatorOptions(state_acceleration_mps2=scenario.guidance.estimator_acceleration_mps2)
+        return law, AeroEstimator(model, options, navigation_std=navigation_std)
 
     return build
 

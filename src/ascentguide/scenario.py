@@ -123,6 +123,10 @@ class GuidanceSpec(_Strict):
     #: without air data, the estimator with the density shear (its prior per km) weighed against the
     #: one without, and flown where its innovations are the likelier (docs/robustness.md; 0: never)
     shear_prior_per_km: float = Field(0.01, ge=0, le=0.05)
+    #: with white navigation noise, the aerodynamic estimator filters the altitude, speed and flight
+    #: path with its factors; the acceleration its model misses a cycle (docs/guidance.md; 0: each
+    #: one-cycle innovation alone)
+    estimator_acceleration_mps2: float = Field(0.5, ge=0, le=50)
     nodes: int = Field(10, ge=2, le=200)
     sharpness: float = Field(300.0, gt=0, le=1e6)
     throttle_sharpness: float = Field(3000.0, gt=0, le=1e6)

@@ -99,6 +99,13 @@ class EstimatorOptions:
         closed per cycle. The estimate settles within a cycle or two; a
         model that jumps by 10 % leaves the reference far from optimal for
         the one correction step a cycle makes (``docs/closed_loop.md``).
+    state_acceleration_mps2 : float
+        With white navigation noise, the factors are estimated jointly with the altitude, speed
+        and flight path (:meth:`AeroEstimator.update`); this is that filter's process noise, the
+        acceleration the model misses a cycle (white; gusts, a lag the model has wrong). 0.5 m/s^2
+        makes the filter consistent on the default envelope: the normalised innovations' squares
+        average 3.09 over its 3 degrees of freedom (24 flights of seed 6109; 6.1 at 0.05, 2.4 at 1;
+        ``docs/guidance.md``). 0 takes each one-cycle innovation alone, as with perfect navigation.
     """
 
     prior_std: float = 0.2
@@ -111,6 +118,7 @@ class EstimatorOptions:
     noise_memory: float = 0.05
     departure_probability: float = 1e-6
     shear_prior_per_km: float = 0.0
+    state_acceleration_mps2: float = 0.5
 
 
 class AeroEstimator:
@@ -149,6 +157,14 @@ class AeroEstimator:
         #: True once the estimate has left the prior mean beyond its uncertainty (it stays True)
         self.departed = False
         self._sensitivity = problem.dynamics.sensitivity_fast
+        #: the joint filter's (last report, state estimate, covariance of [state, factors]), None
+        #: before its first update and after a cycle without one; None always where it is off
+        self._joint = None
+        self._filters_states = o.state_acceleration_mps2 > 0 and bool(nav[MEASURED].any())
+        if self._filters_states:
+            self._state_jacobian = problem.dynamics.state_jacobian_fast
+            #: the reports' white noise variance (altitude, speed, flight path), above the floor
+            self._white = np.maximum(nav[:3], [1e-3, *floor]) ** 2
 
     def update(self, x_before, x_after, dt_s, u, predicted, density_std=0.0):
         """One cycle's update; returns the new dispersion vector.
@@ -160,6 +176,8 @@ class AeroEstimator:
         measurement noise does, and is not a lift, drag or thrust bias (a consider parameter).
         """
         sensitivity = self._sensitivity.first(x_before, u, self.p)
+        if self._filters_states:
+            return self._joint_update(x_before, x_after, dt_s, u, predicted, sensitivity, density_std)
         jac = dt_s * sensitivity[np.ix_(MEASURED, self.estimated)]
         residual = (np.asarray(x_after) - np.asarray(predicted))[MEASURED]
         density = dt_s * sensitivity[MEASURED, DENSITY] * self.p[DENSITY] * density_std
@@ -177,11 +195,70 @@ class AeroEstimator:
             gain, step, _ = self._kalman(jac, residual, considered)
         self.p[self.estimated] += step
         self.cov = (np.eye(len(self.estimated)) - gain @ jac) @ self.cov
-        self.p[self.estimated] = np.clip(self.p[self.estimated], 0.5, 1.5)  # beyond 50 % is not a bias
+        return self._settled()
+
+    def _settled(self):
+        """The estimate kept within 0.5 to 1.5 (beyond 50 % is not a bias), the departure test on
+        it; the new dispersion vector."""
+        self.p[self.estimated] = np.clip(self.p[self.estimated], 0.5, 1.5)
         if not self.departed:
             d = (self.p - self.problem.dispersion)[self.estimated]
             self.departed = bool(d @ np.linalg.solve(self.cov, d) > self._departure_limit)
         return self.p.copy()
+
+    def _joint_update(self, x_before, x_after, dt_s, u, predicted, sensitivity, density_std):
+        """:meth:`update` with white navigation noise: a Kalman filter of the altitude, speed and
+        flight path and the factors together, the reports its measurements.
+
+        Each one-cycle innovation is the difference of two reports' errors, so successive ones are
+        correlated, and taken alone a constant force error's information grows as the cycles' count
+        (the step test's sum shows it grows as its square). Filtered with the states it is
+        collected. The prediction is the model's from the last report (``predicted``) and the
+        estimate's offset from that report carried by ``Phi = I + A dt + (A dt)^2 / 2`` (``A`` the
+        Jacobian of eq. (1) in the state); the factors move it by ``dt df/dp`` (speed and flight
+        path; the altitude by its integral, to second order). Process noise: the acceleration
+        ``state_acceleration_mps2`` a cycle, the air data's density error, the thrust's random walk.
+        """
+        x_before, x_after = np.asarray(x_before, float), np.asarray(x_after, float)
+        n, t, dt = len(self.estimated), self._thrust, float(dt_s)
+        raw = (x_after - np.asarray(predicted, float))[MEASURED]
+        density = dt * sensitivity[:3, DENSITY] * self.p[DENSITY] * density_std
+        considered = np.outer(density[1:], density[1:])
+        if self._joint is None or not np.array_equal(self._joint[0], x_before):
+            cov = np.zeros((3 + n, 3 + n))  # a start from the report: its noise, the factors' covariance
+            cov[:3, :3], cov[3:, 3:] = np.diag(self._white), self.cov
+            self._joint = x_before, x_before[:3].copy(), cov
+        _, estimate, cov = self._joint
+        if t is not None and self.options.fault_window and self.thrust_step(raw, considered):
+            cov[3 + t, :] = cov[:, 3 + t] = 0.0  # a step in the thrust: relearn it
+            cov[3 + t, 3 + t] = self.options.thrust_prior_std**2
+        a = self._state_jacobian(x_before, u, self.p).reshape(4, 4, order="F")[:3, :3]
+        transition = np.eye(3 + n)
+        transition[:3, :3] = np.eye(3) + a * dt + (a * dt) @ (a * dt) / 2
+        transition[:3, 3:] = dt * sensitivity[:3][:, self.estimated]
+        transition[0, 3:] += 0.5 * dt * a[0, 1:3] @ transition[1:3, 3:]
+        noise = np.zeros((3 + n, 3 + n))
+        acc, speed = self.options.state_acceleration_mps2, max(float(x_before[1]), 1.0)
+        noise[:3, :3] = np.diag([(0.5 * acc * dt**2) ** 2, (acc * dt) ** 2, (acc * dt / speed) ** 2])
+        noise[:3, :3] += np.outer(density, density)
+        if t is not None:  # the thrust may drift: a random walk between cycles
+            noise[3 + t, 3 + t] = self.options.thrust_drift_std**2
+        prior = transition @ cov @ transition.T + noise
+        ahead = np.asarray(predicted, float)[:3] + transition[:3, :3] @ (estimate - x_before[:3])
+        innovation = x_after[:3] - ahead
+        s = prior[:3, :3] + np.diag(self._white)
+        gain = prior[:, :3] @ np.linalg.inv(s)
+        step = gain @ innovation
+        self._innovation = innovation[MEASURED], np.linalg.inv(s[1:, 1:])
+        if not (np.all(np.isfinite(step)) and np.all(np.isfinite(gain))):
+            self._joint = None  # a non-finite update is dropped: the estimate stays as it was
+            return self.p.copy()
+        cov = prior - gain @ prior[:3, :]
+        cov = 0.5 * (cov + cov.T)
+        self.p[self.estimated] += step[3:]
+        self.cov = cov[3:, 3:].copy()
+        self._joint = x_after, ahead + step[:3], cov
+        return self._settled()
 
     def thrust_step(self, residual, considered=None):
         """Feed one innovation (speed, flight path) to the step test; True when it fires.

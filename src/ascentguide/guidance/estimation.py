@@ -7,7 +7,11 @@ target. This estimator learns the lift, drag and thrust scale factors
 ``p[0]``, ``p[1]``, ``p[3]`` from navigation alone: over each cycle it compares the measured change of
 speed and flight-path angle with the guidance model's prediction from the
 previous navigation state under the command that was flown, and runs a
-Kalman update of ``p`` (constant parameters, linearised measurement).
+Kalman update of ``p`` (constant parameters, linearised measurement). With
+white navigation noise the comparison's error is the difference of two
+reports' errors, correlated from one cycle to the next, so there the
+altitude, speed and flight path are filtered with ``p`` in one Kalman filter
+(``EstimatorOptions.state_acceleration_mps2``).
 
 The sensitivity of the prediction to ``p`` is ``dt * df/dp`` at the start
 of the cycle, from CasADi's Jacobian of the one dynamics model. Along the
@@ -102,10 +106,11 @@ class EstimatorOptions:
     state_acceleration_mps2 : float
         With white navigation noise, the factors are estimated jointly with the altitude, speed
         and flight path (:meth:`AeroEstimator.update`); this is that filter's process noise, the
-        acceleration the model misses a cycle (white; gusts, a lag the model has wrong). 0.5 m/s^2
-        makes the filter consistent on the default envelope: the normalised innovations' squares
-        average 3.09 over its 3 degrees of freedom (24 flights of seed 6109; 6.1 at 0.05, 2.4 at 1;
-        ``docs/guidance.md``). 0 takes each one-cycle innovation alone, as with perfect navigation.
+        acceleration the model misses a cycle (white; gusts, a lag the model has wrong). At 0.5
+        m/s^2 the filter errs on the side of trusting its model less: on the default envelope its
+        speed and flight path's normalised innovations average 1.49 against chi-square's 2 (0.2:
+        2.59, over-confident; ``benchmarks/estimator_consistency.py``, ``docs/guidance.md``). 0
+        takes each one-cycle innovation alone, as with perfect navigation.
     """
 
     prior_std: float = 0.2

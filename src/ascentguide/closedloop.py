@@ -76,7 +76,7 @@ class Navigation:
     air_data_q_bias_std : float
         The air data's declared calibration uncertainty (a relative bias's 1 sigma, the sensor's
         specification, not its actual bias): the plan's q margin holds it beside the
-        estimate's standard error (:data:`AIR_DATA_MARGIN_SIGMAS` of their root sum square).
+        estimate's standard error (:data:`Q_MARGIN_SIGMAS` of their root sum square).
     markov_std : tuple of 4 floats
         The Gauss-Markov errors' stationary standard deviations (SI).
     markov_time_s : tuple of 4 floats
@@ -86,7 +86,7 @@ class Navigation:
         specification, not its actual bias). Without air data the plan's q is the model's at the
         navigated altitude, dh / H low under an altitude error dh (H the density's scale height):
         the plan's q margin then holds this and the altitude's Gauss-Markov error
-        (:data:`AIR_DATA_MARGIN_SIGMAS` of their root sum square over H). With air data the density
+        (:data:`Q_MARGIN_SIGMAS` of their root sum square over H). With air data the density
         scale absorbs an altitude bias, and neither counts.
     """
 
@@ -906,7 +906,7 @@ class _Guided:
             # now be biased by the step, the truth that much lower, in denser air. The q margin
             # holds it: its k sigma is the step (docs/robustness.md, "What a flight without air
             # data can hold")
-            self.altitude_q_std_m = float(np.hypot(self.altitude_q_std_m, step_m / AIR_DATA_MARGIN_SIGMAS))
+            self.altitude_q_std_m = float(np.hypot(self.altitude_q_std_m, step_m / Q_MARGIN_SIGMAS))
         self.energies.append((t, energy_of_si(nav[0], nav[1])))
         self.estimate = nav
         if self.state_filter is not None:
@@ -952,7 +952,7 @@ class _Guided:
             self._density_from_air_data(x, nav)
         elif self.altitude_q_std_m > 0:
             # the plan's q is the model's at the navigated altitude: it holds k sigma of its error
-            margin = 1 + AIR_DATA_MARGIN_SIGMAS * self.altitude_q_std_m / scale_height_m(nav[0])
+            margin = 1 + Q_MARGIN_SIGMAS * self.altitude_q_std_m / scale_height_m(nav[0])
             keep = self.estimator is not None and not self.estimator.departed
             self.law.set_model_dispersion(with_q_margin(self.p_model, margin), keep_anchor=keep)
 
@@ -1113,7 +1113,7 @@ class _Guided:
         # plan the q limit for the density's upper bound here: k standard errors of the estimate, a
         # density factor the plan's forces see too, and with the air data's declared calibration
         # uncertainty k root sum squares, the rest of it on q alone (docs/robustness.md: the two)
-        k = AIR_DATA_MARGIN_SIGMAS
+        k = Q_MARGIN_SIGMAS
         planned = p.copy()
         planned[2] *= 1 + k * error
         calibrated = (1 + k * np.hypot(error, self.air_data_bias_std)) / (1 + k * error)
@@ -1223,7 +1223,7 @@ GATE_WINDOW = 15
 GUST_STREAM = 3
 #: the law plans with the density this many standard errors of the air data's estimate above it,
 #: or without air data its q this many of the navigated altitude's declared correlated error over H
-AIR_DATA_MARGIN_SIGMAS = 3.0
+Q_MARGIN_SIGMAS = 3.0
 #: the cycles over which the rival estimator is weighed, and the most one cycle's evidence counts
 #: (nats; docs/robustness.md)
 MODEL_WINDOW, MODEL_CLIP = 20, 10.0

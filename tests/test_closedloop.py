@@ -661,6 +661,9 @@ def test_a_plan_that_degrades_late_hands_over_to_the_end_game_from_the_wider_win
 
     widened = flown()
     assert widened.outcome == "pass" and abs(widened.row["dgamma_f_deg"]) < 0.1
+    degraded = widened.record["cycles"]["plan_degraded"]  # recorded on the law's cycles: 0 until 103.8 s
+    times = widened.record["cycles"]["t_s"][degraded == 1.0]
+    assert len(times) > 0 and abs(times[0] - 103.8) < 0.35
     monkeypatch.setattr(_Guided, "_watch_the_plan", lambda self, eta, time_to_go: None)
     assert flown().outcome == "terminal_miss"
 

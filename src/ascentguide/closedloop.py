@@ -1018,6 +1018,7 @@ class _Guided:
         else:
             record.update(result.status.scalars())
             self._watch_the_plan(result.health.penalty_weight, time_to_go)
+            record["plan_degraded"] = self.plan_degraded  # the end game then tried from the wider window
             # Late where the law says so; by the step's own processor time only on request, since
             # it changes with the machine and its load (a campaign's records then do not replay).
             late = o.late_by_processor_time and busy > o.cycle_s

@@ -165,3 +165,22 @@ def test_the_navigations_declared_uncertainties_reach_the_flight():
     with pytest.raises(ScenarioError) as err:
         parse_scenario(text.replace("altitude_bias_std_m = 20.0", "altitude_bias_std_m = -1.0"), "bad.toml")
     assert str(err.value).startswith("bad.toml: navigation.altitude_bias_std_m: Input should be greater than")
+
+
+def test_the_estimators_process_noise_reaches_the_law_and_a_bad_one_is_named():
+    # [guidance] estimator_acceleration_mps2: the joint filter's process noise, as written, in the
+    # estimator the default law flies with; a negative one is named with its field.
+    from ascentguide import assemble
+
+    text = default_scenario_text().replace(
+        "estimator_acceleration_mps2 = 0.5", "estimator_acceleration_mps2 = 0.2", 1
+    )
+    scenario = parse_scenario(text, "tuned.toml")
+    model = assemble.problem(scenario)
+    reference = assemble.solve_reference(scenario).trajectory
+    _, estimator = assemble.make_law(assemble.DEFAULT, scenario, model, reference, [10.0, 0.1, 1e-4, 0.0])
+    assert estimator.options.state_acceleration_mps2 == 0.2
+    with pytest.raises(ScenarioError) as err:
+        bad = text.replace("estimator_acceleration_mps2 = 0.2", "estimator_acceleration_mps2 = -1.0")
+        parse_scenario(bad, "bad.toml")
+    assert str(err.value).startswith("bad.toml: guidance.estimator_acceleration_mps2: Input should be")

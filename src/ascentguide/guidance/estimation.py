@@ -49,6 +49,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
+from .state_filter import acceleration_variance, cycle_transition
+
 MEASURED = [1, 2]  # speed and flight-path angle
 AERO = [0, 1]  # lift and drag scale factors
 DENSITY = 2  # density scale factor: the air data's, not estimated here
@@ -224,9 +226,9 @@ class AeroEstimator:
         path; the altitude by its integral, to second order). Process noise: the acceleration
         ``state_acceleration_mps2`` a cycle, the air data's density error, the thrust's random walk.
         """
-        x_before, x_after = np.asarray(x_before, float), np.asarray(x_after, float)
+        x_before, x_after, predicted = (np.asarray(x, float) for x in (x_before, x_after, predicted))
         n, t, dt = len(self.estimated), self._thrust, float(dt_s)
-        raw = (x_after - np.asarray(predicted, float))[MEASURED]
+        raw = (x_after - predicted)[MEASURED]
         density = dt * sensitivity[:3, DENSITY] * self.p[DENSITY] * density_std
         considered = np.outer(density[1:], density[1:])
         if self._joint is None or not np.array_equal(self._joint[0], x_before):
@@ -239,17 +241,16 @@ class AeroEstimator:
             cov[3 + t, 3 + t] = self.options.thrust_prior_std**2
         a = self._state_jacobian(x_before, u, self.p).reshape(4, 4, order="F")[:3, :3]
         transition = np.eye(3 + n)
-        transition[:3, :3] = np.eye(3) + a * dt + (a * dt) @ (a * dt) / 2
+        transition[:3, :3] = cycle_transition(a * dt)
         transition[:3, 3:] = dt * sensitivity[:3][:, self.estimated]
         transition[0, 3:] += 0.5 * dt * a[0, 1:3] @ transition[1:3, 3:]
         noise = np.zeros((3 + n, 3 + n))
-        acc, speed = self.options.state_acceleration_mps2, max(float(x_before[1]), 1.0)
-        noise[:3, :3] = np.diag([(0.5 * acc * dt**2) ** 2, (acc * dt) ** 2, (acc * dt / speed) ** 2])
-        noise[:3, :3] += np.outer(density, density)
+        acceleration = acceleration_variance(self.options.state_acceleration_mps2, dt, x_before[1])
+        noise[:3, :3] = np.diag(acceleration) + np.outer(density, density)
         if t is not None:  # the thrust may drift: a random walk between cycles
             noise[3 + t, 3 + t] = self.options.thrust_drift_std**2
         prior = transition @ cov @ transition.T + noise
-        ahead = np.asarray(predicted, float)[:3] + transition[:3, :3] @ (estimate - x_before[:3])
+        ahead = predicted[:3] + transition[:3, :3] @ (estimate - x_before[:3])
         innovation = x_after[:3] - ahead
         s = prior[:3, :3] + np.diag(self._white)
         gain = prior[:, :3] @ np.linalg.inv(s)

@@ -34,6 +34,19 @@ from ..model.dynamics import energy_of_si
 FILTERED = slice(0, 3)
 
 
+def cycle_transition(a_dt):
+    """``Phi = I + A dt + (A dt)^2 / 2``, the filtered states' transition over a cycle, from ``A dt``
+    (``A`` the Jacobian of eq. (1) in them)."""
+    return np.eye(3) + a_dt + 0.5 * a_dt @ a_dt
+
+
+def acceleration_variance(acceleration_mps2, dt_s, speed_mps):
+    """The variances in altitude, speed and flight path of an acceleration, white over a cycle:
+    1/2 a dt^2, a dt and a dt / V."""
+    a, dt, v = acceleration_mps2, dt_s, max(float(speed_mps), 1.0)
+    return np.array([(0.5 * a * dt**2) ** 2, (a * dt) ** 2, (a * dt / v) ** 2])
+
+
 class StateFilter:
     """The guidance's estimate of the state from the navigation reports and the model's predictions.
 
@@ -73,9 +86,7 @@ class StateFilter:
         phi = self.transition(start, command, dispersion)
         x = np.array(predicted, float)
         x[FILTERED] = x[FILTERED] + phi @ (self.x[FILTERED] - np.asarray(start, float)[FILTERED])
-        v = max(float(x[1]), 1.0)
-        a, dt = self.acceleration_mps2, self.dt
-        process = np.array([(0.5 * a * dt**2) ** 2, (a * dt) ** 2, (a * dt / v) ** 2])
+        process = acceleration_variance(self.acceleration_mps2, self.dt, x[1])
         return x, phi @ self.cov @ phi.T + np.diag(process)
 
     def update(self, prior, nav, noise_variance=None):
@@ -104,6 +115,6 @@ class StateFilter:
             return last[2]
         u = np.asarray(command(energy_of_si(start[0], start[1])), float)
         a = self._jacobian(start, u, dispersion).reshape(4, 4, order="F")[FILTERED, FILTERED] * self.dt
-        phi = np.eye(3) + a + 0.5 * a @ a
+        phi = cycle_transition(a)
         self._linearised = (key, command, phi)
         return phi

@@ -655,8 +655,7 @@ class _Guided:
         self.air_data_altitude_std_m = (0.0, 0.0)  # the navigated altitude's white and Gauss-Markov
         self.density = None  # the air data's density estimate
         self.density_std = 0.0  # its relative standard error, as the last prediction used it
-        #: without air data, the altitude's declared correlated error and the steps the gate took (m)
-        self.altitude_q_std_m = 0.0
+        self.altitude_q_std_m = 0.0  # no air data: the altitude's declared error, the gate's steps (m)
         self.end_game = TerminalGuidance(model) if options.end_game_time_to_go_s > 0 else None
         #: without air data, the estimator with the density shear beside the one that flies (or the
         #: one without, once they have traded places)

@@ -267,6 +267,35 @@ def test_with_no_re_plan_left_a_failed_one_flies_the_best_landing_found(base, mo
     assert flown.outcome == "pass" and abs(flown.row["dr_f_m"]) < 10.0
 
 
+def test_a_failed_re_plan_with_no_landing_to_fly_goes_on_with_the_plan(base, monkeypatch):
+    # Thrust -15 % from 80 s, case 1 (the target out of reach: the test above), with every
+    # least-miss prediction made non-finite (injected): no candidate landing is kept, so the law
+    # goes on with its plan (measured: -3896 m, -5.65 deg, as the law flew before it had the
+    # least-miss landing). It once unpacked the missing candidate and raised a TypeError at the
+    # first failed re-plan (82.8 s), a guidance exception that left the fault test disarmed.
+    from ascentguide.guidance.correction import law as correction_law
+    from ascentguide.guidance.terminal import TerminalGuidance
+
+    class Blind(TerminalGuidance):
+        @property
+        def residual(self):
+            return np.full(2, np.nan)
+
+        @residual.setter
+        def residual(self, value):
+            pass
+
+    monkeypatch.setattr(correction_law, "TerminalGuidance", Blind)
+    scenario, reference = base
+    faulty = scenario.model_copy(
+        update={"faults": [FaultSpec(kind="thrust_loss", time_s=80.0, fraction=0.15)]}
+    )
+    flown = fly_case(faulty, "case1", assemble.DEFAULT, reference)
+    messages = [c.get("message", "") for c in flown.flight.cycles]
+    assert not any(m.startswith("exception") or m.startswith("out of reach") for m in messages)
+    assert flown.outcome in ("pass", "terminal_miss")
+
+
 def test_stress_run_6211_100_lands_its_best_landing_after_three_failed_re_plans(monkeypatch):
     # The draw the rule above was found on (stress envelope, seed 6211, run 100: thrust -15 % at
     # 66 s): three re-plans at 22.9 to 23.8 km find no optimum in their 30 iterations. Measured:

@@ -430,7 +430,7 @@ class CorrectionGuidance:
                     break
             if miss < best[0]:  # a NaN or an unreachable E_f (inf) is never kept
                 best = (miss, (trajectory, command, end_game.state()))
-        if not best[0] > beyond:
+        if best[1] is None or not best[0] > beyond:  # no finite candidate, or one near enough
             return False
         trajectory, command, state = best[1]
         end_game.set_state(state)

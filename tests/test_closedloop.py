@@ -418,6 +418,41 @@ def test_a_declared_air_data_calibration_holds_the_q_limit_under_its_bias(setup)
     assert 0.0 < declared.row["fuel_kg"] - blind.row["fuel_kg"] < 30.0
 
 
+def test_an_air_data_q_bias_is_a_density_bias_no_law_can_tell_apart(setup):
+    # Why an undeclared q bias cannot be held (docs/robustness.md, the fault table): two worlds
+    # whose every measurement is the same. A: case 1, q read 3 % low. B: the air 3 % thinner,
+    # lift, drag and thrust coefficients 1 / 0.97 larger (the forces and the fuel flow are the
+    # same, the scramjet's thrust being linear in the density), q read true. Both fly the same
+    # flight but for rounding, which the estimator's drag and thrust, traded early in the climb,
+    # grow from 1e-12 at 0.9 s to 4e-4 at 3.3 s (measured): the same landing and fuel, and B's
+    # q 0.97 times A's (measured 0.9715: A 143.97 kPa, B 139.86 kPa). A law that held A's q at
+    # 140.7 kPa would hold B's near 136.5 kPa, a margin every unbiased flight pays; declared
+    # (air_data_q_bias_std), that margin is what the plan holds. Noiseless air data, so that
+    # A's noise and B's are the same numbers; B's bias of 1e-15 keeps its air data flown.
+    from ascentguide import fly_case
+
+    scenario, _, reference = setup
+    a = next(c for c in scenario.cases if c.name == "case1")
+    b = a.model_copy(
+        update=dict(
+            name="thin",
+            density_bias=-0.03,
+            cl_bias=(1 + a.cl_bias) / 0.97 - 1,
+            cd_bias=(1 + a.cd_bias) / 0.97 - 1,
+            thrust_bias=1 / 0.97 - 1,
+        )
+    )
+    twins = scenario.model_copy(update={"cases": [a, b]})
+    law = assemble.DEFAULT
+    biased = fly_case(twins, "case1", law, reference, navigation=Navigation(air_data_q_bias=-0.03))
+    thin = fly_case(twins, "thin", law, reference, navigation=Navigation(air_data_q_bias=1e-15))
+    for flown in (biased, thin):  # the same landing, as the same measurements give
+        assert abs(flown.row["dr_f_m"]) < 1.0 and abs(flown.row["dgamma_f_deg"]) < 0.01
+    assert abs(biased.row["fuel_kg"] - thin.row["fuel_kg"]) < 2.0
+    assert thin.row["q_max_pa"] / biased.row["q_max_pa"] == pytest.approx(0.97, abs=0.005)
+    assert biased.outcome == "q_exceeded" and thin.outcome == "pass"
+
+
 def test_a_declared_altitude_uncertainty_holds_the_q_limit_without_air_data(setup):
     # Case 1 without air data, a navigation altitude bias of +50 m from the start: the plan's q is
     # the model's at the navigated altitude, 50 m / H = 0.8 % low, and the law rides 140.78 kPa

@@ -18,9 +18,9 @@ import argparse
 
 from ascentguide import assemble
 from ascentguide.closedloop import Navigation
-from ascentguide.experiments.campaign import landing_passes, navigation
+from ascentguide.experiments.campaign import navigation
 from ascentguide.experiments.flight import fly_case
-from ascentguide.experiments.hindsight import best_landing_after
+from ascentguide.experiments.hindsight import best_landing_after, landing_passes
 from ascentguide.offline.landing import weighted_miss
 from ascentguide.reporting.files import output_file, write_json
 from ascentguide.scenario import FaultSpec, PlantSpec, load_scenario
@@ -132,7 +132,7 @@ def _best_after_thrust_loss(base, flown, faults):
     peak = max(flown.record["altitude_m"]) - base.target.altitude_m
     found = {k: v for k, v in vars(best).items() if k != "trajectory"}
     record = {**found, "law_weighted_miss": law, "peak_above_target_m": peak}
-    if best.weighted_miss == 0.0 or landing_passes(base, best):
+    if landing_passes(base, best):
         return f"target reachable; the law's weighted miss {law:.2f}", record
     ratio = law / best.weighted_miss
     cell = (

@@ -424,13 +424,13 @@ def test_a_run_out_of_reach_after_its_thrust_loss_is_excused_and_judged_against_
 
 
 def test_a_converged_landing_within_the_requirements_excuses_no_miss():
-    # A run is excused only where no landing that passes was found (campaign.landing_passes).
+    # A run is excused only where no landing that passes was found (hindsight.landing_passes).
     # The reference flies to the target exactly (errors ~1e-9 m), so as a converged least-miss
     # landing it passes, though its weighted miss is not the 0 of a converged target NLP; the
     # same landing unconverged proves nothing; 200 m high at E_f (requirements: 110 m) fails.
     import dataclasses
 
-    from ascentguide.experiments.campaign import landing_passes
+    from ascentguide.experiments.hindsight import landing_passes
     from ascentguide.model.constants import EARTH_RADIUS_M
     from ascentguide.offline.landing import Landing
 

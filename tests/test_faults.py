@@ -10,6 +10,7 @@ import pytest
 from ascentguide import assemble
 from ascentguide.experiments.campaign import navigation
 from ascentguide.experiments.flight import fly_case
+from ascentguide.experiments.hindsight import landing_passes
 from ascentguide.scenario import FaultSpec, load_scenario
 
 pytestmark = pytest.mark.slow
@@ -203,10 +204,57 @@ def test_the_best_landing_after_a_late_thrust_loss_bounds_the_laws_miss(base):
     best = best_landing_after(scenario, "case1", flown.record, 110.0, p)
     law = weighted_miss(flown.row["dr_f_m"], flown.row["dgamma_f_deg"])
     assert best.success and 1.0 < best.weighted_miss <= law <= 2 * best.weighted_miss
-    # 60 s before the end the target is still reachable: the off-line optimum to it converges
+    # 60 s before the end the target is still reachable: the off-line optimum to it converges,
+    # and its controls, flown from the truth at the loss, land within the requirements
     early = fly_loss(60.0)
-    assert best_landing_after(scenario, "case1", early.record, 60.0, p).weighted_miss == 0.0
+    assert landing_passes(scenario, best_landing_after(scenario, "case1", early.record, 60.0, p))
     assert early.outcome == "pass"
+
+
+def test_a_landing_is_judged_by_the_flight_of_its_controls(base):
+    # offline.landing.reflown flies a landing's u(E) explicitly (DOP853) from its start. The
+    # reference's flight (the nominal optimum on 120 intervals) lands within the re-integration
+    # tolerances of tests/test_offline.py (100 m, 0.1 deg; measured: -2.6 m, +0.012 deg); the same
+    # trajectory with the throttle cut to zero claims the same end at its nodes but never
+    # reaches E_f, and is no landing.
+    import dataclasses
+
+    from ascentguide.offline.landing import Landing, reflown
+
+    scenario, reference = base
+    problem = assemble.problem(scenario)
+    claimed = Landing(0.0, 0.0, 0.0, True, "Solve_Succeeded", reference)
+    flown = reflown(problem, claimed)
+    assert flown.success and abs(flown.altitude_miss_m) < 100.0 and abs(flown.flight_path_miss_deg) < 0.1
+    assert landing_passes(scenario, flown)
+    idle = reference.control.copy()
+    idle[:, 1] = 0.0
+    coasting = reflown(
+        problem, dataclasses.replace(claimed, trajectory=dataclasses.replace(reference, control=idle))
+    )
+    assert (
+        not coasting.success and coasting.weighted_miss == np.inf and not landing_passes(scenario, coasting)
+    )
+
+
+def test_the_stress_envelopes_reachable_target_after_a_loss_was_an_optimum_that_does_not_fly():
+    # Stress seed 6202's run 217 (thrust -15 % at 75.7 s): the off-line optimum to the target from
+    # the truth at the loss converges on 40 intervals by holding alpha at 0 and the throttle at
+    # 0.25 over a first interval of 4.8 s, on the energy-rate floor; flown, its controls never
+    # reach E_f. Judged by the flight of the landings found, the target is out of reach (the best
+    # flown: -1322 m, -1.55 deg, weighted 14.6; the law's 19.8, within twice it), where the
+    # collocation's word alone judged the law's miss (-1837 m) a miss with no excuse.
+    from ascentguide.experiments.campaign import fault_hindsight, fly_drawn, run_scenario
+    from ascentguide.experiments.sampling import draw
+
+    scenario = load_scenario(Path(__file__).parents[1] / "examples" / "stress.toml")
+    reference = assemble.law_references(scenario, (assemble.DEFAULT,))[assemble.DEFAULT]
+    run = draw(scenario.dispersions, 230, 6202)[217]
+    flown = fly_drawn(scenario, 217, run, assemble.DEFAULT, 6202, reference)
+    found = fault_hindsight(*run_scenario(scenario, 217, run), flown)
+    assert flown.outcome == "terminal_miss" and not found["fault_reachable"]
+    assert found["fault_best_converged"] and 10.0 < found["fault_best_weighted_miss"] < 20.0
+    assert found["law_weighted_miss"] <= 2 * found["fault_best_weighted_miss"]
 
 
 def test_a_thrust_loss_that_puts_the_target_out_of_reach_is_landed_at_the_least_miss(base):

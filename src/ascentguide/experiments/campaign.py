@@ -34,7 +34,7 @@ from ..reporting.statistics import (
 )
 from ..scenario import OUTCOMES, PLANT_DISPERSED, REACHED, CaseSpec, PlantSpec, ScenarioError
 from ..version import __version__, platform_fingerprint
-from .flight import fly_case, terminal_misses
+from .flight import fly_case
 from .runner import run_on_dask
 from .sampling import SAMPLERS, draw, navigation_seed
 
@@ -143,15 +143,15 @@ def fault_hindsight(scenario, case, flown):
     """The hindsight of a flight after its first thrust loss: from the truth's state then, the loss
     (and the flight's density shear) known (:func:`.hindsight.best_landing_after`).
 
-    Returns ``fault_reachable`` (the off-line optimum to the target converged from there, or a
-    converged least-miss landing meets the requirements: :func:`landing_passes`),
-    ``fault_best_weighted_miss`` (0 where the target itself converged, else the least weighted miss
-    found), ``fault_best_converged`` (IPOPT converged on that best: an unconverged iterate's miss
-    is a yardstick, not a proof, since its dynamics need not hold) and ``law_weighted_miss`` (the
-    flight's own); empty where the loss came after the flight ended.
+    Returns ``fault_reachable`` (a converged landing, the off-line optimum to the target or the
+    least-miss one, whose controls flown from there meet the requirements:
+    :func:`.hindsight.landing_passes`), ``fault_best_weighted_miss`` (the least weighted miss
+    found, as flown), ``fault_best_converged`` (IPOPT converged on that best: an unconverged
+    iterate's miss is a yardstick, not a proof) and ``law_weighted_miss`` (the flight's own);
+    empty where the loss came after the flight ended.
     """
     from ..offline.landing import weighted_miss
-    from .hindsight import best_landing_after
+    from .hindsight import best_landing_after, landing_passes
 
     time_s, fraction = flown.flight.thrust_losses[0]
     if not time_s < flown.flight.t_s[-1]:
@@ -161,29 +161,11 @@ def fault_hindsight(scenario, case, flown):
     p[5] = 1 + flown.flight.density_shear_per_km
     best = best_landing_after(scenario, case, flown.record, time_s, p)
     return {
-        "fault_reachable": best.weighted_miss == 0.0 or landing_passes(scenario, best),
+        "fault_reachable": landing_passes(scenario, best),
         "fault_best_weighted_miss": best.weighted_miss,
         "fault_best_converged": bool(best.success),
         "law_weighted_miss": weighted_miss(flown.row["dr_f_m"], flown.row["dgamma_f_deg"]),
     }
-
-
-def landing_passes(scenario, landing):
-    """True where ``landing`` (a :class:`~ascentguide.offline.landing.Landing`) converged and its
-    errors at E_f are within the scenario's ``[requirements]``: a landing that passes exists, so a
-    flight that misses has no excuse, even where the target itself did not converge (IPOPT ran out
-    of iterations on it, say). An unconverged iterate proves nothing: its dynamics need not hold.
-    """
-    t = landing.trajectory
-    if not landing.success or t is None:
-        return False
-    target = scenario.target
-    errors = {
-        "dr_f_m": t.altitude_m[-1] - target.altitude_m,
-        "dv_f_mps": t.velocity_mps[-1] - target.velocity_mps,
-        "dgamma_f_deg": t.flight_path_deg[-1] - target.flight_path_deg,
-    }
-    return not terminal_misses(errors, scenario.requirements)
 
 
 def hindsight_run(scenario, run, parameters, nominal, reference):

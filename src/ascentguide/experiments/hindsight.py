@@ -15,7 +15,7 @@ from ..model.dynamics import normalised_from_si
 from ..model.trajectory import Trajectory
 from ..offline import OptimalSolution
 from ..reporting.files import write_json
-from .flight import trajectory_series
+from .flight import terminal_misses, trajectory_series
 
 
 def equal_terms(scenario, case, row, seeds):
@@ -235,7 +235,7 @@ def best_landing_after(scenario, case, record, time_s, dispersion, intervals=Non
     Landing
     """
     from ..offline import solve_energy_domain
-    from ..offline.landing import Landing, best_landing
+    from ..offline.landing import Landing, best_landing, reflown
 
     truth = assemble.problem(scenario, case)
     k = int(np.searchsorted(np.asarray(record["time_s"]), time_s))
@@ -244,13 +244,34 @@ def best_landing_after(scenario, case, record, time_s, dispersion, intervals=Non
     start = truth.starting_at(*first, dispersion)
     seed = flown_seed(truth, after).trajectory
     n = intervals or scenario.optimizer.intervals
+    found = []
     reachable = solve_energy_domain(start, n, guess=seed, fallback=False, **scenario.optimizer.settings)
-    if reachable.success:  # the target itself is still reachable: the best miss is none
-        return Landing(0.0, 0.0, 0.0, True, "target reachable: " + reachable.status)
+    if reachable.success:  # the target itself, if its controls fly there: the best landing is it
+        target = Landing(0.0, 0.0, 0.0, True, "target reachable: " + reachable.status, reachable.trajectory)
+        found.append(reflown(start, target))
+        if landing_passes(scenario, found[0]):
+            return found[0]
     # IPOPT finds local optima, and from a flight's own trajectory it may not converge on one
     # mesh while it does on others (thrust -15 % from 100 s: 40 intervals ran out of iterations
     # at a 53 weighted miss, 20 and 80 converged at 8.0): the least converged miss of three meshes
-    found = [
-        best_landing(start, m, seed, **scenario.optimizer.settings) for m in dict.fromkeys((n, n // 2, 2 * n))
-    ]
+    meshes = dict.fromkeys((n, n // 2, 2 * n))
+    found += [reflown(start, best_landing(start, m, seed, **scenario.optimizer.settings)) for m in meshes]
     return min([f for f in found if f.success] or found, key=lambda f: f.weighted_miss)
+
+
+def landing_passes(scenario, landing):
+    """True where ``landing`` (a :class:`~ascentguide.offline.landing.Landing`) converged and its
+    errors at E_f are within the scenario's ``[requirements]``: a landing that passes exists, so a
+    flight that misses has no excuse, even where the target itself did not converge (IPOPT ran out
+    of iterations on it, say). An unconverged iterate proves nothing: its dynamics need not hold.
+    """
+    t = landing.trajectory
+    if not landing.success or t is None:
+        return False
+    target = scenario.target
+    errors = {
+        "dr_f_m": t.altitude_m[-1] - target.altitude_m,
+        "dv_f_mps": t.velocity_mps[-1] - target.velocity_mps,
+        "dgamma_f_deg": t.flight_path_deg[-1] - target.flight_path_deg,
+    }
+    return not terminal_misses(errors, scenario.requirements)

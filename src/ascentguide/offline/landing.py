@@ -21,6 +21,8 @@ import casadi as ca
 import numpy as np
 
 from ..model.constants import EARTH_RADIUS_M
+from ..model.dynamics import energy_of_si, normalised_from_si
+from ..model.plant import reintegrate
 from ..model.problem import X_OFFSET, X_SCALE
 from ..model.trajectory import Trajectory
 from .collocation import WARM_START_OPTIONS, EnergyDomainNLP, energy_domain_trajectory, ipopt_options
@@ -111,3 +113,47 @@ def best_landing(problem, intervals, guess, scale=SCALE, fuel_weight=FUEL_WEIGHT
     miss = weighted_miss(dh, dgamma, scale)
     trajectory = energy_domain_trajectory(problem, hs, grid_e, sol)
     return Landing(dh, dgamma, miss, bool(stats["success"]), str(stats["return_status"]), trajectory)
+
+
+def reflown(problem, landing, scale=SCALE):
+    """``landing`` flown: its controls u(E) integrated explicitly from ``problem``'s initial state
+    under its dispersion (:func:`~ascentguide.model.plant.reintegrate`, as dymos' ``simulate``
+    checks a collocation solution), its misses and trajectory the flight's.
+
+    A collocation optimum is a claim about the dynamics at its nodes; the flight of its controls
+    is the landing that exists. Where the optimum rides the energy-rate floor the two part: after
+    a thrust loss at 75.7 s (stress seed 6202's run 217) an optimum to the target on 40 intervals
+    held alpha at 0 and the throttle at 0.25 over a first interval of 4.8 s, and its controls,
+    flown, never reached E_f (-21 km, -15 deg when they ran out). Such a landing is
+    ``success=False`` with an infinite miss.
+
+    Returns
+    -------
+    Landing
+    """
+    if landing.trajectory is None:
+        return landing
+    status, nan = f"{landing.status}; flown", float("nan")
+    times = landing.trajectory.time_s
+    if not (np.all(np.isfinite(times)) and np.all(np.diff(times) > 0)):  # an iterate, not a flight
+        return Landing(nan, nan, float("inf"), False, status + ": its times do not rise", landing.trajectory)
+    try:
+        arc, _ = reintegrate(problem, landing.trajectory)
+    except RuntimeError as exc:  # the integrator gave up
+        return Landing(nan, nan, float("inf"), False, f"{status}: {exc}", landing.trajectory)
+    if not arc.reached_final_energy:
+        return Landing(nan, nan, float("inf"), False, status + ": E_f not reached", landing.trajectory)
+    h, _, gamma, _ = arc.final
+    dh = float(h - problem.target_altitude_m)
+    dgamma = float(np.degrees(gamma) - problem.target_flight_path_deg)
+    vehicle = problem.vehicle
+    energy = np.asarray(energy_of_si(arc.x_si[0], arc.x_si[1]), float)
+    rising = np.concatenate([[True], np.diff(energy) > 0])  # the controls are read against energy
+    flown = Trajectory(
+        energy=energy[rising],
+        state=np.asarray(normalised_from_si(vehicle, arc.x_si)).T[rising],
+        control=landing.trajectory.control_at(energy[rising]),
+        time_s=arc.t_s[rising],
+        mass_ref_kg=vehicle.initial_mass_kg,
+    )
+    return Landing(dh, dgamma, weighted_miss(dh, dgamma, scale), landing.success, status, flown)

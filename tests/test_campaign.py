@@ -383,10 +383,11 @@ def test_a_record_keeps_the_flights_q_history_and_the_campaign_its_envelope(loca
 
 
 def test_a_run_out_of_reach_after_its_thrust_loss_is_excused_and_judged_against_the_best():
-    # A constructed table of five runs (summarise alone, nothing flown): one passes, one misses
-    # with its target still reachable after the loss (judged), three out of reach (excused), two
+    # A constructed table of six runs (summarise alone, nothing flown): one passes, one misses
+    # with its target still reachable after the loss (judged), four out of reach (excused), two
     # of them within twice the best landing found, one of those two against a best IPOPT did not
-    # converge on. The bound is Clopper-Pearson on 1 of 2 judged.
+    # converge on, and one with no landing found that flies (NaN: not within). The bound is
+    # Clopper-Pearson on 1 of 2 judged.
     import pandas as pd
     from scipy.stats import beta
 
@@ -398,6 +399,7 @@ def test_a_run_out_of_reach_after_its_thrust_loss_is_excused_and_judged_against_
         ("terminal_miss", False, 8.0, 9.0, True),
         ("terminal_miss", False, 5.0, 12.0, True),
         ("terminal_miss", False, 6.0, 11.0, False),
+        ("terminal_miss", False, float("nan"), 7.0, False),  # no landing found flies
     ]
     table = pd.DataFrame(
         {
@@ -411,10 +413,11 @@ def test_a_run_out_of_reach_after_its_thrust_loss_is_excused_and_judged_against_
             **{k: 1.0 for k in ("dr_f_m", "dv_f_mps", "dgamma_f_deg", "q_max_pa", "fuel_kg")},
         }
     )
-    entry = summarise(table, ("correction-adaptive",), 5, 1, "random", [])["laws"]["correction-adaptive"]
-    assert entry["excused"] == 3 and entry["passed"] == 1
+    entry = summarise(table, ("correction-adaptive",), 6, 1, "random", [])["laws"]["correction-adaptive"]
+    assert entry["excused"] == 4 and entry["passed"] == 1
     assert entry["out_of_reach"] == {
-        "runs": 3,
+        "runs": 4,
+        "best_flown": 3,
         "within_twice_best": 2,
         "best_converged": 2,
         "within_twice_converged_best": 1,

@@ -510,8 +510,13 @@ def _law_summary(mine, parameters):
         entry["gap_percent"] = _quantiles(reached["gap"])
     if out_of_reach is not None:  # the law against the best landing found after the loss
         beyond = mine[out_of_reach]
-        within = beyond["law_weighted_miss"] <= 2 * beyond["fault_best_weighted_miss"]
-        entry["out_of_reach"] = {"runs": int(len(beyond)), "within_twice_best": int(within.sum())}
+        best = beyond["fault_best_weighted_miss"]
+        within = beyond["law_weighted_miss"] <= 2 * best  # no landing that flies (NaN): not within
+        entry["out_of_reach"] = {
+            "runs": int(len(beyond)),
+            "best_flown": int(np.isfinite(best.to_numpy(float)).sum()),
+            "within_twice_best": int(within.sum()),
+        }
         if "fault_best_converged" in beyond:  # the yardsticks IPOPT converged on
             converged = beyond["fault_best_converged"].eq(True)
             entry["out_of_reach"] |= {

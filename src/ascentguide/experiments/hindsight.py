@@ -211,10 +211,12 @@ def best_landing_after(scenario, case, record, time_s, dispersion, intervals=Non
 
     The hindsight of a late fault (a thrust loss, say): from the truth's state at that time
     (``record``, a flight's histories) with the truth's dispersion ``dispersion`` from then on.
-    First the off-line optimum to the target itself (a miss of 0 where it converges); where the
-    target is out of reach, the least weighted terminal miss any control reaches
+    First the off-line optimum to the target itself; where it does not converge, or its flight
+    misses, the least weighted terminal miss any control reaches
     (:func:`ascentguide.offline.landing.best_landing`), the least converged one on the mesh and on
-    half and twice it. All start from the flight's own trajectory.
+    half and twice it. All start from the flight's own trajectory, and each is judged by the
+    flight of its controls (:func:`ascentguide.offline.landing.reflown`): its misses and
+    trajectory are that flight's, and one that does not reach E_f has an infinite miss.
 
     Parameters
     ----------

@@ -9,8 +9,9 @@ achieves from the same true state, the fault known: the energy-domain NLP of
 
 the q limit, the energy-rate floor and the control bounds kept as constraints, warm from a
 trajectory that reaches E_f (a flight's own). IPOPT finds a local optimum: the best landing
-*found*. Where the target is still reachable the off-line optimum itself is the answer (a miss of
-0): :func:`ascentguide.experiments.hindsight.best_landing_after` tries it first.
+*found*. Where the target is still reachable the off-line optimum itself is the answer:
+:func:`ascentguide.experiments.hindsight.best_landing_after` tries it first. Either is a claim at
+the collocation's nodes; :func:`reflown` flies its controls, and that flight is the landing.
 """
 
 from __future__ import annotations
@@ -49,7 +50,8 @@ class Landing:
         IPOPT's return status.
     trajectory : Trajectory or None
         The landing's trajectory on the NLP's grid (its last iterate where IPOPT did not converge),
-        costates from the multipliers; None where no NLP was solved.
+        costates from the multipliers; after :func:`reflown`, its flight's samples; None where no
+        NLP was solved.
     """
 
     altitude_miss_m: float

@@ -84,15 +84,9 @@ def flown_seed(truth, record):
     """
     x_si = np.stack([record["altitude_m"], record["velocity_mps"], np.radians(record["flight_path_deg"])])
     x = np.asarray(normalised_from_si(truth.vehicle, np.vstack([x_si, record["mass_kg"]]))).T
-    e = np.asarray(record["energy"])
-    rising = np.concatenate([[True], np.diff(e) > 0])  # interpolation wants increasing energy
     control = np.stack([np.radians(record["alpha_deg"]), record["throttle"]], axis=1)
-    trajectory = Trajectory(
-        energy=e[rising],
-        state=x[rising],
-        control=control[rising],
-        time_s=np.asarray(record["time_s"])[rising],
-        mass_ref_kg=truth.vehicle.initial_mass_kg,
+    trajectory = Trajectory.of_samples(
+        record["energy"], x, control, record["time_s"], truth.vehicle.initial_mass_kg
     )
     return OptimalSolution(
         trajectory=trajectory,

@@ -109,6 +109,20 @@ class Trajectory:
     costate: np.ndarray | None = None
     midpoints: bool = False
 
+    @classmethod
+    def of_samples(cls, energy, state, control, time_s, mass_ref_kg):
+        """A flight's samples (a plant's or a record's) as a trajectory: those where the energy rises
+        past the sample before, since the trajectory is read against energy."""
+        energy = np.asarray(energy, float)
+        rising = np.concatenate([[True], np.diff(energy) > 0])
+        return cls(
+            energy=energy[rising],
+            state=np.asarray(state)[rising],
+            control=np.asarray(control)[rising],
+            time_s=np.asarray(time_s)[rising],
+            mass_ref_kg=mass_ref_kg,
+        )
+
     # -- SI views ------------------------------------------------------------
     @property
     def altitude_m(self):

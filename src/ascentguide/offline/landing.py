@@ -135,27 +135,27 @@ def reflown(problem, landing, scale=SCALE):
     """
     if landing.trajectory is None:
         return landing
-    status, nan = f"{landing.status}; flown", float("nan")
+    status = f"{landing.status}; flown"
+
+    def no_landing(why):
+        nan = float("nan")
+        return Landing(nan, nan, float("inf"), False, f"{status}: {why}", landing.trajectory)
+
     times = landing.trajectory.time_s
     if not (np.all(np.isfinite(times)) and np.all(np.diff(times) > 0)):  # an iterate, not a flight
-        return Landing(nan, nan, float("inf"), False, status + ": its times do not rise", landing.trajectory)
+        return no_landing("its times do not rise")
     try:
         arc, _ = reintegrate(problem, landing.trajectory)
     except RuntimeError as exc:  # the integrator gave up
-        return Landing(nan, nan, float("inf"), False, f"{status}: {exc}", landing.trajectory)
+        return no_landing(exc)
     if not arc.reached_final_energy:
-        return Landing(nan, nan, float("inf"), False, status + ": E_f not reached", landing.trajectory)
+        return no_landing("E_f not reached")
     h, _, gamma, _ = arc.final
     dh = float(h - problem.target_altitude_m)
     dgamma = float(np.degrees(gamma) - problem.target_flight_path_deg)
     vehicle = problem.vehicle
     energy = np.asarray(energy_of_si(arc.x_si[0], arc.x_si[1]), float)
-    rising = np.concatenate([[True], np.diff(energy) > 0])  # the controls are read against energy
-    flown = Trajectory(
-        energy=energy[rising],
-        state=np.asarray(normalised_from_si(vehicle, arc.x_si)).T[rising],
-        control=landing.trajectory.control_at(energy[rising]),
-        time_s=arc.t_s[rising],
-        mass_ref_kg=vehicle.initial_mass_kg,
-    )
+    state = np.asarray(normalised_from_si(vehicle, arc.x_si)).T
+    control = landing.trajectory.control_at(energy)
+    flown = Trajectory.of_samples(energy, state, control, arc.t_s, vehicle.initial_mass_kg)
     return Landing(dh, dgamma, weighted_miss(dh, dgamma, scale), landing.success, status, flown)

@@ -207,7 +207,8 @@ def test_the_best_landing_after_a_late_thrust_loss_bounds_the_laws_miss(base):
     # 60 s before the end the target is still reachable: the off-line optimum to it converges,
     # and its controls, flown from the truth at the loss, land within the requirements
     early = fly_loss(60.0)
-    assert landing_passes(scenario, best_landing_after(scenario, "case1", early.record, 60.0, p))
+    target = best_landing_after(scenario, "case1", early.record, 60.0, p)
+    assert target.status.startswith("target reachable") and landing_passes(scenario, target)
     assert early.outcome == "pass"
 
 

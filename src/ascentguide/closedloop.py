@@ -1123,6 +1123,7 @@ class _Guided:
         planned = p.copy()
         planned[2] *= 1 + k * error
         calibrated = (1 + k * np.hypot(error, self.air_data_bias_std)) / (1 + k * error)
+        # a density other than the anchor's releases it here (docs/guidance.md: kept, it flew worse)
         self.law.set_model_dispersion(with_q_margin(planned, calibrated))
 
     def _judge(self, status):

@@ -96,6 +96,25 @@ def test_out_of_reach_state_gets_the_fastest_climb_in_energy(setup):
     assert law.u is None and np.all(np.isnan(law.residual))
 
 
+def test_changes_short_of_e_f_keep_the_smaller_miss_of_backing_off_and_the_climb(setup):
+    # The last cycle's changes cut the throttle by 0.9: from the reference's state 8 s before E_f
+    # the energy then falls, and the prediction does not reach E_f. Two starts are tried: the
+    # changes backed toward the schedule taken over (the half cut reaches E_f, and the cycle's
+    # Newton iterations end at a miss of (-2.83, -7.29) scales, measured) and the fastest climb
+    # in energy, which is the reference's own end (alpha on its lower bound, full throttle) and
+    # lands. The smaller miss is kept: the climb (tests/test_faults.py flies a landing where the
+    # backed changes are the smaller).
+    scenario, nominal, reference = setup
+    law = TerminalGuidance(nominal)
+    x = _state_before_the_end(nominal, reference, 8.0)
+    law.command(x, reference.control_at_energy)
+    law.u = np.array([0.0, 0.0, -0.9])
+    assert law.predict(x, law.u, law.e0, jacobian=False)[0] is None  # the cut falls short of E_f
+    law.command(x, reference.control_at_energy)
+    climb = [nominal.u_lower[0], nominal.u_upper[1]]
+    assert law.lands and law.base.constant is not None and np.allclose(law.base.constant, climb)
+
+
 def _fly_window(setup, case, window):
     """Fly ``case`` (a CaseSpec) with the default law, the end game tried within ``window`` s."""
     from ascentguide import fly_case

@@ -373,6 +373,36 @@ def test_stress_run_6211_100_lands_its_best_landing_after_three_failed_re_plans(
     assert flown().row["dr_f_m"] < -4000.0
 
 
+def test_stress_run_7111_59_keeps_its_landing_where_its_changes_fall_short_of_e_f(monkeypatch):
+    # Stress envelope, seed 7111, run 59 (thrust -15 % at 69.5 s): declared out of reach at
+    # 73.8 s, its landing predicted within 0.1 m of the target from 94.5 to 100.5 s, riding a
+    # low energy rate with the throttle cut by 0.68. At 100.8 s those changes fall short of E_f;
+    # the end game then tries them backed toward the schedule it took over beside the fastest
+    # climb in energy, and keeps the smaller miss (guidance/terminal.py). Measured: +4.7 m,
+    # -0.033 deg (a pass); the climb alone, as before, predicted -2442 m and ended -254 m,
+    # -0.338 deg.
+    from ascentguide.experiments.campaign import fly_drawn
+    from ascentguide.experiments.sampling import draw
+    from ascentguide.guidance.terminal import TerminalGuidance
+
+    scenario = load_scenario(Path(__file__).parents[1] / "examples" / "stress.toml")
+    reference = assemble.law_references(scenario, (assemble.DEFAULT,))[assemble.DEFAULT]
+    run = draw(scenario.dispersions, 230, 7111)[59]
+
+    def flown():
+        return fly_drawn(scenario, 59, run, assemble.DEFAULT, 7111, reference)
+
+    landed = flown()
+    assert landed.outcome == "pass" and abs(landed.row["dr_f_m"]) < 30.0
+    short = TerminalGuidance._short_of_final_energy
+
+    def climb_alone(law, x_si, e0, theta):  # no changes to back: the fastest climb alone
+        return short(law, x_si, e0, np.zeros(3))
+
+    monkeypatch.setattr(TerminalGuidance, "_short_of_final_energy", climb_alone)
+    assert flown().row["dr_f_m"] < -200.0
+
+
 def test_a_thrust_estimate_that_trades_thrust_for_drag_is_not_taken_for_a_fault(base):
     # The law's fault trigger asks for a step in the thrust it plans with (beyond
     # replan_thrust_change, 10 %) and in the model's energy rate (replan_energy_rate_change):

@@ -184,18 +184,45 @@ class TerminalGuidance:
 
     def _solve(self, x_si, e0, theta):
         """Newton iterations on the changes ``theta`` of :attr:`base` from ``x_si`` (energy ``e0``)."""
+        self.e0 = e0
         lower, upper = self._limits(e0)
         theta = np.clip(theta, lower, upper)
-        self.e0 = e0
         r, jac = self.predict(x_si, theta, e0)
-        if r is None:  # E_f out of reach from the guess: the fastest climb in energy first
-            climb = (self.lower[0], self.upper[1])
-            self.base, theta = Schedule.constant_command(climb, self.lower, self.upper), np.zeros(3)
-            lower, upper = self._limits(e0)
-            r, jac = self.predict(x_si, theta, e0)
-            if r is None:
-                self.u, self.residual = theta, np.full(2, np.inf)
-                return self.schedule(theta, e0)
+        if r is None:
+            return self._short_of_final_energy(x_si, e0, theta)
+        self._newton(x_si, e0, theta, r, jac)
+        return self.schedule(self.u, e0)
+
+    def _short_of_final_energy(self, x_si, e0, theta):
+        """Where the changes ``theta`` do not reach E_f: the smaller miss of two starts. The changes
+        backed toward the schedule taken over (halved, quartered, none: the first that reaches
+        E_f), and the fastest climb in energy, which then replaces the schedule taken over.
+
+        The climb alone, as before, lost a landing that rode a low energy rate: stress run 59 of
+        seed 7111, predicted within 0.1 m at 100.5 s, its last changes (the throttle cut by 0.68)
+        short of E_f at 100.8 s, the climb's -2442 m, and the flight ended -254 m."""
+        taken, backed = self.base, None
+        for fraction in (0.5, 0.25, 0.0) if np.any(theta) else ():
+            r, jac = self.predict(x_si, fraction * theta, e0)
+            if r is not None:
+                self._newton(x_si, e0, fraction * theta, r, jac)
+                backed = (taken, self.u, self.residual)
+                break
+        climb = (self.lower[0], self.upper[1])
+        self.base = Schedule.constant_command(climb, self.lower, self.upper)
+        r, jac = self.predict(x_si, np.zeros(3), e0)
+        if r is None:
+            self.u, self.residual = np.zeros(3), np.full(2, np.inf)
+        else:
+            self._newton(x_si, e0, np.zeros(3), r, jac)
+        if backed is not None and _norm(backed[2]) <= _norm(self.residual):
+            self.base, self.u, self.residual = backed
+        return self.schedule(self.u, e0)
+
+    def _newton(self, x_si, e0, theta, r, jac):
+        """Damped Newton iterations from ``theta`` (its miss ``r`` and Jacobian ``jac``); the
+        solution in :attr:`u`, its miss in :attr:`residual`."""
+        lower, upper = self._limits(e0)
         span = self._range
         for _ in range(self.options.iterations):
             if jac is None:  # at the step accepted last: only an iteration that follows one needs it
@@ -213,7 +240,6 @@ class TerminalGuidance:
             if not (accepted and r @ r > 1e-6):
                 break
         self.u, self.residual = theta, r
-        return self.schedule(theta, e0)
 
 
 def _step(jac, r, span, lowest, highest):

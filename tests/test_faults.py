@@ -22,6 +22,23 @@ def base():
     return scenario, assemble.solve_reference(scenario).trajectory
 
 
+@pytest.fixture(scope="module")
+def stress():
+    scenario = load_scenario(Path(__file__).parents[1] / "examples" / "stress.toml")
+    return scenario, assemble.law_references(scenario, (assemble.DEFAULT,))[assemble.DEFAULT]
+
+
+def stress_draw(stress, seed, run):
+    """Run ``run`` of a 230-run campaign of the stress envelope on ``seed``: its draw, and a
+    function that flies it with the default law (again on each call, as the campaign does)."""
+    from ascentguide.experiments.campaign import fly_drawn
+    from ascentguide.experiments.sampling import draw
+
+    scenario, reference = stress
+    drawn = draw(scenario.dispersions, 230, seed)[run]
+    return drawn, lambda: fly_drawn(scenario, run, drawn, assemble.DEFAULT, seed, reference)
+
+
 def fly_with(base, noisy=False, fallback_after_cycles=0, **fault):
     scenario, reference = base
     guidance = scenario.guidance.model_copy(update={"fallback_after_cycles": fallback_after_cycles})
@@ -238,21 +255,18 @@ def test_a_landing_is_judged_by_the_flight_of_its_controls(base):
     )
 
 
-def test_the_stress_envelopes_reachable_target_after_a_loss_was_an_optimum_that_does_not_fly():
+def test_the_stress_envelopes_reachable_target_after_a_loss_was_an_optimum_that_does_not_fly(stress):
     # Stress seed 6202's run 217 (thrust -15 % at 75.7 s): the off-line optimum to the target from
     # the truth at the loss converges on 40 intervals by holding alpha at 0 and the throttle at
     # 0.25 over a first interval of 4.8 s, on the energy-rate floor; flown, its controls never
     # reach E_f. Judged by the flight of the landings found, the target is out of reach (the best
     # flown: -1322 m, -1.55 deg, weighted 14.6; the law's 19.8, within twice it), where the
     # collocation's word alone judged the law's miss (-1837 m) a miss with no excuse.
-    from ascentguide.experiments.campaign import fault_hindsight, fly_drawn, run_scenario
-    from ascentguide.experiments.sampling import draw
+    from ascentguide.experiments.campaign import fault_hindsight, run_scenario
 
-    scenario = load_scenario(Path(__file__).parents[1] / "examples" / "stress.toml")
-    reference = assemble.law_references(scenario, (assemble.DEFAULT,))[assemble.DEFAULT]
-    run = draw(scenario.dispersions, 230, 6202)[217]
-    flown = fly_drawn(scenario, 217, run, assemble.DEFAULT, 6202, reference)
-    found = fault_hindsight(*run_scenario(scenario, 217, run), flown)
+    run, fly = stress_draw(stress, 6202, 217)
+    flown = fly()
+    found = fault_hindsight(*run_scenario(stress[0], 217, run), flown)
     assert flown.outcome == "terminal_miss" and not found["fault_reachable"]
     assert found["fault_best_converged"] and 10.0 < found["fault_best_weighted_miss"] < 20.0
     assert found["law_weighted_miss"] <= 2 * found["fault_best_weighted_miss"]
@@ -345,23 +359,15 @@ def test_a_failed_re_plan_with_no_landing_to_fly_goes_on_with_the_plan(base, mon
     assert flown.outcome in ("pass", "terminal_miss")
 
 
-def test_stress_run_6211_100_lands_its_best_landing_after_three_failed_re_plans(monkeypatch):
+def test_stress_run_6211_100_lands_its_best_landing_after_three_failed_re_plans(stress, monkeypatch):
     # The draw the rule above was found on (stress envelope, seed 6211, run 100: thrust -15 % at
     # 66 s): three re-plans at 22.9 to 23.8 km find no optimum in their 30 iterations. Measured:
     # flying the best landing after the third, -17.9 m, -0.072 deg (a pass); keeping the plan, as
     # before, -6914.5 m, +1.868 deg.
-    from ascentguide.experiments.campaign import fly_drawn
-    from ascentguide.experiments.sampling import draw
     from ascentguide.guidance.correction import CorrectionGuidance
     from ascentguide.guidance.correction import law as correction_law
 
-    scenario = load_scenario(Path(__file__).parents[1] / "examples" / "stress.toml")
-    reference = assemble.law_references(scenario, (assemble.DEFAULT,))[assemble.DEFAULT]
-    run = draw(scenario.dispersions, 230, 6211)[100]
-
-    def flown():
-        return fly_drawn(scenario, 100, run, assemble.DEFAULT, 6211, reference)
-
+    _, flown = stress_draw(stress, 6211, 100)
     landed = flown()
     assert landed.outcome == "pass" and abs(landed.row["dr_f_m"]) < 30.0
     out_of_reach, kept = CorrectionGuidance._out_of_reach, correction_law.OUT_OF_REACH_MISS
@@ -373,7 +379,7 @@ def test_stress_run_6211_100_lands_its_best_landing_after_three_failed_re_plans(
     assert flown().row["dr_f_m"] < -4000.0
 
 
-def test_stress_run_7111_59_keeps_its_landing_where_its_changes_fall_short_of_e_f(monkeypatch):
+def test_stress_run_7111_59_keeps_its_landing_where_its_changes_fall_short_of_e_f(stress, monkeypatch):
     # Stress envelope, seed 7111, run 59 (thrust -15 % at 69.5 s): declared out of reach at
     # 73.8 s, its landing predicted within 0.1 m of the target from 94.5 to 100.5 s, riding a
     # low energy rate with the throttle cut by 0.68. At 100.8 s those changes fall short of E_f;
@@ -381,17 +387,9 @@ def test_stress_run_7111_59_keeps_its_landing_where_its_changes_fall_short_of_e_
     # climb in energy, and keeps the smaller miss (guidance/terminal.py). Measured: +4.7 m,
     # -0.033 deg (a pass); the climb alone, as before, predicted -2442 m and ended -254 m,
     # -0.338 deg.
-    from ascentguide.experiments.campaign import fly_drawn
-    from ascentguide.experiments.sampling import draw
     from ascentguide.guidance.terminal import TerminalGuidance
 
-    scenario = load_scenario(Path(__file__).parents[1] / "examples" / "stress.toml")
-    reference = assemble.law_references(scenario, (assemble.DEFAULT,))[assemble.DEFAULT]
-    run = draw(scenario.dispersions, 230, 7111)[59]
-
-    def flown():
-        return fly_drawn(scenario, 59, run, assemble.DEFAULT, 7111, reference)
-
+    _, flown = stress_draw(stress, 7111, 59)
     landed = flown()
     assert landed.outcome == "pass" and abs(landed.row["dr_f_m"]) < 30.0
     short = TerminalGuidance._short_of_final_energy
